@@ -1,0 +1,277 @@
+"""Training samples of a recorded data set: a cached index and a ``torch`` Dataset.
+
+Decoding four PNGs per sample every epoch would dominate training on a CPU, so the
+samples of a data set are built once (:func:`build_cache`: each frame is decoded
+once, masked, cropped and resized by :func:`sanet.data.samples.build_sample`) into
+``.npy`` arrays under ``DIR/cache/KEY/`` (memory-mapped when read), with ``KEY`` a
+hash of the sample config and the box source. The cache is written to a temporary
+folder and renamed into place, so an interrupted build is simply redone.
+
+Which boxes cut the crops is a *box source*: ground truth from the labels (default,
+for upper bounds and until a detector is trained) or a detector's boxes (see
+:mod:`sanet.detection`), so that training sees what inference will see.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+from tqdm import tqdm
+
+from sanet.data.format import Episode, RecordingSet, atomic_write_json, dumps_json, read_json
+from sanet.data.samples import SampleConfig, build_sample, to_tensors
+from sanet.tasks.spec import TaskSpec
+
+# A box source gives, for one episode, each expert's box per frame: {expert: (F, 4) int64},
+# rows of -1 where the expert was not found in that frame.
+BoxSource = Callable[[Episode], dict[int, np.ndarray]]
+
+ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
+
+
+def gt_boxes(episode: Episode) -> dict[int, np.ndarray]:
+    """Ground-truth boxes from the labels (-1 rows where the expert is not visible)."""
+    out = {}
+    for e in range(episode.num_experts):
+        r = episode.rows(e)
+        boxes = np.full((episode.num_frames, 4), -1, dtype=np.int64)
+        boxes[r["frame"]] = np.stack([r["x1"], r["y1"], r["x2"], r["y2"]], axis=1)
+        out[e] = boxes
+    return out
+
+
+def _valid(b: np.ndarray) -> bool:
+    return bool(b[0] >= 0 and b[2] > b[0] and b[3] > b[1])
+
+
+def sample_index(
+    episode: Episode, task: TaskSpec, cfg: SampleConfig, boxes: dict[int, np.ndarray]
+) -> list[tuple[int, int]]:
+    """The (frame, expert) pairs of an episode that make samples.
+
+    A pair qualifies when the frame has ``num_frames - 1`` predecessors, the expert is
+    on the grid with every label defined, visible at least ``min_visible`` and its box at
+    ``t`` is known.
+    """
+    pairs = []
+    for e in range(episode.num_experts):
+        r = episode.rows(e)
+        ok = r["visible"] >= cfg.min_visible
+        for h in task.heads:
+            ok &= r[h] >= 0
+        for t in r["frame"][ok]:
+            if t >= cfg.num_frames - 1 and _valid(boxes[e][t]):
+                pairs.append((int(t), e))
+    return sorted(pairs)
+
+
+def cache_key(cfg: SampleConfig, source_name: str) -> str:
+    return hashlib.sha256(
+        dumps_json({"sample": cfg.to_dict(), "boxes": source_name}).encode()
+    ).hexdigest()[:12]
+
+
+def build_cache(
+    root: str | os.PathLike,
+    cfg: SampleConfig,
+    box_source: BoxSource = gt_boxes,
+    source_name: str = "gt",
+    progress: bool = True,
+) -> Path:
+    """Build (or find) the sample cache of a data set; returns its folder."""
+    rs = RecordingSet(root)
+    task = rs.task
+    final = Path(root) / "cache" / cache_key(cfg, source_name)
+    if (final / "index.json").exists():
+        return final
+    tmp = final.with_name(final.name + ".partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    episodes = rs.episodes()
+    plan = []
+    for ei, ep in enumerate(episodes):
+        boxes = box_source(ep)
+        plan.append((ei, ep, boxes, sample_index(ep, task, cfg, boxes)))
+    n = sum(len(p[3]) for p in plan)
+    if n == 0:
+        shutil.rmtree(tmp)
+        raise ValueError(
+            f"{root}: no usable samples (no expert visible on the grid with {cfg.num_frames} frames)"
+        )
+    h, w = cfg.frame_size
+    ch, cw = cfg.crop.out_size
+    T = cfg.num_frames
+    shapes = {
+        "frame_rgb": ((n, h, w, 3), np.uint8),
+        "frame_depth": ((n, h, w), np.uint16),
+        "crop_rgb": ((n, T, ch, cw, 3), np.uint8),
+        "crop_depth": ((n, T, ch, cw), np.uint16),
+    }
+    arrays = {
+        k: np.lib.format.open_memmap(tmp / f"{k}.npy", mode="w+", dtype=dt, shape=s)
+        for k, (s, dt) in shapes.items()
+    }
+    heads = list(task.heads)
+    labels = np.zeros((n, len(heads)), dtype=np.int64)
+    meta = np.zeros((n, 3), dtype=np.int64)  # episode, frame, expert
+    box_arr = np.zeros((n, 4), dtype=np.int64)
+    i = 0
+    bar = tqdm(total=n, desc="building sample cache", disable=not progress, unit="sample")
+    for ei, ep, boxes, pairs in plan:
+        if not pairs:
+            continue
+        bg = ep.background()
+        cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        rows = {e: ep.rows(e) for e in range(ep.num_experts)}
+        for t, e in pairs:
+            for k in [k for k in cache if k < t - T + 1]:
+                del cache[k]
+            frames = []
+            for f in range(t - T + 1, t + 1):
+                if f not in cache:
+                    cache[f] = (ep.rgb(f), ep.depth_mm(f))
+                frames.append(cache[f])
+            others = [
+                [boxes[o][f] for o in boxes if o != e and _valid(boxes[o][f])]
+                for f in range(t - T + 1, t + 1)
+            ]
+            s = build_sample(frames, tuple(boxes[e][t]), others, bg, cfg)
+            for k in ARRAYS:
+                arrays[k][i] = s[k]
+            r = rows[e]
+            j = int(np.searchsorted(r["frame"], t))
+            labels[i] = [r[hd][j] for hd in heads]
+            meta[i] = (ei, t, e)
+            box_arr[i] = boxes[e][t]
+            i += 1
+            bar.update()
+    bar.close()
+    for a in arrays.values():
+        a.flush()
+    del arrays
+    np.save(tmp / "labels.npy", labels)
+    np.save(tmp / "meta.npy", meta)
+    np.save(tmp / "boxes.npy", box_arr)
+    atomic_write_json(tmp / "index.json", {
+        "heads": heads, "num_samples": n, "episodes": [ep.name for ep in episodes],
+        "sample_config": cfg.to_dict(), "box_source": source_name, "task": task.to_dict(),
+    })  # fmt: skip
+    os.replace(tmp, final)
+    return final
+
+
+class SampleCache:
+    """A built sample cache, memory-mapped."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.info = read_json(self.path / "index.json")
+        self.heads: list[str] = self.info["heads"]
+        self.task = TaskSpec.from_dict(self.info["task"])
+        self.config = SampleConfig.from_dict(self.info["sample_config"])
+        self.arrays = {k: np.load(self.path / f"{k}.npy", mmap_mode="r") for k in ARRAYS}
+        self.labels = np.load(self.path / "labels.npy")
+        self.meta = np.load(self.path / "meta.npy")
+        self.boxes = np.load(self.path / "boxes.npy")
+        self.episode_names: list[str] = self.info["episodes"]
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def targets(self, head: str) -> np.ndarray:
+        return self.labels[:, self.heads.index(head)]
+
+    def compact(self, i: int) -> dict[str, np.ndarray]:
+        return {k: np.asarray(self.arrays[k][i]) for k in ARRAYS}
+
+
+class Augment:
+    """RGB-D augmentation applied to the network inputs of one sample (training only).
+
+    Colour: brightness and contrast jitter (the same for frame and crops). Depth:
+    multiplicative noise and pixel dropout to 0 (invalid). Crops: a small random shift
+    (the same for the three frames), standing in for detector box jitter.
+    """
+
+    def __init__(
+        self,
+        brightness: float = 0.2,
+        contrast: float = 0.2,
+        depth_noise: float = 0.01,
+        depth_dropout: float = 0.02,
+        crop_shift: int = 4,
+    ):
+        self.brightness, self.contrast = brightness, contrast
+        self.depth_noise, self.depth_dropout, self.crop_shift = (
+            depth_noise,
+            depth_dropout,
+            crop_shift,
+        )
+
+    def __call__(
+        self, frame: torch.Tensor, crops: torch.Tensor, g: torch.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        def u(a: float) -> float:
+            return float(torch.empty(1).uniform_(-a, a, generator=g))
+
+        b, c = 1.0 + u(self.brightness), 1.0 + u(self.contrast)
+
+        def colour(x: torch.Tensor) -> torch.Tensor:
+            rgb = x[..., :3, :, :]
+            mean = rgb.mean(dim=(-1, -2, -3), keepdim=True)
+            x = x.clone()
+            x[..., :3, :, :] = ((rgb - mean) * c + mean) * b
+            x[..., :3, :, :].clamp_(0.0, 1.0)
+            d = x[..., 3, :, :]
+            noise = 1.0 + self.depth_noise * torch.randn(d.shape, generator=g)
+            drop = torch.rand(d.shape, generator=g) < self.depth_dropout
+            x[..., 3, :, :] = torch.where(drop, torch.zeros_like(d), d * noise)
+            return x
+
+        frame, crops = colour(frame), colour(crops)
+        s = self.crop_shift
+        if s > 0:
+            dy, dx = (int(torch.randint(-s, s + 1, (1,), generator=g)) for _ in range(2))
+            crops = torch.roll(crops, shifts=(dy, dx), dims=(-2, -1))
+        return frame, crops
+
+
+class SANetDataset(Dataset):
+    """Samples of a cache (optionally a subset), as network inputs and per-head targets."""
+
+    def __init__(
+        self,
+        cache: SampleCache,
+        indices: np.ndarray | None = None,
+        augment: Augment | None = None,
+        seed: int = 0,
+    ):
+        self.cache = cache
+        self.indices = np.arange(len(cache)) if indices is None else np.asarray(indices)
+        self.augment = augment
+        self.seed = seed
+        self.epoch = 0  # set by the trainer so augmentation differs per epoch yet is reproducible
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, k: int) -> dict[str, Any]:
+        i = int(self.indices[k])
+        frame, crops = to_tensors(self.cache.compact(i), self.cache.config.max_depth)
+        if self.augment is not None:
+            g = torch.Generator().manual_seed(hash((self.seed, self.epoch, i)) & 0x7FFFFFFF)
+            frame, crops = self.augment(frame, crops, g)
+        targets = {
+            h: torch.tensor(int(v))
+            for h, v in zip(self.cache.heads, self.cache.labels[i], strict=True)
+        }
+        return {"frame": frame, "crops": crops, "targets": targets, "index": i}

@@ -1,0 +1,382 @@
+"""The on-disk data set format, readable without sanet (PNG, CSV, JSON).
+
+Layout (``FORMAT_VERSION = 1``)::
+
+    DIR/
+      meta.json                 task spec, generator config, seed, versions, format version
+      episodes/
+        ep_00000/
+          episode.json          written last: its presence marks a complete episode
+          camera.json           intrinsics (fx, fy, cx, cy, width, height), T_world_camera (4x4,
+                                OpenCV camera axes: x right, y down, z forward), observer cell/pose
+          labels.csv            one row per (frame, expert), columns LABEL_COLUMNS
+          rgb/000000.png        8-bit RGB
+          depth/000000.png      16-bit depth in millimetres, 0 = invalid (TUM RGB-D convention)
+          mask/000000.png       8-bit instance ids: 0 = background, k + 1 = expert k
+          background/rgb.png    the scene without experts (for masking), same conventions
+          background/depth.png
+
+Every file is written to a temporary name and renamed into place; an episode is
+built in ``ep_XXXXX.partial/`` and renamed to ``ep_XXXXX/`` only when complete, so an
+interrupted run never leaves a half episode that looks whole, and a resumed run
+redoes exactly the incomplete episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+FORMAT_VERSION = 1
+
+LABEL_COLUMNS = (
+    "frame", "time", "expert",
+    "x", "y", "z", "yaw",
+    "X", "Y", "Z", "theta", "action", "dX", "dY", "dZ",
+    "x1", "y1", "x2", "y2", "visible",
+)  # fmt: skip
+FLOAT_COLUMNS = ("time", "x", "y", "z", "yaw", "visible")
+DEPTH_SCALE = 0.001  # metres per depth unit
+
+
+class DataFormatError(ValueError):
+    """A file of a data set is missing or does not hold what the format says."""
+
+
+# -- atomic writes ---------------------------------------------------------------------
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def dumps_json(obj: Any) -> str:
+    """Deterministic JSON (sorted keys, fixed indent) so equal content gives equal bytes."""
+    return json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n"
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
+    atomic_write_text(path, dumps_json(obj))
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DataFormatError(f"{path}: file is missing") from None
+    except json.JSONDecodeError as e:
+        raise DataFormatError(f"{path}: not valid JSON ({e})") from None
+
+
+# -- images ----------------------------------------------------------------------------
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W, 3) uint8 RGB, (H, W) uint8 or (H, W) uint16 image."""
+    if image.ndim == 3:
+        if image.dtype != np.uint8 or image.shape[2] != 3:
+            raise ValueError(
+                f"colour images must be (H, W, 3) uint8, got {image.shape} {image.dtype}"
+            )
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    elif image.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"single-channel images must be uint8 or uint16, got {image.dtype}")
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(image), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
+    atomic_write_bytes(path, encode_png(image))
+
+
+def read_png(path: str | os.PathLike, expect: str | None = None) -> np.ndarray:
+    """Read a PNG as written by :func:`write_png` (RGB order for colour images).
+
+    ``expect`` is ``"rgb"``, ``"depth"`` or ``"mask"`` and checks the stored type.
+    """
+    path = Path(path)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataFormatError(f"{path}: missing or not a readable PNG")
+    if img.ndim == 3:
+        img = cv2.cvtColor(img[..., :3], cv2.COLOR_BGR2RGB)
+    want = {"rgb": (3, np.uint8), "depth": (2, np.uint16), "mask": (2, np.uint8)}
+    if expect is not None:
+        nd, dt = want[expect]
+        if img.ndim != nd or img.dtype != dt:
+            raise DataFormatError(
+                f"{path}: expected a {expect} image ({'H x W x 3' if nd == 3 else 'H x W'} {np.dtype(dt).name}), "
+                f"got shape {img.shape} {img.dtype}"
+            )
+    return img
+
+
+def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
+    """Metric depth (float, 0 or NaN = invalid) to uint16 millimetres (0 = invalid)."""
+    d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
+    mm = np.rint(d / DEPTH_SCALE)
+    mm[(mm < 0) | (mm > 65535)] = 0
+    return mm.astype(np.uint16)
+
+
+# -- camera ----------------------------------------------------------------------------
+@dataclass
+class CameraInfo:
+    """Pinhole intrinsics and pose of the observer's RGB-D camera for one episode."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    T_world_camera: list[list[float]]  # 4x4, camera axes x right, y down, z forward
+    observer_cell: list[int]
+    observer_pose: list[float] = field(default_factory=list)  # x, y, z, yaw of the observer robot
+    vantage: str = ""
+    depth_scale: float = DEPTH_SCALE
+    depth_range: tuple[float, float] = (0.5, 8.0)
+
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=np.float64)
+
+    def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates ``(N, 2)`` and camera depth ``(N,)`` of world points ``(N, 3)``."""
+        T = np.linalg.inv(np.asarray(self.T_world_camera, dtype=np.float64))
+        p = np.asarray(points_world, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+        uv = p[:, :2] / p[:, 2:3] * [self.fx, self.fy] + [self.cx, self.cy]
+        return uv, p[:, 2]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "camera.json") -> CameraInfo:
+        try:
+            cam = cls(**d)
+        except TypeError as e:
+            raise DataFormatError(f"{source}: {e}") from None
+        if np.asarray(cam.T_world_camera).shape != (4, 4):
+            raise DataFormatError(f"{source}: T_world_camera must be 4x4")
+        return cam
+
+
+# -- labels ----------------------------------------------------------------------------
+def labels_to_csv(rows: list[dict[str, Any]]) -> str:
+    """CSV text of label rows (dicts keyed by LABEL_COLUMNS); floats with 6 decimals."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(LABEL_COLUMNS)
+    for r in rows:
+        missing = [c for c in LABEL_COLUMNS if c not in r]
+        if missing:
+            raise ValueError(f"label row is missing columns {missing}")
+        w.writerow(
+            [f"{float(r[c]):.6f}" if c in FLOAT_COLUMNS else int(r[c]) for c in LABEL_COLUMNS]
+        )
+    return buf.getvalue()
+
+
+def read_labels(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Columns of a labels.csv as numpy arrays (float64 or int64)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise DataFormatError(f"{path}: file is missing") from None
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None or tuple(header) != LABEL_COLUMNS:
+        raise DataFormatError(f"{path}: header must be {','.join(LABEL_COLUMNS)}, got {header}")
+    rows = list(reader)
+    cols: dict[str, np.ndarray] = {}
+    for j, c in enumerate(LABEL_COLUMNS):
+        try:
+            vals = [r[j] for r in rows]
+            cols[c] = np.asarray(vals, dtype=np.float64 if c in FLOAT_COLUMNS else np.int64)
+        except (IndexError, ValueError) as e:
+            raise DataFormatError(
+                f"{path}: column {c!r} is not {'numeric' if c in FLOAT_COLUMNS else 'integer'} ({e})"
+            ) from None
+    return cols
+
+
+# -- writing a data set ----------------------------------------------------------------
+def episode_name(index: int) -> str:
+    return f"ep_{index:05d}"
+
+
+def frame_name(index: int) -> str:
+    return f"{index:06d}.png"
+
+
+class EpisodeWriter:
+    """Builds one episode in ``ep_XXXXX.partial/`` and renames it into place on :meth:`finish`."""
+
+    def __init__(self, root: str | os.PathLike, index: int):
+        self.final = Path(root) / "episodes" / episode_name(index)
+        self.tmp = self.final.with_name(self.final.name + ".partial")
+        if self.final.exists():
+            raise FileExistsError(f"{self.final}: episode already complete")
+        if self.tmp.exists():  # left over from an interrupted run: redo it from scratch
+            shutil.rmtree(self.tmp)
+        for sub in ("rgb", "depth", "mask", "background"):
+            (self.tmp / sub).mkdir(parents=True)
+
+    def write_frame(self, i: int, rgb: np.ndarray, depth_mm: np.ndarray, mask: np.ndarray) -> None:
+        if depth_mm.dtype != np.uint16:
+            raise ValueError(f"depth must be uint16 millimetres, got {depth_mm.dtype}")
+        write_png(self.tmp / "rgb" / frame_name(i), rgb)
+        write_png(self.tmp / "depth" / frame_name(i), depth_mm)
+        write_png(self.tmp / "mask" / frame_name(i), mask.astype(np.uint8))
+
+    def write_background(self, rgb: np.ndarray, depth_mm: np.ndarray) -> None:
+        write_png(self.tmp / "background" / "rgb.png", rgb)
+        write_png(self.tmp / "background" / "depth.png", depth_mm)
+
+    def finish(self, camera: CameraInfo, rows: list[dict[str, Any]], info: dict[str, Any]) -> Path:
+        atomic_write_json(self.tmp / "camera.json", camera.to_dict())
+        atomic_write_text(self.tmp / "labels.csv", labels_to_csv(rows))
+        atomic_write_json(self.tmp / "episode.json", info)
+        os.replace(self.tmp, self.final)
+        return self.final
+
+
+def open_for_writing(root: str | os.PathLike, meta: dict[str, Any], resume: bool) -> Path:
+    """Create (or, with ``resume``, reopen) a data set folder and write its meta.json.
+
+    A folder that already holds files is never overwritten: without ``resume`` it is an
+    error, with ``resume`` its meta.json must describe the same generation (task,
+    config, seed), so that a resumed run cannot mix two different data sets.
+    """
+    root = Path(root)
+    meta = {**meta, "format_version": FORMAT_VERSION}
+    meta_path = root / "meta.json"
+    if root.exists() and any(root.iterdir()):
+        if not resume:
+            raise FileExistsError(
+                f"{root}: output directory exists and is not empty; pass --resume to continue "
+                "an interrupted generation, or choose another directory"
+            )
+        old = read_json(meta_path)
+        keys = ("task", "generator", "seed", "format_version")
+        diff = [
+            k
+            for k in keys
+            if json.loads(dumps_json(old.get(k))) != json.loads(dumps_json(meta.get(k)))
+        ]
+        if diff:
+            raise ValueError(f"{meta_path}: cannot resume, the existing data set differs in {diff}")
+        return root
+    root.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(meta_path, meta)
+    return root
+
+
+# -- reading a data set ----------------------------------------------------------------
+class Episode:
+    """One recorded episode: frames, labels and camera, read lazily."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not (self.path / "episode.json").exists():
+            raise DataFormatError(f"{self.path}: not a complete episode (episode.json is missing)")
+        self.info = read_json(self.path / "episode.json")
+        self.camera = CameraInfo.from_dict(
+            read_json(self.path / "camera.json"), str(self.path / "camera.json")
+        )
+        self.labels = read_labels(self.path / "labels.csv")
+        self.num_frames = int(self.labels["frame"].max()) + 1 if len(self.labels["frame"]) else 0
+        self.num_experts = int(self.labels["expert"].max()) + 1 if len(self.labels["expert"]) else 0
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    def rgb(self, i: int) -> np.ndarray:
+        return read_png(self.path / "rgb" / frame_name(i), "rgb")
+
+    def depth_mm(self, i: int) -> np.ndarray:
+        return read_png(self.path / "depth" / frame_name(i), "depth")
+
+    def mask(self, i: int) -> np.ndarray:
+        return read_png(self.path / "mask" / frame_name(i), "mask")
+
+    def background(self) -> tuple[np.ndarray, np.ndarray] | None:
+        p = self.path / "background"
+        if not (p / "rgb.png").exists():
+            return None
+        return read_png(p / "rgb.png", "rgb"), read_png(p / "depth.png", "depth")
+
+    def rows(self, expert: int) -> dict[str, np.ndarray]:
+        """The label columns of one expert, ordered by frame."""
+        sel = self.labels["expert"] == expert
+        order = np.argsort(self.labels["frame"][sel], kind="stable")
+        return {k: v[sel][order] for k, v in self.labels.items()}
+
+
+class RecordingSet:
+    """A data set folder: its meta.json and its complete episodes."""
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise DataFormatError(f"{self.root}: no such data set directory")
+        self.meta = read_json(self.root / "meta.json")
+        version = self.meta.get("format_version")
+        if version != FORMAT_VERSION:
+            raise DataFormatError(
+                f"{self.root / 'meta.json'}: format_version {version}, expected {FORMAT_VERSION}"
+            )
+        eps = self.root / "episodes"
+        self.episode_paths = sorted(
+            p for p in eps.glob("ep_*") if p.is_dir() and not p.name.endswith(".partial")
+        )
+
+    @property
+    def task(self):  # -> TaskSpec (imported lazily to keep this module free of sanet imports)
+        from sanet.tasks.spec import TaskSpec
+
+        return TaskSpec.from_dict(self.meta["task"])
+
+    def episodes(self) -> list[Episode]:
+        return [Episode(p) for p in self.episode_paths]
+
+    def __len__(self) -> int:
+        return len(self.episode_paths)

@@ -1,0 +1,141 @@
+"""From recorded frames to SA-Net inputs: one piece shared by training, evaluation and inference.
+
+A *sample* is one expert at one frame ``t``: the full RGB-D frame at ``t`` (other
+experts masked out with the background) for the coordinate stream, and the buffered
+crops of frames ``t-2, t-1, t`` around the expert's box at ``t`` for the orientation
+and action streams. :func:`build_sample` makes one from raw frames; it is what the
+data set cache, ``sanet predict`` and the live pipeline all call.
+
+Arrays are kept compact (uint8 RGB, uint16 depth in mm) until :func:`to_tensors`,
+which gives the network's float inputs: RGB in ``[0, 1]``, depth in metres divided by
+``max_depth`` with 0 = invalid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from sanet.detection.crop import Box, CropConfig, crop_sequence, mask_others, resize_depth
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    """How samples are cut from frames.
+
+    Attributes:
+        frame_size: (H, W) of the full frame given to the coordinate stream.
+        crop: the buffered crop (factor, margin, output size (H, W)).
+        num_frames: frames per sequence (t-2, t-1, t).
+        max_depth: metres mapped to 1.0 in the depth channel.
+        min_visible: experts less visible than this (fraction of their pixels) are not samples.
+        use_detection: if False, the "crops" are the whole (masked) frames resized to the crop
+            size (the paper's "without object detection" ablation).
+        mask_others: paint other experts with the background (paper Section 3.5).
+    """
+
+    frame_size: tuple[int, int] = (240, 320)
+    crop: CropConfig = field(default_factory=CropConfig)
+    num_frames: int = 3
+    max_depth: float = 8.0
+    min_visible: float = 0.25
+    use_detection: bool = True
+    mask_others: bool = True
+
+    def __post_init__(self) -> None:
+        if len(self.frame_size) != 2 or min(self.frame_size) < 8:
+            raise ValueError(f"frame_size must be (H, W) of at least 8 px, got {self.frame_size}")
+        if self.num_frames < 1:
+            raise ValueError(f"num_frames must be >= 1, got {self.num_frames}")
+        if self.max_depth <= 0:
+            raise ValueError(f"max_depth must be positive, got {self.max_depth}")
+        if not 0.0 <= self.min_visible <= 1.0:
+            raise ValueError(f"min_visible must be in [0, 1], got {self.min_visible}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SampleConfig:
+        d = dict(d)
+        if isinstance(d.get("crop"), dict):
+            c = dict(d["crop"])
+            c["out_size"] = tuple(c["out_size"])
+            d["crop"] = CropConfig(**c)
+        d["frame_size"] = tuple(d["frame_size"])
+        return cls(**d)
+
+
+Frame = tuple[np.ndarray, np.ndarray]  # (rgb (H, W, 3) uint8, depth (H, W) uint16 mm)
+
+
+def build_sample(
+    frames: list[Frame],
+    box: Box,
+    others: list[list[Box]],
+    background: Frame | None,
+    cfg: SampleConfig,
+) -> dict[str, np.ndarray]:
+    """One expert's inputs from the frames ``t-2 .. t``.
+
+    Args:
+        frames: ``cfg.num_frames`` raw frames, oldest first.
+        box: the expert's box in the last frame (x1, y1, x2, y2).
+        others: for each frame, the boxes of the other experts (to be masked).
+        background: the scene without experts, needed when masking others.
+
+    Returns compact arrays: ``frame_rgb (H, W, 3) uint8``, ``frame_depth (H, W) uint16``,
+    ``crop_rgb (T, h, w, 3) uint8``, ``crop_depth (T, h, w) uint16``.
+    """
+    if len(frames) != cfg.num_frames or len(others) != len(frames):
+        raise ValueError(
+            f"need {cfg.num_frames} frames and as many box lists, got {len(frames)} and {len(others)}"
+        )
+    if cfg.mask_others and any(len(o) for o in others):
+        if background is None:
+            raise ValueError("masking other experts needs a background image")
+        frames = [
+            mask_others(rgb, depth, o, background)
+            for (rgb, depth), o in zip(frames, others, strict=True)
+        ]
+    h, w = cfg.frame_size
+    rgb_t, depth_t = frames[-1]
+    frame_rgb = cv2.resize(rgb_t, (w, h), interpolation=cv2.INTER_AREA)
+    frame_depth = resize_depth(depth_t, (h, w))
+    if cfg.use_detection:
+        crop_rgb, crop_depth = crop_sequence(frames, box, cfg.crop)
+    else:
+        ch, cw = cfg.crop.out_size
+        crop_rgb = np.stack(
+            [cv2.resize(f[0], (cw, ch), interpolation=cv2.INTER_AREA) for f in frames]
+        )
+        crop_depth = np.stack([resize_depth(f[1], (ch, cw)) for f in frames])
+    return {
+        "frame_rgb": frame_rgb,
+        "frame_depth": np.rint(frame_depth).astype(np.uint16),
+        "crop_rgb": crop_rgb,
+        "crop_depth": np.rint(crop_depth).astype(np.uint16),
+    }
+
+
+def to_tensors(
+    sample: dict[str, np.ndarray], max_depth: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Network inputs of one compact sample (or a batch of them, leading dims kept).
+
+    Returns ``frame (..., 4, H, W)`` and ``crops (..., T, 4, h, w)`` float32.
+    """
+    scale = 1.0 / (max_depth * 1000.0)  # mm -> fraction of max_depth
+
+    def rgbd(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
+        c = torch.from_numpy(np.ascontiguousarray(rgb)).float().div_(255.0)
+        d = torch.from_numpy(depth.astype(np.float32)).mul_(scale).clamp_(0.0, 1.0)
+        return torch.cat([c.movedim(-1, -3), d.unsqueeze(-3)], dim=-3)
+
+    return rgbd(sample["frame_rgb"], sample["frame_depth"]), rgbd(
+        sample["crop_rgb"], sample["crop_depth"]
+    )

@@ -1,0 +1,1 @@
+"""Expert detection, buffered cropping, multi-expert masking and tracking."""

@@ -1,0 +1,169 @@
+"""From continuous poses to discrete labels: grid cell, orientation, action, relative offset.
+
+This is the one place where labels are defined. It works on poses and timestamps
+only (never on simulator internals), so the same code labels the simulated worlds
+and real recordings whose poses come from odometry or motion capture.
+
+Label definitions (what frame ``t`` gets):
+
+* **Cell** ``(X, Y[, Z])``: ``floor((p - origin) / cell_size)`` per axis. A pose
+  outside the grid gets ``-1`` on every axis (the frame is then not a training
+  sample for that expert).
+* **Orientation** ``theta`` (planar tasks): the class whose heading is nearest to the
+  yaw, with wrap-around (a robot half-way through a turn from N to E at 45 degrees
+  belongs to whichever is nearer; exactly 45 degrees goes to the lower class index).
+  Cartesian tasks carry their orientation label in the pose's yaw slot as a class
+  index computed by the task's world (see :func:`orientation_class`).
+* **Action** of frame ``t`` is the motion executed between frames ``t-1`` and ``t``
+  (for ``t = 0``: between frames 0 and 1), i.e. what the three frames ``t-2, t-1, t``
+  that SA-Net sees can show.
+
+  - planar: yaw rate ``|w| >= angular_threshold`` gives ``turn_left`` (w > 0, counter-
+    clockwise) or ``turn_right``; otherwise speed ``>= linear_threshold`` gives
+    ``forward``; otherwise ``stop``. A turn in progress is a turn in every frame whose
+    interval rotates faster than the threshold; the slow ends of an accelerating
+    motion may read as ``stop``. A robot that turns while translating counts as turning.
+  - cartesian: the signed axis of largest displacement (``+x``, ``-x``, ``+y``, ...);
+    when the speed is below ``linear_threshold`` the frame keeps the label of the last
+    motion (the task has no stop action), and still frames before any motion take the
+    first motion's label.
+* **Relative offset** ``(dX, dY[, dZ])`` = expert cell minus observer cell, classified as
+  ``offset + N - 1`` (``2 N - 1`` classes per axis).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sanet.tasks.spec import TaskSpec
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angles (radians) to ``[-pi, pi)``."""
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def cell_of(task: TaskSpec, positions: np.ndarray) -> np.ndarray:
+    """Grid cells of positions ``(..., ndim)`` (metres); ``-1`` rows for positions off the grid."""
+    p = np.asarray(positions, dtype=np.float64)
+    if p.shape[-1] < task.ndim:
+        raise ValueError(
+            f"positions need {task.ndim} coordinates for task {task.name!r}, got shape {p.shape}"
+        )
+    p = p[..., : task.ndim]
+    idx = np.floor((p - np.asarray(task.origin)) / np.asarray(task.cell_size)).astype(np.int64)
+    inside = np.all((idx >= 0) & (idx < np.asarray(task.grid_shape)), axis=-1)
+    return np.where(inside[..., None], idx, -1)
+
+
+def orientation_class(task: TaskSpec, yaw: np.ndarray) -> np.ndarray:
+    """Orientation class of each yaw (radians) for planar tasks: nearest heading with wrap."""
+    if task.motion != "planar":
+        raise ValueError(f"task {task.name!r} is {task.motion}: its orientation is not a yaw")
+    yaw = np.asarray(yaw, dtype=np.float64)
+    heads = np.asarray(task.orientation_yaws)
+    diff = np.abs(wrap_angle(yaw[..., None] - heads))
+    # argmin takes the first minimum: ties go to the lower class index (documented above)
+    return np.argmin(np.round(diff, 9), axis=-1).astype(np.int64)
+
+
+def action_labels(task: TaskSpec, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Action class of every frame of one expert's pose track.
+
+    Args:
+        times: ``(T,)`` strictly increasing timestamps in seconds.
+        poses: ``(T, 4)`` rows ``(x, y, z, yaw)`` in metres and radians.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 2 or poses.shape[1] != 4 or len(times) != len(poses):
+        raise ValueError(
+            f"action_labels needs times (T,) and poses (T, 4), got {times.shape} and {poses.shape}"
+        )
+    n = len(times)
+    if n < 2:
+        raise ValueError("action_labels needs at least two poses to see a motion")
+    dt = np.diff(times)
+    if np.any(dt <= 0):
+        raise ValueError("timestamps must be strictly increasing")
+    # interval i covers frames (i, i+1); frame t uses interval t-1, frame 0 uses interval 0
+    dpos = np.diff(poses[:, :3], axis=0)
+    interval = np.concatenate([[0], np.arange(n - 1)])
+    names = task.actions
+    if task.motion == "planar":
+        speed = np.linalg.norm(dpos[:, :2], axis=1) / dt
+        rate = wrap_angle(np.diff(poses[:, 3])) / dt
+        out = np.full(
+            n - 1, names.index(task.stop_action) if task.stop_action else -1, dtype=np.int64
+        )
+        out[speed >= task.linear_threshold] = names.index("forward")
+        out[rate >= task.angular_threshold] = names.index("turn_left")
+        out[rate <= -task.angular_threshold] = names.index("turn_right")
+        if task.stop_action is None and np.any(out < 0):
+            raise ValueError(f"task {task.name!r} has no stop action but the track stands still")
+        return out[interval]
+    # cartesian: signed dominant axis; still frames keep the previous motion's label
+    d = dpos[:, : task.ndim]
+    speed = np.linalg.norm(d, axis=1) / dt
+    axis = np.argmax(np.abs(d), axis=1)
+    sign = np.take_along_axis(d, axis[:, None], axis=1)[:, 0] >= 0
+    labels = [names.index(("+" if s else "-") + "xyz"[a]) for a, s in zip(axis, sign, strict=True)]
+    out = np.asarray(labels, dtype=np.int64)
+    moving = speed >= task.linear_threshold
+    if task.stop_action is not None:
+        out[~moving] = names.index(task.stop_action)
+    else:
+        last = -1
+        for i in range(len(out)):
+            if moving[i]:
+                last = out[i]
+            elif last >= 0:
+                out[i] = last
+        first = np.flatnonzero(moving)
+        if len(first) == 0:
+            raise ValueError(f"task {task.name!r} has no stop action but the track never moves")
+        out[: first[0]] = out[first[0]]
+    return out[interval]
+
+
+def relative_offset_class(
+    task: TaskSpec, expert_cell: np.ndarray, observer_cell: np.ndarray
+) -> np.ndarray:
+    """Class of ``expert_cell - observer_cell`` per axis; ``-1`` where the expert is off the grid."""
+    e = np.asarray(expert_cell, dtype=np.int64)
+    o = np.asarray(observer_cell, dtype=np.int64)
+    n = np.asarray(task.grid_shape)
+    cls = e - o + n - 1
+    off = np.any(e < 0, axis=-1, keepdims=True)
+    return np.where(off, -1, cls)
+
+
+def label_track(
+    task: TaskSpec,
+    times: np.ndarray,
+    poses: np.ndarray,
+    observer_cell: tuple[int, ...],
+    orientation: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """All discrete labels of one expert's track, keyed by head name (``X``, ``theta``, ``dX``, ...).
+
+    ``orientation`` gives precomputed orientation classes for cartesian tasks (whose
+    orientation is not a yaw); planar tasks derive theta from the poses' yaw.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    cells = cell_of(task, poses[:, :3])
+    rel = relative_offset_class(task, cells, np.asarray(observer_cell))
+    out: dict[str, np.ndarray] = {}
+    for i, ax in enumerate(task.axes):
+        out[ax.upper()] = cells[:, i]
+        out["d" + ax.upper()] = rel[:, i]
+    if task.motion == "planar":
+        out["theta"] = orientation_class(task, poses[:, 3])
+    else:
+        if orientation is None:
+            raise ValueError(f"task {task.name!r}: cartesian tasks need orientation classes")
+        out["theta"] = np.asarray(orientation, dtype=np.int64)
+    out["action"] = action_labels(task, times, poses)
+    return out

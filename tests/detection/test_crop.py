@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+
+from sanet.detection.crop import (
+    CropConfig,
+    buffered_box,
+    crop_sequence,
+    mask_others,
+    median_background,
+    resize_depth,
+)
+
+
+def test_buffered_box_formula_in_the_middle():
+    # 40 x 20 box -> 1.1 * 40 + 10 = 54 wide, 1.1 * 20 + 10 = 32 tall, same centre (100, 60)
+    assert buffered_box((80, 50, 120, 70), (240, 320)) == (73, 44, 127, 76)
+
+
+def test_buffered_box_clamped_at_border():
+    x1, y1, x2, y2 = buffered_box((0, 0, 30, 30), (240, 320))
+    assert (x1, y1) == (0, 0) and x2 == int(np.ceil(15 + (1.1 * 30 + 10) / 2))
+    x1, y1, x2, y2 = buffered_box((300, 220, 320, 240), (240, 320))
+    assert (x2, y2) == (320, 240) and x1 < 300 and y1 < 220
+
+
+def test_buffered_box_tiny_box_gets_minimum_margin():
+    x1, y1, x2, y2 = buffered_box((100, 100, 101, 101), (240, 320))
+    assert x2 - x1 >= 11 and y2 - y1 >= 11
+
+
+def test_buffered_box_rejects_empty():
+    with pytest.raises(ValueError, match="empty box"):
+        buffered_box((10, 10, 10, 20), (240, 320))
+
+
+def test_crop_config_validation():
+    with pytest.raises(ValueError, match="r must be"):
+        CropConfig(r=0.9)
+
+
+def test_resize_depth_does_not_blend_with_invalid():
+    d = np.zeros((8, 8), np.float32)
+    d[:, :4] = 2000.0  # left half valid at 2 m, right half invalid
+    out = resize_depth(d, (4, 4))
+    assert np.all(out[:, :2] == 2000.0) and np.all(out[:, 2:] == 0.0)
+    assert set(np.unique(out)) <= {0.0, 2000.0}
+
+
+def test_crop_sequence_same_box_all_frames():
+    rng = np.random.default_rng(0)
+    frames = [(rng.integers(0, 255, (60, 80, 3), dtype=np.uint8), np.full((60, 80), 1000 * (i + 1), np.uint16))
+              for i in range(3)]  # fmt: skip
+    rgb, depth = crop_sequence(frames, (10, 10, 30, 40), CropConfig(out_size=(20, 30)))
+    assert rgb.shape == (3, 20, 30, 3) and depth.shape == (3, 20, 30)
+    assert [float(d.mean()) for d in depth] == [1000.0, 2000.0, 3000.0]
+
+
+def test_mask_others_takes_background_pixels():
+    rgb = np.full((20, 20, 3), 200, np.uint8)
+    depth = np.full((20, 20), 1500, np.uint16)
+    bg = (np.full((20, 20, 3), 7, np.uint8), np.full((20, 20), 4000, np.uint16))
+    r, d = mask_others(rgb, depth, [(5, 5, 10, 12), (-3, 15, 4, 30)], bg)
+    assert np.all(r[5:12, 5:10] == 7) and np.all(d[5:12, 5:10] == 4000)
+    assert np.all(r[15:, :4] == 7)
+    assert r[0, 0, 0] == 200 and rgb[6, 6, 0] == 200  # untouched elsewhere, input not modified
+
+
+def test_median_background_ignores_passing_object_and_dropouts():
+    frames = []
+    for i in range(5):
+        rgb = np.full((4, 4, 3), 50, np.uint8)
+        d = np.full((4, 4), 3000, np.uint16)
+        if i < 2:
+            rgb[1, 1] = 250
+            d[1, 1] = 1000
+        d[2, 2] = 0 if i != 4 else 3000
+        frames.append((rgb, d))
+    rgb, d = median_background(frames)
+    assert rgb[1, 1, 0] == 50 and d[1, 1] == 3000 and d[2, 2] == 3000
