@@ -1,0 +1,190 @@
+"""ModelConfig: every size and switch of the SA-Net network, validated up front.
+
+The config is saved beside every checkpoint (see ``sanet.model.io``), so a model can be
+rebuilt from its ``config.json`` alone. Feature-map sizes are computed here from the
+input sizes with the usual conv/pool arithmetic, so a frame or crop that is too small
+for the pooling pyramid fails at config time with a message naming the layer, instead
+of deep inside ``forward``.
+
+Reading of the paper (Section 3) where it is ambiguous:
+
+* Coordinate stream. "Five convs, 32 filters 3x9, stride 3x3" plus three pools with
+  strides 3, 3, 2 would shrink a 640x480 frame to nothing, so the convs use stride 1 and
+  'same' padding and the downsampling happens in the pools (4x4/s3, 2x2/s3, 2x2/s2 after
+  conv 1, 3 and 5), as in the later public port by the paper's lab. The 3x9 kernel is
+  read as 3 rows by 9 columns (H x W).
+* Crops. "150x100" is read as W x H, i.e. ``crop_size = (100, 150)`` as (H, W).
+* Crop convs (TD-Conv and ConvLSTM, 3x3 stride 2) use padding 1, so each halves the map
+  (rounding up); the TD max-pool (4x4/s3) uses no padding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+
+def conv_out(n: int, kernel: int, stride: int = 1, padding: int = 0) -> int:
+    """Output length of a conv or pool along one axis (PyTorch floor arithmetic)."""
+    return (n + 2 * padding - kernel) // stride + 1
+
+
+@dataclass
+class ModelConfig:
+    """Sizes and ablation switches of SA-Net.
+
+    Attributes:
+        frame_size: (H, W) of the full frame fed to the coordinate stream.
+        crop_size: (H, W) of each detected-expert crop fed to the orientation and action
+            streams (the paper's 150x100 read as W x H).
+        in_chans: channels of every input tensor as the data pipeline delivers it: 4 for
+            RGB-D (depth last), 3 for RGB.
+        seq_len: number of crops per sample (t-2, t-1, t).
+        filters: conv filters in every stream (32 in the paper).
+        coord_kernel: (kh, kw) of the five coordinate convs (3x9 in the paper).
+        coord_pools: (kernel, stride) of the square max-pools after conv 1, 3 and 5.
+        crop_kernel: kernel of the TD-Convs and ConvLSTMs (3 in the paper).
+        crop_stride: stride of the TD-Convs and ConvLSTM input convs (2 in the paper).
+        crop_pool: (kernel, stride) of the TD max-pool in the shared crop encoder.
+        fc_dim: width of every fully connected layer.
+        dropout: dropout probability after every hidden FC layer.
+        depth_mask: append a depth-validity channel (1 where depth > 0) to every input,
+            so the net can tell "no reading" (depth 0) from "very near".
+        use_relative: ablation switch; False removes the relative-distance heads
+            (dX, dY[, dZ]) and their logits are no longer fed to the coordinate FC.
+        use_temporal: ablation switch; False keeps only the crop at time t, so the
+            orientation and action streams see a sequence of length 1.
+        use_depth: ablation switch; False drops the depth channel from every input
+            (the model slices it off, the data pipeline is unchanged).
+        use_detection: ablation switch for the data pipeline only; False means the
+            "crops" are resized full frames instead of detected boxes. The network is
+            the same either way.
+    """
+
+    frame_size: tuple[int, int] = (240, 320)
+    crop_size: tuple[int, int] = (100, 150)
+    in_chans: int = 4
+    seq_len: int = 3
+    filters: int = 32
+    coord_kernel: tuple[int, int] = (3, 9)
+    coord_pools: tuple[tuple[int, int], ...] = ((4, 3), (2, 3), (2, 2))
+    crop_kernel: int = 3
+    crop_stride: int = 2
+    crop_pool: tuple[int, int] = (4, 3)
+    fc_dim: int = 256
+    dropout: float = 0.25
+    depth_mask: bool = True
+    use_relative: bool = True
+    use_temporal: bool = True
+    use_depth: bool = True
+    use_detection: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
+            _check_pair(name, getattr(self, name))
+        if len(self.coord_pools) != 3:
+            raise ValueError(
+                f"coord_pools must hold 3 (kernel, stride) pairs, got {self.coord_pools}"
+            )
+        for pool in self.coord_pools:
+            _check_pair("coord_pools", pool)
+        if any(k % 2 == 0 for k in self.coord_kernel):
+            raise ValueError(
+                f"coord_kernel must be odd for 'same' padding, got {self.coord_kernel}"
+            )
+        for name in ("seq_len", "filters", "crop_kernel", "crop_stride", "fc_dim"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if self.crop_kernel % 2 == 0:
+            raise ValueError(f"crop_kernel must be odd, got {self.crop_kernel}")
+        if self.in_chans not in (3, 4):
+            raise ValueError(f"in_chans must be 3 (RGB) or 4 (RGB-D), got {self.in_chans!r}")
+        if self.use_depth and self.in_chans != 4:
+            raise ValueError("use_depth=True needs in_chans=4 (RGB-D inputs, depth last)")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout!r}")
+        for name in ("depth_mask", "use_relative", "use_temporal", "use_depth", "use_detection"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        self.feature_shapes()  # raises if any map collapses
+
+    # -- derived sizes --------------------------------------------------------------
+    @property
+    def net_in_chans(self) -> int:
+        """Channels the first conv of each stream sees, after slicing and masking."""
+        if not self.use_depth:
+            return 3
+        return self.in_chans + int(self.depth_mask)
+
+    @property
+    def time_steps(self) -> int:
+        """Length of the crop sequence the orientation/action streams actually use."""
+        return self.seq_len if self.use_temporal else 1
+
+    def feature_shapes(self) -> dict[str, tuple[int, int, int]]:
+        """(C, H, W) of the feature map at the end of each conv trunk.
+
+        ``coordinate``: after the 3rd coordinate pool; ``crop_encoder``: after the shared
+        TD max-pool; ``orientation``: after the orientation TD-Conv; ``action``: after the
+        second ConvLSTM. Raises ValueError naming the layer where a size drops below 1.
+        """
+        c = self.filters
+        h, w = self.frame_size
+        for i, (k, s) in enumerate(self.coord_pools):
+            h, w = _checked(f"coordinate pool {i + 1}", conv_out(h, k, s), conv_out(w, k, s), self)
+        coord = (c, h, w)
+
+        k, s, p = self.crop_kernel, self.crop_stride, self.crop_kernel // 2
+        h, w = self.crop_size
+        for name in ("crop TD-Conv 1", "crop TD-Conv 2"):
+            h, w = _checked(name, conv_out(h, k, s, p), conv_out(w, k, s, p), self)
+        pk, ps = self.crop_pool
+        h, w = _checked("crop TD max-pool", conv_out(h, pk, ps), conv_out(w, pk, ps), self)
+        enc = (c, h, w)
+        orient = (
+            c,
+            *_checked("orientation TD-Conv", conv_out(h, k, s, p), conv_out(w, k, s, p), self),
+        )
+        for name in ("ConvLSTM 1", "ConvLSTM 2"):
+            h, w = _checked(name, conv_out(h, k, s, p), conv_out(w, k, s, p), self)
+        return {
+            "coordinate": coord,
+            "crop_encoder": enc,
+            "orientation": orient,
+            "action": (c, h, w),
+        }
+
+    # -- (de)serialisation ----------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ModelConfig:
+        """Rebuild from ``to_dict`` output (e.g. read back from JSON, lists for tuples)."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown ModelConfig keys: {sorted(unknown)}")
+        d = dict(d)
+        for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
+            if key in d:
+                d[key] = tuple(d[key])
+        if "coord_pools" in d:
+            d["coord_pools"] = tuple(tuple(p) for p in d["coord_pools"])
+        return cls(**d)
+
+
+def _check_pair(name: str, value: Any) -> None:
+    ok = isinstance(value, tuple | list) and len(value) == 2
+    if not ok or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value):
+        raise ValueError(f"{name} must be a pair of positive integers, got {value!r}")
+
+
+def _checked(layer: str, h: int, w: int, cfg: ModelConfig) -> tuple[int, int]:
+    if h < 1 or w < 1:
+        raise ValueError(
+            f"{layer} output would be {h}x{w}: frame_size {cfg.frame_size} / crop_size "
+            f"{cfg.crop_size} is too small for the configured kernels and pools"
+        )
+    return h, w
