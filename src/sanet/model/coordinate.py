@@ -1,0 +1,83 @@
+"""Coordinate stream: where is the expert, from the single full frame at time t.
+
+Five convs (32 filters, 3x9, stride 1, 'same') with max-pools after conv 1, 3 and 5
+extract whole-image features, two FC layers condense them. From those shared features
+the relative-distance heads (dX, dY[, dZ]: expert cell minus observer cell) are
+classified first; their pre-softmax logits are concatenated with the features into one
+more FC that feeds the absolute coordinate heads (X, Y[, Z]). The relative offsets tell
+the net where the observer stands, so it can generalise over vantage points.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from sanet.model.config import ModelConfig
+
+
+def fc(in_dim: int, out_dim: int, dropout: float) -> nn.Sequential:
+    """A hidden fully connected layer: Linear -> ReLU -> Dropout."""
+    return nn.Sequential(nn.Linear(in_dim, out_dim), nn.ReLU(inplace=True), nn.Dropout(dropout))
+
+
+class CoordinateStream(nn.Module):
+    """Full frame -> whole-image features and coordinate logits.
+
+    Args:
+        config: model sizes.
+        coord_classes: classes of each absolute head, e.g. ``{"X": 18, "Y": 6}``.
+        relative_classes: classes of each relative head, e.g. ``{"dX": 35, "dY": 11}``;
+            empty when the relative part is ablated.
+    """
+
+    def __init__(
+        self,
+        config: ModelConfig,
+        coord_classes: dict[str, int],
+        relative_classes: dict[str, int],
+    ) -> None:
+        super().__init__()
+        f, (kh, kw) = config.filters, config.coord_kernel
+        layers: list[nn.Module] = []
+        pools = iter(config.coord_pools)
+        for i in range(5):
+            in_ch = config.net_in_chans if i == 0 else f
+            layers += [
+                nn.Conv2d(in_ch, f, (kh, kw), padding=(kh // 2, kw // 2)),
+                nn.ReLU(inplace=True),
+            ]
+            if i in (0, 2, 4):  # pools after conv 1, 3, 5
+                k, s = next(pools)
+                layers.append(nn.MaxPool2d(k, s))
+        self.convs = nn.Sequential(*layers)
+        c, h, w = config.feature_shapes()["coordinate"]
+        self.fc = nn.Sequential(
+            fc(c * h * w, config.fc_dim, config.dropout),
+            fc(config.fc_dim, config.fc_dim, config.dropout),
+        )
+        self.num_features = config.fc_dim
+
+        self.relative_heads = nn.ModuleDict(
+            {k: nn.Linear(config.fc_dim, n) for k, n in relative_classes.items()}
+        )
+        fused = config.fc_dim + sum(relative_classes.values())
+        self.fuse = fc(fused, config.fc_dim, config.dropout)  # the "additional FC" of the paper
+        self.coord_heads = nn.ModuleDict(
+            {k: nn.Linear(config.fc_dim, n) for k, n in coord_classes.items()}
+        )
+
+    def forward_features(self, frame: Tensor) -> Tensor:
+        x = self.convs(frame)  # (B, C, h, w)
+        return self.fc(x.flatten(1))  # (B, fc_dim)
+
+    def forward_head(self, feats: Tensor) -> dict[str, Tensor]:
+        """Relative logits first, then absolute logits conditioned on them."""
+        rel = {k: head(feats) for k, head in self.relative_heads.items()}  # each (B, 2N-1)
+        fused = self.fuse(torch.cat([feats, *rel.values()], dim=1))  # (B, fc_dim)
+        out = {k: head(fused) for k, head in self.coord_heads.items()}  # each (B, N)
+        return out | rel
+
+    def forward(self, frame: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        feats = self.forward_features(frame)
+        return feats, self.forward_head(feats)

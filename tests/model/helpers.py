@@ -1,0 +1,47 @@
+"""Tiny seeded configs, tasks and inputs for the SA-Net model tests (seconds on CPU)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from sanet.model import ModelConfig, SANet
+from sanet.tasks import TaskSpec
+
+# A 3D pick-and-place style task: 5 x 5 x 4 cells of 4 cm, one action per signed axis.
+ARM = TaskSpec(
+    name="arm",
+    grid_shape=(5, 5, 4),
+    cell_size=(0.04, 0.04, 0.04),
+    origin=(0.0, 0.0, 0.0),
+    orientations=tuple(f"o{i}" for i in range(6)),
+    actions=("+x", "-x", "+y", "-y", "+z", "-z"),
+    motion="cartesian",
+)
+
+TINY = ModelConfig(frame_size=(60, 80), crop_size=(50, 75), filters=8, fc_dim=32, dropout=0.1)
+
+
+def tiny(**changes) -> ModelConfig:
+    """The tiny test config with some fields changed."""
+    return dataclasses.replace(TINY, **changes)
+
+
+def make_inputs(
+    cfg: ModelConfig, batch: int = 2, seed: int = 0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random normalised RGB-D inputs, with some invalid (zero) depth pixels."""
+    g = torch.Generator().manual_seed(seed)
+    frame = torch.rand(batch, cfg.in_chans, *cfg.frame_size, generator=g)
+    crops = torch.rand(batch, cfg.seq_len, cfg.in_chans, *cfg.crop_size, generator=g)
+    if cfg.in_chans == 4:
+        frame[:, 3, :5] = 0.0  # a band with no depth reading
+        crops[:, :, 3, :, :4] = 0.0
+    return frame, crops
+
+
+def make_targets(model: SANet, batch: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    sizes = model.task.head_sizes()
+    return {h: torch.randint(0, sizes[h], (batch,), generator=g) for h in model.heads}
