@@ -191,7 +191,7 @@ class SampleCache:
         return self.labels[:, self.heads.index(head)]
 
     def compact(self, i: int) -> dict[str, np.ndarray]:
-        return {k: np.asarray(self.arrays[k][i]) for k in ARRAYS}
+        return {k: np.array(self.arrays[k][i]) for k in ARRAYS}
 
 
 class Augment:

@@ -150,9 +150,9 @@ def read_png(path: str | os.PathLike, expect: str | None = None) -> np.ndarray:
 def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
     """Metric depth (float, 0 or NaN = invalid) to uint16 millimetres (0 = invalid)."""
     d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
-    mm = np.rint(d / DEPTH_SCALE)
+    mm = np.atleast_1d(np.rint(d / DEPTH_SCALE))
     mm[(mm < 0) | (mm > 65535)] = 0
-    return mm.astype(np.uint16)
+    return mm.astype(np.uint16).reshape(d.shape)
 
 
 # -- camera ----------------------------------------------------------------------------

@@ -1,0 +1,80 @@
+"""Shared tiny seeded fixtures: a synthetic data set in the on-disk format (no renderer)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sanet.data.format import (
+    LABEL_COLUMNS,
+    CameraInfo,
+    EpisodeWriter,
+    depth_to_mm,
+    open_for_writing,
+)
+from sanet.labeling import label_track
+from sanet.tasks import PATROL
+
+H, W = 48, 64
+
+
+def write_synthetic_dataset(root, episodes=6, frames=14, seed=0):
+    """Two square 'robots' moving on a flat background; labels from their poses.
+
+    Expert k moves along x in lane y = 1 + 2k; its square's colour encodes nothing,
+    its column in the image encodes its x cell, its brightness its orientation.
+    """
+    rng = np.random.default_rng(seed)
+    open_for_writing(
+        root,
+        {"task": PATROL.to_dict(), "generator": {"synthetic": True}, "seed": seed},
+        resume=False,
+    )
+    for ei in range(episodes):
+        w = EpisodeWriter(root, ei)
+        bg_rgb = np.full((H, W, 3), 60, np.uint8)
+        bg_depth = np.full((H, W), 5000, np.uint16)
+        w.write_background(bg_rgb, bg_depth)
+        times = np.arange(frames) * 0.1
+        rows = []
+        tracks = []
+        for k in range(2):
+            x0 = rng.uniform(0.3, 4.0)
+            v = rng.choice([0.0, 0.3])
+            yaw = rng.choice([0.0, np.pi / 2, np.pi, -np.pi / 2])
+            poses = np.zeros((frames, 4))
+            poses[:, 0] = x0 + v * times
+            poses[:, 1] = 0.75 + k
+            poses[:, 3] = yaw
+            tracks.append(poses)
+        for t in range(frames):
+            rgb, depth = bg_rgb.copy(), bg_depth.copy()
+            mask = np.zeros((H, W), np.uint8)
+            for k, poses in enumerate(tracks):
+                cx = int(poses[t, 0] * 10)
+                cy = 12 + 20 * k
+                shade = 100 + int(40 * ((poses[t, 3] + np.pi) % (2 * np.pi)))
+                rgb[cy - 5 : cy + 5, cx : cx + 8] = (shade % 256, 30 * k, 200)
+                depth[cy - 5 : cy + 5, cx : cx + 8] = depth_to_mm(np.array(1.0 + poses[t, 0] / 2))[
+                    ()
+                ]
+                mask[cy - 5 : cy + 5, cx : cx + 8] = k + 1
+            w.write_frame(t, rgb, depth, mask)
+        for k, poses in enumerate(tracks):
+            lab = label_track(PATROL, times, poses, (0, 2))
+            for t in range(frames):
+                cx, cy = int(poses[t, 0] * 10), 12 + 20 * k
+                r = dict.fromkeys(LABEL_COLUMNS, -1)
+                r.update(frame=t, time=times[t], expert=k, x=poses[t, 0], y=poses[t, 1], z=0.0, yaw=poses[t, 3],
+                         x1=cx, y1=cy - 5, x2=cx + 8, y2=cy + 5, visible=1.0)  # fmt: skip
+                r.update({h: int(v[t]) for h, v in lab.items()})
+                rows.append(r)
+        cam = CameraInfo(width=W, height=H, fx=50.0, fy=50.0, cx=W / 2, cy=H / 2, T_world_camera=np.eye(4).tolist(),
+                         observer_cell=[0, 2], vantage=f"v{ei % 2}")  # fmt: skip
+        w.finish(cam, rows, {"frames": frames, "scenario": "typical", "seed": seed + ei})
+    return root
+
+
+@pytest.fixture(scope="session")
+def synthetic_dataset(tmp_path_factory):
+    return write_synthetic_dataset(tmp_path_factory.mktemp("synthetic") / "ds")

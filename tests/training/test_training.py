@@ -1,0 +1,114 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+from lightning.pytorch.callbacks import Callback
+
+from sanet.data.dataset import SampleCache, build_cache
+from sanet.model.io import load_checkpoint
+from sanet.training.checkpoint_io import load_tree, save_tree
+from sanet.training.config import RunConfig, TrainConfig
+from sanet.training.cv import cross_validate, stratified_episode_folds
+from sanet.training.fit import fit, inverse_frequency_weights, predict
+from sanet.training.report import write_cv_outputs
+
+
+def tiny_run(**train):
+    defaults = {"epochs": 2, "batch_size": 16, "patience": 0, "seed": 0}
+    defaults.update(train)
+    run = RunConfig.make(frame_size=(48, 64), crop_size=(30, 45), **defaults)
+    run.model.fc_dim = 32
+    run.model.filters = 8
+    return run
+
+
+def test_checkpoint_tree_round_trip_keeps_types(tmp_path):
+    tree = {"a": torch.arange(3), "opt": [{"state": {0: {"m": torch.ones(2)}}, "groups": ({"lr": 0.1},)}],
+            "n": None, "s": "x", "f": 1.5}  # fmt: skip
+    save_tree(tree, tmp_path / "c.ckpt")
+    back = load_tree(tmp_path / "c.ckpt")
+    assert torch.equal(back["a"], tree["a"]) and torch.equal(
+        back["opt"][0]["state"][0]["m"], torch.ones(2)
+    )
+    assert back["opt"][0]["groups"] == ({"lr": 0.1},) and back["n"] is None and back["f"] == 1.5
+
+
+def test_run_config_validation_and_round_trip():
+    run = tiny_run()
+    assert RunConfig.from_dict(json.loads(json.dumps(run.to_dict()))).to_dict() == run.to_dict()
+    with pytest.raises(ValueError, match="unknown ablation"):
+        RunConfig.make(ablation="no_wheels")
+    with pytest.raises(ValueError, match="class_weights"):
+        TrainConfig(class_weights="sqrt")
+    assert RunConfig.make(ablation="no_detection").sample.use_detection is False
+
+
+def test_folds_split_by_episode_and_stratified():
+    eps = [f"e{i}" for i in range(10)]
+    strata = {e: f"v{i % 2}" for i, e in enumerate(eps)}
+    folds = stratified_episode_folds(eps, strata, dict.fromkeys(eps, 10), 5, seed=0)
+    assert sorted(sum(folds, [])) == sorted(eps)
+    assert all({strata[e] for e in f} == {"v0", "v1"} for f in folds)
+    with pytest.raises(ValueError, match="cannot fill"):
+        stratified_episode_folds(eps[:3], strata, {}, 5)
+
+
+def test_fit_learns_saves_and_reloads(synthetic_dataset, tmp_path):
+    run = tiny_run(epochs=4, lr=3e-3, class_weights="inverse")
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    tr, va = idx[cache.meta[:, 0] < 5], idx[cache.meta[:, 0] == 5]
+    res = fit(cache, tr, va, run, tmp_path / "run", progress=False)
+    model, task, cfg, extra = load_checkpoint(res.model_dir)
+    assert extra["seed"] == 0 and extra["train_samples"] == len(tr)
+    p1 = predict(res.model, cache, va)
+    p2 = predict(model, cache, va)
+    assert all(np.allclose(p1[h], p2[h], atol=1e-6) for h in p1)
+    # the first training loss is above the last: the network learns on this data
+    losses = [h["train/loss"] for h in res.history if "train/loss" in h]
+    assert len(losses) == 4 and losses[-1] < losses[0]
+    assert (tmp_path / "run" / "checkpoints" / "last.ckpt" / "tensors.safetensors").exists()
+
+
+def test_inverse_weights_balance_counts(synthetic_dataset):
+    run = tiny_run()
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    w = inverse_frequency_weights(cache, idx, ("action",))["action"].numpy()
+    counts = np.bincount(cache.targets("action"), minlength=4)
+    present = counts > 0
+    assert np.allclose((w * counts)[present], (w * counts)[present][0])
+    assert np.all(w[~present] == 0)
+
+
+def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
+    class Interrupt(Callback):  # stands in for a killed process after the first epoch
+        def on_train_epoch_end(self, trainer, pl_module):
+            trainer.should_stop = True
+
+    run = tiny_run(epochs=2)
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    first = fit(cache, idx, None, run, tmp_path / "r", progress=False, callbacks=[Interrupt()])
+    assert first.epochs_run == 1
+    res = fit(cache, idx, None, run, tmp_path / "r", resume=True, progress=False)
+    assert res.epochs_run == 2
+    assert [int(h["epoch"]) for h in res.history if "train/loss" in h] == [
+        1
+    ]  # only the missing epoch ran
+
+
+def test_cross_validation_writes_report(synthetic_dataset, tmp_path):
+    run = tiny_run(epochs=1)
+    res = cross_validate(synthetic_dataset, run, tmp_path / "cv", folds=3, progress=False)
+    assert len(res.folds) == 3
+    tested = sorted(e for f in res.folds for e in f["test_episodes"])
+    assert tested == [f"ep_{i:05d}" for i in range(6)]
+    assert set(res.summary) >= {"X", "Y", "theta", "action"}
+    cv = json.loads((tmp_path / "cv" / "cv.json").read_text())
+    from sanet.tasks import PATROL
+
+    report = write_cv_outputs(cv, PATROL, tmp_path / "cv").read_text()
+    assert "SA-Net (paper, physical)" in report and "98.85" in report
+    assert (tmp_path / "cv" / "confusion.png").stat().st_size > 1000
