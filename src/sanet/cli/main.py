@@ -14,6 +14,10 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "generate": ("sanet.cli.generate", "generate a simulated RGB-D data set"),
     "inspect": ("sanet.cli.inspect", "summarise a data set and draw a contact sheet"),
+    "train": ("sanet.cli.train", "train SA-Net on a data set"),
+    "cv": ("sanet.cli.cv", "stratified k-fold cross-validation, split by episode"),
+    "evaluate": ("sanet.cli.evaluate", "accuracy of a trained model on a data set"),
+    "predict": ("sanet.cli.predict", "per-frame predictions with class probabilities"),
 }
 
 

@@ -72,7 +72,7 @@ class CVResult:
     seconds: float = 0.0
 
 
-def _indices(cache: SampleCache, names: list[str]) -> np.ndarray:
+def episode_indices(cache: SampleCache, names: list[str]) -> np.ndarray:
     ids = [cache.episode_names.index(n) for n in names]
     return np.flatnonzero(np.isin(cache.meta[:, 0], ids))
 
@@ -108,7 +108,11 @@ def cross_validate(
             )
             val_eps = inner[0]
             train_eps = [n for n in train_eps if n not in val_eps]
-        tr, va, te = _indices(cache, train_eps), _indices(cache, val_eps), _indices(cache, test_eps)
+        tr, va, te = (
+            episode_indices(cache, train_eps),
+            episode_indices(cache, val_eps),
+            episode_indices(cache, test_eps),
+        )
         fr = fit(cache, tr, va, run, out / f"fold{f}", progress=progress,
                  extra={"fold": f, "test_episodes": test_eps, "val_episodes": val_eps})  # fmt: skip
         probs = predict(fr.model, cache, te)

@@ -1,0 +1,27 @@
+"""``sanet train DATA --out DIR``: train SA-Net on a whole data set."""
+
+from __future__ import annotations
+
+import argparse
+
+from sanet.cli.common import add_run_arguments, run_config_from_args
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("data", help="data set directory (as written by sanet generate)")
+    p.add_argument("--out", required=True, help="run directory: checkpoints/, logs/, model/")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoints/last.ckpt")
+    add_run_arguments(p)
+
+
+def run(a: argparse.Namespace) -> int:
+    from sanet.training.api import train_dataset
+
+    res = train_dataset(
+        a.data, run_config_from_args(a), a.out, resume=a.resume, progress=not a.no_progress
+    )
+    score = f"{100 * res.best_score:.2f}%" if res.best_score is not None else "n/a"
+    print(
+        f"trained {res.epochs_run} epochs; best validation mean accuracy {score}; model: {res.model_dir}"
+    )
+    return 0

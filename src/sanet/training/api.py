@@ -1,0 +1,133 @@
+"""Whole-data-set entry points behind ``sanet train``, ``sanet evaluate`` and ``sanet predict``."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sanet.data.dataset import SampleCache, build_cache
+from sanet.data.format import atomic_write_json, atomic_write_text
+from sanet.model.io import load_checkpoint
+from sanet.training.config import RunConfig
+from sanet.training.cv import episode_indices, episode_strata, stratified_episode_folds
+from sanet.training.fit import FitResult, fit, predict
+from sanet.training.report import confusion_matrix, plot_confusions
+
+
+def train_dataset(
+    root: str | os.PathLike,
+    run: RunConfig,
+    out_dir: str | os.PathLike,
+    resume: bool = False,
+    progress: bool = True,
+) -> FitResult:
+    """Train on a whole data set, holding out a stratified share of episodes for validation."""
+    cache = SampleCache(build_cache(root, run.sample, progress=progress))
+    strata = episode_strata(root)
+    names = [n for n in cache.episode_names if n in strata]
+    val: list[str] = []
+    if run.train.val_fraction > 0 and len(names) >= 2:
+        sizes = {n: int(np.sum(cache.meta[:, 0] == cache.episode_names.index(n))) for n in names}
+        k = min(len(names), max(2, round(1 / run.train.val_fraction)))
+        val = stratified_episode_folds(names, strata, sizes, k, run.train.seed)[0]
+    train = [n for n in names if n not in val]
+    return fit(cache, episode_indices(cache, train), episode_indices(cache, val), run, out_dir, resume=resume,
+               progress=progress, extra={"data": str(root), "val_episodes": val})  # fmt: skip
+
+
+def run_config_of(model_dir: str | os.PathLike) -> RunConfig:
+    """The run config a trained model was made with (stored in its config.json)."""
+    cfg = json.loads((Path(model_dir) / "config.json").read_text())
+    try:
+        return RunConfig.from_dict(cfg["extra"]["run"])
+    except KeyError:
+        raise ValueError(
+            f"{model_dir}/config.json: no run config (extra.run); was it saved by sanet train?"
+        ) from None
+
+
+def predict_dataset(
+    model_dir: str | os.PathLike, root: str | os.PathLike, progress: bool = True
+) -> tuple[SampleCache, np.ndarray, dict[str, np.ndarray]]:
+    """Class probabilities of a trained model on every sample of a data set."""
+    model, task, _, _ = load_checkpoint(model_dir)
+    run = run_config_of(model_dir)
+    cache = SampleCache(build_cache(root, run.sample, progress=progress))
+    if cache.task.to_dict() != task.to_dict():
+        raise ValueError(
+            f"{root}: data set task {cache.task.name!r} does not match the model's task {task.name!r}"
+        )
+    idx = np.arange(len(cache))
+    return cache, idx, predict(model, cache, idx)
+
+
+def evaluate_model(
+    model_dir: str | os.PathLike,
+    root: str | os.PathLike,
+    out_dir: str | os.PathLike | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Per-head accuracy and confusion matrices of a trained model on a data set."""
+    cache, idx, probs = predict_dataset(model_dir, root, progress)
+    result: dict[str, Any] = {"model": str(model_dir), "data": str(root), "samples": len(idx), "accuracy": {},
+                              "confusion": {}}  # fmt: skip
+    for h, p in probs.items():
+        y = cache.targets(h)[idx]
+        result["accuracy"][h] = float(np.mean(p.argmax(1) == y))
+        result["confusion"][h] = confusion_matrix(y, p.argmax(1), p.shape[1]).tolist()
+    if out_dir is not None:
+        out = Path(out_dir)
+        atomic_write_json(out / "evaluation.json", result)
+        task = cache.task
+        heads = [h for h in (*task.state_heads, "action") if h in result["confusion"]]
+        plot_confusions({h: np.asarray(result["confusion"][h]) for h in heads},
+                        {"theta": list(task.orientations), "action": list(task.actions)}, out / "confusion.png")  # fmt: skip
+    return result
+
+
+def write_predictions(
+    cache: SampleCache,
+    idx: np.ndarray,
+    probs: dict[str, np.ndarray],
+    path: str | os.PathLike,
+    fmt: str = "csv",
+) -> None:
+    """Per-sample predictions with class probabilities, as CSV or JSON lines (written atomically)."""
+    task = cache.task
+    names = {"theta": task.orientations, "action": task.actions}
+    heads = list(probs)
+    rows = []
+    for k, i in enumerate(idx):
+        ep, frame, expert = (int(v) for v in cache.meta[i])
+        r: dict[str, Any] = {"episode": cache.episode_names[ep], "frame": frame, "expert": expert,
+                             "box": [int(v) for v in cache.boxes[i]]}  # fmt: skip
+        for h in heads:
+            c = int(probs[h][k].argmax())
+            r[h] = names[h][c] if h in names else c
+            r[f"p_{h}"] = round(float(probs[h][k, c]), 6)
+            if fmt == "jsonl":
+                r[f"probs_{h}"] = [round(float(v), 6) for v in probs[h][k]]
+        rows.append(r)
+    if fmt == "jsonl":
+        atomic_write_text(path, "".join(json.dumps(r) + "\n" for r in rows))
+    elif fmt == "csv":
+        buf = io.StringIO()
+        cols = ["episode", "frame", "expert", "x1", "y1", "x2", "y2"] + [
+            c for h in heads for c in (h, f"p_{h}")
+        ]
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(cols)
+        for r in rows:
+            w.writerow(
+                [r["episode"], r["frame"], r["expert"], *r["box"]]
+                + [r[c] for h in heads for c in (h, f"p_{h}")]
+            )
+        atomic_write_text(path, buf.getvalue())
+    else:
+        raise ValueError(f"unknown prediction format {fmt!r}; use 'csv' or 'jsonl'")

@@ -1,0 +1,55 @@
+import json
+
+import numpy as np
+import pytest
+
+from sanet.cli.main import main
+
+
+def test_inspect_summary_and_sheet(synthetic_dataset, tmp_path, capsys):
+    sheet = tmp_path / "sheet.png"
+    assert main(["inspect", str(synthetic_dataset), "--sheet", str(sheet), "--frames", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "6 episodes" in out and "action:" in out and "v0 x3" in out
+    from PIL import Image
+
+    assert Image.open(sheet).size[0] == 4 * 320
+
+
+def test_inspect_missing_dir_is_a_clear_error(tmp_path, capsys):
+    assert main(["inspect", str(tmp_path / "nope")]) == 2
+    assert "no such data set directory" in capsys.readouterr().err
+
+
+def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch):
+    import sanet.cli.common as common
+
+    monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
+    run = tmp_path / "run"
+    assert main(["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
+                 "--no-progress"]) == 0  # fmt: skip
+    assert "trained 1 epochs" in capsys.readouterr().out
+    assert (
+        main(
+            ["evaluate", str(run / "model"), str(synthetic_dataset), "--out", str(tmp_path / "ev")]
+        )
+        == 0
+    )
+    ev = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
+    assert ev["samples"] == 144 and set(ev["accuracy"]) >= {"X", "Y", "theta", "action"}
+    pred = tmp_path / "p.jsonl"
+    assert main(["predict", str(run / "model"), str(synthetic_dataset), "--out", str(pred)]) == 0
+    lines = [json.loads(x) for x in pred.read_text().splitlines()]
+    assert len(lines) == 144 and lines[0]["action"] in (
+        "forward",
+        "stop",
+        "turn_left",
+        "turn_right",
+    )
+    assert np.isclose(sum(lines[0]["probs_action"]), 1.0, atol=1e-4)
+
+
+@pytest.mark.parametrize("argv", [["train", "x"], ["cv", "x", "--out", "o", "--ablation", "bogus"]])
+def test_bad_arguments_exit_nonzero(argv):
+    with pytest.raises(SystemExit):
+        main(argv)
