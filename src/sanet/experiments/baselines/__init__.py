@@ -1,0 +1,26 @@
+"""The paper's two baselines, scored on SA-Net's samples and folds.
+
+* :mod:`.centroid` / :mod:`.centroid_eval`: the colour-marker centroid method of
+  Bogert & Doshi (paper Tables 4 and 5), calibrated on training episodes only.
+* :mod:`.two_stream` / :mod:`.flow`: the two-stream (RGB + optical flow) VGG-style CNN
+  of Rezazadegan et al. (paper Table 2), action only.
+"""
+
+from sanet.experiments.baselines.centroid import CentroidConfig, predict_episode
+from sanet.experiments.baselines.centroid_eval import (
+    CalibrationGrid,
+    calibrate,
+    evaluate_centroid,
+    evaluate_centroid_cv,
+    scoring_samples,
+)
+
+__all__ = [
+    "CalibrationGrid",
+    "CentroidConfig",
+    "calibrate",
+    "evaluate_centroid",
+    "evaluate_centroid_cv",
+    "predict_episode",
+    "scoring_samples",
+]

@@ -1,0 +1,310 @@
+"""Calibrating and scoring the centroid baseline on the samples SA-Net is scored on.
+
+* **Samples.** A (frame, expert) pair is scored exactly when it is a sample of SA-Net's
+  cache for the same :class:`~sanet.data.samples.SampleConfig` (ground-truth boxes):
+  pass the :class:`~sanet.data.dataset.SampleCache` itself, or let
+  :func:`scoring_samples` rebuild its index with :func:`sanet.data.dataset.sample_index`
+  (the same function :func:`~sanet.data.dataset.build_cache` uses) without cutting
+  crops. Labels are the episode's own; a sample whose marker was not found is wrong
+  on every head, and the detection rate is reported beside the accuracies.
+* **Calibration** (:func:`calibrate`) reads the training episodes only. The marker's
+  nominal colour comes from the data set's ``meta.json`` (any ``marker_rgb``/
+  ``marker_color`` entry of the generator config) or the caller; its Lab centre is
+  refined to the median Lab of the pixels inside the training experts' ground-truth
+  boxes that lie within the widest colour box of the grid (the rendered marker is
+  shaded, so its colour is not its material's). Then a two-stage grid search
+  maximises the mean training accuracy over the state heads and the action: first the
+  detection thresholds (``tol_l x tol_ab x min_area``) at default tracking settings,
+  then the track settings (``window x surface_offset x move_factor``) at the best
+  detection. ``fallback_theta`` is the most frequent training orientation.
+* **Cross-validation** (:func:`evaluate_centroid_cv`) uses the folds of
+  :func:`sanet.training.cv.cross_validate`: the same
+  :func:`~sanet.training.cv.stratified_episode_folds` on the same episode strata and
+  per-episode sample counts, with the same seed; the method is calibrated on the
+  other folds' episodes (all of them: it has no early stopping to validate).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sanet.data.dataset import SampleCache, gt_boxes, sample_index
+from sanet.data.format import Episode, RecordingSet, atomic_write_json
+from sanet.data.samples import SampleConfig
+from sanet.experiments.baselines.centroid import (
+    CentroidConfig,
+    episode_blobs,
+    episode_boxes,
+    predict_from_blobs,
+    rgb_to_lab,
+)
+from sanet.tasks.spec import TaskSpec
+from sanet.training.cv import episode_strata, stratified_episode_folds
+from sanet.training.report import summarize_folds
+
+Samples = dict[str, np.ndarray]  # episode name -> (m, 2) int64 rows (frame, expert)
+
+
+@dataclass(frozen=True)
+class CalibrationGrid:
+    """The values tried by :func:`calibrate` (pixel areas are for 320 x 240 frames)."""
+
+    tol_l: tuple[float, ...] = (50.0, 90.0, 130.0)
+    tol_ab: tuple[float, ...] = (8.0, 14.0, 22.0)
+    min_area: tuple[int, ...] = (3, 8, 20)
+    window: tuple[int, ...] = (2, 4, 8)
+    surface_offset: tuple[float, ...] = (0.0, 0.03, 0.06)
+    move_factor: tuple[float, ...] = (0.5, 1.0, 2.0)
+    refine_center: bool = True
+    center_stride: int = 5  # every n-th training frame is used to refine the Lab centre
+
+    def __post_init__(self) -> None:
+        for name in ("tol_l", "tol_ab", "min_area", "window", "surface_offset", "move_factor"):
+            if not getattr(self, name):
+                raise ValueError(f"CalibrationGrid.{name} needs at least one value")
+        if self.center_stride < 1:
+            raise ValueError(f"center_stride must be >= 1, got {self.center_stride}")
+
+
+def marker_colors(meta: dict[str, Any]) -> list[tuple[float, float, float]]:
+    """Marker colour(s) as 0..255 RGB found in a data set's meta.json (``[]`` if none)."""
+    found: list[Any] = []
+
+    def walk(o: Any) -> None:
+        if isinstance(o, dict):
+            for k, v in o.items():
+                key = str(k).lower()
+                if "marker" in key and ("rgb" in key or "colo" in key):
+                    found.append(v)
+                else:
+                    walk(v)
+        elif isinstance(o, list):
+            for v in o:
+                walk(v)
+
+    walk(meta)
+    out = []
+    for v in found:
+        arr = np.asarray(v, dtype=np.float64)
+        for c in arr.reshape(-1, arr.shape[-1]) if arr.ndim and arr.shape[-1] in (3, 4) else []:
+            c = c[:3] * (255.0 if c[:3].max() <= 1.0 else 1.0)
+            out.append(tuple(float(x) for x in c))
+    return list(dict.fromkeys(out))
+
+
+def scoring_samples(
+    root: str | os.PathLike, cache: SampleCache | None = None, sample: SampleConfig | None = None
+) -> Samples:
+    """The (frame, expert) pairs SA-Net is scored on, per episode name."""
+    if cache is not None:
+        return {
+            n: cache.meta[cache.meta[:, 0] == i][:, 1:].astype(np.int64)
+            for i, n in enumerate(cache.episode_names)
+        }
+    rs = RecordingSet(root)
+    task, cfg = rs.task, sample or SampleConfig()
+    out = {}
+    for ep in rs.episodes():
+        pairs = sample_index(ep, task, cfg, gt_boxes(ep))
+        out[ep.name] = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    return out
+
+
+def _episode(root: str | os.PathLike, name: str) -> Episode:
+    return Episode(Path(root) / "episodes" / name)
+
+
+def score(
+    task: TaskSpec, preds: dict[str, dict[str, np.ndarray]], episodes: dict[str, Episode],
+    samples: Samples,
+) -> dict[str, Any]:  # fmt: skip
+    """Accuracy per head and detection rate of predictions on the samples of ``preds``' episodes."""
+    heads = (*task.state_heads, "action")
+    hits = dict.fromkeys(heads, 0)
+    found = n = 0
+    for name, p in preds.items():
+        pairs = samples.get(name, np.zeros((0, 2), np.int64))
+        if not len(pairs):
+            continue
+        f, e = pairs[:, 0], pairs[:, 1]
+        lab = episodes[name].labels
+        table = {h: np.full(p["detected"].shape, -2, np.int64) for h in heads}
+        for h in heads:
+            table[h][lab["frame"], lab["expert"]] = lab[h]
+        for h in heads:
+            hits[h] += int(np.sum(p[h][f, e] == table[h][f, e]))
+        found += int(np.sum(p["detected"][f, e]))
+        n += len(pairs)
+    acc = {h: hits[h] / n if n else float("nan") for h in heads}
+    return {"accuracy": acc, "detection_rate": found / n if n else float("nan"), "num_samples": n}
+
+
+def _objective(result: dict[str, Any]) -> float:
+    return float(np.mean(list(result["accuracy"].values())))
+
+
+def refine_centers(
+    episodes: Iterable[Episode], nominal: list[tuple[float, float, float]], tol_l: float,
+    tol_ab: float, stride: int,
+) -> tuple[tuple[float, float, float], ...]:  # fmt: skip
+    """Median Lab of ground-truth-box pixels within the widest box around each nominal colour."""
+    centres = [rgb_to_lab(np.array(c, dtype=np.uint8)).astype(np.float64) for c in nominal]
+    tol = np.array([tol_l, tol_ab, tol_ab])
+    picked: list[list[np.ndarray]] = [[] for _ in centres]
+    for ep in episodes:
+        boxes = episode_boxes(ep)
+        for f in range(0, ep.num_frames, stride):
+            bs = boxes[f][boxes[f][:, 0] >= 0]
+            if not len(bs):
+                continue
+            lab = rgb_to_lab(ep.rgb(f))
+            for x1, y1, x2, y2 in bs:
+                px = lab[y1:y2, x1:x2].reshape(-1, 3).astype(np.float64)
+                for i, c in enumerate(centres):
+                    picked[i].append(px[np.all(np.abs(px - c) <= tol, axis=1)])
+    out = []
+    for c, p in zip(centres, picked, strict=True):
+        p = np.concatenate(p) if p else np.zeros((0, 3))
+        out.append(tuple(float(v) for v in (np.median(p, axis=0) if len(p) >= 20 else c)))
+    return tuple(out)
+
+
+def calibrate(
+    root: str | os.PathLike,
+    train_episodes: list[str],
+    grid: CalibrationGrid | None = None,
+    samples: Samples | None = None,
+    marker_rgb: list[tuple[float, float, float]] | None = None,
+    base: CentroidConfig | None = None,
+) -> CentroidConfig:
+    """Thresholds maximising the mean training accuracy; reads ``train_episodes`` only.
+
+    ``samples`` are the scored pairs (default: :func:`scoring_samples` of the default
+    SampleConfig, restricted to the training episodes); ``marker_rgb`` (0..255) overrides
+    the colour from meta.json.
+    """
+    t0 = time.time()
+    grid, base = grid or CalibrationGrid(), base or CentroidConfig()
+    rs = RecordingSet(root)
+    task = rs.task
+    nominal = marker_rgb or marker_colors(rs.meta)
+    if not nominal:
+        raise ValueError(f"{root}: meta.json names no marker colour; pass marker_rgb")
+    if not train_episodes:
+        raise ValueError("calibration needs at least one training episode")
+    eps = {n: _episode(root, n) for n in train_episodes}
+    if samples is None:
+        sc = SampleConfig()
+        samples = {
+            n: np.asarray(sample_index(ep, task, sc, gt_boxes(ep)), np.int64).reshape(-1, 2)
+            for n, ep in eps.items()
+        }
+    samples = {n: samples[n] for n in train_episodes if n in samples}
+    if grid.refine_center:
+        centres = refine_centers(eps.values(), nominal, max(grid.tol_l), max(grid.tol_ab),
+                                 grid.center_stride)  # fmt: skip
+    else:
+        centres = tuple(tuple(float(v) for v in rgb_to_lab(np.array(c, np.uint8))) for c in nominal)
+    theta = np.concatenate([eps[n].labels["theta"][eps[n].labels["theta"] >= 0] for n in eps])
+    base = base.with_(lab_centers=centres, min_area=1,
+                      fallback_theta=int(np.bincount(theta).argmax()) if len(theta) else 0)  # fmt: skip
+    det = [base.with_(tol_l=a, tol_ab=b) for a, b in itertools.product(grid.tol_l, grid.tol_ab)]
+    blobs = {n: episode_blobs(ep, det) for n, ep in eps.items()}  # [config][frame]
+
+    def run(i: int, cfg: CentroidConfig) -> dict[str, Any]:
+        preds = {n: predict_from_blobs(ep, task, cfg, blobs[n][i]) for n, ep in eps.items()}
+        return score(task, preds, eps, samples)
+
+    best: tuple[float, int, CentroidConfig, dict[str, Any]] | None = None
+    for i, d in enumerate(det):  # stage 1: detection thresholds
+        for a in grid.min_area:
+            cfg = d.with_(min_area=a)
+            r = run(i, cfg)
+            if best is None or _objective(r) > best[0]:
+                best = (_objective(r), i, cfg, r)
+    assert best is not None
+    _, i, cfg1, _ = best
+    for w, o, m in itertools.product(grid.window, grid.surface_offset, grid.move_factor):
+        cfg = cfg1.with_(window=w, surface_offset=o, move_factor=m)  # stage 2: the track
+        r = run(i, cfg)
+        if _objective(r) > best[0]:
+            best = (_objective(r), i, cfg, r)
+    _, _, cfg, r = best
+    info = {"train_episodes": sorted(train_episodes), "train_accuracy": r["accuracy"],
+            "train_detection_rate": r["detection_rate"], "train_samples": r["num_samples"],
+            "nominal_rgb": [list(c) for c in nominal], "grid": asdict(grid),
+            "seconds": time.time() - t0}  # fmt: skip
+    return cfg.with_(info=info)
+
+
+def evaluate_centroid(
+    root: str | os.PathLike,
+    cfg: CentroidConfig,
+    episodes: list[str] | None = None,
+    samples: Samples | None = None,
+) -> dict[str, Any]:
+    """Accuracy per head and detection rate of a calibrated config on episodes of a data set.
+
+    For robustness tests: calibrate on one data set (typical), evaluate on held-out
+    episodes of another (noise, occlusion). ``episodes`` defaults to all of them.
+    """
+    rs = RecordingSet(root)
+    task = rs.task
+    names = episodes if episodes is not None else [p.name for p in rs.episode_paths]
+    samples = samples if samples is not None else scoring_samples(root)
+    eps = {n: _episode(root, n) for n in names}
+    preds = {
+        n: predict_from_blobs(ep, task, cfg, episode_blobs(ep, [cfg])[0]) for n, ep in eps.items()
+    }
+    return score(task, preds, eps, samples)
+
+
+def evaluate_centroid_cv(
+    root: str | os.PathLike,
+    folds: int = 5,
+    seed: int = 0,
+    out_dir: str | os.PathLike | None = None,
+    cache: SampleCache | None = None,
+    sample: SampleConfig | None = None,
+    grid: CalibrationGrid | None = None,
+) -> dict[str, Any]:
+    """k-fold CV of the centroid method on SA-Net's folds; writes ``centroid_cv.json`` to ``out_dir``.
+
+    Returns ``{"folds": [...], "summary": summarize_folds(accuracies), "detection": ...}``.
+    """
+    t0 = time.time()
+    samples = scoring_samples(root, cache, sample)
+    strata = episode_strata(root)
+    names = [n for n in samples if n in strata]
+    sizes = {n: len(samples[n]) for n in names}
+    split = stratified_episode_folds(names, strata, sizes, folds, seed)
+    out: list[dict[str, Any]] = []
+    for f, test_eps in enumerate(split):
+        t1 = time.time()
+        train_eps = [n for g, fold in enumerate(split) if g != f for n in fold]
+        cfg = calibrate(root, train_eps, grid, samples)
+        t2 = time.time()
+        r = evaluate_centroid(root, cfg, test_eps, samples)
+        out.append({"fold": f, "test_episodes": test_eps, "test_samples": r["num_samples"],
+                    "accuracy": r["accuracy"], "detection_rate": r["detection_rate"],
+                    "train_accuracy": cfg.info["train_accuracy"], "config": cfg.to_dict(),
+                    "calibrate_s": t2 - t1, "test_s": time.time() - t2})  # fmt: skip
+    result = {
+        "label": "Centroid (Bogert & Doshi)", "folds": out,
+        "summary": summarize_folds([f["accuracy"] for f in out]),
+        "detection": summarize_folds([{"detection": f["detection_rate"]} for f in out]),
+        "seconds": time.time() - t0, "seed": seed, "data": str(root),
+        "num_samples": int(sum(sizes.values())), "num_episodes": len(names),
+        "split": "stratified by vantage/scenario, split by episode (as sanet.training.cv)",
+    }  # fmt: skip
+    if out_dir is not None:
+        atomic_write_json(Path(out_dir) / "centroid_cv.json", result)
+    return result
