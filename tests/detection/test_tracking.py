@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+
+from sanet.detection.base import Detection
+from sanet.detection.tracking import IoUTracker, TrackerConfig, track_episode
+
+
+def box(x, y, w=20, h=20):
+    return Detection(int(x), int(y), int(x) + w, int(y) + h)
+
+
+def crossing(frames=30, speed=4, merge=False, gap=(), dy=2):
+    """Expert A moves right, B left, ``dy`` px apart vertically; they overlap mid-way.
+
+    Returns per frame the detections and, for each detection, which expert it is
+    (or "AB" for a merged box). ``merge``: overlapping boxes come as one union box.
+    ``gap``: frames in which nothing is detected.
+    """
+    dets, who = [], []
+    for t in range(frames):
+        a, b = box(10 + speed * t, 50), box(130 - speed * t, 50 + dy)
+        if t in gap:
+            d, w = [], []
+        elif merge and a.x2 > b.x1 and b.x2 > a.x1:
+            d = [Detection(min(a.x1, b.x1), a.y1, max(a.x2, b.x2), b.y2)]
+            w = ["AB"]
+        else:
+            d, w = ([b, a], ["B", "A"]) if t % 2 else ([a, b], ["A", "B"])  # order must not matter
+        dets.append(d)
+        who.append(w)
+    return dets, who
+
+
+def ids_of(tracked, who, expert):
+    return [d.track_id for ds, ws in zip(tracked, who, strict=True) for d, w in zip(ds, ws, strict=True) if w == expert]
+
+
+@pytest.mark.parametrize("merge", [False, True])
+def test_ids_survive_a_crossing(merge):
+    dets, who = crossing(merge=merge)
+    tracked = track_episode(dets)
+    a, b = ids_of(tracked, who, "A"), ids_of(tracked, who, "B")
+    assert len(set(a)) == 1 and len(set(b)) == 1 and a[0] != b[0]
+    # frames before and after the crossing both present
+    assert len(a) >= 20 if merge else len(a) == 30
+
+
+def test_plain_iou_tracking_swaps_ids_in_the_merged_crossing():
+    # the control for the test above: without the motion model the merged crossing is
+    # lost (two separate boxes of equal size are matched right by the Hungarian step alone)
+    dets, who = crossing(merge=True)
+    tracked = track_episode(dets, TrackerConfig(constant_velocity=False))
+    a, b = ids_of(tracked, who, "A"), ids_of(tracked, who, "B")
+    assert len(set(a)) > 1 or len(set(b)) > 1 or a[0] == b[-1]
+
+
+def test_fast_crossing_with_merged_boxes():
+    dets, who = crossing(speed=10, frames=14, merge=True)
+    tracked = track_episode(dets)
+    assert len(set(ids_of(tracked, who, "A"))) == 1 and len(set(ids_of(tracked, who, "B"))) == 1
+
+
+def test_ids_survive_a_short_gap_and_die_after_a_long_one():
+    dets, who = crossing(frames=12, gap=(3, 4, 5))
+    tracked = track_episode(dets, TrackerConfig(max_missed=3))
+    assert len(set(ids_of(tracked, who, "A"))) == 1
+    tracked = track_episode(dets, TrackerConfig(max_missed=2))
+    a = ids_of(tracked, who, "A")
+    assert len(set(a)) == 2  # died in the gap, reborn after it
+
+
+def test_birth_of_a_new_expert_and_empty_frames():
+    tr = IoUTracker()
+    assert tr.update([]) == []
+    first = tr.update([box(0, 0)])
+    second = tr.update([box(1, 0), box(100, 100)])
+    assert first[0].track_id == second[0].track_id == 0 and second[1].track_id == 1
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="iou_threshold"):
+        TrackerConfig(iou_threshold=0.0)
+    with pytest.raises(ValueError, match="max_missed"):
+        TrackerConfig(max_missed=-1)
+
+
+def test_crossing_is_hard_for_plain_iou():
+    # sanity check of the fixture: at the crossing, each box overlaps the other's
+    # previous position more than 0.2 IoU, so the test above can fail
+    from sanet.detection.base import box_iou
+
+    dets, _ = crossing()
+    t = next(t for t, d in enumerate(dets) if box_iou([d[0].box], [d[1].box])[0, 0] > 0.5)
+    prev = np.array([x.box for x in dets[t - 1]])
+    assert (box_iou(prev, np.array([x.box for x in dets[t]])) > 0.2).all()
