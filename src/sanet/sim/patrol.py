@@ -1,0 +1,350 @@
+"""The patrol world: two TurtleBots patrol the hallway while a third one watches.
+
+Per episode (all drawn from the episode's random generator):
+
+* the hallway's colours, textures and lights (:mod:`sanet.sim.hallway`);
+* a route family: ``nested`` (a loop on the outer lanes around a shuttle on the middle
+  lane) or ``tandem`` (two loops side by side). One route turns left at its corners and
+  the other right, so every orientation and action class appears in every episode; the
+  robots pass each other in adjacent lanes, never in the same cell;
+* each patroller's speed, turn rate, dwell stops and start phase
+  (:mod:`sanet.sim.patrol_motion`);
+* the observer's vantage point (:data:`VANTAGES`: both corridor ends and corners
+  looking along the hallway, the side-corridor mouths looking across or diagonally),
+  with jittered camera height (0.5-1 m), position, heading and tilt;
+* the scenario's disturbances: marker-coloured boxes, a walking human in a
+  marker-coloured shirt, dimmed light, or covers over the patrollers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sanet.sim import turtlebot
+from sanet.sim.hallway import build_hallway
+from sanet.sim.patrol_motion import (
+    MotionConfig,
+    Route,
+    WalkerConfig,
+    loop_route,
+    plan_route,
+    plan_walker,
+    sample_segments,
+    shuttle_route,
+)
+from sanet.sim.scenarios import ScenarioConfig
+from sanet.sim.scene import STATIC_GROUP, SceneBuilder, el, expert_group, jitter, rgba, yaw_quat
+from sanet.sim.sensor import SensorConfig, camera_pose
+from sanet.sim.world import Animation, EpisodePlan, ObserverView, camera_xml
+from sanet.tasks.spec import PATROL, TaskSpec
+
+CAMERA = "observer"
+
+
+@dataclass(frozen=True)
+class Vantage:
+    """An observer placement: its cell, position (m), heading (deg) and typical view distance."""
+
+    cell: tuple[int, int]
+    xy: tuple[float, float]
+    yaw_deg: float
+    look: float  # m; sets the downward tilt that centres robots at this distance
+
+
+VANTAGES: dict[str, Vantage] = {
+    "west_end": Vantage((0, 2), (0.12, 1.25), 0.0, 3.0),
+    "east_end": Vantage((17, 2), (8.88, 1.25), 180.0, 3.0),
+    "west_corner": Vantage((0, 1), (0.12, 0.62), 18.0, 3.0),
+    "east_corner": Vantage((17, 3), (8.88, 1.88), -162.0, 3.0),
+    "north_mouth_w": Vantage((4, 4), (2.1, 2.1), -38.0, 2.5),
+    "north_mouth_e": Vantage((13, 4), (6.9, 2.1), -142.0, 2.5),
+    "south_mouth_w": Vantage((4, 0), (2.1, 0.4), 38.0, 2.5),
+    "south_mouth_e": Vantage((13, 0), (6.9, 0.4), 142.0, 2.5),
+    "north_across_w": Vantage((5, 4), (2.55, 2.45), -90.0, 1.7),
+    "north_across_e": Vantage((12, 4), (6.45, 2.45), -90.0, 1.7),
+}
+
+
+ROUTE_FAMILIES = ("nested", "tandem", "side_loop")
+MAIN_ROWS = (1, 2, 3)  # rows of PATROL's main corridor
+HUMAN_LINES = (2.5, 6.5)  # x of the side corridors' centre lines (cells 4-5 and 12-13)
+
+
+@dataclass(frozen=True)
+class PatrolConfig:
+    """Knobs of the patrol world (the defaults are what the data sets use)."""
+
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    walker: WalkerConfig = field(default_factory=WalkerConfig)
+    vantages: tuple[str, ...] = tuple(VANTAGES)
+    route_families: tuple[str, ...] = ROUTE_FAMILIES
+    camera_height: tuple[float, float] = (0.5, 1.0)
+    camera_jitter: float = 0.04  # m, position
+    yaw_jitter_deg: float = 8.0
+    tilt_jitter_deg: float = 3.0
+    marker_rgb: tuple[float, float, float] = (0.95, 0.42, 0.08)
+    wall_height: float = 2.4
+    shadows: bool = False  # real shadows cost ~3x render time on a CPU; robots get blob shadows
+
+    def __post_init__(self) -> None:
+        unknown = set(self.vantages) - set(VANTAGES)
+        if not self.vantages or unknown:
+            raise ValueError(
+                f"vantages must be a non-empty subset of {list(VANTAGES)}, got {self.vantages}"
+            )
+        if not self.route_families or set(self.route_families) - set(ROUTE_FAMILIES):
+            raise ValueError(
+                f"route_families must be a non-empty subset of {ROUTE_FAMILIES}, "
+                f"got {self.route_families}"
+            )
+        lo, hi = self.camera_height
+        if not 0.5 <= lo <= hi <= 1.0:
+            raise ValueError(f"camera_height must lie within 0.5-1.0 m, got {self.camera_height}")
+        if not 0 <= self.camera_jitter <= 0.08:
+            raise ValueError("camera_jitter must be 0-0.08 m (the camera must stay in its cell)")
+        if not 0 <= self.yaw_jitter_deg <= 30 or not 0 <= self.tilt_jitter_deg <= 10:
+            raise ValueError("yaw_jitter_deg must be 0-30 and tilt_jitter_deg 0-10")
+        if len(self.marker_rgb) != 3 or not all(0 <= c <= 1 for c in self.marker_rgb):
+            raise ValueError(f"marker_rgb must be three values in [0, 1], got {self.marker_rgb}")
+        if not 2.0 <= self.wall_height <= 4.0:
+            raise ValueError(f"wall_height must be 2-4 m, got {self.wall_height}")
+
+
+def patrol_routes(rng: np.random.Generator, families: tuple[str, ...]) -> tuple[str, list[Route]]:
+    """Two disjoint routes on the PATROL map, one turning left and one right, in random order
+    (expert 0 gets either). ``nested``: a loop on the outer lanes (y = 1, 3) around a shuttle
+    on the middle lane; ``tandem``: two loops side by side; ``side_loop``: a narrow loop
+    through one side corridor, crossing the main corridor, beside a loop on the far half."""
+    family = families[int(rng.integers(len(families)))]
+    x0, x1 = int(rng.integers(1, 4)), int(rng.integers(14, 17))
+    left_first = bool(rng.random() < 0.5)
+    if family == "nested":
+        a = loop_route("loop", x0, x1, 1, 3, left=left_first)
+        b = shuttle_route(
+            "shuttle",
+            x0 + 1 + int(rng.integers(0, 3)),
+            x1 - 1 - int(rng.integers(0, 3)),
+            2,
+            left=not left_first,
+        )
+    elif family == "tandem":
+        xm = int(rng.integers(7, 10))
+        a = loop_route("west_loop", x0, xm, 1, 3, left=left_first)
+        b = loop_route("east_loop", xm + 1, x1, 1, 3, left=not left_first)
+    else:
+        if rng.random() < 0.5:
+            a = loop_route("west_side_loop", 4, 5, 0, 5, left=left_first)
+            b = loop_route("east_loop", int(rng.integers(7, 9)), x1, 1, 3, left=not left_first)
+        else:
+            a = loop_route("east_side_loop", 12, 13, 0, 5, left=left_first)
+            b = loop_route("west_loop", x0, int(rng.integers(9, 11)), 1, 3, left=not left_first)
+    routes = [a, b] if rng.random() < 0.5 else [b, a]
+    return family, routes
+
+
+class PatrolWorld:
+    """The hallway patrol world; implements :class:`sanet.sim.world.World`."""
+
+    name = "patrol"
+
+    def __init__(self, config: PatrolConfig | None = None, task: TaskSpec = PATROL):
+        self.config = config or PatrolConfig()
+        self.task = task
+        if task.grid_shape != PATROL.grid_shape or task.cell_map != PATROL.cell_map:
+            raise ValueError(
+                "PatrolWorld's routes and vantage points are laid out for the PATROL hallway"
+            )
+
+    def plan_episode(
+        self,
+        rng: np.random.Generator,
+        frames: int,
+        fps: float,
+        scenario: ScenarioConfig,
+        sensor: SensorConfig,
+    ) -> EpisodePlan:
+        cfg, task = self.config, self.task
+        times = np.arange(frames) / fps
+        duration = float(times[-1]) + 1.0
+        sb = SceneBuilder("patrol")
+        build_hallway(sb, task, rng, cfg.wall_height, scenario.light_scale, cfg.shadows)
+
+        family, routes = patrol_routes(rng, cfg.route_families)
+        taken = {c for r in routes for c in r.cells}
+        marker = jitter(rng, cfg.marker_rgb, 0.04)
+        anim = Animation()
+        poses = np.zeros((frames, len(routes), 4))
+        tracks, covers = [], []
+        for k, route in enumerate(routes):
+            segs = plan_route(task, route, rng, cfg.motion, duration)
+            tracks.append(segs)
+            xyyaw = sample_segments(segs, times, cfg.motion.accel_time)
+            poses[:, k, :2], poses[:, k, 3] = xyyaw[:, :2], xyyaw[:, 2]
+            attach = []
+            if scenario.occlusion > 0:
+                covers.append("box" if rng.random() < 0.5 else "cloth")
+                attach.append(turtlebot.cover(covers[-1], rng, scenario.occlusion))
+            body = f"patroller{k}"
+            sb.add(turtlebot.turtlebot(body, expert_group(k), marker, rng, attach))
+            anim.positions[body] = np.column_stack([xyyaw[:, :2], np.zeros(frames)])
+            anim.quaternions[body] = np.array([yaw_quat(y) for y in xyyaw[:, 2]])
+        info: dict = {
+            "route_family": family,
+            "marker_rgb": marker,
+            "covers": covers,
+            "routes": [
+                {
+                    "name": r.name,
+                    "turn": "left" if r.turn_sign > 0 else "right",
+                    "cells": [list(c) for c in r.cells],
+                }
+                for r in routes
+            ],
+        }
+
+        human_cells: set[tuple[int, int]] = set()
+        if scenario.human:
+            human_cells = self._add_human(
+                sb, anim, rng, taken, tracks, marker, times, duration, info
+            )
+        free_vantages = [v for v in cfg.vantages if VANTAGES[v].cell not in taken | human_cells]
+        if not free_vantages:
+            raise ValueError(
+                f"no vantage point of {cfg.vantages} is free of the {family} routes"
+                + (" and the walking human" if scenario.human else "")
+            )
+        info["vantage"] = vantage_name = free_vantages[int(rng.integers(len(free_vantages)))]
+        view = self._observer(vantage_name, rng)
+        sb.add(camera_xml(CAMERA, view.T_world_camera, sensor))
+        lo, hi = scenario.distractor_boxes
+        if hi > 0:
+            blocked = taken | human_cells | {view.observer_cell}
+            info["boxes"] = self._add_boxes(
+                sb, rng, int(rng.integers(lo, hi + 1)), blocked, view, sensor, marker
+            )
+
+        centres = np.concatenate(
+            [poses[..., :2], np.full(poses.shape[:2] + (1,), turtlebot.CENTER_Z)], axis=-1
+        )
+        ambient = 0.28 * scenario.light_scale * float(rng.uniform(0.8, 1.2))
+        xml = sb.to_xml(
+            extent=10.0,
+            center=(4.5, 1.5, 1.0),
+            max_size=(sensor.width, sensor.height),
+            ambient=ambient,
+        )
+        return EpisodePlan(
+            xml=xml,
+            files=sb.files,
+            camera_name=CAMERA,
+            view=view,
+            times=times,
+            expert_poses=poses,
+            expert_centers=centres,
+            animation=anim,
+            info=info,
+        )
+
+    # -- parts of an episode ------------------------------------------------------------------
+    def _observer(self, name: str, rng: np.random.Generator) -> ObserverView:
+        cfg, v = self.config, VANTAGES[name]
+        (ox, oy), (cx, cy) = self.task.origin[:2], self.task.cell_size[:2]
+        lo = np.array([ox + v.cell[0] * cx, oy + v.cell[1] * cy]) + 0.05
+        hi = lo + np.array([cx, cy]) - 0.1
+        xy = np.clip(np.array(v.xy) + rng.uniform(-cfg.camera_jitter, cfg.camera_jitter, 2), lo, hi)
+        h = float(rng.uniform(*cfg.camera_height))
+        yaw = math.radians(v.yaw_deg + rng.uniform(-cfg.yaw_jitter_deg, cfg.yaw_jitter_deg))
+        tilt = math.atan2(h - 0.3, v.look) + math.radians(
+            rng.uniform(-cfg.tilt_jitter_deg, cfg.tilt_jitter_deg)
+        )
+        roll = math.radians(rng.normal(0.0, 0.7))
+        T = camera_pose(np.array([xy[0], xy[1], h]), yaw, tilt, roll)
+        return ObserverView(T, v.cell, (float(xy[0]), float(xy[1]), 0.0, yaw), name)
+
+    def _add_human(
+        self,
+        sb: SceneBuilder,
+        anim: Animation,
+        rng: np.random.Generator,
+        taken: set,
+        tracks: list,
+        marker: tuple,
+        times: np.ndarray,
+        duration: float,
+        info: dict,
+    ) -> set[tuple[int, int]]:
+        """A pedestrian crossing the main corridor along a side corridor that no route uses;
+        returns the cells it walks through (kept free of boxes and of the observer)."""
+        cx = self.task.cell_size[0]
+
+        def cells_of(x: float) -> set[tuple[int, int]]:
+            cols = (round(x / cx) - 1, round(x / cx))
+            return {c for c in self.task.free_cells() if c[0] in cols}
+
+        options = [
+            x for x in HUMAN_LINES if not {c for c in cells_of(x) if c[1] not in MAIN_ROWS} & taken
+        ]
+        line_x = options[int(rng.integers(len(options)))]
+        walk = plan_walker(
+            line_x,
+            (0.3, 2.7),
+            (0.37, 2.13),
+            tracks,
+            self.config.motion.accel_time,
+            rng,
+            duration,
+            self.config.walker,
+        )
+        sb.add(turtlebot.human("human", jitter(rng, marker, 0.05), rng))
+        pick = np.minimum(np.rint(times / self.config.walker.dt).astype(int), len(walk["t"]) - 1)
+        anim.positions["human"] = np.column_stack(
+            [walk["x"][pick], walk["y"][pick], np.zeros(len(times))]
+        )
+        anim.quaternions["human"] = np.array([yaw_quat(y) for y in walk["yaw"][pick]])
+        for j, angles in turtlebot.gait_angles(walk["phase"][pick], walk["walking"][pick]).items():
+            anim.joints[f"human_{j}"] = angles
+        info["human_line_x"] = line_x
+        return cells_of(line_x)
+
+    def _add_boxes(
+        self,
+        sb: SceneBuilder,
+        rng: np.random.Generator,
+        n: int,
+        blocked: set,
+        view: ObserverView,
+        sensor: SensorConfig,
+        marker: tuple,
+    ) -> list[dict]:
+        """``n`` marker-coloured boxes in free cells off the routes, half of them in view if possible."""
+        cells = [c for c in self.task.free_cells() if c not in blocked]
+        centres = np.array([self.task.cell_center(c) for c in cells])
+        T = np.linalg.inv(view.T_world_camera)
+        p = np.column_stack([centres, np.full(len(cells), 0.1)]) @ T[:3, :3].T + T[:3, 3]
+        u = p[:, 0] / np.maximum(p[:, 2], 1e-6) * sensor.fx + sensor.width / 2
+        seen = (p[:, 2] > 0.7) & (p[:, 2] < 6.0) & (u > 0) & (u < sensor.width)
+        order = list(rng.permutation(np.flatnonzero(seen))[: (n + 1) // 2])
+        rest = [i for i in rng.permutation(len(cells)) if i not in order]
+        out = []
+        for i in [*order, *rest][:n]:
+            half = rng.uniform(0.05, 0.15, 3)
+            half[2] = min(half[2], 0.15)
+            room = 0.25 - math.hypot(half[0], half[1]) - 0.01
+            xy = centres[i] + rng.uniform(-1, 1, 2) * max(room, 0.0)
+            yaw = float(rng.uniform(0, math.pi))
+            sb.add(
+                el(
+                    "geom",
+                    type="box",
+                    size=half,
+                    pos=(*xy, half[2]),
+                    euler=(0, 0, yaw),
+                    group=STATIC_GROUP,
+                    rgba=rgba(jitter(rng, marker, 0.05)),
+                )
+            )
+            out.append({"cell": list(cells[i]), "size": (2 * half).tolist()})
+        return out
