@@ -1,0 +1,85 @@
+"""``sanet generate WORLD --episodes N --out DIR``: a simulated RGB-D data set.
+
+Defaults (320 x 240, 300 frames at 10 Hz per episode, 8 episodes) make a patrol set of
+2,400 frames in about one to three minutes on two cores. The same seed gives the same
+bytes whatever the number of workers or shards; run shards into separate folders and
+merge their ``episodes/``, or into one folder with ``--resume``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from sanet.sim.generator import WORLDS, GeneratorConfig, RunOptions, generate, parse_shard
+from sanet.sim.scenarios import SCENARIOS
+from sanet.sim.sensor import SensorConfig
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d, s = GeneratorConfig.__dataclass_fields__, SensorConfig()
+    parser.add_argument("world", choices=sorted(WORLDS), help="which world to simulate")
+    parser.add_argument("--out", required=True, help="output data set directory")
+    parser.add_argument(
+        "--episodes",
+        type=int,
+        default=d["episodes"].default,
+        help="number of episodes (default %(default)s)",
+    )
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=d["frames"].default,
+        help="frames per episode (default %(default)s)",
+    )
+    parser.add_argument(
+        "--fps", type=float, default=d["fps"].default, help="frame rate in Hz (default %(default)s)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=d["seed"].default, help="base seed (default %(default)s)"
+    )
+    parser.add_argument(
+        "--scenario", default="typical", help=f"one of {', '.join(SCENARIOS)} (default %(default)s)"
+    )
+    parser.add_argument(
+        "--width", type=int, default=s.width, help="image width (default %(default)s)"
+    )
+    parser.add_argument(
+        "--height", type=int, default=s.height, help="image height (default %(default)s)"
+    )
+    parser.add_argument(
+        "--workers", type=int, default=1, help="worker processes (default %(default)s)"
+    )
+    parser.add_argument(
+        "--shard",
+        default="0/1",
+        help="make only episodes with index %% n == i (default %(default)s)",
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="complete an interrupted generation in --out"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = GeneratorConfig(
+        world=args.world,
+        episodes=args.episodes,
+        frames=args.frames,
+        fps=args.fps,
+        seed=args.seed,
+        scenario=args.scenario,
+        sensor=SensorConfig(width=args.width, height=args.height),
+    )
+    opts = RunOptions(
+        workers=args.workers,
+        shard=parse_shard(args.shard),
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    summary = generate(args.out, cfg, opts)
+    rate = summary["frames"] / max(summary["seconds"], 1e-9)
+    print(
+        f"wrote {summary['written']} episodes ({summary['frames']} frames, {rate:.1f} frames/s) "
+        f"to {summary['out']}; {summary['skipped']} already complete"
+    )
+    return 0
