@@ -11,7 +11,9 @@ config, the seed and the metrics).
 
 from __future__ import annotations
 
+import logging
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -65,6 +67,15 @@ class _EpochSetter(Callback):
         self.ds.epoch = trainer.current_epoch
 
 
+def _quiet_lightning() -> None:
+    """Silence Lightning's start-up banners and tips; real warnings still show."""
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    for pattern in (".*LeafSpec.*", ".*log_every_n_steps.*", ".*val_dataloader.*", ".*litlogger.*",
+                    ".*exists and is not empty.*", ".*does not have many workers.*"):  # fmt: skip
+        warnings.filterwarnings("ignore", message=pattern)
+
+
 def _loader(ds: SANetDataset, batch_size: int, shuffle: bool, seed: int) -> DataLoader:
     g = torch.Generator().manual_seed(seed)
     return DataLoader(
@@ -92,6 +103,7 @@ def fit(
     cfg = run.train
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    _quiet_lightning()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     L.seed_everything(cfg.seed, workers=True, verbose=False)
@@ -128,7 +140,7 @@ def fit(
         num_nodes=cfg.num_nodes, precision=cfg.precision, callbacks=callbacks,
         logger=CSVLogger(out, name="logs", version=""), plugins=[SafetensorsCheckpointIO()],
         enable_progress_bar=progress, enable_model_summary=False, deterministic=True,
-        num_sanity_val_steps=0, log_every_n_steps=10,
+        num_sanity_val_steps=0, log_every_n_steps=max(1, min(10, len(train_dl))),
     )  # fmt: skip
     last = ckpt_dir / "last.ckpt"
     trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resume and last.exists() else None)
