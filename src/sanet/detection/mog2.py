@@ -1,0 +1,293 @@
+"""Background subtraction: experts are what moves in front of a static observer.
+
+The observer's camera does not move during a recording, so anything that differs
+from the empty scene is an expert. OpenCV's MOG2 models each pixel's colour as a
+mixture of Gaussians; foreground pixels are cleaned with a morphological open/close
+and grouped by connected components, and components smaller than ``min_area`` are
+dropped. Nothing is trained, so this detector works on the first recording.
+
+Two things make it better than plain MOG2:
+
+* **Seeding.** Given the scene's stored background (:meth:`reset`), the model is
+  initialised from it and then frozen (learning rate 0), so an expert that stops
+  (the ``stop`` action) is not slowly absorbed into the background. Without one, the
+  first ``warmup_frames`` frames return no detections and their per-pixel median
+  (:func:`~sanet.detection.crop.median_background`) seeds the model.
+* **Depth.** With a background depth, pixels whose depth differs from it by more
+  than ``max(depth_diff_mm, depth_diff_rel * depth)`` (the sensor's noise grows with
+  distance) are foreground too (colour-camouflaged experts), and pixels
+  that MOG2 flags but whose depth matches the background (shadows, reflections)
+  are dropped. Two experts whose blobs touch in the image while one passes behind
+  the other are split when their depths differ by at least ``split_depth_mm``.
+
+Foreground parts stacked above one another are joined into one expert (a TurtleBot
+is a stack of plates, and the background shows between them).
+
+Score: the fraction of the box covered by foreground (a solid blob scores high,
+a sparse cloud of noise low).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from sanet.detection.base import Detection, Frame
+from sanet.detection.crop import median_background
+
+
+@dataclass(frozen=True)
+class MOG2Config:
+    """Settings of :class:`BackgroundSubtractionDetector` (areas in pixels at the input size)."""
+
+    history: int = 200
+    var_threshold: float = 16.0
+    warmup_frames: int = 20
+    seed_repeats: int = 5
+    learning_rate: float | None = None  # None: 0, the background is frozen once seeded
+    open_kernel: int = 3
+    close_kernel: int = 7
+    min_area: int = 60
+    min_part_area: int = 8  # smaller fragments are noise, not parts of an expert
+    group_x_overlap: float = 0.5
+    group_y_gap: float = 0.5
+    absorb: float = 0.7  # a box this much inside a larger one is a fragment of it
+    use_depth: bool = True
+    depth_diff_mm: float = 80.0
+    depth_diff_rel: float = 0.05  # and at least this fraction of the background depth
+    split_depth_mm: float = 300.0
+    min_score: float = 0.2
+
+    def __post_init__(self) -> None:
+        if self.history < 1 or self.warmup_frames < 0 or self.seed_repeats < 1:
+            raise ValueError("history and seed_repeats must be >= 1, warmup_frames >= 0")
+        if self.var_threshold <= 0:
+            raise ValueError(f"var_threshold must be positive, got {self.var_threshold}")
+        if self.learning_rate is not None and not 0.0 <= self.learning_rate <= 1.0:
+            raise ValueError(f"learning_rate must be in [0, 1] or None, got {self.learning_rate}")
+        for k in ("open_kernel", "close_kernel", "min_area", "min_part_area"):
+            if getattr(self, k) < 0:
+                raise ValueError(f"{k} must be >= 0, got {getattr(self, k)}")
+        if self.depth_diff_mm <= 0 or self.split_depth_mm <= 0 or self.depth_diff_rel < 0:
+            raise ValueError("depth_diff_mm and split_depth_mm must be > 0, depth_diff_rel >= 0")
+        if not 0.0 <= self.group_x_overlap <= 1.0 or self.group_y_gap < 0:
+            raise ValueError("group_x_overlap must be in [0, 1] and group_y_gap >= 0")
+        if not 0.0 < self.absorb <= 1.0:
+            raise ValueError(f"absorb must be in (0, 1], got {self.absorb}")
+        if not 0.0 <= self.min_score <= 1.0:
+            raise ValueError(f"min_score must be in [0, 1], got {self.min_score}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _kernel(k: int) -> np.ndarray | None:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)) if k > 1 else None
+
+
+class BackgroundSubtractionDetector:
+    """MOG2 + morphology + connected components (+ depth), for a static observer."""
+
+    def __init__(self, config: MOG2Config | None = None):
+        self.config = config or MOG2Config()
+        self._open = _kernel(self.config.open_kernel)
+        self._close = _kernel(self.config.close_kernel)
+        self.reset()
+
+    def reset(self, background: Frame | None = None) -> None:
+        """Start a new recording, seeded from ``background`` (rgb, depth mm) if given."""
+        self.frames_seen = 0
+        self.mog: cv2.BackgroundSubtractorMOG2 | None = None
+        self.bg_depth: np.ndarray | None = None
+        self._warmup: list[Frame] = []
+        if background is not None:
+            self._seed(background)
+
+    def _seed(self, background: Frame) -> None:
+        c = self.config
+        self.mog = cv2.createBackgroundSubtractorMOG2(
+            history=c.history, varThreshold=c.var_threshold, detectShadows=True
+        )
+        rgb, depth = background
+        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+        self.mog.apply(bgr, learningRate=1.0)
+        for _ in range(c.seed_repeats - 1):
+            self.mog.apply(bgr, learningRate=-1)
+        if c.use_depth and depth is not None:
+            self.bg_depth = depth.astype(np.float32)
+        self.rate = 0.0 if c.learning_rate is None else c.learning_rate
+
+    def foreground(self, rgb: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
+        """The cleaned foreground mask (H, W) bool of one frame.
+
+        Without a seeded background, the first ``warmup_frames`` frames are only
+        collected (empty masks); their per-pixel median then seeds the model, which is
+        robust to experts moving during the warm-up.
+        """
+        c = self.config
+        self.frames_seen += 1
+        if self.mog is None:
+            self._warmup.append((rgb, depth if depth is not None else np.zeros(rgb.shape[:2])))
+            if len(self._warmup) < max(c.warmup_frames, 1):
+                return np.zeros(rgb.shape[:2], bool)
+            self._seed(median_background(self._warmup))
+            self._warmup = []
+            if c.warmup_frames > 0:
+                return np.zeros(rgb.shape[:2], bool)
+        fg = self.mog.apply(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), learningRate=self.rate)
+        mask = fg > 200  # 255 = foreground, 127 = shadow
+        if self.bg_depth is not None and depth is not None:
+            d = depth.astype(np.float32)
+            both = (d > 0) & (self.bg_depth > 0)
+            tol = np.maximum(c.depth_diff_mm, c.depth_diff_rel * self.bg_depth)
+            differs = both & (np.abs(d - self.bg_depth) > tol)
+            same = both & ~differs
+            mask = (mask & ~same) | differs
+        m = mask.astype(np.uint8)
+        if self._open is not None:
+            m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
+        if self._close is not None:
+            m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
+        return m.astype(bool)
+
+    def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
+        mask = self.foreground(rgb, depth)
+        if not mask.any():
+            return []
+        front = None
+        if self.bg_depth is not None and depth is not None:
+            c = self.config
+            d = depth.astype(np.float32)
+            tol = np.maximum(c.depth_diff_mm, c.depth_diff_rel * self.bg_depth)
+            front = (d > 0) & ((self.bg_depth <= 0) | (d < self.bg_depth - tol))
+        dets: list[Detection] = []
+        for group in self._groups(mask):
+            layers = [group] if front is None else self._split_by_depth(group, front, depth)
+            for layer in layers:
+                for g in self._groups(layer) if len(layers) > 1 else [layer]:
+                    det = self._box(g)
+                    if det is not None:
+                        dets.append(det)
+        return sorted(_absorb(dets, self.config.absorb), key=lambda d: (d.x1, d.y1))
+
+    def _groups(self, mask: np.ndarray) -> list[np.ndarray]:
+        """Connected components, with parts stacked above one another joined into one
+        group (a robot seen through the gaps between its plates falls apart otherwise):
+        two boxes join when they overlap horizontally by ``group_x_overlap`` of the
+        narrower one and the vertical gap is at most ``group_y_gap`` of the larger side of
+        either box."""
+        c = self.config
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(
+            mask.astype(np.uint8), connectivity=8
+        )
+        groups = [
+            ([i], np.array([x, y, x + w, y + h], float))
+            for i, (x, y, w, h, area) in enumerate(stats[1:].tolist(), start=1)
+            if area >= c.min_part_area
+        ]
+        merged = True
+        while merged:
+            merged = False
+            for a in range(len(groups)):
+                for b in range(a + 1, len(groups)):
+                    if _stacked(groups[a][1], groups[b][1], c.group_x_overlap, c.group_y_gap):
+                        ia, ba = groups[a]
+                        ib, bb = groups.pop(b)
+                        box = np.r_[np.minimum(ba[:2], bb[:2]), np.maximum(ba[2:], bb[2:])]
+                        groups[a] = (ia + ib, box)
+                        merged = True
+                        break
+                if merged:
+                    break
+        return [np.isin(labels, ids) for ids, _ in groups]
+
+    def _box(self, pixels: np.ndarray) -> Detection | None:
+        """The detection around a group's pixels, or None if too small or too sparse."""
+        area = int(pixels.sum())
+        if area < self.config.min_area:
+            return None
+        ys, xs = np.nonzero(pixels)
+        x1, y1, x2, y2 = int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+        score = area / float((x2 - x1) * (y2 - y1))
+        return Detection(x1, y1, x2, y2, score) if score >= self.config.min_score else None
+
+    def _split_by_depth(
+        self, group: np.ndarray, front: np.ndarray, depth: np.ndarray
+    ) -> list[np.ndarray]:
+        """Split a group's pixels into a near and a far layer when their depths form two
+        clusters at least ``split_depth_mm`` apart (one expert passing behind another);
+        otherwise keep it whole. Only pixels in front of the background take part."""
+        c = self.config
+        sel = group & front
+        d = depth[sel].astype(np.float32)
+        cut = _depth_cut(d, c.split_depth_mm, c.min_area) if len(d) >= 2 * c.min_area else None
+        if cut is None:
+            return [group]
+        # pixels without a usable depth (edges, dropouts) join the nearer layer in the image
+        ys, xs = np.nonzero(group)
+        y1, y2, x1, x2 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        roi = (slice(y1, y2), slice(x1, x2))
+        near = sel[roi] & (depth[roi] <= cut)
+        far = sel[roi] & (depth[roi] > cut)
+        dist_near = cv2.distanceTransform((~near).astype(np.uint8), cv2.DIST_L2, 3)
+        dist_far = cv2.distanceTransform((~far).astype(np.uint8), cv2.DIST_L2, 3)
+        layers = []
+        for part in (dist_near <= dist_far, dist_far < dist_near):
+            layer = np.zeros_like(group)
+            layer[roi] = group[roi] & part
+            layers.append(layer)
+        return layers
+
+
+def _absorb(dets: list[Detection], fraction: float) -> list[Detection]:
+    """Fold each detection that lies mostly (``fraction`` of its area) inside a larger one
+    into it: a fragment of an expert that depth layering cut off, not another expert."""
+    dets = sorted(dets, key=lambda d: -d.area)
+    out: list[Detection] = []
+    for d in dets:
+        for k, big in enumerate(out):
+            ix = min(d.x2, big.x2) - max(d.x1, big.x1)
+            iy = min(d.y2, big.y2) - max(d.y1, big.y1)
+            if ix > 0 and iy > 0 and ix * iy >= fraction * d.area:
+                out[k] = Detection(
+                    min(d.x1, big.x1),
+                    min(d.y1, big.y1),
+                    max(d.x2, big.x2),
+                    max(d.y2, big.y2),
+                    big.score,
+                )
+                break
+        else:
+            out.append(d)
+    return out
+
+
+def _stacked(a: np.ndarray, b: np.ndarray, min_overlap: float, max_gap: float) -> bool:
+    overlap = min(a[2], b[2]) - max(a[0], b[0])
+    gap = max(a[1], b[1]) - min(a[3], b[3])  # negative when they overlap vertically
+    narrow = min(a[2] - a[0], b[2] - b[0])
+    size = max(a[2] - a[0], b[2] - b[0], a[3] - a[1], b[3] - b[1])
+    return overlap >= min_overlap * narrow and gap <= max_gap * size
+
+
+def _depth_cut(d: np.ndarray, min_gap: float, min_count: int) -> float | None:
+    """A depth threshold separating two clusters of ``d`` (Otsu on depth), or None
+    when the cluster means are closer than ``min_gap`` or a cluster is tiny."""
+    lo, hi = float(d.min()), float(d.max())
+    if hi - lo < min_gap:
+        return None
+    hist, edges = np.histogram(d, bins=64, range=(lo, hi))
+    p = hist.astype(np.float64)
+    centres = (edges[:-1] + edges[1:]) / 2
+    w0 = np.cumsum(p)
+    w1 = w0[-1] - w0
+    m0 = np.cumsum(p * centres) / np.maximum(w0, 1)
+    m1 = ((p * centres).sum() - np.cumsum(p * centres)) / np.maximum(w1, 1)
+    between = w0 * w1 * (m0 - m1) ** 2
+    k = int(np.argmax(between[:-1]))
+    if w0[k] < min_count or w1[k] < min_count or m1[k] - m0[k] < min_gap:
+        return None
+    return float(edges[k + 1])

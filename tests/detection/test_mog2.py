@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+
+from sanet.data.format import RecordingSet
+from sanet.detection.metrics import evaluate_detector
+from sanet.detection.mog2 import BackgroundSubtractionDetector, MOG2Config
+
+
+def scene(t, rng, h=60, w=80, objects=((5, 10, 2, 1500, (200, 40, 40)),)):
+    """A noisy static background with square objects (x0, y, speed px/frame, depth mm, colour)."""
+    rgb = np.clip(rng.normal(90, 2, (h, w, 3)), 0, 255).astype(np.uint8)
+    depth = np.full((h, w), 5000, np.uint16)
+    boxes = []
+    for x0, y, v, d, colour in sorted(objects, key=lambda o: -o[3]):  # far ones first
+        x = x0 + v * t
+        rgb[y : y + 14, x : x + 14] = colour
+        depth[y : y + 14, x : x + 14] = d
+        boxes.append((x, y, x + 14, y + 14))
+    return rgb, depth, boxes
+
+
+def test_finds_the_moving_squares_of_the_synthetic_set(synthetic_dataset):
+    eps = RecordingSet(synthetic_dataset).episodes()[:3]
+    m = evaluate_detector(BackgroundSubtractionDetector(MOG2Config(min_area=20)), eps, 0.0)
+    assert m["ap50"] > 0.95 and m["recall"] > 0.95 and m["mean_iou"] > 0.9
+
+
+def test_warm_up_without_background_then_detects():
+    rng = np.random.default_rng(0)
+    det = BackgroundSubtractionDetector(MOG2Config(warmup_frames=10, min_area=30, use_depth=False))
+    det.reset()  # no stored background: learn it from the first frames
+    found = []
+    for t in range(14):  # the square moves 4 px a frame: each pixel mostly free in warm-up
+        rgb, depth, boxes = scene(t, rng, objects=((2, 10, 4, 1500, (200, 40, 40)),))
+        found.append((det.detect(rgb, depth), boxes))
+    assert all(d == [] for d, _ in found[:10])  # warm-up frames give nothing, not noise
+    for dets, boxes in found[12:]:
+        assert len(dets) == 1
+        assert max(abs(a - b) for a, b in zip(dets[0].box, boxes[0], strict=True)) <= 2
+
+
+def test_seeded_background_keeps_a_stopped_expert():
+    rng = np.random.default_rng(1)
+    bg_rgb = np.clip(rng.normal(90, 2, (60, 80, 3)), 0, 255).astype(np.uint8)
+    det = BackgroundSubtractionDetector(MOG2Config(min_area=30))
+    det.reset((bg_rgb, np.full((60, 80), 5000, np.uint16)))
+    for t in range(40):  # the expert never moves: a learning model would absorb it
+        rgb, depth, _ = scene(0, rng, objects=((30, 20, 0, 1500, (200, 40, 40)),))
+        dets = det.detect(rgb, depth)
+    assert len(dets) == 1 and dets[0].box == (30, 20, 44, 34)
+
+
+@pytest.mark.parametrize("use_depth", [True, False])
+def test_depth_splits_touching_experts_at_different_distances(use_depth):
+    rng = np.random.default_rng(2)
+    objs = ((20, 20, 0, 1500, (200, 40, 40)), (30, 24, 0, 3000, (40, 200, 40)))
+    bg = scene(0, rng, objects=())
+    det = BackgroundSubtractionDetector(MOG2Config(min_area=20, use_depth=use_depth))
+    det.reset(bg[:2])
+    rgb, depth, boxes = scene(0, rng, objects=objs)
+    dets = det.detect(rgb, depth)
+    if use_depth:
+        assert len(dets) == 2
+        assert {d.box for d in dets} == {(20, 20, 34, 34), (30, 24, 44, 38)}  # the far one partly hidden
+    else:
+        assert len(dets) == 1  # colour alone merges the two blobs
+
+
+def test_depth_difference_finds_a_colour_camouflaged_expert():
+    rng = np.random.default_rng(3)
+    bg = scene(0, rng, objects=())
+    det = BackgroundSubtractionDetector(MOG2Config(min_area=20))
+    det.reset(bg[:2])
+    rgb, depth, _ = scene(0, rng, objects=((30, 20, 0, 2000, (90, 90, 90)),))  # background colour
+    assert [d.box for d in det.detect(rgb, depth)] == [(30, 20, 44, 34)]
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="learning_rate"):
+        MOG2Config(learning_rate=2.0)
+    with pytest.raises(ValueError, match="var_threshold"):
+        MOG2Config(var_threshold=0)
