@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from sanet.data.format import RecordingSet
+from sanet.detection.base import box_iou
 from sanet.detection.metrics import evaluate_detector
 from sanet.detection.mog2 import BackgroundSubtractionDetector, MOG2Config
 
@@ -39,15 +40,21 @@ def test_warm_up_without_background_then_detects():
         assert max(abs(a - b) for a, b in zip(dets[0].box, boxes[0], strict=True)) <= 2
 
 
-def test_seeded_background_keeps_a_stopped_expert():
+@pytest.mark.parametrize("rate", [None, 0.1])
+def test_seeded_background_keeps_a_stopped_expert(rate):
     rng = np.random.default_rng(1)
     bg_rgb = np.clip(rng.normal(90, 2, (60, 80, 3)), 0, 255).astype(np.uint8)
-    det = BackgroundSubtractionDetector(MOG2Config(min_area=30))
+    det = BackgroundSubtractionDetector(
+        MOG2Config(min_area=30, use_depth=False, learning_rate=rate)
+    )
     det.reset((bg_rgb, np.full((60, 80), 5000, np.uint16)))
-    for t in range(40):  # the expert never moves: a learning model would absorb it
+    for _ in range(40):  # the expert never moves
         rgb, depth, _ = scene(0, rng, objects=((30, 20, 0, 1500, (200, 40, 40)),))
         dets = det.detect(rgb, depth)
-    assert len(dets) == 1 and dets[0].box == (30, 20, 44, 34)
+    if rate is None:  # frozen background (the default once seeded)
+        assert len(dets) == 1 and box_iou([dets[0].box], [(30, 20, 44, 34)])[0, 0] > 0.85
+    else:  # a learning background absorbs it: the reason for freezing
+        assert dets == []
 
 
 @pytest.mark.parametrize("use_depth", [True, False])
@@ -60,8 +67,11 @@ def test_depth_splits_touching_experts_at_different_distances(use_depth):
     rgb, depth, boxes = scene(0, rng, objects=objs)
     dets = det.detect(rgb, depth)
     if use_depth:
-        assert len(dets) == 2
-        assert {d.box for d in dets} == {(20, 20, 34, 34), (30, 24, 44, 38)}  # the far one partly hidden
+        assert len(dets) == 2  # the far one partly hidden; closing may add a pixel
+        iou = box_iou(
+            np.array([d.box for d in dets]), np.array([(20, 20, 34, 34), (30, 24, 44, 38)])
+        )
+        assert iou[0, 0] > 0.85 and iou[1, 1] > 0.85
     else:
         assert len(dets) == 1  # colour alone merges the two blobs
 
