@@ -1,9 +1,10 @@
 """Task specifications: grids, orientations and actions of each LfO task."""
 
+from sanet.tasks.manipulation import MANIPULATION
 from sanet.tasks.spec import PATROL, TaskSpec
 
 # One explicit table of the built-in tasks; add a task by adding its spec here.
-TASKS: dict[str, TaskSpec] = {"patrol": PATROL}
+TASKS: dict[str, TaskSpec] = {"patrol": PATROL, "manipulation": MANIPULATION}
 
 
 def get_task(name: str) -> TaskSpec:
@@ -16,4 +17,4 @@ def get_task(name: str) -> TaskSpec:
         ) from None
 
 
-__all__ = ["PATROL", "TASKS", "TaskSpec", "get_task"]
+__all__ = ["MANIPULATION", "PATROL", "TASKS", "TaskSpec", "get_task"]
