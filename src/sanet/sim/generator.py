@@ -68,8 +68,17 @@ def _patrol_world(options: dict[str, Any]) -> World:
     return PatrolWorld(dataclass_from_dict(PatrolConfig, options))
 
 
+def _manipulation_world(options: dict[str, Any]) -> World:
+    from sanet.sim.manipulation import ManipulationConfig, ManipulationWorld
+
+    return ManipulationWorld(dataclass_from_dict(ManipulationConfig, options))
+
+
 # world name -> factory(options) ; the one table of worlds
-WORLDS: dict[str, Callable[[dict[str, Any]], World]] = {"patrol": _patrol_world}
+WORLDS: dict[str, Callable[[dict[str, Any]], World]] = {
+    "patrol": _patrol_world,
+    "manipulation": _manipulation_world,
+}
 
 
 def make_world(name: str, options: dict[str, Any] | None = None) -> World:
