@@ -23,6 +23,7 @@ import queue
 import time
 import typing
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -250,22 +251,33 @@ def generate(
 
 
 def _run_pool(root: Path, cfg: GeneratorConfig, todo: list[int], workers: int, bar: tqdm) -> None:
-    """Episodes in spawned worker processes (each makes its own renderers)."""
+    """Episodes in spawned worker processes (each makes its own renderers).
+
+    A process pool executor rather than ``multiprocessing.Pool``: a worker that dies
+    (killed, out of memory, failing to start) breaks the pool with an error instead of
+    being replaced silently while the caller waits forever.
+    """
     ctx = mp.get_context("spawn")
     progress = ctx.Queue()
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(progress,)) as pool:
-        results = [pool.apply_async(_worker_episode, (str(root), cfg, i)) for i in todo]
-        while True:
-            with contextlib.suppress(queue.Empty):
-                bar.update(progress.get(timeout=0.2))
-            failed = [r for r in results if r.ready() and not r.successful()]
-            if failed:
-                pool.terminate()
-                failed[0].get()  # re-raises the worker's exception
-            if all(r.ready() for r in results):
-                break
-        while True:  # drain the last progress ticks
-            try:
+
+    def drain(timeout: float | None) -> None:
+        with contextlib.suppress(queue.Empty):
+            bar.update(progress.get(timeout=timeout) if timeout else progress.get_nowait())
+            while True:
                 bar.update(progress.get_nowait())
-            except queue.Empty:
-                break
+
+    with ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(progress,)
+    ) as pool:
+        futures = [pool.submit(_worker_episode, str(root), cfg, i) for i in todo]
+        try:
+            while not all(f.done() for f in futures):
+                drain(0.2)
+                failed = next((f for f in futures if f.done() and f.exception() is not None), None)
+                if failed is not None:
+                    raise failed.exception()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+        drain(None)

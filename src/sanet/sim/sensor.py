@@ -153,10 +153,9 @@ def kinect_depth(cfg: SensorConfig, z: np.ndarray, rng: np.random.Generator) -> 
     kernel = np.ones((3, 3), np.uint8)
     jump = cv2.dilate(z, kernel) - cv2.erode(z, kernel)
     edge = jump > cfg.edge_jump * z
-    drop = (edge & (rng.random(z.shape) < cfg.edge_dropout)) | (
-        rng.random(z.shape) < cfg.random_dropout
-    )
-    noisy = z + rng.standard_normal(z.shape).astype(np.float32) * depth_noise_std(cfg, z)
+    u = rng.random(z.shape, dtype=np.float32)  # one draw decides both kinds of dropout
+    drop = (edge & (u < cfg.edge_dropout)) | (u >= 1.0 - cfg.random_dropout)
+    noisy = z + rng.standard_normal(z.shape, dtype=np.float32) * depth_noise_std(cfg, z)
     if cfg.disparity_step > 0:
         bf = cfg.baseline * cfg.native_fx
         disparity = bf / np.maximum(noisy, 1e-3)
