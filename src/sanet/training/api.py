@@ -15,7 +15,7 @@ from sanet.data.dataset import SampleCache, build_cache
 from sanet.data.format import atomic_write_json, atomic_write_text
 from sanet.model.io import load_checkpoint
 from sanet.training.config import RunConfig
-from sanet.training.cv import episode_indices, episode_strata, stratified_episode_folds
+from sanet.training.cv import cache_episodes, episode_indices, stratified_episode_folds
 from sanet.training.fit import FitResult, fit, predict
 from sanet.training.report import confusion_matrix, plot_confusions
 
@@ -29,11 +29,9 @@ def train_dataset(
 ) -> FitResult:
     """Train on a whole data set, holding out a stratified share of episodes for validation."""
     cache = SampleCache(build_cache(root, run.sample, progress=progress))
-    strata = episode_strata(root)
-    names = [n for n in cache.episode_names if n in strata]
+    names, strata, sizes = cache_episodes(root, cache)
     val: list[str] = []
     if run.train.val_fraction > 0 and len(names) >= 2:
-        sizes = {n: int(np.sum(cache.meta[:, 0] == cache.episode_names.index(n))) for n in names}
         k = min(len(names), max(2, round(1 / run.train.val_fraction)))
         val = stratified_episode_folds(names, strata, sizes, k, run.train.seed)[0]
     train = [n for n in names if n not in val]

@@ -65,6 +65,46 @@ def stratified_episode_folds(
     return [sorted(f) for f in folds]
 
 
+def fold_plan(
+    names: list[str],
+    strata: dict[str, str],
+    sizes: dict[str, int],
+    folds: int,
+    seed: int,
+    val_fraction: float,
+) -> list[tuple[list[str], list[str], list[str]]]:
+    """(train, validation, test) episode names of every fold: the one split all methods share.
+
+    Test folds come from :func:`stratified_episode_folds`; inside each training part a
+    stratified ``val_fraction`` of episodes (seeded by ``seed + fold``) is held out for
+    validation. SA-Net, its ablations and the baselines all call this, so they are
+    trained and scored on identical episodes.
+    """
+    split = stratified_episode_folds(names, strata, sizes, folds, seed)
+    plan = []
+    for f, test_eps in enumerate(split):
+        train_eps = [n for g, fold in enumerate(split) if g != f for n in fold]
+        val_eps: list[str] = []
+        if val_fraction > 0 and len(train_eps) >= 2:
+            kv = max(2, round(1 / val_fraction))
+            val_eps = stratified_episode_folds(
+                train_eps, strata, sizes, min(kv, len(train_eps)), seed + f
+            )[0]
+            train_eps = [n for n in train_eps if n not in val_eps]
+        plan.append((train_eps, val_eps, test_eps))
+    return plan
+
+
+def cache_episodes(
+    root: str | os.PathLike, cache: SampleCache
+) -> tuple[list[str], dict[str, str], dict[str, int]]:
+    """Episode names of a cache with their strata and sample counts (the inputs of :func:`fold_plan`)."""
+    strata = episode_strata(root)
+    names = [n for n in cache.episode_names if n in strata]
+    sizes = {n: int(np.sum(cache.meta[:, 0] == cache.episode_names.index(n))) for n in names}
+    return names, strata, sizes
+
+
 @dataclass
 class CVResult:
     folds: list[dict[str, Any]] = field(default_factory=list)
@@ -91,28 +131,13 @@ def cross_validate(
     t0 = time.time()
     out = Path(out_dir)
     cache = cache or SampleCache(build_cache(root, run.sample, progress=progress))
-    strata = episode_strata(root)
-    names = [n for n in cache.episode_names if n in strata]
-    sizes = {n: int(np.sum(cache.meta[:, 0] == cache.episode_names.index(n))) for n in names}
-    split = stratified_episode_folds(names, strata, sizes, folds, run.train.seed)
+    names, strata, sizes = cache_episodes(root, cache)
+    plan = fold_plan(names, strata, sizes, folds, run.train.seed, run.train.val_fraction)
     result = CVResult()
-    for f, test_eps in enumerate(split):
+    for f, (train_eps, val_eps, test_eps) in enumerate(plan):
         if only_folds is not None and f not in only_folds:
             continue
-        train_eps = [n for g, fold in enumerate(split) if g != f for n in fold]
-        val_eps: list[str] = []
-        if run.train.val_fraction > 0 and len(train_eps) >= 2:
-            kv = max(2, round(1 / run.train.val_fraction))
-            inner = stratified_episode_folds(
-                train_eps, strata, sizes, min(kv, len(train_eps)), run.train.seed + f
-            )
-            val_eps = inner[0]
-            train_eps = [n for n in train_eps if n not in val_eps]
-        tr, va, te = (
-            episode_indices(cache, train_eps),
-            episode_indices(cache, val_eps),
-            episode_indices(cache, test_eps),
-        )
+        tr, va, te = (episode_indices(cache, e) for e in (train_eps, val_eps, test_eps))
         fr = fit(cache, tr, va, run, out / f"fold{f}", progress=progress,
                  extra={"fold": f, "test_episodes": test_eps, "val_episodes": val_eps})  # fmt: skip
         probs = predict(fr.model, cache, te)
