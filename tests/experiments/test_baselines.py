@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import pytest
+import torch
 
 from sanet.data.dataset import SampleCache, build_cache
 from sanet.data.format import (
@@ -32,6 +34,13 @@ from sanet.experiments.baselines.centroid_eval import (
     evaluate_centroid_cv,
     marker_colors,
     scoring_samples,
+)
+from sanet.experiments.baselines.flow import FlowConfig, flow_cache, flow_path, sequence_flow
+from sanet.experiments.baselines.two_stream import (
+    TwoStreamConfig,
+    TwoStreamNet,
+    cross_validate_two_stream,
+    train_two_stream,
 )
 from sanet.labeling import label_track
 from sanet.tasks import PATROL
@@ -226,3 +235,130 @@ def test_missing_marker_counts_as_wrong(overhead):
     r = evaluate_centroid(overhead, lost, ["ep_00003"])
     assert r["detection_rate"] == 0.0 and all(a == 0.0 for a in r["accuracy"].values())
     assert evaluate_centroid(overhead, cfg, ["ep_00003"])["accuracy"]["Y"] == 1.0
+
+
+# -- two-stream CNN ---------------------------------------------------------------------
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tiny nets on a shared 2-core machine: a second thread only adds waiting (5-50x slower)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def tiny_two_stream(**kw) -> TwoStreamConfig:
+    base = {"input_size": (32, 48), "flow": FlowConfig(size=(32, 48)), "fc_dim": 16, "epochs": 1,
+            "batch_size": 16, "width_div": 16}  # fmt: skip
+    return TwoStreamConfig(**{**base, **kw})
+
+
+def shifted_texture(shift: float, T: int = 3, h: int = 40, w: int = 60) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (h, w + 20)).astype(np.float32), (0, 0), 2.0)
+    frames = []
+    for t in range(T):
+        M = np.float32([[1, 0, shift * t], [0, 1, 0]])
+        g = cv2.warpAffine(tex, M, (w + 20, h), borderMode=cv2.BORDER_REFLECT)[:, 10 : 10 + w]
+        frames.append(np.repeat(np.clip(g, 0, 255).astype(np.uint8)[..., None], 3, 2))
+    return np.stack(frames)
+
+
+def test_flow_of_a_translation_has_its_direction_and_scaled_size():
+    cfg = FlowConfig(size=(20, 30))
+    fl = sequence_flow(shifted_texture(2.0), cfg)
+    assert fl.shape == (4, 20, 30) and fl.dtype == np.float32
+    inner = fl[:, 4:-4, 4:-4]
+    # 2 px to the right in a 60 px wide crop is 1 px at 30 px wide; no vertical motion
+    np.testing.assert_allclose(np.median(inner[[0, 2]], axis=(1, 2)), 1.0, atol=0.15)
+    np.testing.assert_allclose(np.median(inner[[1, 3]], axis=(1, 2)), 0.0, atol=0.15)
+    with pytest.raises(ValueError, match="T >= 2"):
+        sequence_flow(shifted_texture(1.0, T=1), cfg)
+
+
+@pytest.fixture(scope="module")
+def synthetic_cache(synthetic_dataset):
+    """SA-Net's sample cache of the shared synthetic set (tests/conftest.py)."""
+    root = synthetic_dataset
+    cfg = SampleConfig(frame_size=(48, 64), crop=CropConfig(out_size=(30, 45)))
+    return root, SampleCache(build_cache(root, cfg, progress=False))
+
+
+def test_flow_cache_is_written_once_beside_the_sample_cache(synthetic_cache, monkeypatch):
+    _, cache = synthetic_cache
+    cfg = FlowConfig(size=(32, 48))
+    fl = flow_cache(cache, cfg)
+    assert fl.shape == (len(cache), 4, 32, 48) and fl.dtype == np.float16
+    assert flow_path(cache, cfg).parent == cache.path.parent and flow_path(cache, cfg).exists()
+    np.testing.assert_allclose(fl[3], sequence_flow(cache.arrays["crop_rgb"][3], cfg), atol=1e-2)
+
+    def boom(*a, **k):
+        raise AssertionError("flow recomputed")
+
+    monkeypatch.setattr("sanet.experiments.baselines.flow.sequence_flow", boom)
+    np.testing.assert_array_equal(flow_cache(cache, cfg), fl)
+
+
+def test_two_stream_shapes_and_gradients():
+    torch.manual_seed(0)
+    net = TwoStreamNet(4, tiny_two_stream(fusion="learned"))
+    out = net(torch.randn(2, 3, 32, 48), torch.randn(2, 4, 32, 48))
+    assert {k: tuple(v.shape) for k, v in out.items()} == {
+        k: (2, 4) for k in ("spatial", "temporal", "fused")
+    }
+    loss, parts = net.loss(out, torch.tensor([0, 3]))
+    assert torch.isfinite(loss) and set(parts) == {"spatial", "temporal", "fused"}
+    loss.backward()
+    assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in net.parameters())
+    # average fusion: the fused probabilities are the mean of the streams' softmax
+    avg = TwoStreamNet(4, tiny_two_stream()).eval()
+    o = avg(torch.randn(3, 3, 32, 48), torch.randn(3, 4, 32, 48))
+    mean = (o["spatial"].softmax(1) + o["temporal"].softmax(1)) / 2
+    torch.testing.assert_close(o["fused"].exp(), mean, atol=1e-6, rtol=1e-5)
+    with pytest.raises(ValueError, match="fusion"):
+        tiny_two_stream(fusion="max")
+    with pytest.raises(ValueError, match="flow size"):
+        TwoStreamConfig(input_size=(32, 48))
+
+
+def test_training_steps_reduce_the_loss_on_a_tiny_batch():
+    torch.manual_seed(0)
+    net = TwoStreamNet(4, tiny_two_stream(dropout=0.0))
+    rgb, flow, y = torch.randn(8, 3, 32, 48), torch.randn(8, 4, 32, 48), torch.arange(8) % 4
+    opt = torch.optim.AdamW(net.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(5):
+        loss, _ = net.loss(net(rgb, flow), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < losses[0]
+
+
+def test_two_stream_cv_runs_on_sanet_folds(synthetic_cache, tmp_path):
+    root, cache = synthetic_cache
+    res = cross_validate_two_stream(
+        cache, root, folds=2, seed=0, out_dir=tmp_path, cfg=tiny_two_stream()
+    )
+    strata = episode_strata(root)
+    sizes = {n: int(np.sum(cache.meta[:, 0] == i)) for i, n in enumerate(cache.episode_names)}
+    split = stratified_episode_folds(cache.episode_names, strata, sizes, 2, 0)
+    assert [f["test_episodes"] for f in res["folds"]] == split
+    assert all(not set(f["val_episodes"]) & set(f["test_episodes"]) for f in res["folds"])
+    assert sum(f["test_samples"] for f in res["folds"]) == len(cache)
+    assert set(res["summary"]) == {"action"} and 0 <= res["summary"]["action"]["mean"] <= 100
+    saved = json.loads((tmp_path / "two_stream_cv.json").read_text())
+    assert saved["summary"] == res["summary"] and saved["config"]["seed"] == 0
+    assert (tmp_path / "fold0" / "two_stream.safetensors").exists()
+
+
+def test_two_stream_training_is_seeded():
+    rgb, flow, y = torch.randn(20, 3, 32, 48), torch.randn(20, 4, 32, 48), torch.arange(20) % 4
+    cfg = tiny_two_stream(epochs=2, batch_size=8)
+    (m1, h1), (m2, h2) = (train_two_stream(rgb, flow, y, 4, cfg, (rgb, flow, y)) for _ in range(2))
+    assert h1[-1]["train_loss"] == h2[-1]["train_loss"] and "val_acc" in h1[-1]
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(m1.state_dict().values(), m2.state_dict().values(), strict=True)
+    )

@@ -9,10 +9,12 @@
   on every head, and the detection rate is reported beside the accuracies.
 * **Calibration** (:func:`calibrate`) reads the training episodes only. The marker's
   nominal colour comes from the data set's ``meta.json`` (any ``marker_rgb``/
-  ``marker_color`` entry of the generator config) or the caller; its Lab centre is
-  refined to the median Lab of the pixels inside the training experts' ground-truth
-  boxes that lie within the widest colour box of the grid (the rendered marker is
-  shaded, so its colour is not its material's). Then a two-stage grid search
+  ``marker_color`` entry of the generator config) or the caller. The rendered marker
+  is shaded (its lit top and its sides differ by ~80 levels of ``L``), so its colour is
+  not its material's: :func:`refine_centers` takes the training boxes' pixels of the
+  marker's hue and clusters them (k-means) into ``shades`` Lab centres, each
+  thresholded with the same box (CMVision-style colour classes merged into one
+  mask). Then a two-stage grid search
   maximises the mean training accuracy over the state heads and the action: first the
   detection thresholds (``tol_l x tol_ab x min_area``) at default tracking settings,
   then the track settings (``window x surface_offset x move_factor``) at the best
@@ -34,6 +36,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from sanet.data.dataset import SampleCache, gt_boxes, sample_index
@@ -57,19 +60,22 @@ Samples = dict[str, np.ndarray]  # episode name -> (m, 2) int64 rows (frame, exp
 class CalibrationGrid:
     """The values tried by :func:`calibrate` (pixel areas are for 320 x 240 frames)."""
 
-    tol_l: tuple[float, ...] = (50.0, 90.0, 130.0)
-    tol_ab: tuple[float, ...] = (8.0, 14.0, 22.0)
+    tol_l: tuple[float, ...] = (20.0, 35.0, 50.0)
+    tol_ab: tuple[float, ...] = (5.0, 8.0, 12.0)
     min_area: tuple[int, ...] = (3, 8, 20)
-    window: tuple[int, ...] = (2, 4, 8)
+    window: tuple[int, ...] = (3, 6, 12)
     surface_offset: tuple[float, ...] = (0.0, 0.03, 0.06)
-    move_factor: tuple[float, ...] = (0.5, 1.0, 2.0)
+    move_factor: tuple[float, ...] = (1.5, 3.0, 5.0)
     refine_center: bool = True
+    shades: int = 3  # Lab centres per marker colour (lit top, shaded sides)
     center_stride: int = 5  # every n-th training frame is used to refine the Lab centre
 
     def __post_init__(self) -> None:
         for name in ("tol_l", "tol_ab", "min_area", "window", "surface_offset", "move_factor"):
             if not getattr(self, name):
                 raise ValueError(f"CalibrationGrid.{name} needs at least one value")
+        if self.shades < 1:
+            raise ValueError(f"shades must be >= 1, got {self.shades}")
         if self.center_stride < 1:
             raise ValueError(f"center_stride must be >= 1, got {self.center_stride}")
 
@@ -152,13 +158,19 @@ def _objective(result: dict[str, Any]) -> float:
 
 
 def refine_centers(
-    episodes: Iterable[Episode], nominal: list[tuple[float, float, float]], tol_l: float,
-    tol_ab: float, stride: int,
+    episodes: Iterable[Episode], nominal: list[tuple[float, float, float]], shades: int,
+    stride: int, hue_tol_deg: float = 12.0, min_chroma: float = 0.3,
 ) -> tuple[tuple[float, float, float], ...]:  # fmt: skip
-    """Median Lab of ground-truth-box pixels within the widest box around each nominal colour."""
-    centres = [rgb_to_lab(np.array(c, dtype=np.uint8)).astype(np.float64) for c in nominal]
-    tol = np.array([tol_l, tol_ab, tol_ab])
-    picked: list[list[np.ndarray]] = [[] for _ in centres]
+    """Lab centres of the rendered marker, ``shades`` per nominal colour (0..255 RGB).
+
+    Marker pixels are those inside the experts' ground-truth boxes whose hue (angle in the
+    ``a, b`` plane) is within ``hue_tol_deg`` of the nominal colour's and whose chroma is at
+    least ``min_chroma`` of its: shading changes lightness and chroma, hardly the hue.
+    Their ``shades`` k-means centres in Lab (lit top, shaded sides) are the centres. A colour with fewer than 20 such pixels keeps
+    its nominal Lab.
+    """
+    nom = [rgb_to_lab(np.array(c, dtype=np.uint8)).astype(np.float64) for c in nominal]
+    picked: list[list[np.ndarray]] = [[] for _ in nom]
     for ep in episodes:
         boxes = episode_boxes(ep)
         for f in range(0, ep.num_frames, stride):
@@ -168,12 +180,27 @@ def refine_centers(
             lab = rgb_to_lab(ep.rgb(f))
             for x1, y1, x2, y2 in bs:
                 px = lab[y1:y2, x1:x2].reshape(-1, 3).astype(np.float64)
-                for i, c in enumerate(centres):
-                    picked[i].append(px[np.all(np.abs(px - c) <= tol, axis=1)])
-    out = []
-    for c, p in zip(centres, picked, strict=True):
+                a, b = px[:, 1] - 128, px[:, 2] - 128
+                for i, c in enumerate(nom):
+                    ca, cb = c[1] - 128, c[2] - 128
+                    dh = np.degrees(np.angle(np.exp(1j * (np.arctan2(b, a) - np.arctan2(cb, ca)))))
+                    ok = (np.abs(dh) <= hue_tol_deg) & (
+                        np.hypot(a, b) >= min_chroma * np.hypot(ca, cb)
+                    )
+                    picked[i].append(px[ok])
+    out: list[tuple[float, float, float]] = []
+    for c, p in zip(nom, picked, strict=True):
         p = np.concatenate(p) if p else np.zeros((0, 3))
-        out.append(tuple(float(v) for v in (np.median(p, axis=0) if len(p) >= 20 else c)))
+        if len(p) < 20:
+            out.append(tuple(float(v) for v in c))
+            continue
+        # k-means in Lab (seeded); the shades lie along a line from dark sides to lit top
+        cv2.setRNGSeed(0)
+        sub = p[np.random.default_rng(0).permutation(len(p))[:50_000]].astype(np.float32)
+        k = min(shades, len(sub))
+        crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 0.1)
+        _, _, cent = cv2.kmeans(sub, k, None, crit, 3, cv2.KMEANS_PP_CENTERS)
+        out.extend(tuple(float(round(v, 1)) for v in c) for c in sorted(cent.tolist()))
     return tuple(out)
 
 
@@ -209,8 +236,7 @@ def calibrate(
         }
     samples = {n: samples[n] for n in train_episodes if n in samples}
     if grid.refine_center:
-        centres = refine_centers(eps.values(), nominal, max(grid.tol_l), max(grid.tol_ab),
-                                 grid.center_stride)  # fmt: skip
+        centres = refine_centers(eps.values(), nominal, grid.shades, grid.center_stride)
     else:
         centres = tuple(tuple(float(v) for v in rgb_to_lab(np.array(c, np.uint8))) for c in nominal)
     theta = np.concatenate([eps[n].labels["theta"][eps[n].labels["theta"] >= 0] for n in eps])
