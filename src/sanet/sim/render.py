@@ -7,11 +7,15 @@ MuJoCo's own renderer also does for accuracy). Geom groups can be hidden per cal
 is how the generator renders the background and each expert unoccluded.
 
 Each worker process owns its renderers; a renderer is bound to one model and must be
-closed (it is a context manager).
+closed (it is a context manager). The OpenGL backend is the one ``MUJOCO_GL`` names
+(``egl`` by default) even when MuJoCo was imported before it was set, when
+``mujoco.GLContext`` is bound to a window-system backend that fails headless.
 """
 
 from __future__ import annotations
 
+import importlib
+import os
 from collections.abc import Iterable
 
 import mujoco
@@ -19,6 +23,14 @@ import numpy as np
 
 ALL_GROUPS = tuple(range(6))
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # compare ints: comparing the enum is slow
+
+
+def gl_context_class() -> type:
+    """The offscreen GL context class of the backend ``MUJOCO_GL`` names (default ``egl``)."""
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    if backend not in ("egl", "osmesa", "glfw"):
+        raise ValueError(f"MUJOCO_GL={backend!r} is not a backend MuJoCo offers: egl, osmesa, glfw")
+    return importlib.import_module(f"mujoco.{backend}").GLContext
 
 
 class RGBDRenderer:
@@ -36,7 +48,7 @@ class RGBDRenderer:
         if cam_id < 0:
             raise ValueError(f"model has no camera {camera!r}")
         self.model, self.width, self.height = model, width, height
-        self._gl = mujoco.GLContext(width, height)
+        self._gl = gl_context_class()(width, height)
         self._gl.make_current()
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
