@@ -44,7 +44,7 @@ from sanet.experiments.baselines.two_stream import (
 )
 from sanet.labeling import label_track
 from sanet.tasks import PATROL
-from sanet.training.cv import episode_strata, stratified_episode_folds
+from sanet.training.cv import episode_strata, fold_plan
 
 MARKER = (220, 30, 30)
 W, H, F = 384, 144, 24
@@ -212,10 +212,11 @@ def test_centroid_cv_uses_sanet_folds_and_samples(overhead, tmp_path):
     res = evaluate_centroid_cv(overhead, folds=2, seed=0, out_dir=tmp_path, grid=TINY_GRID)
     samples = scoring_samples(overhead)
     strata = episode_strata(overhead)
-    split = stratified_episode_folds(
-        list(samples), strata, {n: len(s) for n, s in samples.items()}, 2, 0
-    )
-    assert [f["test_episodes"] for f in res["folds"]] == split
+    plan = fold_plan(list(samples), strata, {n: len(s) for n, s in samples.items()}, 2, 0, 0.15)
+    assert [f["test_episodes"] for f in res["folds"]] == [test for _, _, test in plan]
+    for f, (train, val, test) in zip(res["folds"], plan, strict=True):  # calibrated on train + val
+        assert f["config"]["info"]["train_episodes"] == sorted(train + val)
+        assert not set(test) & set(train + val)
     assert sum(f["test_samples"] for f in res["folds"]) == sum(map(len, samples.values()))
     assert all(v["mean"] == 100.0 for v in res["summary"].values())
     assert set(res["summary"]) == {"X", "Y", "theta", "action"}
@@ -343,9 +344,9 @@ def test_two_stream_cv_runs_on_sanet_folds(synthetic_cache, tmp_path):
     )
     strata = episode_strata(root)
     sizes = {n: int(np.sum(cache.meta[:, 0] == i)) for i, n in enumerate(cache.episode_names)}
-    split = stratified_episode_folds(cache.episode_names, strata, sizes, 2, 0)
-    assert [f["test_episodes"] for f in res["folds"]] == split
-    assert all(not set(f["val_episodes"]) & set(f["test_episodes"]) for f in res["folds"])
+    plan = fold_plan(cache.episode_names, strata, sizes, 2, 0, tiny_two_stream().val_fraction)
+    assert [(f["val_episodes"], f["test_episodes"]) for f in res["folds"]] == [p[1:] for p in plan]
+    assert all(f["val_episodes"] and f["train_samples"] for f in res["folds"])
     assert sum(f["test_samples"] for f in res["folds"]) == len(cache)
     assert set(res["summary"]) == {"action"} and 0 <= res["summary"]["action"]["mean"] <= 100
     saved = json.loads((tmp_path / "two_stream_cv.json").read_text())

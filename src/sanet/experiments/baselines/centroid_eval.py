@@ -19,11 +19,10 @@
   detection thresholds (``tol_l x tol_ab x min_area``) at default tracking settings,
   then the track settings (``window x surface_offset x move_factor``) at the best
   detection. ``fallback_theta`` is the most frequent training orientation.
-* **Cross-validation** (:func:`evaluate_centroid_cv`) uses the folds of
-  :func:`sanet.training.cv.cross_validate`: the same
-  :func:`~sanet.training.cv.stratified_episode_folds` on the same episode strata and
-  per-episode sample counts, with the same seed; the method is calibrated on the
-  other folds' episodes (all of them: it has no early stopping to validate).
+* **Cross-validation** (:func:`evaluate_centroid_cv`) uses SA-Net's test folds,
+  :func:`sanet.training.cv.fold_plan` on the same episode strata, per-episode sample
+  counts and seed; the method is calibrated on all the other folds' episodes (it has no
+  early stopping, so SA-Net's validation episodes are training episodes here).
 """
 
 from __future__ import annotations
@@ -50,7 +49,7 @@ from sanet.experiments.baselines.centroid import (
     rgb_to_lab,
 )
 from sanet.tasks.spec import TaskSpec
-from sanet.training.cv import episode_strata, stratified_episode_folds
+from sanet.training.cv import episode_strata, fold_plan
 from sanet.training.report import summarize_folds
 
 Samples = dict[str, np.ndarray]  # episode name -> (m, 2) int64 rows (frame, expert)
@@ -311,11 +310,11 @@ def evaluate_centroid_cv(
     strata = episode_strata(root)
     names = [n for n in samples if n in strata]
     sizes = {n: len(samples[n]) for n in names}
-    split = stratified_episode_folds(names, strata, sizes, folds, seed)
+    # no validation episodes: calibration has nothing to stop early, it uses all training folds
+    plan = fold_plan(names, strata, sizes, folds, seed, val_fraction=0.0)
     out: list[dict[str, Any]] = []
-    for f, test_eps in enumerate(split):
+    for f, (train_eps, _, test_eps) in enumerate(plan):
         t1 = time.time()
-        train_eps = [n for g, fold in enumerate(split) if g != f for n in fold]
         cfg = calibrate(root, train_eps, grid, samples)
         t2 = time.time()
         r = evaluate_centroid(root, cfg, test_eps, samples)

@@ -22,8 +22,8 @@ Two VGG-style networks, trained from scratch, look at one sample each::
   fusion), or ``"learned"``: a linear layer over both streams' logits. Each stream has
   its own cross-entropy (plus the learned fusion's), so both learn on their own.
 * **Training**: AdamW with a cosine schedule, seeded; the best epoch by validation
-  accuracy of the fused prediction on the inner validation episodes (chosen exactly as
-  :func:`sanet.training.cv.cross_validate` chooses them) is kept. No augmentation:
+  accuracy of the fused prediction on the fold's validation episodes is kept; folds and
+  validation episodes come from :func:`sanet.training.cv.fold_plan`, as SA-Net's. No augmentation:
   flips would swap ``turn_left`` and ``turn_right``.
 * **Target**: the action only, as in the paper.
 """
@@ -47,7 +47,7 @@ from torch.nn import functional as F
 from sanet.data.dataset import SampleCache
 from sanet.data.format import atomic_write_json
 from sanet.experiments.baselines.flow import FlowConfig, flow_cache
-from sanet.training.cv import episode_indices, episode_strata, stratified_episode_folds
+from sanet.training.cv import cache_episodes, episode_indices, fold_plan
 from sanet.training.report import confusion_matrix, summarize_folds
 
 VGG11 = (64, "M", 128, "M", 256, 256, "M", 512, 512, "M", 512, 512, "M")
@@ -244,8 +244,8 @@ def cross_validate_two_stream(
 ) -> dict[str, Any]:
     """k-fold CV of the two-stream net on SA-Net's folds (action only).
 
-    Folds, seed and inner validation episodes are those of
-    :func:`sanet.training.cv.cross_validate` for the same cache and seed. Writes
+    Train, validation and test episodes are :func:`sanet.training.cv.fold_plan`'s, as
+    for SA-Net's :func:`~sanet.training.cv.cross_validate` with the same cache and seed. Writes
     ``two_stream_cv.json`` (and ``fold*/two_stream.safetensors``) to ``out_dir``.
     """
     t0 = time.time()
@@ -253,24 +253,13 @@ def cross_validate_two_stream(
     cfg = replace(cfg, seed=seed)  # one seed for folds, inner split and training, as SA-Net's CV
     flow = flow_cache(cache, cfg.flow, progress=progress)
     t_flow = time.time() - t0
-    strata = episode_strata(root)
-    names = [n for n in cache.episode_names if n in strata]
-    sizes = {n: int(np.sum(cache.meta[:, 0] == cache.episode_names.index(n))) for n in names}
-    split = stratified_episode_folds(names, strata, sizes, folds, seed)
+    names, strata, sizes = cache_episodes(root, cache)
+    plan = fold_plan(names, strata, sizes, folds, seed, cfg.val_fraction)
     y_all = torch.from_numpy(cache.targets("action").astype(np.int64))
     ncls = cache.task.head_sizes()["action"]
     results = []
-    for f, test_eps in enumerate(split):
+    for f, (train_eps, val_eps, test_eps) in enumerate(plan):
         t1 = time.time()
-        train_eps = [n for g, fold in enumerate(split) if g != f for n in fold]
-        val_eps: list[str] = []
-        if cfg.val_fraction > 0 and len(train_eps) >= 2:  # as sanet.training.cv.cross_validate
-            kv = max(2, round(1 / cfg.val_fraction))
-            inner = stratified_episode_folds(
-                train_eps, strata, sizes, min(kv, len(train_eps)), seed + f
-            )
-            val_eps = inner[0]
-            train_eps = [n for n in train_eps if n not in val_eps]
         tr, va, te = (episode_indices(cache, e) for e in (train_eps, val_eps, test_eps))
         xs = {
             k: load_inputs(cache, idx, cfg, flow) for k, idx in (("tr", tr), ("va", va), ("te", te))
