@@ -1,7 +1,8 @@
 """``sanet generate WORLD --episodes N --out DIR``: a simulated RGB-D data set.
 
 Defaults (320 x 240, 300 frames at 10 Hz per episode, 8 episodes) make a patrol set of
-2,400 frames in about one to three minutes on two cores. The same seed gives the same
+2,400 frames (about 450 MB: sensor noise makes PNGs large) in about two minutes with
+``--workers 2`` on two cores (109 s measured on busy shared cores). The same seed gives the same
 bytes whatever the number of workers or shards; run shards into separate folders and
 merge their ``episodes/``, or into one folder with ``--resume``.
 """
