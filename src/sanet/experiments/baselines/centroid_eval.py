@@ -57,7 +57,17 @@ Samples = dict[str, np.ndarray]  # episode name -> (m, 2) int64 rows (frame, exp
 
 @dataclass(frozen=True)
 class CalibrationGrid:
-    """The values tried by :func:`calibrate` (pixel areas are for 320 x 240 frames)."""
+    """The values tried by :func:`calibrate` (pixel areas are for 320 x 240 frames).
+
+    Stage 1 tries ``tol_l x tol_ab x min_area`` (27 settings) at the tracking defaults
+    of :class:`CentroidConfig`; stage 2 tries ``window x surface_offset x move_factor``
+    (27) at the best detection. On the 6-episode typical patrol set (320 x 240, seed 0)
+    calibration on all episodes chose Lab centres (55, 148, 156), (88, 157, 168),
+    (145, 171, 189), ``tol_l`` 35, ``tol_ab`` 12, ``min_area`` 8, ``window`` 6,
+    ``surface_offset`` 0.06, ``move_factor`` 3; the 5 CV folds chose the same up to
+    ``tol_ab`` 8 (one fold), ``min_area`` 3 (three) and ``window`` 12 / ``move_factor``
+    1.5 (one).
+    """
 
     tol_l: tuple[float, ...] = (20.0, 35.0, 50.0)
     tol_ab: tuple[float, ...] = (5.0, 8.0, 12.0)

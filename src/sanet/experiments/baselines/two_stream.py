@@ -15,9 +15,9 @@ Two VGG-style networks, trained from scratch, look at one sample each::
   ``vgg11_bn``, which trains from scratch without the original's staged init), an
   adaptive average pool to the map left by the 5 pools (``1 x 2`` at the default
   48 x 72 input) and VGG's three-layer classifier with ``fc_dim`` hidden units and
-  dropout: 0.42 M parameters for both streams. One training sample takes ~4-8 ms on one
-  busy CPU core, so a fold of ~2000 samples x 6 epochs trains in a minute or two. No
-  ImageNet weights (none can be downloaded).
+  dropout: 0.36 M parameters for both streams. Training runs at ~175 samples/s on one
+  busy CPU core (``benchmarks/bench_baselines.py``), so a fold of ~1500 samples x 6
+  epochs takes one to three minutes. No ImageNet weights (none can be downloaded).
 * **Fusion**: ``"average"`` of the two streams' softmax (Simonyan & Zisserman's late
   fusion), or ``"learned"``: a linear layer over both streams' logits. Each stream has
   its own cross-entropy (plus the learned fusion's), so both learn on their own.
