@@ -18,6 +18,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "cv": ("sanet.cli.cv", "stratified k-fold cross-validation, split by episode"),
     "evaluate": ("sanet.cli.evaluate", "accuracy of a trained model on a data set"),
     "predict": ("sanet.cli.predict", "per-frame predictions with class probabilities"),
+    "reproduce": ("sanet.cli.reproduce", "the paper's evaluation (Tables 2-5) on simulated data"),
+    "detector": ("sanet.cli.detector", "train and evaluate expert detectors"),
 }
 
 

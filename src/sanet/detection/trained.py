@@ -1,0 +1,295 @@
+"""A learned expert detector: a torchvision detection network trained from scratch.
+
+No pretrained weights can be downloaded here, so every network is built with
+``weights=None, weights_backbone=None`` and trained on the data set's own label boxes
+(one class, "expert"). Two architectures are offered, chosen by measurement (see
+``benchmarks/bench_detection.py`` and the issue note):
+
+* ``ssdlite`` — SSDlite with a MobileNetV3-Large backbone (reduced tail), as
+  torchvision's SSDlite320 but run at the frames' own size (320 x 240 is not stretched
+  to 320 x 320, which saves a quarter of the work): fast on a CPU.
+* ``fcos`` — FCOS (anchor-free) over a MobileNetV3-Large FPN with a 2-conv head, at the
+  input's own resolution: the alternative that was compared.
+
+``in_chans = 3`` feeds RGB (the paper's YOLO detector used RGB only); ``in_chans = 4``
+adds depth as a fourth channel (metres / ``max_depth``), replacing the first
+convolution, which is free when training from scratch.
+
+A checkpoint is a folder like SA-Net's (:mod:`sanet.model.io`): ``model.safetensors``
+with the weights (never pickle) and ``config.json`` with the detector config and free
+``extra`` (seed, metrics, training time), each written atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, replace
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from sanet.data.format import atomic_write_text
+from sanet.detection.base import Detection, Frame
+
+WEIGHTS_NAME = "model.safetensors"
+CONFIG_NAME = "config.json"
+FORMAT_VERSION = 1
+ARCHITECTURES = ("ssdlite", "fcos")
+
+
+@dataclass(frozen=True)
+class TrainedDetectorConfig:
+    """What builds and runs a trained detector.
+
+    Attributes:
+        arch: ``"ssdlite"`` or ``"fcos"``.
+        in_chans: 3 (RGB) or 4 (RGB + depth).
+        image_size: (H, W) of the frames it is trained on (FCOS runs at this size).
+        score_threshold: detections below it are not reported (the operating point).
+        nms_threshold: IoU above which overlapping detections are suppressed.
+        max_depth: metres mapped to 1.0 in the depth channel.
+        max_detections: most detections reported per frame.
+        width_mult: MobileNetV3 channel multiplier (0.5: about 3x cheaper).
+    """
+
+    arch: str = "ssdlite"
+    in_chans: int = 3
+    image_size: tuple[int, int] = (240, 320)
+    score_threshold: float = 0.5
+    nms_threshold: float = 0.5
+    max_depth: float = 8.0
+    max_detections: int = 20
+    width_mult: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.arch not in ARCHITECTURES:
+            raise ValueError(f"arch must be one of {ARCHITECTURES}, got {self.arch!r}")
+        if self.in_chans not in (3, 4):
+            raise ValueError(f"in_chans must be 3 (RGB) or 4 (RGB-D), got {self.in_chans}")
+        if len(self.image_size) != 2 or min(self.image_size) < 32:
+            raise ValueError(f"image_size must be (H, W) of at least 32 px, got {self.image_size}")
+        if not 0.0 <= self.score_threshold <= 1.0 or not 0.0 < self.nms_threshold <= 1.0:
+            raise ValueError("score_threshold must be in [0, 1] and nms_threshold in (0, 1]")
+        if not 0.1 <= self.width_mult <= 2.0:
+            raise ValueError(f"width_mult must be in [0.1, 2], got {self.width_mult}")
+        if self.max_depth <= 0 or self.max_detections < 1:
+            raise ValueError("max_depth must be positive and max_detections >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainedDetectorConfig:
+        d = dict(d)
+        d["image_size"] = tuple(d["image_size"])
+        return cls(**d)
+
+
+def _mobilenet(width_mult: float) -> nn.Module:
+    """MobileNetV3-Large from scratch with the reduced tail (as torchvision does without weights)."""
+    from torchvision.models import mobilenet_v3_large
+
+    norm = partial(nn.BatchNorm2d, eps=0.001, momentum=0.03)
+    return mobilenet_v3_large(
+        weights=None, norm_layer=norm, reduced_tail=True, width_mult=width_mult
+    )
+
+
+def _widen_input(model: nn.Module, in_chans: int) -> nn.Module:
+    """Give the first convolution ``in_chans`` inputs; the extra ones start as the RGB mean."""
+    if in_chans == 3:
+        return model
+    for name, conv in model.named_modules():
+        if isinstance(conv, nn.Conv2d) and conv.in_channels == 3:
+            new = nn.Conv2d(
+                in_chans, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
+                bias=conv.bias is not None,
+            )  # fmt: skip
+            with torch.no_grad():
+                new.weight[:, :3] = conv.weight
+                new.weight[:, 3:] = conv.weight.mean(dim=1, keepdim=True)
+                if conv.bias is not None:
+                    new.bias.copy_(conv.bias)
+            parent, _, leaf = name.rpartition(".")
+            setattr(model.get_submodule(parent), leaf, new)
+            return model
+    raise ValueError("no 3-channel input convolution found to widen")
+
+
+def build_ssdlite(cfg: TrainedDetectorConfig) -> nn.Module:
+    from torchvision.models.detection import _utils as det_utils
+    from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
+    from torchvision.models.detection.ssd import SSD
+    from torchvision.models.detection.ssdlite import (
+        SSDLiteHead,
+        _mobilenet_extractor,
+        _normal_init,
+    )
+
+    norm = partial(nn.BatchNorm2d, eps=0.001, momentum=0.03)
+    body = _mobilenet(cfg.width_mult)
+    _normal_init(body)
+    backbone = _mobilenet_extractor(body, 6, norm)
+    size = (cfg.image_size[1], cfg.image_size[0])  # (W, H): SSD resizes to it; native = no resize
+    anchors = DefaultBoxGenerator([[2, 3] for _ in range(6)], min_ratio=0.2, max_ratio=0.95)
+    out_channels = det_utils.retrieve_out_channels(backbone, size)
+    head = SSDLiteHead(out_channels, anchors.num_anchors_per_location(), 2, norm)
+    mean, std = [0.5] * cfg.in_chans, [0.5] * cfg.in_chans
+    model = SSD(
+        backbone, anchors, size, 2, head=head, image_mean=mean, image_std=std,
+        score_thresh=0.01, nms_thresh=cfg.nms_threshold,
+        detections_per_img=cfg.max_detections, topk_candidates=100,
+    )  # fmt: skip
+    return _widen_input(model, cfg.in_chans)
+
+
+def build_fcos(cfg: TrainedDetectorConfig) -> nn.Module:
+    from torchvision.models.detection.anchor_utils import AnchorGenerator
+    from torchvision.models.detection.backbone_utils import _mobilenet_extractor
+    from torchvision.models.detection.fcos import FCOS, FCOSHead
+
+    backbone = _mobilenet_extractor(_mobilenet(cfg.width_mult), True, 6)
+    # the FPN returns strides 16 and 32 plus a max-pooled level (stride 64)
+    anchors = AnchorGenerator(sizes=((32,), (64,), (128,)), aspect_ratios=((1.0,),) * 3)
+    head = FCOSHead(backbone.out_channels, 1, 2, num_convs=2)
+    h, w = cfg.image_size
+    model = FCOS(
+        backbone, 2, min_size=min(h, w), max_size=max(h, w), anchor_generator=anchors, head=head,
+        image_mean=[0.5] * cfg.in_chans, image_std=[0.5] * cfg.in_chans, score_thresh=0.01,
+        nms_thresh=cfg.nms_threshold, detections_per_img=cfg.max_detections, topk_candidates=100,
+    )  # fmt: skip
+    return _widen_input(model, cfg.in_chans)
+
+
+BUILDERS = {"ssdlite": build_ssdlite, "fcos": build_fcos}
+
+
+def build_model(cfg: TrainedDetectorConfig) -> nn.Module:
+    """The untrained network for ``cfg`` (two classes: background and expert)."""
+    return BUILDERS[cfg.arch](cfg)
+
+
+def frame_tensor(
+    rgb: np.ndarray, depth: np.ndarray | None, cfg: TrainedDetectorConfig
+) -> torch.Tensor:
+    """The network input ``(C, H, W)`` float in [0, 1] of one frame (depth in mm)."""
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+    if cfg.in_chans == 4:
+        if depth is None:
+            raise ValueError("this detector takes RGB-D input; depth is missing")
+        d = torch.from_numpy(depth.astype(np.float32)).div_(cfg.max_depth * 1000.0).clamp_(0, 1)
+        x = torch.cat([x, d[None]], dim=0)
+    return x
+
+
+def to_detections(
+    boxes: np.ndarray, scores: np.ndarray, min_score: float, image_size: tuple[int, int]
+) -> list[Detection]:
+    """Detections with ``score >= min_score`` from float boxes, clipped to the image."""
+    h, w = image_size
+    out = []
+    for b, s in zip(boxes, scores, strict=True):
+        if s < min_score:
+            continue
+        x1, y1 = np.clip(b[0], 0, w - 1), np.clip(b[1], 0, h - 1)
+        x2, y2 = np.clip(b[2], x1 + 1, w), np.clip(b[3], y1 + 1, h)
+        out.append(Detection.from_box((x1, y1, x2, y2), float(s)))
+    return out
+
+
+class TrainedDetector:
+    """A trained network behind the :class:`~sanet.detection.base.Detector` interface.
+
+    ``min_score`` is the reporting cut-off (by default the config's operating point;
+    evaluation lowers it to rank all detections for AP).
+    """
+
+    def __init__(self, model: nn.Module, config: TrainedDetectorConfig, extra: dict | None = None):
+        self.model = model.eval()
+        self.config = config
+        self.extra = extra or {}
+        self.min_score = config.score_threshold
+
+    def reset(self, background: Frame | None = None) -> None:
+        """Stateless: nothing to reset."""
+
+    @torch.no_grad()
+    def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
+        out = self.model([frame_tensor(rgb, depth, self.config)])[0]
+        return to_detections(
+            out["boxes"].numpy(), out["scores"].numpy(), self.min_score, rgb.shape[:2]
+        )
+
+    def save(self, path_dir: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
+        return save_detector(path_dir, self.model, self.config, extra or self.extra)
+
+
+def save_detector(
+    path_dir: str | os.PathLike,
+    model: nn.Module,
+    config: TrainedDetectorConfig,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Write a detector checkpoint folder (weights, then config.json last)."""
+    path = Path(path_dir)
+    meta = {"format_version": FORMAT_VERSION, "kind": "sanet-detector",
+            "detector": config.to_dict(), "extra": extra or {}}  # fmt: skip
+    try:
+        text = json.dumps(meta, indent=2, sort_keys=True)
+    except TypeError as e:
+        raise ValueError(f"detector checkpoint extra must be JSON-serialisable: {e}") from e
+    path.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    tmp = path / (WEIGHTS_NAME + ".tmp")
+    save_file(state, str(tmp), metadata={"format": "pt"})
+    os.replace(tmp, path / WEIGHTS_NAME)
+    atomic_write_text(path / CONFIG_NAME, text + "\n")
+    return path
+
+
+def read_detector_config(path_dir: str | os.PathLike) -> tuple[TrainedDetectorConfig, dict]:
+    """The config and ``extra`` of a detector checkpoint folder (without loading weights)."""
+    cfile = Path(path_dir) / CONFIG_NAME
+    if not cfile.is_file():
+        raise FileNotFoundError(f"detector checkpoint file missing: {cfile}")
+    try:
+        meta = json.loads(cfile.read_text(encoding="utf-8"))
+        if meta.get("format_version") != FORMAT_VERSION or meta.get("kind") != "sanet-detector":
+            raise ValueError("not a sanet detector checkpoint of a known format version")
+        return TrainedDetectorConfig.from_dict(meta["detector"]), meta.get("extra", {})
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"invalid detector checkpoint config {cfile}: {e}") from e
+
+
+def load_detector(path_dir: str | os.PathLike, **overrides: Any) -> TrainedDetector:
+    """Rebuild a :class:`TrainedDetector` saved by :func:`save_detector` (eval mode).
+
+    ``overrides`` replace config fields that do not change the weights (e.g.
+    ``score_threshold``). Raises FileNotFoundError / ValueError naming the bad file.
+    """
+    path = Path(path_dir)
+    config, extra = read_detector_config(path)
+    wfile = path / WEIGHTS_NAME
+    if not wfile.is_file():
+        raise FileNotFoundError(f"detector checkpoint file missing: {wfile}")
+    try:
+        config = replace(config, **overrides)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"invalid detector config override {overrides}: {e}") from e
+    try:
+        state = load_file(str(wfile))
+    except (SafetensorError, OSError) as e:
+        raise ValueError(f"unreadable detector weights {wfile}: {e}") from e
+    model = build_model(config)
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as e:
+        raise ValueError(f"weights in {wfile} do not match {path / CONFIG_NAME}: {e}") from e
+    return TrainedDetector(model, config, extra)
