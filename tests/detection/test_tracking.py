@@ -32,7 +32,12 @@ def crossing(frames=30, speed=4, merge=False, gap=(), dy=2):
 
 
 def ids_of(tracked, who, expert):
-    return [d.track_id for ds, ws in zip(tracked, who, strict=True) for d, w in zip(ds, ws, strict=True) if w == expert]
+    return [
+        d.track_id
+        for ds, ws in zip(tracked, who, strict=True)
+        for d, w in zip(ds, ws, strict=True)
+        if w == expert
+    ]
 
 
 @pytest.mark.parametrize("merge", [False, True])
