@@ -1,1 +1,22 @@
-"""Expert detection, buffered cropping, multi-expert masking and tracking."""
+"""Expert detection, buffered cropping, multi-expert masking and tracking.
+
+Modules (import what you need; nothing heavy is imported here):
+
+* :mod:`~sanet.detection.base` — :class:`Detection`, the :class:`Detector` protocol
+  (``detect(rgb, depth)``, ``reset(background)``), box IoU, the ground-truth replay.
+* :mod:`~sanet.detection.mog2` — background subtraction for the static observer.
+* :mod:`~sanet.detection.trained` / :mod:`~sanet.detection.train` — SSDlite (or FCOS)
+  trained from scratch on label boxes; checkpoints as safetensors + config.json.
+* :mod:`~sanet.detection.export` — ONNX export and an ONNX Runtime detector.
+* :mod:`~sanet.detection.tracking` — Hungarian IoU tracking with constant velocity.
+* :mod:`~sanet.detection.source` — box sources for the sample cache, and per-expert
+  SA-Net inputs for inference (:func:`expert_inputs`, :class:`ExpertStream`).
+* :mod:`~sanet.detection.metrics` — AP50, mean IoU, ms/frame on recordings.
+* :mod:`~sanet.detection.crop` — the buffered crop and masking (paper 3.4, 3.5).
+
+Typical use::
+
+    from sanet.detection.source import box_source
+    src, name = box_source("mog2")              # or "gt", or a checkpoint folder
+    build_cache(root, sample_config, src, name)
+"""

@@ -2,8 +2,9 @@
 
 Episodes are split first (a seeded fraction held out), so evaluation never sees a
 frame of a training episode: consecutive frames are nearly identical and a frame-level
-split would overstate accuracy. Training frames are drawn evenly at random from the
-training episodes (``max_images`` in all), decoded once and kept in memory. The
+split would overstate accuracy. Training frames are drawn at random from all training
+episodes (``max_images`` in all, mostly frames that show an expert), decoded once and
+kept in memory. The
 targets of a frame are the label boxes of experts with ``visible >= min_visible``;
 barely visible experts are neither taught as objects nor counted against the
 detector when it is evaluated (see :mod:`sanet.detection.metrics`).
@@ -45,6 +46,7 @@ class DetectorTrainConfig:
     lr: float = 2e-3
     weight_decay: float = 1e-4
     max_images: int = 160
+    empty_fraction: float = 0.1  # share of training frames without any visible expert
     val_fraction: float = 0.25
     min_visible: float = 0.25
     hflip: bool = True
@@ -59,6 +61,8 @@ class DetectorTrainConfig:
             raise ValueError("lr must be positive and weight_decay >= 0")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if not 0.0 <= self.empty_fraction <= 1.0:
+            raise ValueError(f"empty_fraction must be in [0, 1], got {self.empty_fraction}")
         if not 0.0 <= self.min_visible <= 1.0 or not 0.0 <= self.jitter < 1.0:
             raise ValueError("min_visible must be in [0, 1] and jitter in [0, 1)")
         if self.max_steps is not None and self.max_steps < 1:
@@ -89,13 +93,23 @@ def frame_boxes(episode: Episode, t: int, min_visible: float) -> np.ndarray:
 def load_frames(
     episodes: list[Episode], cfg: DetectorTrainConfig, det_cfg: TrainedDetectorConfig
 ) -> list[tuple[torch.Tensor, np.ndarray]]:
-    """``max_images`` (input tensor, boxes) pairs drawn evenly from ``episodes``."""
-    pool = [(ei, t) for ei, ep in enumerate(episodes) for t in range(ep.num_frames)]
+    """``max_images`` (input tensor, boxes) pairs drawn at random from ``episodes``.
+
+    Frames showing an expert are preferred: at most ``empty_fraction`` of the draw is
+    empty frames (many recordings are mostly an empty hallway, which teaches little).
+    """
+    full, empty = [], []
+    for ei, ep in enumerate(episodes):
+        for t in range(ep.num_frames):
+            (full if len(frame_boxes(ep, t, cfg.min_visible)) else empty).append((ei, t))
     rng = np.random.default_rng(cfg.seed)
-    pick = sorted(rng.choice(len(pool), size=min(cfg.max_images, len(pool)), replace=False))
+    n_empty = min(len(empty), int(round(cfg.empty_fraction * cfg.max_images)))
+    n_full = min(len(full), cfg.max_images - n_empty)
+    n_empty = min(len(empty), cfg.max_images - n_full)  # top up when few frames show experts
+    pick = [full[i] for i in rng.choice(len(full), n_full, replace=False)] if n_full else []
+    pick += [empty[i] for i in rng.choice(len(empty), n_empty, replace=False)] if n_empty else []
     out = []
-    for i in pick:
-        ei, t = pool[i]
+    for ei, t in sorted(pick):
         ep = episodes[ei]
         x = frame_tensor(ep.rgb(t), ep.depth_mm(t), det_cfg)
         out.append((x, frame_boxes(ep, t, cfg.min_visible)))

@@ -56,7 +56,10 @@ class TrainedDetectorConfig:
         nms_threshold: IoU above which overlapping detections are suppressed.
         max_depth: metres mapped to 1.0 in the depth channel.
         max_detections: most detections reported per frame.
-        width_mult: MobileNetV3 channel multiplier (0.5: about 3x cheaper).
+        width_mult: MobileNetV3 channel multiplier.
+        anchor_scales: SSD's smallest and largest default box, as fractions of the image
+            (torchvision's 0.2-0.95; 0.07-0.6, sized for the patrollers far down the
+            hallway, measured worse: held-out AP50 0.43 against 0.59).
     """
 
     arch: str = "ssdlite"
@@ -67,6 +70,7 @@ class TrainedDetectorConfig:
     max_depth: float = 8.0
     max_detections: int = 20
     width_mult: float = 1.0
+    anchor_scales: tuple[float, float] = (0.2, 0.95)
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -77,6 +81,9 @@ class TrainedDetectorConfig:
             raise ValueError(f"image_size must be (H, W) of at least 32 px, got {self.image_size}")
         if not 0.0 <= self.score_threshold <= 1.0 or not 0.0 < self.nms_threshold <= 1.0:
             raise ValueError("score_threshold must be in [0, 1] and nms_threshold in (0, 1]")
+        lo, hi = self.anchor_scales
+        if not 0.0 < lo < hi <= 1.0:
+            raise ValueError(f"anchor_scales must be 0 < min < max <= 1, got {self.anchor_scales}")
         if not 0.1 <= self.width_mult <= 2.0:
             raise ValueError(f"width_mult must be in [0.1, 2], got {self.width_mult}")
         if self.max_depth <= 0 or self.max_detections < 1:
@@ -89,6 +96,8 @@ class TrainedDetectorConfig:
     def from_dict(cls, d: dict[str, Any]) -> TrainedDetectorConfig:
         d = dict(d)
         d["image_size"] = tuple(d["image_size"])
+        if "anchor_scales" in d:
+            d["anchor_scales"] = tuple(d["anchor_scales"])
         return cls(**d)
 
 
@@ -138,7 +147,8 @@ def build_ssdlite(cfg: TrainedDetectorConfig) -> nn.Module:
     _normal_init(body)
     backbone = _mobilenet_extractor(body, 6, norm)
     size = (cfg.image_size[1], cfg.image_size[0])  # (W, H): SSD resizes to it; native = no resize
-    anchors = DefaultBoxGenerator([[2, 3] for _ in range(6)], min_ratio=0.2, max_ratio=0.95)
+    lo, hi = cfg.anchor_scales
+    anchors = DefaultBoxGenerator([[2, 3] for _ in range(6)], min_ratio=lo, max_ratio=hi)
     out_channels = det_utils.retrieve_out_channels(backbone, size)
     head = SSDLiteHead(out_channels, anchors.num_anchors_per_location(), 2, norm)
     mean, std = [0.5] * cfg.in_chans, [0.5] * cfg.in_chans
