@@ -15,6 +15,7 @@ closed (it is a context manager). The OpenGL backend is the one ``MUJOCO_GL`` na
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import os
 from collections.abc import Iterable
 
@@ -25,8 +26,22 @@ ALL_GROUPS = tuple(range(6))
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # compare ints: comparing the enum is slow
 
 
+def preload_llvm_clients() -> None:
+    """Load Triton (if installed) before Mesa creates a GL context in this process.
+
+    Mesa's software rasteriser (llvmpipe) and Triton, which PyTorch imports lazily
+    (e.g. through torchvision's models), each bring their own LLVM. If Mesa's is
+    loaded first, importing Triton later segfaults the process (measured here:
+    render, then ``import triton`` crashes; the other order works). Rendering and
+    training share processes (tests, ``sanet reproduce``), so Triton goes first.
+    """
+    if importlib.util.find_spec("triton") is not None:
+        importlib.import_module("triton")
+
+
 def gl_context_class() -> type:
     """The offscreen GL context class of the backend ``MUJOCO_GL`` names (default ``egl``)."""
+    preload_llvm_clients()
     backend = os.environ.get("MUJOCO_GL", "egl").lower()
     if backend not in ("egl", "osmesa", "glfw"):
         raise ValueError(f"MUJOCO_GL={backend!r} is not a backend MuJoCo offers: egl, osmesa, glfw")
