@@ -8,8 +8,9 @@ bash scripts/setup.sh
 export MUJOCO_GL=egl
 OUT=${OUT:-runs/main}
 EPISODES=${EPISODES:-10}
+FRAMES=${FRAMES:-150}
 S=.venv/bin/sanet
-$S generate patrol --episodes "$EPISODES" --out "$OUT/data" --seed 0 --workers 2 --resume
+$S generate patrol --episodes "$EPISODES" --out "$OUT/data" --frames "$FRAMES" --seed 0 --workers 2 --resume --no-progress
 $S inspect "$OUT/data" --sheet "$OUT/contact_sheet.png"
-$S cv "$OUT/data" --folds 5 --size quick --epochs "${EPOCHS:-6}" --seed 0 --out "$OUT/cv" --no-progress
+$S cv "$OUT/data" --folds 5 --size quick --epochs "${EPOCHS:-5}" --seed 0 --out "$OUT/cv" --no-progress
 echo "report: $OUT/cv/report.md, confusion matrices: $OUT/cv/confusion.png, data: $OUT/data"

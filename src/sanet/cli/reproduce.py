@@ -1,0 +1,36 @@
+"""``sanet reproduce [--quick] --out DIR``: the paper's Tables 2-5 on simulated data, one report."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--out", required=True, help="output directory (resumable: finished steps are kept)"
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="tiny sizes (minutes; for CI and smoke tests)"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=int, help="typical patrol episodes (default 30; quick 6)")
+    p.add_argument("--frames", type=int, help="frames per episode (default 200; quick 40)")
+    p.add_argument("--folds", type=int, help="cross-validation folds (default 5; quick 3)")
+    p.add_argument("--epochs", type=int, help="SA-Net epochs per fold (default 8; quick 1)")
+    p.add_argument("--manipulation-episodes", type=int, help="0 skips the manipulation task")
+    p.add_argument("--workers", type=int, default=2, help="generator worker processes")
+    p.add_argument("--progress", action="store_true", help="show progress bars")
+
+
+def run(a: argparse.Namespace) -> int:
+    from sanet.experiments.reproduce import ReproduceConfig, Reproduction
+
+    cfg = ReproduceConfig.quick(a.seed) if a.quick else ReproduceConfig(seed=a.seed)
+    over = {"patrol_episodes": a.episodes, "frames": a.frames, "folds": a.folds, "epochs": a.epochs,
+            "manipulation_episodes": a.manipulation_episodes, "workers": a.workers}  # fmt: skip
+    cfg = dataclasses.replace(cfg, **{k: v for k, v in over.items() if v is not None})
+    report = Reproduction(a.out, cfg, progress=a.progress).run_all()
+    print(report.read_text())
+    print(f"report: {report}")
+    return 0

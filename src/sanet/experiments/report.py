@@ -1,0 +1,156 @@
+"""The reproduction report: the paper's Tables 2-5 with our numbers beside theirs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sanet.experiments.reproduce import (
+    ABLATION_CLAIMS,
+    NOISE,
+    PAPER_ABLATIONS,
+    PAPER_CENTROID_TYPICAL,
+    PAPER_ROBUST,
+    PAPER_TWO_STREAM,
+)
+from sanet.training.report import PAPER_TABLE2, markdown_table, paper_summary
+
+MARGIN = 1.0  # percentage points: a difference smaller than this is "no change"
+
+
+def episodes_summary(per_episode: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Mean and std over episodes (percent) of per-episode accuracies."""
+    heads = sorted({h for a in per_episode.values() for h in a})
+    out = {}
+    for h in heads:
+        v = np.array([a[h] for a in per_episode.values() if h in a and np.isfinite(a[h])]) * 100
+        if len(v):
+            out[h] = {"mean": float(v.mean()), "std": float(v.std()), "folds": len(v)}
+    return out
+
+
+def _mean(s: dict[str, Any] | None, h: str) -> float | None:
+    return None if not s or h not in s else s[h]["mean"]
+
+
+def _claim(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("holds" if ok else "**does not hold**")
+
+
+def render_report(r: dict[str, Any], out: Path) -> str:
+    cfg = r["config"]
+    full = r["sanet_patrol"]["summary"]
+    lines = ["# SA-Net reproduction on the simulated worlds\n",
+             f"Made by `sanet reproduce` ({'--quick' if cfg['patrol_episodes'] <= 6 else 'full'}), seed {cfg['seed']}; "
+             f"{cfg['folds']}-fold CV split by episode, input size preset `{cfg['size']}`, {cfg['epochs']} epochs max. "
+             "Ours are mean ± std over folds (Tables 2-4) or over episodes (Table 5); the paper's numbers are from "
+             "its physical robots, so they are a reference, not a target to match digit for digit.\n"]  # fmt: skip
+
+    gen = r["generate"]
+    lines.append("## Data\n")
+    lines.append("| set | episodes | frames | generation s |\n|---|---|---|---|")
+    for name, g in gen.items():
+        if isinstance(g, dict) and "written" in g:
+            lines.append(
+                f"| {name} | {g['written'] + g['skipped']} | {g['frames']} (this run) | {g['seconds']:.0f} |"
+            )
+    lines.append(f"\nPatrol CV samples: {r['sanet_patrol'].get('num_samples')} "
+                 f"({r['sanet_patrol'].get('num_episodes')} episodes, {cfg['frames']} frames each at "
+                 f"{cfg['width']}x{cfg['height']}).\n")  # fmt: skip
+
+    lines.append("## Table 2: 5-fold cross-validation\n")
+    rows = [("Patrolling", "SA-Net (ours)", full), ("Patrolling", "SA-Net (paper)", paper_summary(PAPER_TABLE2["patrol"])),
+            ("Patrolling", "Two-stream CNN (ours)", r["two_stream_patrol"]["summary"]),
+            ("Patrolling", "Two-stream CNN (paper)", paper_summary(PAPER_TWO_STREAM["patrol"]))]  # fmt: skip
+    if "sanet_manipulation" in r:
+        rows += [("Manipulation", "SA-Net (ours)", r["sanet_manipulation"]["summary"]),
+                 ("Manipulation", "SA-Net (paper)", paper_summary(PAPER_TABLE2["manipulation"])),
+                 ("Manipulation", "Two-stream CNN (paper)", paper_summary(PAPER_TWO_STREAM["manipulation"]))]  # fmt: skip
+    lines.append(markdown_table(rows))
+
+    lines.append("## Table 3: ablations (patrolling)\n")
+    rows = [("Patrolling", "SA-Net full (ours)", full)]
+    for a, res in r["ablations"].items():
+        rows.append(("Patrolling", f"w/o {a[3:]} (ours)", res["summary"]))
+        rows.append(("Patrolling", f"w/o {a[3:]} (paper)", paper_summary(PAPER_ABLATIONS[a])))
+    lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
+    lines.append("Does each ablation lower the heads the paper says it lowers (by more than "
+                 f"{MARGIN:.0f} point)?\n")  # fmt: skip
+    lines.append("| ablation | head | full | ablated | change | claim |\n|---|---|---|---|---|---|")
+    for a, res in r["ablations"].items():
+        for h in ABLATION_CLAIMS[a]:
+            f, v = _mean(full, h), _mean(res["summary"], h)
+            ok = None if f is None or v is None else (f - v) > MARGIN
+            change = "" if ok is None else f"{v - f:+.2f}"
+            lines.append(f"| {a} | {h} | {f or 0:.2f} | {v or 0:.2f} | {change} | {_claim(ok)} |")
+    lines.append("")
+
+    cen = r["centroid_patrol"]["summary"]
+    lines.append("## Table 4: SA-Net vs the centroid method, typical conditions\n")
+    lines.append(markdown_table([
+        ("Patrolling", "SA-Net (ours)", full), ("Patrolling", "Centroid (ours)", cen),
+        ("Patrolling", "SA-Net (paper, physical)", paper_summary({"X": (97.23, 0.29), "Y": (98.12, 0.49),
+                                                                   "theta": (96.25, 0.67), "action": (96.16, 0.68)})),
+        ("Patrolling", "Centroid (paper, physical)", paper_summary(PAPER_CENTROID_TYPICAL)),
+    ], ("X", "Y", "theta", "action")))  # fmt: skip
+    det = r["centroid_patrol"].get("detection")
+    if det and "detection" in det:
+        lines.append(
+            f"Centroid marker detection rate: {det['detection']['mean']:.1f}% of samples.\n"
+        )
+
+    rob = r["robustness"]
+    lines.append(
+        "## Table 5: robustness (trained/calibrated on typical episodes, tested on held-out ones)\n"
+    )
+    rows = []
+    agg: dict[str, dict[str, Any]] = {}
+    for method, key in (("SA-Net", "sanet"), ("Centroid", "centroid")):
+        noise = {f"{s}/{e}": a for s in NOISE for e, a in rob[key][s].items()}
+        agg[f"{method} noise"] = episodes_summary(noise)
+        agg[f"{method} occlusion"] = episodes_summary(rob[key]["occlusion"])
+    for test in ("noise", "occlusion"):
+        for method in ("SA-Net", "Centroid"):
+            rows.append((test, f"{method} (ours)", agg[f"{method} {test}"]))
+            rows.append(
+                (test, f"{method} (paper)", paper_summary(PAPER_ROBUST[f"{method} {test}"]))
+            )
+    lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
+    lines.append("Per scenario (ours, mean over episodes):\n")
+    rows = [
+        (s, m, episodes_summary(rob[k][s]))
+        for s in rob["sanet"]
+        for m, k in (("SA-Net", "sanet"), ("Centroid", "centroid"))
+    ]
+    lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
+
+    lines.append("## The paper's orderings\n")
+    lines.append("| claim | ours | holds |\n|---|---|---|")
+    for h in ("X", "Y", "theta", "action"):
+        s, c = _mean(full, h), _mean(cen, h)
+        ok = None if s is None or c is None else s > c
+        lines.append(
+            f"| SA-Net above centroid on {h} (typical) | {s or 0:.2f} vs {c or 0:.2f} | {_claim(ok)} |"
+        )
+    for test in ("noise", "occlusion"):
+        for h in ("X", "Y", "theta", "action"):
+            s, c = _mean(agg[f"SA-Net {test}"], h), _mean(agg[f"Centroid {test}"], h)
+            ok = None if s is None or c is None else s > c
+            lines.append(
+                f"| SA-Net above centroid on {h} under {test} | {s or 0:.2f} vs {c or 0:.2f} | {_claim(ok)} |"
+            )
+    ts = _mean(r["two_stream_patrol"]["summary"], "action")
+    sa = _mean(full, "action")
+    lines.append(f"| SA-Net above the two-stream CNN on action | {sa or 0:.2f} vs {ts or 0:.2f} | "
+                 f"{_claim(None if ts is None or sa is None else sa > ts)} |")  # fmt: skip
+
+    lines.append("\n## Wall times\n")
+    for k, v in r.get("step_seconds", {}).items():
+        if v is not None:
+            lines.append(f"- {k}: {v / 60:.1f} min")
+    for a, res in r["ablations"].items():
+        lines.append(f"- cv ablation {a}: {res.get('seconds', 0) / 60:.1f} min")
+    lines.append(f"\nMachine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs.\n")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,311 @@
+"""``sanet reproduce``: the paper's evaluation (Tables 2-5) on the simulated worlds, one command.
+
+Steps (each writes its JSON under ``OUT/`` and is skipped when that JSON exists, so an
+interrupted run resumes where it stopped):
+
+1. data: a typical patrol set, four held-out robustness sets (``boxes``, ``human``,
+   ``dim``: the paper's noise test; ``occlusion``: its 50% occlusion test) with other
+   seeds, and a manipulation set;
+2. Table 2: SA-Net k-fold CV on patrol and on manipulation; the two-stream CNN on the
+   same patrol folds (action only);
+3. Table 3: the four ablations, each a k-fold CV of the same model with one switch off;
+4. Table 4: the centroid method on the same folds (calibrated on the training folds);
+5. Table 5: SA-Net trained on all typical episodes and the centroid method calibrated
+   on them, both scored on every robustness episode (mean ± std over episodes);
+6. ``report.md`` + ``results.json``: every table with the paper's numbers beside ours,
+   the orderings the paper claims checked one by one, data sizes and wall times.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
+from sanet.training.config import ABLATIONS, RunConfig
+
+ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
+NOISE = ("boxes", "human", "dim")
+
+# Paper numbers (percent: mean, std) for the tables we reproduce.
+PAPER_ABLATIONS = {
+    "no_relative": {
+        "X": (81.38, 1.50),
+        "Y": (91.44, 1.46),
+        "theta": (91.24, 1.26),
+        "action": (83.63, 1.86),
+    },
+    "no_temporal": {
+        "X": (96.56, 0.01),
+        "Y": (98.32, 0.01),
+        "theta": (79.43, 1.33),
+        "action": (78.86, 3.57),
+    },
+    "no_depth": {
+        "X": (87.23, 1.50),
+        "Y": (95.12, 1.49),
+        "theta": (83.56, 1.52),
+        "action": (81.12, 1.00),
+    },
+    "no_detection": {
+        "X": (68.74, 2.26),
+        "Y": (69.95, 1.26),
+        "theta": (21.65, 2.39),
+        "action": (33.89, 0.96),
+    },
+}
+PAPER_TWO_STREAM = {"patrol": {"action": (87.53, 0.61)}, "manipulation": {"action": (84.05, 3.39)}}
+PAPER_CENTROID_TYPICAL = {
+    "X": (94.15, 0.0),
+    "Y": (96.13, 0.0),
+    "theta": (93.16, 0.0),
+    "action": (78.26, 0.68),
+}
+PAPER_ROBUST = {
+    "SA-Net noise": {
+        "X": (92.65, 0.87),
+        "Y": (96.65, 0.72),
+        "theta": (95.23, 0.40),
+        "action": (95.12, 0.76),
+    },
+    "Centroid noise": {
+        "X": (34.20, 6.62),
+        "Y": (44.43, 1.42),
+        "theta": (23.23, 1.31),
+        "action": (42.45, 1.88),
+    },
+    "SA-Net occlusion": {
+        "X": (45.15, 0.87),
+        "Y": (54.60, 0.76),
+        "theta": (64.12, 0.99),
+        "action": (46.36, 1.00),
+    },
+    "Centroid occlusion": {
+        "X": (18.23, 2.13),
+        "Y": (17.34, 1.57),
+        "theta": (14.42, 0.15),
+        "action": (43.12, 0.80),
+    },
+}
+# Which heads each ablation should lower, as the paper says (Section 4.3).
+ABLATION_CLAIMS = {
+    "no_relative": ("X", "action"),
+    "no_temporal": ("theta", "action"),
+    "no_depth": ("X", "theta", "action"),
+    "no_detection": ("X", "Y", "theta", "action"),
+}
+
+
+@dataclass
+class ReproduceConfig:
+    """Sizes of a reproduction run. ``quick()`` is small enough for CI."""
+
+    seed: int = 0
+    patrol_episodes: int = 30
+    frames: int = 200
+    width: int = 320
+    height: int = 240
+    robust_episodes: int = 5  # per robustness scenario, as the paper's 5 runs each
+    manipulation_episodes: int = 20
+    folds: int = 5
+    size: str = "quick"
+    epochs: int = 8
+    two_stream_epochs: int = 6
+    workers: int = 2
+    ablations: tuple[str, ...] = tuple(ABLATIONS)
+
+    def __post_init__(self) -> None:
+        if self.patrol_episodes < self.folds:
+            raise ValueError(
+                f"patrol_episodes ({self.patrol_episodes}) must be >= folds ({self.folds})"
+            )
+        if 0 < self.manipulation_episodes < self.folds:
+            raise ValueError(f"manipulation_episodes must be 0 or >= folds ({self.folds})")
+        unknown = set(self.ablations) - set(ABLATIONS)
+        if unknown:
+            raise ValueError(f"unknown ablations {sorted(unknown)}; known: {', '.join(ABLATIONS)}")
+
+    @classmethod
+    def quick(cls, seed: int = 0) -> ReproduceConfig:
+        return cls(seed=seed, patrol_episodes=6, frames=40, width=160, height=120, robust_episodes=1,
+                   manipulation_episodes=3, folds=3, epochs=1, two_stream_epochs=1)  # fmt: skip
+
+
+class Reproduction:
+    """Runs the steps of a reproduction into ``out`` (resumable) and writes the report."""
+
+    def __init__(self, out: str | os.PathLike, cfg: ReproduceConfig, progress: bool = False):
+        self.out, self.cfg, self.progress = Path(out), cfg, progress
+        self.out.mkdir(parents=True, exist_ok=True)
+        cfg_path = self.out / "reproduce_config.json"
+        if cfg_path.exists():
+            old = json.loads(cfg_path.read_text())
+            if old != json.loads(json.dumps(asdict(cfg))):
+                raise ValueError(
+                    f"{cfg_path}: {self.out} holds a run with another configuration; use another --out"
+                )
+        atomic_write_json(cfg_path, asdict(cfg))
+        self.timings: dict[str, float] = {}
+
+    # -- helpers ------------------------------------------------------------------------
+    def _step(self, name: str, fn) -> dict[str, Any]:
+        path = self.out / "steps" / f"{name}.json"
+        if path.exists():
+            return json.loads(path.read_text())
+        t0 = time.time()
+        result = fn()
+        result["seconds"] = time.time() - t0
+        atomic_write_json(path, result)
+        return result
+
+    def run_config(self, ablation: str | None = None) -> RunConfig:
+        from sanet.cli.common import SIZES
+
+        frame, crop = SIZES[self.cfg.size]
+        return RunConfig.make(frame_size=frame, crop_size=crop, ablation=ablation, epochs=self.cfg.epochs,
+                              seed=self.cfg.seed, threads=0)  # fmt: skip
+
+    def data(self, name: str) -> Path:
+        return self.out / "data" / name
+
+    # -- steps --------------------------------------------------------------------------
+    def generate(self) -> dict[str, Any]:
+        from sanet.sim.generator import GeneratorConfig, RunOptions, generate
+        from sanet.sim.sensor import SensorConfig
+
+        c = self.cfg
+        sets = [("patrol", "patrol", "typical", c.patrol_episodes, c.seed)]
+        sets += [
+            (f"patrol_{s}", "patrol", s, c.robust_episodes, c.seed + 1000 * (i + 1))
+            for i, s in enumerate(ROBUSTNESS)
+        ]
+        if c.manipulation_episodes:
+            sets.append(
+                ("manipulation", "manipulation", "typical", c.manipulation_episodes, c.seed)
+            )
+        out = {}
+        for name, world, scenario, episodes, seed in sets:
+            g = GeneratorConfig(world=world, episodes=episodes, frames=c.frames, seed=seed, scenario=scenario,
+                                sensor=SensorConfig(width=c.width, height=c.height))  # fmt: skip
+            out[name] = generate(
+                self.data(name),
+                g,
+                RunOptions(workers=c.workers, resume=True, progress=self.progress),
+            )
+        return out
+
+    def sanet_cv(self, dataset: str, ablation: str | None = None) -> dict[str, Any]:
+        from sanet.training.cv import cross_validate
+        from sanet.training.report import write_cv_outputs
+
+        tag = f"{dataset}_{ablation or 'full'}"
+        out = self.out / "cv" / tag
+
+        def run():
+            cross_validate(self.data(dataset), self.run_config(ablation), out, folds=self.cfg.folds,
+                           progress=self.progress, label=f"SA-Net {ablation or ''}".strip())  # fmt: skip
+            cv = json.loads((out / "cv.json").read_text())
+            write_cv_outputs(cv, RecordingSet(self.data(dataset)).task, out)
+            return {k: cv[k] for k in ("summary", "num_samples", "num_episodes", "seconds")}
+
+        return self._step(f"cv_{tag}", run)
+
+    def two_stream(self) -> dict[str, Any]:
+        from sanet.data.dataset import SampleCache, build_cache
+        from sanet.experiments.baselines.two_stream import (
+            TwoStreamConfig,
+            cross_validate_two_stream,
+        )
+
+        def run():
+            run_cfg = self.run_config()
+            cache = SampleCache(
+                build_cache(self.data("patrol"), run_cfg.sample, progress=self.progress)
+            )
+            r = cross_validate_two_stream(cache, self.data("patrol"), folds=self.cfg.folds, seed=self.cfg.seed,
+                                          out_dir=self.out / "two_stream",
+                                          cfg=TwoStreamConfig(epochs=self.cfg.two_stream_epochs, seed=self.cfg.seed))  # fmt: skip
+            return {"summary": r["summary"]}
+
+        return self._step("two_stream_patrol", run)
+
+    def centroid_cv(self) -> dict[str, Any]:
+        from sanet.experiments.baselines import evaluate_centroid_cv
+
+        def run():
+            r = evaluate_centroid_cv(self.data("patrol"), folds=self.cfg.folds, seed=self.cfg.seed,
+                                     out_dir=self.out / "centroid", sample=self.run_config().sample)  # fmt: skip
+            return {"summary": r["summary"], "detection": r.get("detection")}
+
+        return self._step("centroid_patrol", run)
+
+    def robustness(self) -> dict[str, Any]:
+        def run():
+            from sanet.experiments.baselines import calibrate, evaluate_centroid, scoring_samples
+            from sanet.training.api import predict_dataset, train_dataset
+
+            run_cfg = self.run_config()
+            model = train_dataset(
+                self.data("patrol"), run_cfg, self.out / "robust_model", progress=self.progress
+            )
+            names = [p.name for p in RecordingSet(self.data("patrol")).episode_paths]
+            centroid_cfg = calibrate(self.data("patrol"), names, None, scoring_samples(self.data("patrol"),
+                                                                                       sample=run_cfg.sample))  # fmt: skip
+            out: dict[str, Any] = {"sanet": {}, "centroid": {}}
+            for s in ROBUSTNESS:
+                root = self.data(f"patrol_{s}")
+                cache, idx, probs = predict_dataset(model.model_dir, root, progress=self.progress)
+                out["sanet"][s] = per_episode_accuracy(cache, idx, probs)
+                samples = scoring_samples(root, sample=run_cfg.sample)
+                out["centroid"][s] = {ep: evaluate_centroid(root, centroid_cfg, [ep], samples)["accuracy"]
+                                      for ep in sorted(samples)}  # fmt: skip
+            return out
+
+        return self._step("robustness", run)
+
+    def run_all(self) -> Path:
+        t0 = time.time()
+        gen = self._step("generate", self.generate)
+        results: dict[str, Any] = {"generate": gen}
+        results["sanet_patrol"] = self.sanet_cv("patrol")
+        if self.cfg.manipulation_episodes:
+            results["sanet_manipulation"] = self.sanet_cv("manipulation")
+        results["two_stream_patrol"] = self.two_stream()
+        results["centroid_patrol"] = self.centroid_cv()
+        results["ablations"] = {a: self.sanet_cv("patrol", a) for a in self.cfg.ablations}
+        results["robustness"] = self.robustness()
+        results["config"] = asdict(self.cfg)
+        results["machine"] = {"platform": platform.platform(), "cpus": os.cpu_count()}
+        results["wall_seconds_this_invocation"] = time.time() - t0
+        results["step_seconds"] = {
+            k: v.get("seconds")
+            for k, v in results.items()
+            if isinstance(v, dict) and "seconds" in v
+        }
+        atomic_write_json(self.out / "results.json", results)
+        from sanet.experiments.report import render_report
+
+        atomic_write_text(self.out / "report.md", render_report(results, self.out))
+        return self.out / "report.md"
+
+
+def per_episode_accuracy(
+    cache, idx: np.ndarray, probs: dict[str, np.ndarray]
+) -> dict[str, dict[str, float]]:
+    """Accuracy per head of every episode of a cache: episode -> head -> accuracy."""
+    out: dict[str, dict[str, float]] = {}
+    eps = cache.meta[idx, 0]
+    for e in np.unique(eps):
+        sel = eps == e
+        out[cache.episode_names[int(e)]] = {
+            h: float(np.mean(p[sel].argmax(1) == cache.targets(h)[idx][sel]))
+            for h, p in probs.items()
+        }
+    return out
