@@ -112,3 +112,20 @@ def test_cross_validation_writes_report(synthetic_dataset, tmp_path):
     report = write_cv_outputs(cv, PATROL, tmp_path / "cv").read_text()
     assert "SA-Net (paper, physical)" in report and "98.85" in report
     assert (tmp_path / "cv" / "confusion.png").stat().st_size > 1000
+
+
+def test_cross_validation_with_detected_boxes_counts_misses(synthetic_dataset, tmp_path):
+    run = tiny_run(epochs=1)
+    run = RunConfig.make(
+        frame_size=(48, 64), crop_size=(30, 45), boxes="mog2", epochs=1, batch_size=16, patience=0
+    )
+    run.model.fc_dim, run.model.filters = 32, 8
+    cross_validate(synthetic_dataset, run, tmp_path / "cv", folds=2, progress=False)
+    cv = json.loads((tmp_path / "cv" / "cv.json").read_text())
+    assert cv["boxes"] == "mog2" and cv["summary_end_to_end"]
+    for f in cv["folds"]:
+        assert 0 < f["test_samples"] <= f["gt_test_samples"]
+        for h, a in f["accuracy"].items():
+            assert np.isclose(
+                f["accuracy_end_to_end"][h], a * f["test_samples"] / f["gt_test_samples"]
+            )

@@ -19,6 +19,11 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--ablation", choices=sorted(ABLATIONS), help="one of the paper's four ablations"
     )
+    g.add_argument(
+        "--boxes",
+        default="gt",
+        help="crop boxes: gt, mog2 or a trained detector folder (default gt)",
+    )
     g.add_argument("--epochs", type=int, default=8)
     g.add_argument("--batch-size", type=int, default=32)
     g.add_argument("--lr", type=float, default=2e-3)
@@ -41,7 +46,7 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
     frame, crop = SIZES[a.size]
     devices = int(a.devices) if str(a.devices).isdigit() else a.devices
     return RunConfig.make(
-        frame_size=frame, crop_size=crop, ablation=a.ablation, epochs=a.epochs, batch_size=a.batch_size,
+        frame_size=frame, crop_size=crop, ablation=a.ablation, boxes=a.boxes, epochs=a.epochs, batch_size=a.batch_size,
         lr=a.lr, class_weights=a.class_weights, patience=a.patience, val_fraction=a.val_fraction,
         augment=not a.no_augment, seed=a.seed, threads=a.threads, accelerator=a.accelerator,
         devices=devices, strategy=a.strategy, num_nodes=a.num_nodes,

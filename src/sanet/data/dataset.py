@@ -73,6 +73,14 @@ def sample_index(
     return sorted(pairs)
 
 
+def gt_sample_counts(root: str | os.PathLike, cfg: SampleConfig) -> dict[str, int]:
+    """Samples each episode would give with ground-truth boxes: the denominator of the
+    end-to-end accuracy of a detector-fed model, whose misses make no sample."""
+    rs = RecordingSet(root)
+    task = rs.task
+    return {ep.name: len(sample_index(ep, task, cfg, gt_boxes(ep))) for ep in rs.episodes()}
+
+
 def cache_key(cfg: SampleConfig, source_name: str) -> str:
     return hashlib.sha256(
         dumps_json({"sample": cfg.to_dict(), "boxes": source_name}).encode()
@@ -82,11 +90,22 @@ def cache_key(cfg: SampleConfig, source_name: str) -> str:
 def build_cache(
     root: str | os.PathLike,
     cfg: SampleConfig,
-    box_source: BoxSource = gt_boxes,
-    source_name: str = "gt",
+    box_source: BoxSource | None = None,
+    source_name: str | None = None,
     progress: bool = True,
 ) -> Path:
-    """Build (or find) the sample cache of a data set; returns its folder."""
+    """Build (or find) the sample cache of a data set; returns its folder.
+
+    Without an explicit ``box_source``, the boxes are those ``cfg.boxes`` names.
+    """
+    if box_source is None:
+        if cfg.boxes == "gt":
+            box_source, source_name = gt_boxes, "gt"
+        else:  # a detector: imported here, the detection layer builds on this module
+            from sanet.detection.source import box_source as make_source
+
+            box_source, source_name = make_source(cfg.boxes)
+    source_name = source_name or "custom"
     rs = RecordingSet(root)
     task = rs.task
     final = Path(root) / "cache" / cache_key(cfg, source_name)

@@ -43,9 +43,15 @@ def summarize(root: str | os.PathLike) -> dict[str, Any]:
     return {
         "task": task.name, "episodes": len(rs), "frames": frames, "label_rows": rows, "visible_rows": visible,
         "vantages": dict(vantages), "scenarios": dict(scenarios),
-        "histograms": {h: dict(sorted(c.items(), key=lambda kv: str(kv[0]))) for h, c in hist.items()},
+        "histograms": {h: dict(sorted(c.items(), key=_class_order(task, h))) for h, c in hist.items()},
         "seed": rs.meta.get("seed"),
     }  # fmt: skip
+
+
+def _class_order(task, head: str):
+    """Sort key: named classes in class-index order, numbered ones numerically."""
+    names = {"theta": task.orientations, "action": task.actions}.get(head)
+    return (lambda kv: names.index(kv[0])) if names else (lambda kv: kv[0])
 
 
 def format_summary(s: dict[str, Any]) -> str:

@@ -36,6 +36,9 @@ class SampleConfig:
         use_detection: if False, the "crops" are the whole (masked) frames resized to the crop
             size (the paper's "without object detection" ablation).
         mask_others: paint other experts with the background (paper Section 3.5).
+        boxes: which boxes cut the crops: ``"gt"`` (the labels' boxes), ``"mog2"``
+            (background subtraction) or the folder of a trained detector (see
+            :func:`sanet.detection.source.box_source`); train on what inference will see.
     """
 
     frame_size: tuple[int, int] = (240, 320)
@@ -45,6 +48,7 @@ class SampleConfig:
     min_visible: float = 0.25
     use_detection: bool = True
     mask_others: bool = True
+    boxes: str = "gt"
 
     def __post_init__(self) -> None:
         if len(self.frame_size) != 2 or min(self.frame_size) < 8:

@@ -104,12 +104,14 @@ class RunConfig:
         frame_size: tuple[int, int] = (240, 320),
         crop_size: tuple[int, int] = (100, 150),
         ablation: str | None = None,
+        boxes: str = "gt",
         **train: Any,
     ) -> RunConfig:
         """A consistent run config for given input sizes and an optional paper ablation.
 
         ``ablation`` is one of :data:`ABLATIONS`: ``"no_relative"``, ``"no_temporal"``,
-        ``"no_depth"``, ``"no_detection"``.
+        ``"no_depth"``, ``"no_detection"``. ``boxes`` picks the crops' box source
+        (``"gt"``, ``"mog2"`` or a trained detector's folder).
         """
         flags = {
             "use_relative": True,
@@ -123,7 +125,7 @@ class RunConfig:
             flags[ABLATIONS[ablation]] = False
         model = ModelConfig(frame_size=tuple(frame_size), crop_size=tuple(crop_size), **flags)
         sample = SampleConfig(frame_size=tuple(frame_size), crop=CropConfig(out_size=tuple(crop_size)),
-                              use_detection=flags["use_detection"])  # fmt: skip
+                              use_detection=flags["use_detection"], boxes=boxes)  # fmt: skip
         return cls(model=model, sample=sample, train=TrainConfig(**train))
 
 

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from sanet.data.dataset import SampleCache, build_cache
+from sanet.data.dataset import SampleCache, build_cache, gt_sample_counts
 from sanet.data.format import RecordingSet, atomic_write_json
 from sanet.training.config import RunConfig
 from sanet.training.fit import fit, predict
@@ -109,6 +109,9 @@ def cache_episodes(
 class CVResult:
     folds: list[dict[str, Any]] = field(default_factory=list)
     summary: dict[str, dict[str, float]] = field(default_factory=dict)
+    summary_end_to_end: dict[str, dict[str, float]] | None = (
+        None  # detector boxes: misses count wrong
+    )
     seconds: float = 0.0
 
 
@@ -132,6 +135,8 @@ def cross_validate(
     out = Path(out_dir)
     cache = cache or SampleCache(build_cache(root, run.sample, progress=progress))
     names, strata, sizes = cache_episodes(root, cache)
+    # with detector boxes a missed expert makes no sample: count it wrong end to end
+    gt_counts = gt_sample_counts(root, run.sample) if run.sample.boxes != "gt" else None
     plan = fold_plan(names, strata, sizes, folds, run.train.seed, run.train.val_fraction)
     result = CVResult()
     for f, (train_eps, val_eps, test_eps) in enumerate(plan):
@@ -149,13 +154,23 @@ def cross_validate(
             pred = p.argmax(1)
             fold["accuracy"][h] = float(np.mean(pred == y)) if len(y) else float("nan")
             fold["confusion"][h] = confusion_matrix(y, pred, p.shape[1]).tolist()
+        if gt_counts is not None:
+            n_gt = sum(gt_counts.get(e, 0) for e in test_eps)
+            fold["gt_test_samples"] = n_gt
+            fold["accuracy_end_to_end"] = {h: a * len(te) / n_gt if n_gt else float("nan")
+                                           for h, a in fold["accuracy"].items()}  # fmt: skip
         np.savez_compressed(out / f"fold{f}" / "test_predictions.npz", indices=te,
                             **{f"prob_{h}": p for h, p in probs.items()})  # fmt: skip
         result.folds.append(fold)
     result.summary = summarize_folds([f["accuracy"] for f in result.folds])
+    if gt_counts is not None:
+        result.summary_end_to_end = summarize_folds(
+            [f["accuracy_end_to_end"] for f in result.folds]
+        )
     result.seconds = time.time() - t0
     atomic_write_json(out / "cv.json", {
-        "label": label, "folds": result.folds, "summary": result.summary, "seconds": result.seconds,
+        "label": label, "folds": result.folds, "summary": result.summary,
+        "summary_end_to_end": result.summary_end_to_end, "boxes": run.sample.boxes, "seconds": result.seconds,
         "run": run.to_dict(), "data": str(root), "num_samples": len(cache), "num_episodes": len(names),
         "split": "stratified by vantage/scenario, split by episode",
     })  # fmt: skip

@@ -72,7 +72,14 @@ def paper_summary(table: dict[str, tuple[float, float]]) -> dict[str, dict[str, 
 
 def cv_report(cv: dict[str, Any], task_name: str) -> str:
     """Markdown report of one cross-validation run, beside the paper's Table 2."""
-    rows = [(task_name, f"{cv.get('label', 'SA-Net')} (ours, simulated)", cv["summary"])]
+    boxes = cv.get("boxes", "gt")
+    rows = [
+        (task_name, f"{cv.get('label', 'SA-Net')} (ours, simulated, {boxes} boxes)", cv["summary"])
+    ]
+    if cv.get("summary_end_to_end"):
+        rows.append(
+            (task_name, "... end to end (missed detections count wrong)", cv["summary_end_to_end"])
+        )
     if task_name in PAPER_TABLE2:
         rows.append((task_name, "SA-Net (paper, physical)", paper_summary(PAPER_TABLE2[task_name])))
     text = [f"# Cross-validation: {task_name}\n", markdown_table(rows)]
