@@ -208,7 +208,7 @@ def arm_xml(
         size = (0.02, 0.025, 0.016) if axis_y else (0.016, 0.02, 0.025)
         return geom(type="box", size=size, pos=center, rgba=servo)
 
-    def link(length: float, name: str) -> list[str]:
+    def link(length: float) -> list[str]:
         side = [
             geom(
                 type="box",
@@ -290,7 +290,7 @@ def arm_xml(
         [
             el("joint", name="arm_elbow", type="hinge", axis=(0, -1, 0)),
             servo_box((0.0, 0, 0)),
-            *link(geo.fore, "fore"),
+            *link(geo.fore),
             *sleeve(geo.fore),
             wrist,
         ],
@@ -302,7 +302,7 @@ def arm_xml(
         [
             el("joint", name="arm_shoulder", type="hinge", axis=(0, -1, 0)),
             servo_box((0.0, 0, 0)),
-            *link(geo.upper, "upper"),
+            *link(geo.upper),
             *sleeve(geo.upper),
             fore,
         ],

@@ -23,7 +23,8 @@ Observer cell: the Kinect stands outside the grid, so its cell is the grid cell 
 to its position, clamped to the grid on each axis (e.g. ``(4, 2, 3)`` for the front
 vantage). Each vantage's jitter keeps its camera inside that cell's clamped prism, so a
 vantage always has the same cell and ``dX, dY, dZ`` = end-effector cell minus observer
-cell are well-defined classes.
+cell are well-defined classes. The camera always looks down from above the grid, so its
+``Z`` cell is the top level (3) and ``dZ`` only takes the offsets -3..0.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ class ManipulationConfig:
     azimuth_jitter_deg: float = 1.5  # keeps each vantage in its observer cell
     aim_jitter: float = 0.04  # m, of the point the camera looks at
     item_palette: tuple[tuple[float, float, float], ...] = ITEM_PALETTE
-    shadows: bool = True
+    shadows: bool = False  # real shadows cost ~9x the RGB pass on a CPU (38 vs 4 ms at 320x240)
 
     def __post_init__(self) -> None:
         unknown = set(self.vantages) - set(VANTAGES)
@@ -140,7 +141,8 @@ class ManipulationWorld:
     def __init__(self, config: ManipulationConfig | None = None, task: TaskSpec = MANIPULATION):
         self.config = config or ManipulationConfig()
         self.task = task
-        if task.grid_shape != MANIPULATION.grid_shape or task.cell_size != MANIPULATION.cell_size:
+        same = (task.grid_shape, task.cell_size, task.origin[:2])
+        if same != (MANIPULATION.grid_shape, MANIPULATION.cell_size, MANIPULATION.origin[:2]):
             raise ValueError(
                 "ManipulationWorld's work areas and bins are laid out for the MANIPULATION grid"
             )
@@ -209,9 +211,8 @@ class ManipulationWorld:
             )
 
         poses = np.column_stack([states[:, :3], q[:, 0]])[:, None, :]
-        centres = (states[:, :3] - rot[:, :, 0] * cfg.arm.tcp)[
-            :, None, :
-        ]  # inside the wrist-roll servo
+        palm = states[:, :3] - rot[:, :, 0] * cfg.arm.tcp  # the wrist-roll servo's centre
+        centres = palm[:, None, :]
         ambient = 0.3 * scenario.light_scale * float(rng.uniform(0.8, 1.2))
         xml = sb.to_xml(
             extent=3.0,

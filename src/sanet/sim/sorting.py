@@ -167,6 +167,7 @@ class SortingPlanner(ArmMotion):
         self.plan.events.append((self.t, "release", k))
 
     def ready(self, side: int) -> None:
+        """Go to a ready pose over the work area on ``side`` and wait there a moment."""
         goal = self.ready_pose(side)
         height = max(goal[2], self.state[2])
         self.travel(goal[:3], goal[3], goal[4], height=height, prefer="first")
