@@ -53,3 +53,30 @@ def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch
 def test_bad_arguments_exit_nonzero(argv):
     with pytest.raises(SystemExit):
         main(argv)
+
+
+def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, monkeypatch):
+    import shutil
+
+    import sanet.cli.common as common
+
+    monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
+    run = tmp_path / "run"
+    assert main(["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
+                 "--no-progress"]) == 0  # fmt: skip
+    ep = synthetic_dataset / "episodes" / "ep_00000"
+    folder = tmp_path / "frames"
+    for sub in ("rgb", "depth", "background"):  # the empty scene, as a lab would record it
+        shutil.copytree(ep / sub, folder / sub)
+    out = tmp_path / "p.jsonl"
+    assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 0
+    rows = [json.loads(x) for x in out.read_text().splitlines()]
+    assert {r["frame"] for r in rows} == set(range(14))  # every frame has a row
+    assert all(not r["found"] for r in rows if r["frame"] < 2)  # no 3-frame sequence yet
+    found = [r for r in rows if r["found"]]
+    assert found and all(
+        r["action"] in ("forward", "stop", "turn_left", "turn_right") for r in found
+    )
+    (folder / "depth" / "000003.png").unlink()
+    assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 2
+    assert "same file names" in capsys.readouterr().err
