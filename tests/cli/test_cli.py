@@ -80,3 +80,13 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
     (folder / "depth" / "000003.png").unlink()
     assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 2
     assert "same file names" in capsys.readouterr().err
+
+
+def test_generate_overrides_parse_and_reject_unknown_keys(tmp_path, capsys):
+    from sanet.cli.generate import parse_overrides
+
+    assert parse_overrides(["vantages=west_end,east_end", "camera_jitter=0.1", 'marker_rgb=[1, 0, 0]']) == {
+        "vantages": ["west_end", "east_end"], "camera_jitter": 0.1, "marker_rgb": [1, 0, 0]}  # fmt: skip
+    assert main(["generate", "patrol", "--out", str(tmp_path / "g"), "--set", "bogus=1"]) == 2
+    assert "unknown option(s) ['bogus']" in capsys.readouterr().err
+    assert not (tmp_path / "g").exists()

@@ -59,6 +59,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--resume", action="store_true", help="complete an interrupted generation in --out"
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a world config field (JSON value, or a comma list), e.g. "
+        "--set vantages=west_end,east_end; recorded in meta.json",
+    )
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """``KEY=VALUE`` pairs to a dict: VALUE as JSON when it parses, a list if it has commas."""
+    import json
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value.split(",") if "," in value else value
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         scenario=args.scenario,
         sensor=SensorConfig(width=args.width, height=args.height),
+        world_config=parse_overrides(args.set),
     )
     opts = RunOptions(
         workers=args.workers,
