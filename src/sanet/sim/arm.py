@@ -35,7 +35,7 @@ class ArmGeometry:
 
     ``shoulder_height``: shoulder axis above the mounting surface; ``upper``/``fore``:
     shoulder-elbow and elbow-wrist distances; ``hand``: wrist pitch axis to the roll
-    joint; ``tcp``: roll joint to the tool centre point (1.4 cm inside the fingertips).
+    joint; ``tcp``: roll joint to the tool centre point, ``tcp_inset`` inside the fingertips.
     ``max_fold`` bounds the elbow (and wrist) bend so links do not fold into each other.
     """
 
@@ -45,6 +45,7 @@ class ArmGeometry:
     hand: float = 0.03
     tcp: float = 0.06
     finger_length: float = 0.044
+    tcp_inset: float = 0.014  # the tool centre point lies this far inside the fingertips
     finger_open: float = 0.026  # m per finger from the centre line, fully open
     finger_thickness: float = 0.004  # half thickness: a finger touching an object sits this far out
     max_fold: float = math.radians(158.0)
@@ -52,7 +53,7 @@ class ArmGeometry:
 
     def __post_init__(self) -> None:
         lengths = (self.shoulder_height, self.upper, self.fore, self.hand, self.tcp)
-        if min(lengths) <= 0 or self.finger_length <= 0 or self.finger_open <= 0:
+        if min(lengths) <= 0 or min(self.finger_length, self.finger_open, self.tcp_inset) <= 0:
             raise ValueError(f"arm lengths must be positive, got {lengths}")
         if not math.radians(90) < self.max_fold < math.pi:
             raise ValueError("max_fold must be between 90 and 180 degrees")
@@ -241,7 +242,7 @@ def arm_xml(
             )
         ]
 
-    fl, f0 = geo.finger_length, geo.tcp - geo.finger_length + 0.014  # fingers start here
+    fl, f0 = geo.finger_length, geo.tcp - geo.finger_length + geo.tcp_inset  # fingers start here
     finger = [
         geom(type="box", size=(fl / 2, 0.004, 0.011), pos=(fl / 2, 0, 0), rgba=bracket),
         geom(

@@ -23,6 +23,8 @@ import numpy as np
 from sanet.sim.arm import ArmGeometry, Unreachable, forward, hand_rotation, inverse, joint_points
 
 DOWN, LEVEL, UP = -math.pi / 2, 0.0, math.pi / 2
+AXIS_CLEARANCE = 0.055  # m the tool keeps from the base axis (the base is 5 cm in radius)
+TABLE_CLEARANCE = 0.03  # m the elbow and wrist axes keep above the table (servos are 5 cm)
 
 
 @dataclass(frozen=True)
@@ -138,11 +140,9 @@ class ArmMotion:
         except Unreachable:
             return False
         elbow, wrist = joint_points(self.geo, q, self.base)
-        tip = s[:, :3] + 0.014 * forward(self.geo, q, self.base)[1][:, :, 0]
-        table = self.base[2]
-        return bool(
-            min(elbow[:, 2].min(), wrist[:, 2].min()) >= table + 0.03 and tip[:, 2].min() >= table
-        )
+        tip = s[:, :3] + self.geo.tcp_inset * forward(self.geo, q, self.base)[1][:, :, 0]
+        joints_z = min(elbow[:, 2].min(), wrist[:, 2].min())
+        return bool(joints_z >= self.base[2] + TABLE_CLEARANCE and tip[:, 2].min() >= self.base[2])
 
     # -- primitive moves -----------------------------------------------------------------------
     def _push(self, target: np.ndarray, dt: float) -> None:
@@ -184,7 +184,7 @@ class ArmMotion:
         out = []
         for via in options:
             xy = [(ax, ay), *via, (bx, by)]
-            if not all(_clear(u, v, 0.055) for u, v in zip(xy, xy[1:], strict=False)):
+            if not all(_clear(u, v, AXIS_CLEARANCE) for u, v in zip(xy, xy[1:], strict=False)):
                 continue
             pts = [p.copy(), np.array([*p[:2], height])]
             pts += [np.array([x + base[0], y + base[1], height]) for x, y in via]
@@ -219,14 +219,13 @@ class ArmMotion:
         grip = start[5] if grip is None else grip
         phis = [phi] if isinstance(phi, (int, float)) else list(phi)
         self.rng.shuffle(phis)
-        # each pointing can be reached turning either way: the shorter first
-        phis = [
-            c
-            for p in phis
-            for c in sorted((p, p - 2 * math.pi, p + 2 * math.pi), key=lambda c: abs(c - start[3]))[
+
+        def both_ways(p: float) -> list[float]:  # each pointing, turning either way: shorter first
+            return sorted((p, p - 2 * math.pi, p + 2 * math.pi), key=lambda c: abs(c - start[3]))[
                 :2
             ]
-        ]
+
+        phis = [c for p in phis for c in both_ways(p)]
         for path in self.paths(goal, self.state[2] if height is None else height):
             for target in phis:
                 for chain in self._chains(start, path, np.array([target, roll]), grip, prefer):
