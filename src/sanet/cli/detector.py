@@ -20,7 +20,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--lr", type=float, default=2e-3)
     t.add_argument("--val-fraction", type=float, default=0.25, help="episodes held out")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
+    t.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="torch threads (0: torch default; 1 is much faster on a busy CPU)",
+    )
     t.add_argument("--onnx", action="store_true", help="also export OUT/model.onnx")
     e = sub.add_parser("evaluate", help="AP50, mean IoU and ms/frame of a detector")
     e.add_argument("data", help="data set directory")

@@ -8,8 +8,8 @@ No pretrained weights can be downloaded here, so every network is built with
 * ``ssdlite`` — SSDlite with a MobileNetV3-Large backbone (reduced tail), as
   torchvision's SSDlite320 but run at the frames' own size (320 x 240 is not stretched
   to 320 x 320, which saves a quarter of the work): fast on a CPU.
-* ``fcos`` — FCOS (anchor-free) over a MobileNetV3-Large FPN with a 2-conv head, at the
-  input's own resolution: the alternative that was compared.
+* ``fcos`` — FCOS (anchor-free) over a MobileNetV3-Large FPN at strides 8-64 with a
+  2-conv head, at the input's own resolution: the alternative that was compared.
 
 ``in_chans = 3`` feeds RGB (the paper's YOLO detector used RGB only); ``in_chans = 4``
 adds depth as a fourth channel (metres / ``max_depth``), replacing the first
@@ -57,6 +57,7 @@ class TrainedDetectorConfig:
         max_depth: metres mapped to 1.0 in the depth channel.
         max_detections: most detections reported per frame.
         width_mult: MobileNetV3 channel multiplier.
+        fpn_channels: width of FCOS's feature pyramid and head.
         anchor_scales: SSD's smallest and largest default box, as fractions of the image
             (torchvision's 0.2-0.95; 0.07-0.6, sized for the patrollers far down the
             hallway, measured worse: held-out AP50 0.43 against 0.59).
@@ -71,6 +72,7 @@ class TrainedDetectorConfig:
     max_detections: int = 20
     width_mult: float = 1.0
     anchor_scales: tuple[float, float] = (0.2, 0.95)
+    fpn_channels: int = 96
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -84,6 +86,8 @@ class TrainedDetectorConfig:
         lo, hi = self.anchor_scales
         if not 0.0 < lo < hi <= 1.0:
             raise ValueError(f"anchor_scales must be 0 < min < max <= 1, got {self.anchor_scales}")
+        if self.fpn_channels < 8:
+            raise ValueError(f"fpn_channels must be >= 8, got {self.fpn_channels}")
         if not 0.1 <= self.width_mult <= 2.0:
             raise ValueError(f"width_mult must be in [0.1, 2], got {self.width_mult}")
         if self.max_depth <= 0 or self.max_detections < 1:
@@ -160,14 +164,36 @@ def build_ssdlite(cfg: TrainedDetectorConfig) -> nn.Module:
     return _widen_input(model, cfg.in_chans)
 
 
-def build_fcos(cfg: TrainedDetectorConfig) -> nn.Module:
-    from torchvision.models.detection.anchor_utils import AnchorGenerator
-    from torchvision.models.detection.backbone_utils import _mobilenet_extractor
-    from torchvision.models.detection.fcos import FCOS, FCOSHead
+def _last_block_per_stride(features: nn.Sequential, strides: tuple[int, ...]) -> list[int]:
+    """Index of the last block of ``features`` at each output stride (found by a dry run)."""
+    x = torch.zeros(1, 3, 64, 64)
+    last: dict[int, int] = {}
+    with torch.no_grad():
+        for i, block in enumerate(features):
+            x = block(x)
+            last[64 // x.shape[-1]] = i
+    return [last[s] for s in strides]
 
-    backbone = _mobilenet_extractor(_mobilenet(cfg.width_mult), True, 6)
-    # the FPN returns strides 16 and 32 plus a max-pooled level (stride 64)
-    anchors = AnchorGenerator(sizes=((32,), (64,), (128,)), aspect_ratios=((1.0,),) * 3)
+
+def build_fcos(cfg: TrainedDetectorConfig) -> nn.Module:
+    """FCOS over a MobileNetV3 FPN with levels at strides 8, 16, 32 (+ a pooled 64).
+
+    The stride-8 level is what finds patrollers far down the hallway (~15 px wide),
+    which SSDlite, whose finest map has stride 16, misses.
+    """
+    from torchvision.models.detection.anchor_utils import AnchorGenerator
+    from torchvision.models.detection.backbone_utils import BackboneWithFPN
+    from torchvision.models.detection.fcos import FCOS, FCOSHead
+    from torchvision.ops.feature_pyramid_network import LastLevelMaxPool
+
+    body = _mobilenet(cfg.width_mult).features
+    picks = _last_block_per_stride(body, (8, 16, 32))
+    backbone = BackboneWithFPN(
+        body, {str(k): str(v) for v, k in enumerate(picks)},
+        [body[k].out_channels for k in picks], cfg.fpn_channels, extra_blocks=LastLevelMaxPool(),
+    )  # fmt: skip
+    # one anchor point per location; its size sets the level's scale range in FCOS's matcher
+    anchors = AnchorGenerator(sizes=((8,), (16,), (32,), (64,)), aspect_ratios=((1.0,),) * 4)
     head = FCOSHead(backbone.out_channels, 1, 2, num_convs=2)
     h, w = cfg.image_size
     model = FCOS(
