@@ -112,7 +112,7 @@ def test_without_depth_the_depth_channel_is_ignored():
     a, b = outputs(cfg, frame, crops), outputs(cfg, f2, c2)
     assert not changed(a, b, a)
     model = SANet(PATROL, cfg)
-    assert model.coordinate.convs[0].in_channels == 3
+    assert model.coordinate.convs[0][0].in_channels == 3
     assert model.encoder.layers[0].module[0].in_channels == 3
     rgb_only = tiny(in_chans=3, use_depth=False)  # an RGB-only pipeline works too
     out = outputs(rgb_only, frame[:, :3], crops[:, :, :3])
@@ -125,7 +125,7 @@ def test_depth_mask_channel():
     x = model.prepare(frame)
     assert x.shape[1] == 5
     torch.testing.assert_close(x[:, 4], (frame[:, 3] > 0).float())
-    assert SANet(PATROL, tiny(depth_mask=False)).coordinate.convs[0].in_channels == 4
+    assert SANet(PATROL, tiny(depth_mask=False)).coordinate.convs[0][0].in_channels == 4
 
 
 def test_without_detection_the_network_is_unchanged():

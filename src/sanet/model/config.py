@@ -48,6 +48,9 @@ class ModelConfig:
         crop_pool: (kernel, stride) of the TD max-pool in the shared crop encoder.
         fc_dim: width of every fully connected layer.
         dropout: dropout probability after every hidden FC layer.
+        batch_norm: batch normalisation after every conv of the coordinate stream and the
+            crop encoder. Not in the paper; measured here to make training converge in a
+            few CPU epochs instead of stalling on the majority classes (see the README).
         depth_mask: append a depth-validity channel (1 where depth > 0) to every input,
             so the net can tell "no reading" (depth 0) from "very near".
         use_relative: ablation switch; False removes the relative-distance heads
@@ -73,6 +76,7 @@ class ModelConfig:
     crop_pool: tuple[int, int] = (4, 3)
     fc_dim: int = 256
     dropout: float = 0.25
+    batch_norm: bool = True
     depth_mask: bool = True
     use_relative: bool = True
     use_temporal: bool = True
@@ -104,7 +108,14 @@ class ModelConfig:
             raise ValueError("use_depth=True needs in_chans=4 (RGB-D inputs, depth last)")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout!r}")
-        for name in ("depth_mask", "use_relative", "use_temporal", "use_depth", "use_detection"):
+        for name in (
+            "batch_norm",
+            "depth_mask",
+            "use_relative",
+            "use_temporal",
+            "use_depth",
+            "use_detection",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
         self.feature_shapes()  # raises if any map collapses

@@ -21,6 +21,16 @@ def fc(in_dim: int, out_dim: int, dropout: float) -> nn.Sequential:
     return nn.Sequential(nn.Linear(in_dim, out_dim), nn.ReLU(inplace=True), nn.Dropout(dropout))
 
 
+def conv_block(
+    in_ch: int, out_ch: int, kernel: int | tuple[int, int], stride: int, batch_norm: bool
+) -> nn.Sequential:
+    """Conv ('same'-style padding) -> [BatchNorm] -> ReLU."""
+    kh, kw = (kernel, kernel) if isinstance(kernel, int) else kernel
+    conv = nn.Conv2d(in_ch, out_ch, (kh, kw), stride, (kh // 2, kw // 2), bias=not batch_norm)
+    norm = [nn.BatchNorm2d(out_ch)] if batch_norm else []
+    return nn.Sequential(conv, *norm, nn.ReLU(inplace=True))
+
+
 class CoordinateStream(nn.Module):
     """Full frame -> whole-image features and coordinate logits.
 
@@ -43,10 +53,7 @@ class CoordinateStream(nn.Module):
         pools = iter(config.coord_pools)
         for i in range(5):
             in_ch = config.net_in_chans if i == 0 else f
-            layers += [
-                nn.Conv2d(in_ch, f, (kh, kw), padding=(kh // 2, kw // 2)),
-                nn.ReLU(inplace=True),
-            ]
+            layers.append(conv_block(in_ch, f, (kh, kw), 1, config.batch_norm))
             if i in (0, 2, 4):  # pools after conv 1, 3, 5
                 k, s = next(pools)
                 layers.append(nn.MaxPool2d(k, s))

@@ -14,7 +14,7 @@ import torch
 from torch import Tensor, nn
 
 from sanet.model.config import ModelConfig
-from sanet.model.coordinate import fc
+from sanet.model.coordinate import conv_block, fc
 
 
 class TimeDistributed(nn.Module):
@@ -30,9 +30,8 @@ class TimeDistributed(nn.Module):
 
 
 def td_conv(in_ch: int, out_ch: int, config: ModelConfig) -> TimeDistributed:
-    k, s = config.crop_kernel, config.crop_stride
     return TimeDistributed(
-        nn.Sequential(nn.Conv2d(in_ch, out_ch, k, s, k // 2), nn.ReLU(inplace=True))
+        conv_block(in_ch, out_ch, config.crop_kernel, config.crop_stride, config.batch_norm)
     )
 
 
