@@ -1,16 +1,18 @@
 #!/usr/bin/env bash
 # The main job on built-in simulated data: set up (idempotent), generate a small
-# TurtleBot patrol data set, look at it, and 5-fold cross-validate SA-Net on it.
+# TurtleBot patrol data set (observed from 4 vantage points), look at it, and
+# 5-fold cross-validate SA-Net on it (episode split).
 # About 15 minutes on 2 CPU cores. OUT (default runs/main) holds everything.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export MUJOCO_GL=egl
 OUT=${OUT:-runs/main}
-EPISODES=${EPISODES:-10}
+EPISODES=${EPISODES:-12}
 FRAMES=${FRAMES:-150}
 S=.venv/bin/sanet
-$S generate patrol --episodes "$EPISODES" --out "$OUT/data" --frames "$FRAMES" --seed 0 --workers 2 --resume --no-progress
+$S generate patrol --episodes "$EPISODES" --out "$OUT/data" --frames "$FRAMES" --seed 0 \
+  --set vantages=west_end,east_end,west_corner,east_corner --workers 2 --resume --no-progress
 $S inspect "$OUT/data" --sheet "$OUT/contact_sheet.png"
 $S cv "$OUT/data" --folds 5 --size quick --epochs "${EPOCHS:-5}" --seed 0 --out "$OUT/cv" --no-progress
 echo "report: $OUT/cv/report.md, confusion matrices: $OUT/cv/confusion.png, data: $OUT/data"
