@@ -40,8 +40,7 @@ from sanet.sim.workcell import BIN_HALF
 from sanet.tasks import MANIPULATION, get_task
 
 SENSOR = SensorConfig(width=64, height=48)
-HAND_RADIUS = 0.055  # m: the hand surface seen at its centre pixel lies at most this far in front
-# of the centre (the wrist-roll servo's centre; the gripper servo's far corner is 5.7 cm from it)
+HAND_RADIUS = 0.055  # m from the hand's centre (the wrist-roll servo's) to its servos' far faces
 BASE = np.array([0.0, 0.0, MANIPULATION.origin[2]])
 
 
@@ -282,7 +281,7 @@ def test_end_effector_projects_into_its_box_with_matching_depth(dataset):
     cfg = small_config()
     world = ManipulationWorld()
     rs = RecordingSet(dataset)
-    checked = hits = 0
+    checked = 0
     for ep in rs.episodes():
         p = world.plan_episode(
             episode_rngs(0, ep.info["index"])[0],
@@ -300,18 +299,25 @@ def test_end_effector_projects_into_its_box_with_matching_depth(dataset):
             np.column_stack([r["X"], r["Y"], r["Z"]]),
         )
         uv, z = ep.camera.project(p.expert_centers[:, 0])
+        rows, cols = np.mgrid[: ep.camera.height, : ep.camera.width]
         for f in range(ep.num_frames):
             x1, y1, x2, y2 = r["x1"][f], r["y1"][f], r["x2"][f], r["y2"][f]
             assert x1 - 0.5 <= uv[f, 0] < x2 - 0.5 and y1 - 0.5 <= uv[f, 1] < y2 - 0.5, (ep.name, f)
             if r["visible"][f] < 0.9:
                 continue
-            u, v = np.rint(uv[f]).astype(int)
-            win = (slice(max(v - 1, 0), v + 2), slice(max(u - 1, 0), u + 2))
-            mask, depth = ep.mask(f)[win] == 1, ep.depth_mm(f)[win] / 1000.0
+            # the arm's pixels within the hand's projected radius: the hand's visible surface,
+            # which lies in front of its centre by at most the hand's radius
+            near = np.hypot(cols - uv[f, 0], rows - uv[f, 1]) <= ep.camera.fx * HAND_RADIUS / z[f]
+            depth = ep.depth_mm(f)[near & (ep.mask(f) == 1)] / 1000.0
+            assert len(depth) >= 5, (ep.name, f)
+            assert -HAND_RADIUS <= np.median(depth) - z[f] <= 0.0, (
+                ep.name,
+                f,
+                np.median(depth),
+                z[f],
+            )
             checked += 1
-            if mask.any():  # the surface seen there lies on the hand: in front of its centre
-                hits += -HAND_RADIUS <= np.median(depth[mask]) - z[f] <= 0.01
-    assert checked >= 10 and hits >= 0.85 * checked, (hits, checked)  # the rest: links in front
+    assert checked >= 15
 
 
 def test_same_seed_same_bytes(dataset, tmp_path):
