@@ -9,7 +9,7 @@ bash scripts/setup.sh
 export MUJOCO_GL=egl
 OUT=${OUT:-runs/main}
 EPISODES=${EPISODES:-12}
-FRAMES=${FRAMES:-150}
+FRAMES=${FRAMES:-100}
 S=.venv/bin/sanet
 $S generate patrol --episodes "$EPISODES" --out "$OUT/data" --frames "$FRAMES" --seed 0 \
   --set vantages=west_end,east_end,west_corner,east_corner --workers 2 --resume --no-progress
