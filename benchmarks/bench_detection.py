@@ -10,6 +10,18 @@ operating point's precision/recall/mean IoU, ms per frame (``detect`` only, not 
 decoding), and what the box source made of it for the sample cache: the fraction of
 labelled boxes that got a detected box (``found``) and how often the tracker's identity
 agreed with the per-frame match (``track agreement``).
+
+Measured (2 shared cores, 1 torch/ORT thread; 8-episode set ``--seed 1`` at 320 x 240,
+SSDlite trained 12 epochs on 160 frames of 6 episodes in 393 s; "held out" = its 2
+held-out episodes, "fresh" = 4 new episodes ``--seed 2``):
+
+    detector                 held out: AP50   IoU   ms     fresh: AP50   IoU   ms
+    ground truth                       1.000  1.000  0.05         1.000  1.000  0.05
+    mog2 (stored bg)                   0.988  0.932  4.1          0.953  0.949  4.1
+    mog2 (no depth)                    0.628  0.747  3.1          0.790  0.863  3.2
+    mog2 (median warm-up)              0.273  0.764  5.8          0.297  0.910  4.4
+    ssdlite eager                      0.639  0.792  41           0.431  0.795  39
+    ssdlite onnxruntime                0.639  0.792  12           0.431  0.795  13
 """
 
 from __future__ import annotations

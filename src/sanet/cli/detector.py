@@ -78,7 +78,7 @@ def _evaluate(a: argparse.Namespace) -> int:
     if a.detector == "gt":
         detector = lambda ep: GroundTruthDetector.for_episode(ep)  # noqa: E731
     else:
-        detector, _ = make_detector(a.detector, onnx=a.onnx)
+        detector, _ = make_detector(a.detector, onnx=a.onnx, threads=a.threads or None)
         if a.detector != "mog2":  # rank all detections for AP; report the operating point
             score_threshold = detector.config.score_threshold
             detector.min_score = 0.05

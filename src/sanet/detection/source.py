@@ -127,11 +127,13 @@ def detector_box_source(
     return source
 
 
-def make_detector(spec: str, onnx: bool = False, episode=None) -> tuple[Detector, str]:
+def make_detector(
+    spec: str, onnx: bool = False, episode=None, threads: int | None = None
+) -> tuple[Detector, str]:
     """A detector and a name for its boxes from ``"gt"``, ``"mog2"`` or a checkpoint folder.
 
     ``"gt"`` needs the ``episode`` whose labels it replays. ``onnx`` runs a checkpoint's
-    exported ``model.onnx`` with ONNX Runtime. The name (part of the sample cache key)
+    exported ``model.onnx`` with ONNX Runtime (``threads``: its intra-op threads). The name (part of the sample cache key)
     changes whenever the detector's config or weights change, so a cache is never
     reused for different boxes.
     """
@@ -156,7 +158,7 @@ def make_detector(spec: str, onnx: bool = False, episode=None) -> tuple[Detector
     if onnx:
         from sanet.detection.export import OnnxDetector
 
-        det: Detector = OnnxDetector.from_checkpoint(path)
+        det: Detector = OnnxDetector.from_checkpoint(path, threads)
     else:
         det = load_detector(path)
     return det, f"detector-{det.config.arch}-{digest}"

@@ -11,6 +11,14 @@ No pretrained weights can be downloaded here, so every network is built with
 * ``fcos`` — FCOS (anchor-free) over a MobileNetV3-Large FPN at strides 8-64 with a
   2-conv head, at the input's own resolution: the alternative that was compared.
 
+Measured on a generated patrol set (12 epochs on 160 frames of 6 episodes, held-out
+AP50 on 2 other episodes): SSDlite RGB 0.64 (IoU 0.79, 393 s to train, 41 ms/frame eager,
+12 ms ONNX Runtime); SSDlite RGB-D 0.55; SSDlite with small anchors (0.07-0.6) 0.43;
+FCOS 0.01 (its box regression had not converged in the same budget). SSDlite misses
+patrollers under ~45 px tall (its finest feature map has stride 16); MOG2 does far
+better on a static observer (0.99), so the trained detector is the choice only where
+other things move (people) or there is no stored background.
+
 ``in_chans = 3`` feeds RGB (the paper's YOLO detector used RGB only); ``in_chans = 4``
 adds depth as a fourth channel (metres / ``max_depth``), replacing the first
 convolution, which is free when training from scratch.
