@@ -109,3 +109,13 @@ def test_box_source_specs(synthetic_dataset):
     assert set(src(ep)) == {0, 1}
     with pytest.raises(FileNotFoundError):
         box_source("/nonexistent/detector")
+
+
+def test_stream_without_a_background_refuses_to_start(synthetic_dataset):
+    ep = RecordingSet(synthetic_dataset).episodes()[0]
+    with pytest.raises(ValueError, match="background"):
+        ExpertStream(Dropping(ep), CFG)
+    no_mask = SampleConfig(frame_size=(48, 64), crop=CFG.crop, mask_others=False)
+    stream = ExpertStream(Dropping(ep), no_mask)
+    results = [stream.step(ep.rgb(t), ep.depth_mm(t)) for t in range(3)]
+    assert results[-1].found and len(results[-1].inputs) == 2

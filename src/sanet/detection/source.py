@@ -241,7 +241,8 @@ class ExpertStream:
     """Detect, track and build per-expert inputs frame by frame (the live pipeline's front end).
 
     Until ``cfg.num_frames`` frames have been seen, results have detections but no
-    inputs (``found`` is False).
+    inputs (``found`` is False). Masking needs the background: without one (and
+    ``cfg.mask_others``) the stream refuses to start rather than fail mid-recording.
     """
 
     def __init__(
@@ -256,7 +257,13 @@ class ExpertStream:
         self.reset(background)
 
     def reset(self, background: Frame | None = None) -> None:
+        """Start a new recording (``background``: the scene without experts, for masking)."""
         self.background = background if background is not None else self.background
+        if self.cfg.mask_others and self.background is None:
+            raise ValueError(
+                "masking the other experts needs the stored background image; pass it, "
+                "or use SampleConfig(mask_others=False)"
+            )
         self.detector.reset(self.background)
         self.tracker.reset()
         self.history: deque[tuple[Frame, list[Detection]]] = deque(maxlen=self.cfg.num_frames)

@@ -9,6 +9,10 @@ targets of a frame are the label boxes of experts with ``visible >= min_visible`
 barely visible experts are neither taught as objects nor counted against the
 detector when it is evaluated (see :mod:`sanet.detection.metrics`).
 
+The paper trained a Faster R-CNN on 500 labelled frames and used its boxes to train
+YOLO (teacher to student). That is not offered here: in simulation every frame is
+labelled, so pseudo-labels cannot beat the labels; it was not measured.
+
 Augmentation: horizontal flips (a hallway seen mirrored is still a hallway) and a
 brightness/contrast jitter like the sensor's exposure changes.
 """
