@@ -111,11 +111,12 @@ def test_box_source_specs(synthetic_dataset):
         box_source("/nonexistent/detector")
 
 
-def test_stream_without_a_background_refuses_to_start(synthetic_dataset):
+def test_stream_without_a_background_learns_one_first(synthetic_dataset):
     ep = RecordingSet(synthetic_dataset).episodes()[0]
-    with pytest.raises(ValueError, match="background"):
-        ExpertStream(Dropping(ep), CFG)
+    stream = ExpertStream(Dropping(ep), CFG, warmup_frames=5)
+    results = [stream.step(ep.rgb(t), ep.depth_mm(t)) for t in range(7)]
+    assert [r.found for r in results] == [False] * 4 + [True] * 3  # nothing until it has one
+    assert stream.background is not None and len(results[-1].inputs) == 2
     no_mask = SampleConfig(frame_size=(48, 64), crop=CFG.crop, mask_others=False)
-    stream = ExpertStream(Dropping(ep), no_mask)
-    results = [stream.step(ep.rgb(t), ep.depth_mm(t)) for t in range(3)]
-    assert results[-1].found and len(results[-1].inputs) == 2
+    stream = ExpertStream(Dropping(ep), no_mask)  # masking off: no background needed
+    assert [stream.step(ep.rgb(t), ep.depth_mm(t)).found for t in range(3)] == [False, False, True]

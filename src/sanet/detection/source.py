@@ -35,7 +35,7 @@ from scipy.optimize import linear_sum_assignment
 from sanet.data.dataset import BoxSource, gt_boxes
 from sanet.data.samples import SampleConfig, build_sample
 from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou, valid_box
-from sanet.detection.crop import Box
+from sanet.detection.crop import Box, median_background
 from sanet.detection.metrics import run_detector
 from sanet.detection.tracking import IoUTracker, TrackerConfig, track_episode
 
@@ -241,8 +241,9 @@ class ExpertStream:
     """Detect, track and build per-expert inputs frame by frame (the live pipeline's front end).
 
     Until ``cfg.num_frames`` frames have been seen, results have detections but no
-    inputs (``found`` is False). Masking needs the background: without one (and
-    ``cfg.mask_others``) the stream refuses to start rather than fail mid-recording.
+    inputs (``found`` is False). Masking needs the scene's background: without a stored
+    one (and with ``cfg.mask_others``), the first ``warmup_frames`` frames are collected
+    and their per-pixel median becomes the background; until then no inputs are made.
     """
 
     def __init__(
@@ -251,26 +252,36 @@ class ExpertStream:
         cfg: SampleConfig,
         background: Frame | None = None,
         tracker: TrackerConfig | None = None,
+        warmup_frames: int = 30,
     ):
+        if warmup_frames < 1:
+            raise ValueError(f"warmup_frames must be >= 1, got {warmup_frames}")
         self.detector, self.cfg, self.background = detector, cfg, background
         self.tracker = IoUTracker(tracker)
+        self.warmup_frames = warmup_frames
         self.reset(background)
 
     def reset(self, background: Frame | None = None) -> None:
         """Start a new recording (``background``: the scene without experts, for masking)."""
         self.background = background if background is not None else self.background
-        if self.cfg.mask_others and self.background is None:
-            raise ValueError(
-                "masking the other experts needs the stored background image; pass it, "
-                "or use SampleConfig(mask_others=False)"
-            )
         self.detector.reset(self.background)
         self.tracker.reset()
         self.history: deque[tuple[Frame, list[Detection]]] = deque(maxlen=self.cfg.num_frames)
+        self._warmup: list[Frame] = []
+
+    @property
+    def needs_background(self) -> bool:
+        return self.cfg.mask_others and self.background is None
 
     def step(self, rgb: np.ndarray, depth: np.ndarray) -> FrameResult:
         dets = self.tracker.update(self.detector.detect(rgb, depth))
         self.history.append(((rgb, depth), dets))
+        if self.needs_background:
+            self._warmup.append((rgb, depth))
+            if len(self._warmup) < self.warmup_frames:
+                return FrameResult(dets)
+            self.background = median_background(self._warmup)
+            self._warmup = []
         if len(self.history) < self.cfg.num_frames or not dets:
             return FrameResult(dets)
         frames = [f for f, _ in self.history]
