@@ -88,6 +88,10 @@ class PatrolConfig:
     marker_rgb: tuple[float, float, float] = (0.95, 0.42, 0.08)
     wall_height: float = 2.4
     shadows: bool = False  # real shadows cost ~3x render time on a CPU; robots get blob shadows
+    # None: a new hallway look (textures, colours, lights, fixtures) every episode (domain
+    # randomisation); an int: one building for the whole data set, drawn from this seed,
+    # as in a lab that records in one hallway (camera, exposure and motion still vary).
+    appearance_seed: int | None = None
 
     def __post_init__(self) -> None:
         unknown = set(self.vantages) - set(VANTAGES)
@@ -170,7 +174,8 @@ class PatrolWorld:
         times = np.arange(frames) / fps
         duration = float(times[-1]) + 1.0
         sb = SceneBuilder("patrol")
-        build_hallway(sb, task, rng, cfg.wall_height, scenario.light_scale, cfg.shadows)
+        look = rng if cfg.appearance_seed is None else np.random.default_rng(cfg.appearance_seed)
+        build_hallway(sb, task, look, cfg.wall_height, scenario.light_scale, cfg.shadows)
 
         family, routes = patrol_routes(rng, cfg.route_families)
         taken = {c for r in routes for c in r.cells}
