@@ -15,6 +15,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", required=True, help="output directory: fold*/, cv.json, report.md, confusion.png"
     )
+    p.add_argument(
+        "--only-folds", type=int, nargs="+", help="run only these folds of the same split"
+    )
     add_run_arguments(p)
 
 
@@ -23,9 +26,9 @@ def run(a: argparse.Namespace) -> int:
     from sanet.training.cv import cross_validate
     from sanet.training.report import write_cv_outputs
 
-    cross_validate(
-        a.data, run_config_from_args(a), a.out, folds=a.folds, progress=not a.no_progress
-    )
+    run_cfg = run_config_from_args(a)
+    progress = not a.no_progress
+    cross_validate(a.data, run_cfg, a.out, a.folds, progress=progress, only_folds=a.only_folds)
     cv = json.loads((Path(a.out) / "cv.json").read_text())
     report = write_cv_outputs(cv, RecordingSet(a.data).task, a.out)
     print(report.read_text())
