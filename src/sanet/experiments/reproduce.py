@@ -22,7 +22,7 @@ import json
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +103,18 @@ ABLATION_CLAIMS = {
 }
 
 
+# The lab-like hallway the main job uses: one building (appearance seed), four vantage
+# points looking along the corridor, an observer parked at marked spots (little jitter).
+LAB_HALLWAY: dict[str, Any] = {
+    "vantages": ["west_end", "east_end", "west_corner", "east_corner"],
+    "appearance_seed": 0,
+    "camera_height": [0.7, 0.8],
+    "yaw_jitter_deg": 2.0,
+    "tilt_jitter_deg": 1.0,
+    "camera_jitter": 0.02,
+}
+
+
 @dataclass
 class ReproduceConfig:
     """Sizes of a reproduction run. ``quick()`` is small enough for CI."""
@@ -120,6 +132,9 @@ class ReproduceConfig:
     two_stream_epochs: int = 6
     workers: int = 2
     ablations: tuple[str, ...] = tuple(ABLATIONS)
+    patrol_world: dict[str, Any] = field(
+        default_factory=lambda: dict(LAB_HALLWAY)
+    )  # every patrol set
 
     def __post_init__(self) -> None:
         if self.patrol_episodes < self.folds:
@@ -193,7 +208,8 @@ class Reproduction:
         out = {}
         for name, world, scenario, episodes, seed in sets:
             g = GeneratorConfig(world=world, episodes=episodes, frames=c.frames, seed=seed, scenario=scenario,
-                                sensor=SensorConfig(width=c.width, height=c.height))  # fmt: skip
+                                sensor=SensorConfig(width=c.width, height=c.height),
+                                world_config=dict(c.patrol_world) if world == "patrol" else {})  # fmt: skip
             out[name] = generate(
                 self.data(name),
                 g,
