@@ -3,7 +3,8 @@
 # TurtleBot patrol data set (one hallway, observed from 4 vantage points with little
 # camera jitter, as an observer parked at marked spots), look at it, and
 # 5-fold cross-validate SA-Net on it (episode split).
-# About 15 minutes on 2 CPU cores. OUT (default runs/main) holds everything.
+# About 15-25 minutes on 2 CPU cores (23 min measured on shared cores).
+# OUT (default runs/main) holds everything.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
