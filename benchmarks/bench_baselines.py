@@ -8,27 +8,14 @@ on a synthetic 320 x 240 frame with two marker blobs. Every number comes from on
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from collections.abc import Callable
 
 import numpy as np
 import torch
+from timing import median_seconds
 
 from sanet.experiments.baselines.centroid import CentroidConfig, detect_blobs, rgb_to_lab
 from sanet.experiments.baselines.flow import sequence_flow
 from sanet.experiments.baselines.two_stream import TwoStreamConfig, TwoStreamNet
-
-
-def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def frames(data: str | None) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -7,13 +7,11 @@ config comes from the same run, so the ONNX/eager ratio compares like with like.
 from __future__ import annotations
 
 import argparse
-import statistics
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from timing import median_seconds
 
 from sanet.model import ModelConfig, SANet, multitask_loss
 from sanet.model.export import OnnxSANet, export_onnx
@@ -30,17 +28,6 @@ def inputs(cfg: ModelConfig, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
     frame = torch.rand(batch, cfg.in_chans, *cfg.frame_size, generator=g)
     crops = torch.rand(batch, cfg.seq_len, cfg.in_chans, *cfg.crop_size, generator=g)
     return frame, crops
-
-
-def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def bench(name: str, cfg: ModelConfig, repeats: int) -> None:
