@@ -40,11 +40,11 @@ from typing import Any
 import numpy as np
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 from torch import nn
 
-from sanet.data.format import atomic_write_text
 from sanet.detection.base import Detection, Frame
+from sanet.model.io import write_checkpoint_folder
 
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
@@ -285,17 +285,7 @@ def save_detector(
     path = Path(path_dir)
     meta = {"format_version": FORMAT_VERSION, "kind": "sanet-detector",
             "detector": config.to_dict(), "extra": extra or {}}  # fmt: skip
-    try:
-        text = json.dumps(meta, indent=2, sort_keys=True)
-    except TypeError as e:
-        raise ValueError(f"detector checkpoint extra must be JSON-serialisable: {e}") from e
-    path.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    tmp = path / (WEIGHTS_NAME + ".tmp")
-    save_file(state, str(tmp), metadata={"format": "pt"})
-    os.replace(tmp, path / WEIGHTS_NAME)
-    atomic_write_text(path / CONFIG_NAME, text + "\n")
-    return path
+    return write_checkpoint_folder(path, model, meta)
 
 
 def read_detector_config(path_dir: str | os.PathLike) -> tuple[TrainedDetectorConfig, dict]:

@@ -17,6 +17,7 @@ from typing import Any
 
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
+from torch import nn
 
 from sanet.model.config import ModelConfig
 from sanet.model.sanet import SANet
@@ -25,6 +26,30 @@ from sanet.tasks.spec import TaskSpec
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
 FORMAT_VERSION = 1
+
+
+def write_checkpoint_folder(
+    path_dir: str | os.PathLike, model: nn.Module, meta: dict[str, Any]
+) -> Path:
+    """Weights to ``model.safetensors``, then ``meta`` to ``config.json``, each atomically.
+
+    Shared by SA-Net and detector checkpoints. ``meta`` must be JSON-serialisable; the
+    check happens before anything is written.
+    """
+    path = Path(path_dir)
+    try:
+        text = json.dumps(meta, indent=2, sort_keys=True)
+    except TypeError as e:
+        raise ValueError(f"checkpoint extra must be JSON-serialisable: {e}") from e
+    path.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    weights_tmp = path / (WEIGHTS_NAME + ".tmp")
+    save_file(state, str(weights_tmp), metadata={"format": "pt"})
+    os.replace(weights_tmp, path / WEIGHTS_NAME)
+    config_tmp = path / (CONFIG_NAME + ".tmp")
+    config_tmp.write_text(text + "\n", encoding="utf-8")
+    os.replace(config_tmp, path / CONFIG_NAME)
+    return path
 
 
 def save_checkpoint(
@@ -47,19 +72,7 @@ def save_checkpoint(
         "model": config.to_dict(),
         "extra": extra or {},
     }
-    try:
-        text = json.dumps(meta, indent=2, sort_keys=True)
-    except TypeError as e:
-        raise ValueError(f"checkpoint extra must be JSON-serialisable: {e}") from e
-
-    path.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    weights_tmp = path / (WEIGHTS_NAME + ".tmp")
-    save_file(state, str(weights_tmp), metadata={"format": "pt"})
-    os.replace(weights_tmp, path / WEIGHTS_NAME)
-    config_tmp = path / (CONFIG_NAME + ".tmp")
-    config_tmp.write_text(text + "\n", encoding="utf-8")
-    os.replace(config_tmp, path / CONFIG_NAME)
+    write_checkpoint_folder(path, model, meta)
     return path
 
 
