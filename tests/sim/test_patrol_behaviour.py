@@ -30,8 +30,21 @@ SENSOR = SensorConfig(width=64, height=48)
 def plan(index, scenario="typical", frames=300, seed=0, config=None):
     world = PatrolWorld(config)
     return world.plan_episode(
-        episode_rngs(seed, index)[0], frames, 10.0, get_scenario(scenario), SENSOR
+        episode_rngs(seed, index)[0], frames, 10.0, get_scenario(scenario), SENSOR, index=index
     )
+
+
+def test_cycled_vantages_are_dealt_evenly():
+    names = ("west_end", "east_end", "west_corner", "east_corner")
+    cfg = PatrolConfig(vantages=names, vantage_order="cycle")
+    got = [plan(i, frames=20, config=cfg).info["vantage"] for i in range(12)]
+    counts = collections.Counter(got)
+    assert set(counts) == set(names) and max(counts.values()) - min(counts.values()) <= 2, counts
+    # the same episode in "random" mode draws its own vantage, from the same routes
+    rand = plan(5, frames=20, config=PatrolConfig(vantages=names))
+    assert rand.info["routes"] == plan(5, frames=20, config=cfg).info["routes"]
+    with pytest.raises(ValueError, match="vantage_order"):
+        PatrolConfig(vantage_order="round_robin")
 
 
 def test_routes_turn_one_way():

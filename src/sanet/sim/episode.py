@@ -177,7 +177,9 @@ def write_episode(
     """Plan, render, label and write episode ``index`` of ``cfg`` into ``root``."""
     world_rng, noise_rng = episode_rngs(cfg.seed, index)
     s = cfg.sensor
-    plan = world.plan_episode(world_rng, cfg.frames, cfg.fps, get_scenario(cfg.scenario), s)
+    plan = world.plan_episode(
+        world_rng, cfg.frames, cfg.fps, get_scenario(cfg.scenario), s, index=index
+    )
     model = compile_model(plan.xml, plan.files)
     data = mujoco.MjData(model)
     anim = plan.animation.bind(model)

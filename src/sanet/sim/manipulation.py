@@ -155,7 +155,9 @@ class ManipulationWorld:
         fps: float,
         scenario: ScenarioConfig,
         sensor: SensorConfig,
+        index: int = 0,
     ) -> EpisodePlan:
+        del index  # every episode draws its own view
         cfg, task, table_z = self.config, self.task, self.task.origin[2]
         times = np.arange(frames) / fps
         colours = [

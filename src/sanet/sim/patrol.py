@@ -80,6 +80,10 @@ class PatrolConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     walker: WalkerConfig = field(default_factory=WalkerConfig)
     vantages: tuple[str, ...] = tuple(VANTAGES)
+    # "random": each episode draws its vantage; "cycle": episode i takes vantages[i % n]
+    # (or the next one free of its routes), so every vantage gets its share of episodes,
+    # which small data sets split by vantage need (each test vantage also seen in training).
+    vantage_order: str = "random"
     route_families: tuple[str, ...] = ROUTE_FAMILIES
     camera_height: tuple[float, float] = (0.5, 1.0)
     camera_jitter: float = 0.04  # m, position
@@ -98,6 +102,10 @@ class PatrolConfig:
         if not self.vantages or unknown:
             raise ValueError(
                 f"vantages must be a non-empty subset of {list(VANTAGES)}, got {self.vantages}"
+            )
+        if self.vantage_order not in ("random", "cycle"):
+            raise ValueError(
+                f"vantage_order must be 'random' or 'cycle', got {self.vantage_order!r}"
             )
         if not self.route_families or set(self.route_families) - set(ROUTE_FAMILIES):
             raise ValueError(
@@ -169,6 +177,7 @@ class PatrolWorld:
         fps: float,
         scenario: ScenarioConfig,
         sensor: SensorConfig,
+        index: int = 0,
     ) -> EpisodePlan:
         cfg, task = self.config, self.task
         times = np.arange(frames) / fps
@@ -221,7 +230,13 @@ class PatrolWorld:
                 f"no vantage point of {cfg.vantages} is free of the {family} routes"
                 + (" and the walking human" if scenario.human else "")
             )
-        info["vantage"] = vantage_name = free_vantages[int(rng.integers(len(free_vantages)))]
+        pick = int(rng.integers(len(free_vantages)))  # drawn in both modes: same rng stream
+        if cfg.vantage_order == "cycle":
+            n = len(cfg.vantages)
+            turn = [cfg.vantages[(index + j) % n] for j in range(n)]
+            free_vantages = [v for v in turn if v in free_vantages]
+            pick = 0
+        info["vantage"] = vantage_name = free_vantages[pick]
         view = self._observer(vantage_name, rng)
         sb.add(camera_xml(CAMERA, view.T_world_camera, sensor))
         lo, hi = scenario.distractor_boxes

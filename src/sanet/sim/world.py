@@ -129,8 +129,13 @@ class World(Protocol):
         fps: float,
         scenario: ScenarioConfig,
         sensor: SensorConfig,
+        index: int = 0,
     ) -> EpisodePlan:
-        """A new random episode: scene, observer view and motion for ``frames`` frames."""
+        """A new random episode: scene, observer view and motion for ``frames`` frames.
+
+        ``index`` is the episode's number in its data set; a world may use it to deal
+        something out evenly over episodes (the patrol world's ``vantage_order="cycle"``).
+        """
         ...
 
 
