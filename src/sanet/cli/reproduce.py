@@ -14,12 +14,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--quick", action="store_true", help="tiny sizes (minutes; for CI and smoke tests)"
     )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--episodes", type=int, help="typical patrol episodes (default 30; quick 6)")
-    p.add_argument("--frames", type=int, help="frames per episode (default 200; quick 40)")
+    p.add_argument("--episodes", type=int, help="typical patrol episodes (default 40; quick 6)")
+    p.add_argument("--frames", type=int, help="frames per episode (default 50; quick 40)")
+    p.add_argument("--fps", type=float, help="frame rate of the generated sets (default 3 Hz)")
     p.add_argument("--folds", type=int, help="cross-validation folds (default 5; quick 3)")
+    p.add_argument("--ablation-folds", type=int,
+                   help="run the ablations on the first N folds only (default 3; quick 2)")  # fmt: skip
     p.add_argument("--epochs", type=int, help="SA-Net epochs per fold (default 8; quick 1)")
     p.add_argument("--manipulation-episodes", type=int, help="0 skips the manipulation task")
     p.add_argument("--workers", type=int, default=2, help="generator worker processes")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="steps run at once in separate processes, one thread each (e.g. 2 on 2 cores)")  # fmt: skip
     p.add_argument("--progress", action="store_true", help="show progress bars")
 
 
@@ -28,9 +33,11 @@ def run(a: argparse.Namespace) -> int:
 
     cfg = ReproduceConfig.quick(a.seed) if a.quick else ReproduceConfig(seed=a.seed)
     over = {"patrol_episodes": a.episodes, "frames": a.frames, "folds": a.folds, "epochs": a.epochs,
-            "manipulation_episodes": a.manipulation_episodes, "workers": a.workers}  # fmt: skip
+            "fps": a.fps, "ablation_folds": a.ablation_folds, "manipulation_episodes": a.manipulation_episodes, "workers": a.workers}  # fmt: skip
     cfg = dataclasses.replace(cfg, **{k: v for k, v in over.items() if v is not None})
-    report = Reproduction(a.out, cfg, progress=a.progress).run_all()
+    if a.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
+    report = Reproduction(a.out, cfg, progress=a.progress).run_all(jobs=a.jobs)
     print(report.read_text())
     print(f"report: {report}")
     return 0

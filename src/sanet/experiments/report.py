@@ -31,6 +31,22 @@ def episodes_summary(per_episode: dict[str, dict[str, float]]) -> dict[str, dict
     return out
 
 
+def folds_summary(
+    per_fold: dict[str, dict[str, float]], folds: list[str]
+) -> dict[str, dict[str, float]]:
+    """Mean and std (percent) of per-fold accuracies over the given folds only."""
+    return episodes_summary({f: per_fold[f] for f in folds if f in per_fold})
+
+
+def paired_change(full: dict[str, dict[str, float]], ablated: dict[str, dict[str, float]],
+                  head: str) -> tuple[float, float, int] | None:  # fmt: skip
+    """Ablated minus full accuracy (points), mean and std over the folds both ran."""
+    common = sorted(set(full) & set(ablated))
+    d = [100 * (ablated[f][head] - full[f][head]) for f in common
+         if head in full[f] and head in ablated[f]]  # fmt: skip
+    return (float(np.mean(d)), float(np.std(d)), len(d)) if d else None
+
+
 def _mean(s: dict[str, Any] | None, h: str) -> float | None:
     return None if not s or h not in s else s[h]["mean"]
 
@@ -71,19 +87,30 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     lines.append(markdown_table(rows))
 
     lines.append("## Table 3: ablations (patrolling)\n")
-    rows = [("Patrolling", "SA-Net full (ours)", full)]
+    full_folds = r["sanet_patrol"].get("per_fold", {})
+    abl_folds = sorted(
+        {f for res in r["ablations"].values() for f in res.get("per_fold", {})}, key=int
+    )
+    same = folds_summary(full_folds, abl_folds) if full_folds and abl_folds else full
+    tag = f"folds {', '.join(abl_folds)}" if abl_folds else "all folds"
+    lines.append(f"Each ablation is the same model with one switch off, trained and tested on the "
+                 f"same episodes as SA-Net ({tag} of the split).\n")  # fmt: skip
+    rows = [("Patrolling", f"SA-Net full (ours, {tag})", same)]
     for a, res in r["ablations"].items():
         rows.append(("Patrolling", f"w/o {a[3:]} (ours)", res["summary"]))
         rows.append(("Patrolling", f"w/o {a[3:]} (paper)", paper_summary(PAPER_ABLATIONS[a])))
     lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
-    lines.append("Does each ablation lower the heads the paper says it lowers (by more than "
-                 f"{MARGIN:.0f} point)?\n")  # fmt: skip
+    lines.append("Does each ablation lower the heads the paper says it lowers? Change = ablated minus "
+                 f"full, paired by fold (mean ± std); it holds if the mean drop exceeds {MARGIN:.0f} point.\n")  # fmt: skip
     lines.append("| ablation | head | full | ablated | change | claim |\n|---|---|---|---|---|---|")
     for a, res in r["ablations"].items():
         for h in ABLATION_CLAIMS[a]:
-            f, v = _mean(full, h), _mean(res["summary"], h)
-            ok = None if f is None or v is None else (f - v) > MARGIN
-            change = "" if ok is None else f"{v - f:+.2f}"
+            f, v = _mean(same, h), _mean(res["summary"], h)
+            pc = paired_change(full_folds, res.get("per_fold", {}), h)
+            if pc is None and f is not None and v is not None:
+                pc = (v - f, 0.0, 0)
+            ok = None if pc is None else -pc[0] > MARGIN
+            change = "" if pc is None else f"{pc[0]:+.2f} ± {pc[1]:.2f}"
             lines.append(f"| {a} | {h} | {f or 0:.2f} | {v or 0:.2f} | {change} | {_claim(ok)} |")
     lines.append("")
 

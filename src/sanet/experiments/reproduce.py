@@ -112,6 +112,7 @@ LAB_HALLWAY: dict[str, Any] = {
     "yaw_jitter_deg": 2.0,
     "tilt_jitter_deg": 1.0,
     "camera_jitter": 0.02,
+    "vantage_order": "cycle",  # each vantage gets its share of episodes (and of every fold)
 }
 
 
@@ -120,8 +121,11 @@ class ReproduceConfig:
     """Sizes of a reproduction run. ``quick()`` is small enough for CI."""
 
     seed: int = 0
-    patrol_episodes: int = 30
-    frames: int = 200
+    patrol_episodes: int = 40
+    frames: int = 50
+    # 3 Hz: the observer keeps every 10th frame of a 30 Hz Kinect; at 10 Hz the patrollers
+    # (0.3 m/s) move 3 cm between t-2, t-1 and t, too little for orientation and action
+    fps: float = 3.0
     width: int = 320
     height: int = 240
     robust_episodes: int = 5  # per robustness scenario, as the paper's 5 runs each
@@ -129,6 +133,9 @@ class ReproduceConfig:
     folds: int = 5
     size: str = "quick"
     epochs: int = 8
+    # the ablations run on the first ``ablation_folds`` folds of the same split (the paper ran
+    # them "on a smaller data set") and are compared with SA-Net on those same folds
+    ablation_folds: int | None = 3
     two_stream_epochs: int = 6
     workers: int = 2
     ablations: tuple[str, ...] = tuple(ABLATIONS)
@@ -141,6 +148,12 @@ class ReproduceConfig:
             raise ValueError(
                 f"patrol_episodes ({self.patrol_episodes}) must be >= folds ({self.folds})"
             )
+        if self.ablation_folds is not None and not 1 <= self.ablation_folds <= self.folds:
+            raise ValueError(
+                f"ablation_folds must be 1..folds ({self.folds}), got {self.ablation_folds}"
+            )
+        if self.fps <= 0:
+            raise ValueError(f"fps must be positive, got {self.fps}")
         if 0 < self.manipulation_episodes < self.folds:
             raise ValueError(f"manipulation_episodes must be 0 or >= folds ({self.folds})")
         unknown = set(self.ablations) - set(ABLATIONS)
@@ -150,14 +163,22 @@ class ReproduceConfig:
     @classmethod
     def quick(cls, seed: int = 0) -> ReproduceConfig:
         return cls(seed=seed, patrol_episodes=6, frames=40, width=160, height=120, robust_episodes=1,
-                   manipulation_episodes=3, folds=3, epochs=1, two_stream_epochs=1)  # fmt: skip
+                   manipulation_episodes=3, folds=3, epochs=1, ablation_folds=2, two_stream_epochs=1)  # fmt: skip
 
 
 class Reproduction:
     """Runs the steps of a reproduction into ``out`` (resumable) and writes the report."""
 
-    def __init__(self, out: str | os.PathLike, cfg: ReproduceConfig, progress: bool = False):
-        self.out, self.cfg, self.progress = Path(out), cfg, progress
+    def __init__(
+        self,
+        out: str | os.PathLike,
+        cfg: ReproduceConfig,
+        progress: bool = False,
+        threads: int = 0,
+    ):
+        """``threads``: torch threads per training (0 = torch's default); results do not
+        depend on it, so it is not part of the configuration."""
+        self.out, self.cfg, self.progress, self.threads = Path(out), cfg, progress, threads
         self.out.mkdir(parents=True, exist_ok=True)
         cfg_path = self.out / "reproduce_config.json"
         if cfg_path.exists():
@@ -185,7 +206,7 @@ class Reproduction:
 
         frame, crop = SIZES[self.cfg.size]
         return RunConfig.make(frame_size=frame, crop_size=crop, ablation=ablation, epochs=self.cfg.epochs,
-                              seed=self.cfg.seed, threads=0)  # fmt: skip
+                              seed=self.cfg.seed, threads=self.threads)  # fmt: skip
 
     def data(self, name: str) -> Path:
         return self.out / "data" / name
@@ -207,7 +228,7 @@ class Reproduction:
             )
         out = {}
         for name, world, scenario, episodes, seed in sets:
-            g = GeneratorConfig(world=world, episodes=episodes, frames=c.frames, seed=seed, scenario=scenario,
+            g = GeneratorConfig(world=world, episodes=episodes, frames=c.frames, fps=c.fps, seed=seed, scenario=scenario,
                                 sensor=SensorConfig(width=c.width, height=c.height),
                                 world_config=dict(c.patrol_world) if world == "patrol" else {})  # fmt: skip
             out[name] = generate(
@@ -224,12 +245,19 @@ class Reproduction:
         tag = f"{dataset}_{ablation or 'full'}"
         out = self.out / "cv" / tag
 
+        only = None
+        if ablation is not None and self.cfg.ablation_folds is not None:
+            only = list(range(self.cfg.ablation_folds))
+
         def run():
             cross_validate(self.data(dataset), self.run_config(ablation), out, folds=self.cfg.folds,
-                           progress=self.progress, label=f"SA-Net {ablation or ''}".strip())  # fmt: skip
+                           progress=self.progress, label=f"SA-Net {ablation or ''}".strip(),
+                           only_folds=only)  # fmt: skip
             cv = json.loads((out / "cv.json").read_text())
             write_cv_outputs(cv, RecordingSet(self.data(dataset)).task, out)
-            return {k: cv[k] for k in ("summary", "num_samples", "num_episodes", "seconds")}
+            res = {k: cv[k] for k in ("summary", "num_samples", "num_episodes", "seconds")}
+            res["per_fold"] = {str(f["fold"]): f["accuracy"] for f in cv["folds"]}
+            return res
 
         return self._step(f"cv_{tag}", run)
 
@@ -286,19 +314,60 @@ class Reproduction:
 
         return self._step("robustness", run)
 
-    def run_all(self) -> Path:
+    def step_names(self) -> list[str]:
+        """Every step after ``generate``, longest first (the order parallel jobs take them)."""
+        names = ["cv_patrol_full", *(f"cv_patrol_{a}" for a in self.cfg.ablations)]
+        names += ["robustness", "two_stream_patrol"]
+        if self.cfg.manipulation_episodes:
+            names.append("cv_manipulation_full")
+        return [*names, "centroid_patrol"]
+
+    def run_step(self, name: str) -> dict[str, Any]:
+        """Run (or load) one step by name."""
+        if name.startswith("cv_"):
+            dataset, _, tag = name[3:].partition("_")
+            return self.sanet_cv(dataset, None if tag == "full" else tag)
+        steps = {"robustness": self.robustness, "two_stream_patrol": self.two_stream,
+                 "centroid_patrol": self.centroid_cv}  # fmt: skip
+        if name not in steps:
+            raise ValueError(f"unknown reproduction step {name!r}; known: {self.step_names()}")
+        return steps[name]()
+
+    def _build_caches(self) -> None:
+        """Build every sample cache the steps share, before parallel jobs read them."""
+        from sanet.data.dataset import build_cache
+
+        for a in (None, *self.cfg.ablations):
+            build_cache(self.data("patrol"), self.run_config(a).sample, progress=self.progress)
+        if self.cfg.manipulation_episodes:
+            build_cache(self.data("manipulation"), self.run_config().sample, progress=self.progress)
+
+    def run_all(self, jobs: int = 1) -> Path:
+        """Every step, then the report. ``jobs`` > 1 runs that many steps at once in
+        separate processes (one torch thread each); each step's result is the same."""
         t0 = time.time()
         gen = self._step("generate", self.generate)
-        results: dict[str, Any] = {"generate": gen}
-        results["sanet_patrol"] = self.sanet_cv("patrol")
+        todo = [n for n in self.step_names() if not (self.out / "steps" / f"{n}.json").exists()]
+        if jobs > 1 and len(todo) > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._build_caches()
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+                futures = [pool.submit(_pool_step, str(self.out), self.cfg, n) for n in todo]
+                for fut in futures:
+                    fut.result()  # re-raises a failed step's error here
+        steps = {n: self.run_step(n) for n in self.step_names()}  # loads what the jobs wrote
+        results: dict[str, Any] = {"generate": gen, "sanet_patrol": steps["cv_patrol_full"]}
         if self.cfg.manipulation_episodes:
-            results["sanet_manipulation"] = self.sanet_cv("manipulation")
-        results["two_stream_patrol"] = self.two_stream()
-        results["centroid_patrol"] = self.centroid_cv()
-        results["ablations"] = {a: self.sanet_cv("patrol", a) for a in self.cfg.ablations}
-        results["robustness"] = self.robustness()
+            results["sanet_manipulation"] = steps["cv_manipulation_full"]
+        results["two_stream_patrol"] = steps["two_stream_patrol"]
+        results["centroid_patrol"] = steps["centroid_patrol"]
+        results["ablations"] = {a: steps[f"cv_patrol_{a}"] for a in self.cfg.ablations}
+        results["robustness"] = steps["robustness"]
         results["config"] = asdict(self.cfg)
-        results["machine"] = {"platform": platform.platform(), "cpus": os.cpu_count()}
+        results["machine"] = {"platform": platform.platform(), "cpus": os.cpu_count(), "jobs": jobs}
         results["wall_seconds_this_invocation"] = time.time() - t0
         results["step_seconds"] = {
             k: v.get("seconds")
@@ -310,6 +379,17 @@ class Reproduction:
 
         atomic_write_text(self.out / "report.md", render_report(results, self.out))
         return self.out / "report.md"
+
+
+def _pool_step(out: str, cfg: ReproduceConfig, name: str) -> str:
+    """One step in a worker process of :meth:`Reproduction.run_all` (one thread each)."""
+    import cv2
+    import torch
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    Reproduction(out, cfg, threads=1).run_step(name)
+    return name
 
 
 def per_episode_accuracy(
