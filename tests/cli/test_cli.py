@@ -77,6 +77,13 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
     assert found and all(
         r["action"] in ("forward", "stop", "turn_left", "turn_right") for r in found
     )
+    # every 2nd frame: rows keep the folder's frame numbers, the first two have no sequence
+    assert (
+        main(["predict", str(run / "model"), str(folder), "--out", str(out), "--every", "2"]) == 0
+    )
+    rows = [json.loads(x) for x in out.read_text().splitlines()]
+    assert {r["frame"] for r in rows} == set(range(0, 14, 2))
+    assert all(not r["found"] for r in rows if r["frame"] < 4)
     (folder / "depth" / "000003.png").unlink()
     assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 2
     assert "same file names" in capsys.readouterr().err

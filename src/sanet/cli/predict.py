@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--detector", default="mog2", help="for frame folders: mog2 or a trained detector folder"
     )
+    p.add_argument("--every", type=int, default=1,
+                   help="for frame folders: use every N-th frame, to match the rate the model was "
+                        "trained at (simulated sets: 3 Hz, so 10 for a 30 Hz recording)")  # fmt: skip
 
 
 def run(a: argparse.Namespace) -> int:
@@ -37,7 +40,7 @@ def run(a: argparse.Namespace) -> int:
         return 0
     from sanet.runtime.pipeline import predict_folder
 
-    rows = predict_folder(a.model, a.data, a.detector)
+    rows = predict_folder(a.model, a.data, a.detector, every=a.every)
     if fmt == "jsonl":
         atomic_write_text(a.out, "".join(json.dumps(r) + "\n" for r in rows))
     else:

@@ -19,8 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, help="frame rate of the generated sets (default 3 Hz)")
     p.add_argument("--folds", type=int, help="cross-validation folds (default 5; quick 3)")
     p.add_argument("--ablation-folds", type=int,
-                   help="run the ablations on the first N folds only (default 3; quick 2)")  # fmt: skip
-    p.add_argument("--epochs", type=int, help="SA-Net epochs per fold (default 8; quick 1)")
+                   help="run the ablations on the first N folds only (default 2; quick 2)")  # fmt: skip
+    p.add_argument("--epochs", type=int, help="SA-Net epochs per fold (default 6; quick 1)")
     p.add_argument("--manipulation-episodes", type=int, help="0 skips the manipulation task")
     p.add_argument("--workers", type=int, default=2, help="generator worker processes")
     p.add_argument("--jobs", type=int, default=1,

@@ -132,10 +132,10 @@ class ReproduceConfig:
     manipulation_episodes: int = 20
     folds: int = 5
     size: str = "quick"
-    epochs: int = 8
+    epochs: int = 6
     # the ablations run on the first ``ablation_folds`` folds of the same split (the paper ran
     # them "on a smaller data set") and are compared with SA-Net on those same folds
-    ablation_folds: int | None = 3
+    ablation_folds: int | None = 2
     two_stream_epochs: int = 6
     workers: int = 2
     ablations: tuple[str, ...] = tuple(ABLATIONS)

@@ -101,15 +101,25 @@ def folder_background(folder: str | os.PathLike, pairs: list[tuple[Path, Path]],
 
 
 def predict_folder(
-    model_dir: str | os.PathLike, folder: str | os.PathLike, detector: str = "mog2"
+    model_dir: str | os.PathLike,
+    folder: str | os.PathLike,
+    detector: str = "mog2",
+    every: int = 1,
 ) -> list[dict]:
     """Predictions for every frame of a folder: one row per (frame, tracked expert), and one
-    ``found: False`` row for a frame where no expert was recognised."""
+    ``found: False`` row for a frame where no expert was recognised.
+
+    ``every``: use every n-th frame only (``frame`` keeps its index in the folder). SA-Net's
+    t-2, t-1, t are consecutive frames *at the rate it was trained on* (3 Hz for the
+    simulated sets), so a 30 Hz recording is read with ``every=10``.
+    """
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
     pairs = frame_pairs(folder)
     pipe = Pipeline(model_dir, detector, folder_background(folder, pairs))
     names = {"theta": pipe.task.orientations, "action": pipe.task.actions}
     rows = []
-    for i, (r, d) in enumerate(pairs):
+    for i, (r, d) in list(enumerate(pairs))[::every]:
         preds = pipe.step(read_png(r, "rgb"), read_png(d, "depth"))
         if not preds:
             rows.append({"frame": i, "file": r.name, "found": False})
