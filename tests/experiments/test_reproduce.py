@@ -29,6 +29,8 @@ def test_reproduce_end_to_end_and_resume(tmp_path):
     assert set(results["ablations"]["no_temporal"]["per_fold"]) == {"0"}
     assert set(results["sanet_patrol"]["per_fold"]) == {"0", "1", "2"}
     assert "SA-Net full (ours, folds 0)" in report
+    for png in ("typical.png", "ablations.png", "robustness.png", "cv/patrol_full/confusion.png"):
+        assert (out / png).stat().st_size > 1000 and f"]({png})" in report
     # a second run finds every step done and recomputes nothing
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "steps").iterdir()}
     Reproduction(out, TINY).run_all()

@@ -15,7 +15,7 @@ from sanet.experiments.reproduce import (
     PAPER_ROBUST,
     PAPER_TWO_STREAM,
 )
-from sanet.training.report import PAPER_TABLE2, markdown_table, paper_summary
+from sanet.training.report import PAPER_TABLE2, markdown_table, paper_summary, plot_accuracy_bars
 
 MARGIN = 1.0  # percentage points: a difference smaller than this is "no change"
 
@@ -45,6 +45,49 @@ def paired_change(full: dict[str, dict[str, float]], ablated: dict[str, dict[str
     d = [100 * (ablated[f][head] - full[f][head]) for f in common
          if head in full[f] and head in ablated[f]]  # fmt: skip
     return (float(np.mean(d)), float(np.std(d)), len(d)) if d else None
+
+
+def robust_summaries(rob: dict[str, Any]) -> dict[str, dict[str, dict[str, float]]]:
+    """ "SA-Net noise", "Centroid occlusion", ...: mean ± std over the held-out episodes."""
+    agg = {}
+    for method, key in (("SA-Net", "sanet"), ("Centroid", "centroid")):
+        noise = {f"{s}/{e}": a for s in NOISE for e, a in rob[key][s].items()}
+        agg[f"{method} noise"] = episodes_summary(noise)
+        agg[f"{method} occlusion"] = episodes_summary(rob[key]["occlusion"])
+    return agg
+
+
+def ablation_baseline(r: dict[str, Any]) -> tuple[dict[str, Any], str]:
+    """SA-Net's summary on the folds the ablations ran, and a label naming those folds."""
+    full_folds = r["sanet_patrol"].get("per_fold", {})
+    abl_folds = sorted(
+        {f for res in r["ablations"].values() for f in res.get("per_fold", {})}, key=int
+    )
+    if not (full_folds and abl_folds):
+        return r["sanet_patrol"]["summary"], "all folds"
+    return folds_summary(full_folds, abl_folds), f"folds {', '.join(abl_folds)}"
+
+
+HEADS4 = ("X", "Y", "theta", "action")
+
+
+def write_report_plots(r: dict[str, Any], out: Path) -> list[str]:
+    """The report's bar charts (PNG, in ``out``); returns their file names."""
+    full = r["sanet_patrol"]["summary"]
+    plots = {"typical.png": ({"SA-Net": full, "centroid": r["centroid_patrol"]["summary"],
+                              "two-stream CNN": r["two_stream_patrol"]["summary"]},
+                             "patrol, typical conditions: k-fold CV"),
+             "ablations.png": ({"SA-Net full": ablation_baseline(r)[0],
+                                **{f"w/o {a[3:]}": res["summary"] for a, res in r["ablations"].items()}},
+                               "ablations (same folds)"),
+             "robustness.png": (robust_summaries(r["robustness"]), "held-out noise and occlusion episodes")}  # fmt: skip
+    for name, (groups, title) in plots.items():
+        plot_accuracy_bars(groups, HEADS4, out / name, title)
+    return list(plots)
+
+
+def _image(out: Path, name: str, alt: str) -> str:
+    return f"![{alt}]({name})\n" if (out / name).exists() else ""
 
 
 def _mean(s: dict[str, Any] | None, h: str) -> float | None:
@@ -85,14 +128,14 @@ def render_report(r: dict[str, Any], out: Path) -> str:
                  ("Manipulation", "SA-Net (paper)", paper_summary(PAPER_TABLE2["manipulation"])),
                  ("Manipulation", "Two-stream CNN (paper)", paper_summary(PAPER_TWO_STREAM["manipulation"]))]  # fmt: skip
     lines.append(markdown_table(rows))
+    lines.append(_image(out, "typical.png", "SA-Net, centroid and two-stream CNN per head"))
+    lines.append(
+        _image(out, "cv/patrol_full/confusion.png", "SA-Net confusion matrices, all test folds")
+    )
 
     lines.append("## Table 3: ablations (patrolling)\n")
     full_folds = r["sanet_patrol"].get("per_fold", {})
-    abl_folds = sorted(
-        {f for res in r["ablations"].values() for f in res.get("per_fold", {})}, key=int
-    )
-    same = folds_summary(full_folds, abl_folds) if full_folds and abl_folds else full
-    tag = f"folds {', '.join(abl_folds)}" if abl_folds else "all folds"
+    same, tag = ablation_baseline(r)
     lines.append(f"Each ablation is the same model with one switch off, trained and tested on the "
                  f"same episodes as SA-Net ({tag} of the split).\n")  # fmt: skip
     rows = [("Patrolling", f"SA-Net full (ours, {tag})", same)]
@@ -113,6 +156,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
             change = "" if pc is None else f"{pc[0]:+.2f} ± {pc[1]:.2f}"
             lines.append(f"| {a} | {h} | {f or 0:.2f} | {v or 0:.2f} | {change} | {_claim(ok)} |")
     lines.append("")
+    lines.append(_image(out, "ablations.png", "SA-Net and its ablations per head"))
 
     cen = r["centroid_patrol"]["summary"]
     lines.append("## Table 4: SA-Net vs the centroid method, typical conditions\n")
@@ -133,11 +177,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         "## Table 5: robustness (trained/calibrated on typical episodes, tested on held-out ones)\n"
     )
     rows = []
-    agg: dict[str, dict[str, Any]] = {}
-    for method, key in (("SA-Net", "sanet"), ("Centroid", "centroid")):
-        noise = {f"{s}/{e}": a for s in NOISE for e, a in rob[key][s].items()}
-        agg[f"{method} noise"] = episodes_summary(noise)
-        agg[f"{method} occlusion"] = episodes_summary(rob[key]["occlusion"])
+    agg = robust_summaries(rob)
     for test in ("noise", "occlusion"):
         for method in ("SA-Net", "Centroid"):
             rows.append((test, f"{method} (ours)", agg[f"{method} {test}"]))
@@ -145,6 +185,11 @@ def render_report(r: dict[str, Any], out: Path) -> str:
                 (test, f"{method} (paper)", paper_summary(PAPER_ROBUST[f"{method} {test}"]))
             )
     lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
+    lines.append(
+        _image(
+            out, "robustness.png", "SA-Net and centroid on held-out noise and occlusion episodes"
+        )
+    )
     lines.append("Per scenario (ours, mean over episodes):\n")
     rows = [
         (s, m, episodes_summary(rob[k][s]))

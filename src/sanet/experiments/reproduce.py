@@ -375,8 +375,9 @@ class Reproduction:
             if isinstance(v, dict) and "seconds" in v
         }
         atomic_write_json(self.out / "results.json", results)
-        from sanet.experiments.report import render_report
+        from sanet.experiments.report import render_report, write_report_plots
 
+        write_report_plots(results, self.out)
         atomic_write_text(self.out / "report.md", render_report(results, self.out))
         return self.out / "report.md"
 

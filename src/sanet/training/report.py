@@ -125,13 +125,52 @@ def plot_confusions(
         ax.set_ylabel("true", fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def save_figure(fig, path: str | os.PathLike) -> None:
+    """Write a matplotlib figure as PNG atomically, and close it."""
     import io
 
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def plot_accuracy_bars(
+    groups: dict[str, dict[str, dict[str, Any]]],
+    heads: tuple[str, ...],
+    path: str | os.PathLike,
+    title: str = "",
+) -> None:
+    """Grouped bars (mean ± std, percent) per head for several methods.
+
+    ``groups``: method -> summary (head -> {"mean", "std"}), as the CV reports hold them;
+    a head a method lacks is left out.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(1.6 + 1.9 * len(heads), 3.6))
+    width = 0.8 / max(len(groups), 1)
+    for i, (method, summary) in enumerate(groups.items()):
+        xs = [j + (i - (len(groups) - 1) / 2) * width for j, h in enumerate(heads) if h in summary]
+        hs = [h for h in heads if h in summary]
+        ax.bar(xs, [summary[h]["mean"] for h in hs], width, yerr=[summary[h].get("std", 0) for h in hs],
+               label=method, capsize=2)  # fmt: skip
+    ax.set_xticks(range(len(heads)), heads)
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("accuracy (%)")
+    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    if title:
+        ax.set_title(title)
+    save_figure(fig, path)
 
 
 def write_cv_outputs(cv: dict[str, Any], task, out_dir: str | os.PathLike) -> Path:
