@@ -47,3 +47,33 @@ def test_augment_is_reproducible_and_changes_inputs(synthetic_dataset):
     assert not torch.equal(a[3]["crops"], plain[3]["crops"])
     a.epoch = 1
     assert not torch.equal(a[3]["crops"], b[3]["crops"])
+
+
+def test_concurrent_cache_builds_do_not_clobber_each_other(synthetic_dataset, monkeypatch):
+    import dataclasses
+    import os
+    import shutil
+
+    import sanet.data.dataset as dataset
+
+    cfg = dataclasses.replace(CFG, min_visible=0.3)  # a cache no other test has built
+    other = synthetic_dataset / "cache" / (dataset.cache_key(cfg, "gt") + ".partial-999999")
+    other.mkdir(parents=True)  # another process's half-built cache
+    (other / "frame_rgb.npy").write_bytes(b"half")
+    real_replace = os.replace
+
+    def racing_replace(src, dst):
+        if not os.path.isdir(src):
+            return real_replace(src, dst)
+        # the other process finishes the same cache just before our rename ...
+        twin = f"{src}-twin"
+        shutil.copytree(src, twin)
+        real_replace(twin, dst)
+        return real_replace(src, dst)  # ... so ours fails: dst exists and is not empty
+
+    monkeypatch.setattr(dataset.os, "replace", racing_replace)
+    path = build_cache(synthetic_dataset, cfg, progress=False)
+    monkeypatch.undo()
+    assert (path / "index.json").exists() and len(SampleCache(path)) > 0
+    assert (other / "frame_rgb.npy").read_bytes() == b"half"  # left alone
+    assert not any(p.name.endswith(f"partial-{os.getpid()}") for p in path.parent.iterdir())

@@ -111,7 +111,9 @@ def build_cache(
     final = Path(root) / "cache" / cache_key(cfg, source_name)
     if (final / "index.json").exists():
         return final
-    tmp = final.with_name(final.name + ".partial")
+    # one scratch folder per process: two runs building the same cache at once (say a CV
+    # and its ablation started side by side) must not delete each other's half-built files
+    tmp = final.with_name(f"{final.name}.partial-{os.getpid()}")
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
@@ -184,7 +186,12 @@ def build_cache(
         "heads": heads, "num_samples": n, "episodes": [ep.name for ep in episodes],
         "sample_config": cfg.to_dict(), "box_source": source_name, "task": task.to_dict(),
     })  # fmt: skip
-    os.replace(tmp, final)
+    try:
+        os.replace(tmp, final)
+    except OSError:
+        if not (final / "index.json").exists():
+            raise
+        shutil.rmtree(tmp)  # another process finished the same cache first: use that one
     return final
 
 
