@@ -157,7 +157,7 @@ def plot_accuracy_bars(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(1.6 + 1.9 * len(heads), 3.6))
+    fig, ax = plt.subplots(figsize=(3.2 + 1.9 * len(heads), 3.6))
     width = 0.8 / max(len(groups), 1)
     for i, (method, summary) in enumerate(groups.items()):
         xs = [j + (i - (len(groups) - 1) / 2) * width for j, h in enumerate(heads) if h in summary]
@@ -167,7 +167,7 @@ def plot_accuracy_bars(
     ax.set_xticks(range(len(heads)), heads)
     ax.set_ylim(0, 100)
     ax.set_ylabel("accuracy (%)")
-    ax.legend(fontsize=7, ncol=2, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the bars
     if title:
         ax.set_title(title)
     save_figure(fig, path)
