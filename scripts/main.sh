@@ -3,7 +3,7 @@
 # TurtleBot patrol data set (one hallway, observed from 4 vantage points dealt out in
 # turn, with little camera jitter, as an observer parked at marked spots; 3 Hz frames),
 # look at it, and 5-fold cross-validate SA-Net on it (episode split).
-# About 15-20 minutes on 2 CPU cores.
+# About 15 minutes on 2 CPU cores (15 min 13 s measured on an idle machine).
 # OUT (default runs/main) holds everything.
 set -euo pipefail
 cd "$(dirname "$0")/.."
