@@ -18,6 +18,7 @@ from sanet.experiments.reproduce import (
 from sanet.training.report import PAPER_TABLE2, markdown_table, paper_summary, plot_accuracy_bars
 
 MARGIN = 1.0  # percentage points: a difference smaller than this is "no change"
+HEADS4 = ("X", "Y", "theta", "action")  # the patrol heads every table shows
 
 
 def episodes_summary(per_episode: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
@@ -68,11 +69,8 @@ def ablation_baseline(r: dict[str, Any]) -> tuple[dict[str, Any], str]:
     return folds_summary(full_folds, abl_folds), f"folds {', '.join(abl_folds)}"
 
 
-HEADS4 = ("X", "Y", "theta", "action")
-
-
-def write_report_plots(r: dict[str, Any], out: Path) -> list[str]:
-    """The report's bar charts (PNG, in ``out``); returns their file names."""
+def write_report_plots(r: dict[str, Any], out: Path) -> None:
+    """The report's bar charts, as PNGs in ``out`` (``render_report`` links those it finds)."""
     full = r["sanet_patrol"]["summary"]
     plots = {"typical.png": ({"SA-Net": full, "centroid": r["centroid_patrol"]["summary"],
                               "two-stream CNN": r["two_stream_patrol"]["summary"]},
@@ -83,7 +81,6 @@ def write_report_plots(r: dict[str, Any], out: Path) -> list[str]:
              "robustness.png": (robust_summaries(r["robustness"]), "held-out noise and occlusion episodes")}  # fmt: skip
     for name, (groups, title) in plots.items():
         plot_accuracy_bars(groups, HEADS4, out / name, title)
-    return list(plots)
 
 
 def _image(out: Path, name: str, alt: str) -> str:
@@ -142,7 +139,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     for a, res in r["ablations"].items():
         rows.append(("Patrolling", f"w/o {a[3:]} (ours)", res["summary"]))
         rows.append(("Patrolling", f"w/o {a[3:]} (paper)", paper_summary(PAPER_ABLATIONS[a])))
-    lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
+    lines.append(markdown_table(rows, HEADS4))
     lines.append("Does each ablation lower the heads the paper says it lowers? Change = ablated minus "
                  f"full, paired by fold (mean ± std); it holds if the mean drop exceeds {MARGIN:.0f} point.\n")  # fmt: skip
     lines.append("| ablation | head | full | ablated | change | claim |\n|---|---|---|---|---|---|")
@@ -165,7 +162,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         ("Patrolling", "SA-Net (paper, physical)", paper_summary({"X": (97.23, 0.29), "Y": (98.12, 0.49),
                                                                    "theta": (96.25, 0.67), "action": (96.16, 0.68)})),
         ("Patrolling", "Centroid (paper, physical)", paper_summary(PAPER_CENTROID_TYPICAL)),
-    ], ("X", "Y", "theta", "action")))  # fmt: skip
+    ], HEADS4))  # fmt: skip
     det = r["centroid_patrol"].get("detection")
     if det and "detection" in det:
         lines.append(
@@ -184,7 +181,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
             rows.append(
                 (test, f"{method} (paper)", paper_summary(PAPER_ROBUST[f"{method} {test}"]))
             )
-    lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
+    lines.append(markdown_table(rows, HEADS4))
     lines.append(
         _image(
             out, "robustness.png", "SA-Net and centroid on held-out noise and occlusion episodes"
@@ -196,18 +193,18 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         for s in rob["sanet"]
         for m, k in (("SA-Net", "sanet"), ("Centroid", "centroid"))
     ]
-    lines.append(markdown_table(rows, ("X", "Y", "theta", "action")))
+    lines.append(markdown_table(rows, HEADS4))
 
     lines.append("## The paper's orderings\n")
     lines.append("| claim | ours | holds |\n|---|---|---|")
-    for h in ("X", "Y", "theta", "action"):
+    for h in HEADS4:
         s, c = _mean(full, h), _mean(cen, h)
         ok = None if s is None or c is None else s > c
         lines.append(
             f"| SA-Net above centroid on {h} (typical) | {s or 0:.2f} vs {c or 0:.2f} | {_claim(ok)} |"
         )
     for test in ("noise", "occlusion"):
-        for h in ("X", "Y", "theta", "action"):
+        for h in HEADS4:
             s, c = _mean(agg[f"SA-Net {test}"], h), _mean(agg[f"Centroid {test}"], h)
             ok = None if s is None or c is None else s > c
             lines.append(

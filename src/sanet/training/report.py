@@ -105,11 +105,7 @@ def plot_confusions(
     title: str = "",
 ) -> None:
     """One PNG with a normalised confusion matrix per head."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     heads = list(confusions)
     fig, axes = plt.subplots(1, len(heads), figsize=(3.2 * len(heads), 3.4), squeeze=False)
     for ax, h in zip(axes[0], heads, strict=True):
@@ -128,16 +124,24 @@ def plot_confusions(
     save_figure(fig, path)
 
 
+def _pyplot():
+    """matplotlib.pyplot on the headless Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def save_figure(fig, path: str | os.PathLike) -> None:
     """Write a matplotlib figure as PNG atomically, and close it."""
     import io
 
-    import matplotlib.pyplot as plt
-
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
+    _pyplot().close(fig)
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -152,18 +156,14 @@ def plot_accuracy_bars(
     ``groups``: method -> summary (head -> {"mean", "std"}), as the CV reports hold them;
     a head a method lacks is left out.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(3.2 + 1.9 * len(heads), 3.6))
     width = 0.8 / max(len(groups), 1)
     for i, (method, summary) in enumerate(groups.items()):
-        xs = [j + (i - (len(groups) - 1) / 2) * width for j, h in enumerate(heads) if h in summary]
+        shift = (i - (len(groups) - 1) / 2) * width
         hs = [h for h in heads if h in summary]
-        ax.bar(xs, [summary[h]["mean"] for h in hs], width, yerr=[summary[h].get("std", 0) for h in hs],
-               label=method, capsize=2)  # fmt: skip
+        ax.bar([heads.index(h) + shift for h in hs], [summary[h]["mean"] for h in hs], width,
+               yerr=[summary[h].get("std", 0) for h in hs], label=method, capsize=2)  # fmt: skip
     ax.set_xticks(range(len(heads)), heads)
     ax.set_ylim(0, 100)
     ax.set_ylabel("accuracy (%)")
