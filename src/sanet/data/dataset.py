@@ -292,7 +292,8 @@ class SANetDataset(Dataset):
 
     def __getitem__(self, k: int) -> dict[str, Any]:
         i = int(self.indices[k])
-        frame, crops = to_tensors(self.cache.compact(i), self.cache.config.max_depth)
+        inputs = to_tensors(self.cache.compact(i), self.cache.config.max_depth)
+        frame, crops = inputs["frame"], inputs["crops"]
         if self.augment is not None:
             g = torch.Generator().manual_seed(hash((self.seed, self.epoch, i)) & 0x7FFFFFFF)
             frame, crops = self.augment(frame, crops, g)

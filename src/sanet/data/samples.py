@@ -126,12 +126,12 @@ def build_sample(
     }
 
 
-def to_tensors(
-    sample: dict[str, np.ndarray], max_depth: float
-) -> tuple[torch.Tensor, torch.Tensor]:
+def to_tensors(sample: dict[str, np.ndarray], max_depth: float) -> dict[str, torch.Tensor]:
     """Network inputs of one compact sample (or a batch of them, leading dims kept).
 
-    Returns ``frame (..., 4, H, W)`` and ``crops (..., T, 4, h, w)`` float32.
+    Returns the model's inputs by name (``SANet.input_names``): ``frame (..., 4, H, W)``
+    and ``crops (..., T, 4, h, w)`` float32. Every caller passes them on as
+    ``model(**inputs)``, so a model variant with more inputs needs no caller changes.
     """
     scale = 1.0 / (max_depth * 1000.0)  # mm -> fraction of max_depth
 
@@ -140,6 +140,7 @@ def to_tensors(
         d = torch.from_numpy(depth.astype(np.float32)).mul_(scale).clamp_(0.0, 1.0)
         return torch.cat([c.movedim(-1, -3), d.unsqueeze(-3)], dim=-3)
 
-    return rgbd(sample["frame_rgb"], sample["frame_depth"]), rgbd(
-        sample["crop_rgb"], sample["crop_depth"]
-    )
+    return {
+        "frame": rgbd(sample["frame_rgb"], sample["frame_depth"]),
+        "crops": rgbd(sample["crop_rgb"], sample["crop_depth"]),
+    }

@@ -62,6 +62,8 @@ class SANet(nn.Module):
         self.action = ActionStream(config, state_dim, sizes["action"])
 
     # -- inputs ---------------------------------------------------------------------
+    input_names: tuple[str, ...] = ("frame", "crops")  # forward's arguments, by name
+
     def prepare(self, x: Tensor) -> Tensor:
         """Select and augment the channels of a frame (B,C,H,W) or crops (B,T,C,h,w)."""
         if not self.config.use_depth:

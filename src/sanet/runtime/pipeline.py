@@ -60,8 +60,7 @@ class Pipeline:
             return []
         samples = [inp.sample for inp in result.inputs]
         batch = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
-        frame, crops = to_tensors(batch, self.sample_cfg.max_depth)
-        logits = self.model(frame, crops)
+        logits = self.model(**to_tensors(batch, self.sample_cfg.max_depth))
         probs = {h: torch.softmax(v, 1).numpy() for h, v in logits.items()}
         return [
             Prediction(
