@@ -1,51 +1,132 @@
-"""Training throughput through the whole pipeline vs the bare network, on 2 CPU threads.
+"""What makes a SA-Net training step cheaper on a CPU, measured against today's fp32 path.
 
-Measures, on a generated data set (``DATA``, e.g. ``runs/main/data``):
+Every configuration trains the same network from the same seed on the same training
+episodes of a generated data set (``DATA``, e.g. ``runs/main/data``) for the same
+number of epochs, through the project's own pieces (``SANetDataset``, ``Augment``,
+``SANetModule.compute_loss``, AdamW with the one-cycle schedule), and is then scored
+on held-out episodes, so a faster path that learns worse shows up in the same table:
 
-* sample-cache build time (decode, mask, crop, resize: once per data set);
-* end-to-end training samples/s of ``sanet.training.fit`` (Lightning loop, memory-mapped
-  cache, augmentation, AdamW) for one epoch;
-* the baseline in the same run: bare forward/backward/step on in-memory random tensors
-  of the same shape, so the ratio shows what the data pipeline and Lightning cost;
-* the projected time per fold of ``sanet cv`` (80% of the samples x epochs).
+* ``baseline``: today's fp32 path before this benchmark's changes -- memory-mapped
+  cache, one sample per ``__getitem__`` (decode + augment per sample), batch 32,
+  lr 2e-3, fp32, contiguous memory;
+* ``+batched``: the cache held in RAM, whole batches gathered, converted and augmented
+  at once (``SANetDataset.__getitems__``);
+* ``+channels-last``, ``+bf16``, ``+bf16+channels-last``: memory order and autocast;
+* larger batches with a scaled learning rate.
 
-    python benchmarks/bench_training.py DATA [--size quick|paper] [--epochs-per-fold 6]
+The last lines time the chosen default end to end through ``sanet.training.fit`` (the
+Lightning loop, validation and checkpoints included) and print the speedup of the
+default over the baseline, measured in this run::
+
+    python benchmarks/bench_training.py DATA [--quick] [--size quick|paper] [--epochs 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import tempfile
 import time
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
-from sanet.cli.common import SIZES
-from sanet.data.dataset import SampleCache, build_cache
-from sanet.model.loss import multitask_loss
-from sanet.model.sanet import SANet
-from sanet.training.config import RunConfig
-from sanet.training.fit import fit
+from sanet.data.dataset import Augment, SampleCache, SANetDataset, batch_loader, build_cache
+from sanet.training.config import RunConfig, TrainConfig, cpu_has_bf16
+from sanet.training.cv import cache_episodes, episode_indices, stratified_episode_folds
+from sanet.training.fit import default_threads, fit, predict
+from sanet.training.module import SANetModule
+from sanet.training.report import balanced_accuracy
 
 
-def bare_step_rate(task, run: RunConfig, batch: int, steps: int = 6) -> float:
-    model = SANet(task, run.model)
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
-    h, w = run.model.frame_size
-    ch, cw = run.model.crop_size
-    frame = torch.rand(batch, 4, h, w)
-    crops = torch.rand(batch, 3, 4, ch, cw)
-    sizes = task.head_sizes()
-    targets = {k: torch.randint(0, sizes[k], (batch,)) for k in model.heads}
-    for i in range(steps + 1):
-        if i == 1:
-            t0 = time.perf_counter()
-        loss, _ = multitask_loss(model(frame, crops), targets)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    return steps * batch / (time.perf_counter() - t0)
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    batched: bool = True
+    channels_last: bool = False
+    bf16: bool = False
+    batch_size: int = 32
+    lr: float = 2e-3
+
+
+VARIANTS = (
+    Variant("baseline (fp32, per-sample, memmap)", batched=False),
+    Variant("+batched in-memory"),
+    Variant("+channels-last", channels_last=True),
+    Variant("+bf16", bf16=True),
+    Variant("+bf16+channels-last", channels_last=True, bf16=True),
+    Variant("+bf16+cl, batch 64, lr 3e-3", channels_last=True, bf16=True, batch_size=64, lr=3e-3),
+    Variant("+bf16+cl, batch 128, lr 4e-3", channels_last=True, bf16=True, batch_size=128, lr=4e-3),
+)
+DEFAULT = 5  # index of the configuration TrainConfig's defaults correspond to
+
+
+class PerSample(torch.utils.data.Dataset):
+    """Hides ``__getitems__``: the DataLoader fetches and collates one sample at a time."""
+
+    def __init__(self, ds: SANetDataset) -> None:
+        self.ds = ds
+
+    def __len__(self) -> int:
+        return len(self.ds)
+
+    def __getitem__(self, k: int):
+        return self.ds[k]
+
+
+def train_variant(
+    v: Variant, cache: SampleCache, train: np.ndarray, run: RunConfig, epochs: int, seed: int
+) -> tuple[float, SANetModule]:
+    """Train ``epochs`` epochs; returns (samples/s over all steps but the first, module)."""
+    torch.manual_seed(seed)
+    run = replace(
+        run,
+        train=replace(
+            run.train,
+            batch_size=v.batch_size,
+            lr=v.lr,
+            channels_last=v.channels_last,
+            epochs=epochs,
+        ),
+    )
+    ds = SANetDataset(cache, train, Augment(), seed=seed)
+    if v.batched:
+        dl = batch_loader(ds, v.batch_size, True, seed, drop_last=True)
+    else:
+        g = torch.Generator().manual_seed(seed)
+        dl = torch.utils.data.DataLoader(
+            PerSample(ds), batch_size=v.batch_size, shuffle=True, generator=g, drop_last=True
+        )
+    module = SANetModule(cache.task, run, steps_per_epoch=len(dl))
+    module.train()
+    opt = torch.optim.AdamW(module.model.parameters(), lr=v.lr, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, module.schedule)
+    autocast = torch.autocast("cpu", dtype=torch.bfloat16) if v.bf16 else contextlib.nullcontext()
+    n, t0 = 0, None
+    for epoch in range(epochs):
+        ds.epoch = epoch
+        for batch in dl:
+            with autocast:
+                loss, _, _ = module.compute_loss(batch)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            if t0 is None:
+                t0 = time.perf_counter()  # the first step (allocation, oneDNN set-up) is not timed
+            else:
+                n += len(batch["index"])
+    return n / (time.perf_counter() - t0), module
+
+
+def scores(module: SANetModule, cache: SampleCache, idx: np.ndarray) -> dict[str, tuple]:
+    probs = predict(module.model.eval().to(memory_format=torch.contiguous_format), cache, idx)
+    out = {}
+    for h in ("X", "Y", "theta", "action"):
+        y, p = cache.targets(h)[idx], probs[h].argmax(1)
+        out[h] = (100 * float(np.mean(p == y)), 100 * balanced_accuracy(y, p))
+    return out
 
 
 def main() -> None:
@@ -53,41 +134,62 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("data")
-    ap.add_argument("--size", choices=sorted(SIZES), default="quick")
-    ap.add_argument("--batch-size", type=int, default=32)
-    ap.add_argument("--epochs-per-fold", type=int, default=6)
-    ap.add_argument("--max-samples", type=int, default=1500, help="samples in the timed epoch")
+    ap.add_argument("--size", choices=("quick", "paper"), default="quick")
+    ap.add_argument("--epochs", type=int, default=4, help="epochs per configuration")
+    ap.add_argument("--max-train", type=int, default=1600, help="training samples used")
+    ap.add_argument("--quick", action="store_true", help="fewer samples and epochs (< 5 min)")
+    ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
-    torch.set_num_threads(2)
-    frame, crop = SIZES[a.size]
-    run = RunConfig.make(
-        frame_size=frame, crop_size=crop, epochs=1, batch_size=a.batch_size, patience=0
-    )
-
-    t0 = time.perf_counter()
+    if a.quick:
+        a.epochs, a.max_train = 2, 512
+    threads = default_threads()
+    torch.set_num_threads(threads)
+    run = RunConfig.make(size=a.size, seed=a.seed)
     cache = SampleCache(build_cache(a.data, run.sample, progress=False))
-    t_cache = time.perf_counter() - t0
-    n = min(len(cache), a.max_samples)
-    idx = np.random.default_rng(0).permutation(len(cache))[:n]
+    names, strata, sizes = cache_episodes(a.data, cache)
+    test_eps = stratified_episode_folds(names, strata, sizes, 5, a.seed)[0]
+    test = episode_indices(cache, test_eps)
+    rng = np.random.default_rng(a.seed)
+    train = episode_indices(cache, [n for n in names if n not in test_eps])
+    train = np.sort(rng.permutation(train)[: a.max_train])
+    test = np.sort(rng.permutation(test)[:512])
+    print(
+        f"data {a.data}: {len(cache)} samples, {len(train)} trained on, {len(test)} held-out "
+        f"(episodes {', '.join(test_eps)}); size {a.size}; {a.epochs} epochs each; "
+        f"{threads} threads; native bf16: {cpu_has_bf16()}"
+    )
+    print(
+        f"{'configuration':38s} {'samples/s':>9s} {'ratio':>6s}   held-out accuracy / balanced (%)"
+    )
+    memmap = SampleCache(cache.path)  # the baseline reads pages from disk as today
+    cache.to_memory()
+    rates = []
+    for v in VARIANTS:
+        if v.bf16 and not cpu_has_bf16():
+            print(f"{v.name:38s}   skipped: this CPU has no native bf16")
+            rates.append(float("nan"))
+            continue
+        rate, module = train_variant(
+            v, cache if v.batched else memmap, train, run, a.epochs, a.seed
+        )
+        rates.append(rate)
+        s = scores(module, cache, test)
+        accs = "  ".join(f"{h} {acc:5.1f}/{bal:5.1f}" for h, (acc, bal) in s.items())
+        print(f"{v.name:38s} {rate:9.1f} {rate / rates[0]:5.2f}x   {accs}", flush=True)
+
+    # the default end to end: Lightning, validation on the held-out samples, checkpoints
+    default = TrainConfig()
+    run = replace(run, train=replace(default, epochs=a.epochs, patience=0, seed=a.seed))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        fit(cache, idx, None, run, tmp, progress=False)
-        t_fit = time.perf_counter() - t0
-    pipeline = n / t_fit
-    bare = bare_step_rate(cache.task, run, a.batch_size)
-    fold_s = 0.8 * len(cache) * a.epochs_per_fold / pipeline
+        res = fit(cache, train, test, run, tmp, progress=False)
+        seconds = time.perf_counter() - t0
+    e2e = len(train) * a.epochs / seconds
     print(
-        f"data: {a.data}  samples: {len(cache)}  size: {a.size} (frame {frame}, crop {crop})  threads: 2"
+        f"fit() end to end, defaults (precision {res.info['precision']}, batch "
+        f"{default.batch_size}): {e2e:.1f} samples/s incl. validation and checkpoints"
     )
-    print(f"sample cache (found or built)   {t_cache:8.1f} s")
-    print(
-        f"fit, 1 epoch of {n} samples      {t_fit:8.1f} s  -> {pipeline:6.1f} samples/s (incl. Lightning start-up)"
-    )
-    print(f"bare fwd/bwd/step, batch {a.batch_size:<3}    {bare:8.1f} samples/s")
-    print(f"pipeline / bare                  {pipeline / bare:8.2f}x")
-    print(
-        f"projected time per CV fold        {fold_s / 60:8.1f} min ({a.epochs_per_fold} epochs on 80% of samples)"
-    )
+    print(f"training speedup: {rates[DEFAULT] / rates[0]:.2f}x")
 
 
 if __name__ == "__main__":

@@ -17,13 +17,10 @@ def test_cache_samples_shapes_and_labels(synthetic_dataset):
     assert cache.heads == list(PATROL.heads)
     ds = SANetDataset(cache)
     s = ds[0]
-    assert s["frame"].shape == (4, 48, 64) and s["crops"].shape == (3, 4, 30, 45)
-    assert (
-        s["frame"].dtype == torch.float32
-        and float(s["frame"].min()) >= 0
-        and float(s["frame"].max()) <= 1
-    )
-    assert set(s["targets"]) == set(PATROL.heads)
+    frame, crops = s["inputs"]["frame"], s["inputs"]["crops"]
+    assert frame.shape == (4, 48, 64) and crops.shape == (3, 4, 30, 45)
+    assert frame.dtype == torch.float32 and float(frame.min()) >= 0 and float(frame.max()) <= 1
+    assert set(s["targets"]) == {*PATROL.heads, "position"}
     # a second build finds the same cache instead of rebuilding
     assert build_cache(synthetic_dataset, CFG, progress=False) == path
 
@@ -43,10 +40,35 @@ def test_augment_is_reproducible_and_changes_inputs(synthetic_dataset):
     a = SANetDataset(cache, augment=Augment(), seed=1)
     b = SANetDataset(cache, augment=Augment(), seed=1)
     plain = SANetDataset(cache)
-    assert torch.equal(a[3]["crops"], b[3]["crops"])
-    assert not torch.equal(a[3]["crops"], plain[3]["crops"])
+    assert torch.equal(a[3]["inputs"]["crops"], b[3]["inputs"]["crops"])
+    assert not torch.equal(a[3]["inputs"]["crops"], plain[3]["inputs"]["crops"])
     a.epoch = 1
-    assert not torch.equal(a[3]["crops"], b[3]["crops"])
+    assert not torch.equal(a[3]["inputs"]["crops"], b[3]["inputs"]["crops"])
+
+
+def test_batches_equal_items_and_memory_equals_memmap(synthetic_dataset):
+    cache = SampleCache(build_cache(synthetic_dataset, CFG, progress=False))
+    ds = SANetDataset(cache, indices=np.arange(5, 25))
+    batch = ds.__getitems__([0, 3, 7])
+    for j, k in enumerate([0, 3, 7]):
+        item = ds[k]
+        for name in ("frame", "crops"):
+            assert torch.equal(batch["inputs"][name][j], item["inputs"][name])
+        assert all(int(batch["targets"][h][j]) == int(item["targets"][h]) for h in cache.heads)
+        assert int(batch["index"][j]) == 5 + k
+    mem = SANetDataset(SampleCache(cache.path).to_memory(), indices=np.arange(5, 25))
+    assert torch.equal(mem.__getitems__([0, 3, 7])["inputs"]["crops"], batch["inputs"]["crops"])
+
+
+def test_augment_batch_is_per_sample_and_keeps_ranges():
+    g = torch.Generator().manual_seed(0)
+    frame = torch.full((4, 4, 8, 8), 0.5)
+    crops = torch.rand(4, 3, 4, 6, 6)
+    f2, c2 = Augment(crop_shift=2)(frame, crops, g)
+    assert f2.shape == frame.shape and c2.shape == crops.shape
+    assert float(f2[:, :3].min()) >= 0 and float(f2[:, :3].max()) <= 1
+    # brightness/contrast are drawn per sample: samples of one batch differ
+    assert not torch.allclose(f2[0, :3], f2[1, :3])
 
 
 def test_concurrent_cache_builds_do_not_clobber_each_other(synthetic_dataset, monkeypatch):

@@ -31,15 +31,14 @@ from sanet.experiments.baselines.centroid_eval import (
     CalibrationGrid,
     calibrate,
     evaluate_centroid,
-    evaluate_centroid_cv,
     marker_colors,
     scoring_samples,
 )
 from sanet.experiments.baselines.flow import FlowConfig, flow_cache, flow_path, sequence_flow
+from sanet.experiments.baselines.methods import centroid_cv, two_stream_cv
 from sanet.experiments.baselines.two_stream import (
     TwoStreamConfig,
     TwoStreamNet,
-    cross_validate_two_stream,
     train_two_stream,
 )
 from sanet.labeling import label_track
@@ -209,22 +208,25 @@ def test_calibration_reads_training_episodes_only(overhead, monkeypatch):
 
 
 def test_centroid_cv_uses_sanet_folds_and_samples(overhead, tmp_path):
-    res = evaluate_centroid_cv(overhead, folds=2, seed=0, out_dir=tmp_path, grid=TINY_GRID)
+    cfg = SampleConfig(frame_size=(48, 128), crop=CropConfig(out_size=(20, 30)))
+    cache = SampleCache(build_cache(overhead, cfg, progress=False))
+    res = centroid_cv(overhead, cache, tmp_path, folds=2, seed=0, grid=TINY_GRID)
     samples = scoring_samples(overhead)
     strata = episode_strata(overhead)
     plan = fold_plan(list(samples), strata, {n: len(s) for n, s in samples.items()}, 2, 0, 0.15)
-    assert [f["test_episodes"] for f in res["folds"]] == [test for _, _, test in plan]
-    for f, (train, val, test) in zip(res["folds"], plan, strict=True):  # calibrated on train + val
-        assert f["config"]["info"]["train_episodes"] == sorted(train + val)
+    assert [f["test_episodes"] for f in res.folds] == [test for _, _, test in plan]
+    for f, (train, val, test) in zip(res.folds, plan, strict=True):  # calibrated on train + val
+        calibrated = json.loads(
+            (tmp_path / f"fold{f['fold']}" / "centroid_config.json").read_text()
+        )
+        assert calibrated["info"]["train_episodes"] == sorted(train + val)
         assert not set(test) & set(train + val)
-    assert sum(f["test_samples"] for f in res["folds"]) == sum(map(len, samples.values()))
-    assert all(v["mean"] == 100.0 for v in res["summary"].values())
-    assert set(res["summary"]) == {"X", "Y", "theta", "action"}
-    assert res["detection"]["detection"]["mean"] == 100.0
-    assert json.loads((tmp_path / "centroid_cv.json").read_text())["summary"] == res["summary"]
+        assert f["info"]["detection_rate"] == 1.0
+    assert sum(f["test_samples"] for f in res.folds) == sum(map(len, samples.values()))
+    assert all(v["mean"] == 100.0 for v in res.summary.values())
+    assert set(res.summary) == {"X", "Y", "theta", "action"}
+    assert json.loads((tmp_path / "cv.json").read_text())["summary"] == res.summary
     # the same samples whether given by the SampleCache or rebuilt from its config
-    cfg = SampleConfig(frame_size=(48, 128), crop=CropConfig(out_size=(20, 30)))
-    cache = SampleCache(build_cache(overhead, cfg, progress=False))
     from_cache = scoring_samples(overhead, cache=cache)
     rebuilt = scoring_samples(overhead, sample=cfg)
     assert all(np.array_equal(from_cache[n], rebuilt[n]) for n in rebuilt)
@@ -339,18 +341,16 @@ def test_training_steps_reduce_the_loss_on_a_tiny_batch():
 
 def test_two_stream_cv_runs_on_sanet_folds(synthetic_cache, tmp_path):
     root, cache = synthetic_cache
-    res = cross_validate_two_stream(
-        cache, root, folds=2, seed=0, out_dir=tmp_path, cfg=tiny_two_stream()
-    )
+    res = two_stream_cv(root, cache, tmp_path, folds=2, seed=0, cfg=tiny_two_stream())
     strata = episode_strata(root)
     sizes = {n: int(np.sum(cache.meta[:, 0] == i)) for i, n in enumerate(cache.episode_names)}
     plan = fold_plan(cache.episode_names, strata, sizes, 2, 0, tiny_two_stream().val_fraction)
-    assert [(f["val_episodes"], f["test_episodes"]) for f in res["folds"]] == [p[1:] for p in plan]
-    assert all(f["val_episodes"] and f["train_samples"] for f in res["folds"])
-    assert sum(f["test_samples"] for f in res["folds"]) == len(cache)
-    assert set(res["summary"]) == {"action"} and 0 <= res["summary"]["action"]["mean"] <= 100
-    saved = json.loads((tmp_path / "two_stream_cv.json").read_text())
-    assert saved["summary"] == res["summary"] and saved["config"]["seed"] == 0
+    assert [(f["val_episodes"], f["test_episodes"]) for f in res.folds] == [p[1:] for p in plan]
+    assert all(f["val_episodes"] and f["train_samples"] for f in res.folds)
+    assert sum(f["test_samples"] for f in res.folds) == len(cache)
+    assert set(res.summary) == {"action"} and 0 <= res.summary["action"]["mean"] <= 100
+    saved = json.loads((tmp_path / "cv.json").read_text())
+    assert saved["summary"] == res.summary and saved["config"]["two_stream"]["seed"] == 0
     assert (tmp_path / "fold0" / "two_stream.safetensors").exists()
 
 

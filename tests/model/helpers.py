@@ -45,3 +45,22 @@ def make_targets(model: SANet, batch: int, seed: int = 0) -> dict[str, torch.Ten
     g = torch.Generator().manual_seed(seed)
     sizes = model.task.head_sizes()
     return {h: torch.randint(0, sizes[h], (batch,), generator=g) for h in model.heads}
+
+
+def make_plus_inputs(cfg: ModelConfig, task, batch: int = 2, seed: int = 0) -> dict:
+    """Random calibrated inputs for ``sanet+``: RGB-D + foreground, a level camera 1 m up
+    looking along +x, box geometry of an object 3 m ahead."""
+    from sanet.model.geometry import NUM_GEOMETRY
+
+    g = torch.Generator().manual_seed(seed)
+    frame = torch.rand(batch, 5, *cfg.frame_size, generator=g)
+    crops = torch.rand(batch, cfg.seq_len, 5, *cfg.crop_size, generator=g)
+    frame[:, 4], crops[:, :, 4] = (frame[:, 4] > 0.5).float(), (crops[:, :, 4] > 0.5).float()
+    frame[:, 3, :5] = 0.0
+    h, w = cfg.frame_size
+    K = torch.tensor([[40.0, 40.0, (w - 1) / 2, (h - 1) / 2]]).repeat(batch, 1)
+    pose = torch.tensor([[[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 1.0]]])
+    geo = torch.rand(batch, cfg.seq_len, NUM_GEOMETRY, generator=g)
+    geo[..., 0] += 3.0
+    return {"frame": frame, "crops": crops, "geometry": geo, "frame_K": K, "crop_K": K * 0.9,
+            "pose": pose.repeat(batch, 1, 1)}  # fmt: skip

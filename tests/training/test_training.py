@@ -11,7 +11,6 @@ from sanet.training.checkpoint_io import load_tree, save_tree
 from sanet.training.config import RunConfig, TrainConfig
 from sanet.training.cv import cross_validate, stratified_episode_folds
 from sanet.training.fit import fit, inverse_frequency_weights, predict
-from sanet.training.report import write_cv_outputs
 
 
 def tiny_run(**train):
@@ -99,21 +98,6 @@ def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
     ]  # only the missing epoch ran
 
 
-def test_cross_validation_writes_report(synthetic_dataset, tmp_path):
-    run = tiny_run(epochs=1)
-    res = cross_validate(synthetic_dataset, run, tmp_path / "cv", folds=3, progress=False)
-    assert len(res.folds) == 3
-    tested = sorted(e for f in res.folds for e in f["test_episodes"])
-    assert tested == [f"ep_{i:05d}" for i in range(6)]
-    assert set(res.summary) >= {"X", "Y", "theta", "action"}
-    cv = json.loads((tmp_path / "cv" / "cv.json").read_text())
-    from sanet.tasks import PATROL
-
-    report = write_cv_outputs(cv, PATROL, tmp_path / "cv").read_text()
-    assert "SA-Net (paper, physical)" in report and "98.85" in report
-    assert (tmp_path / "cv" / "confusion.png").stat().st_size > 1000
-
-
 def test_cross_validation_with_detected_boxes_counts_misses(synthetic_dataset, tmp_path):
     run = tiny_run(epochs=1)
     run = RunConfig.make(
@@ -122,7 +106,7 @@ def test_cross_validation_with_detected_boxes_counts_misses(synthetic_dataset, t
     run.model.fc_dim, run.model.filters = 32, 8
     cross_validate(synthetic_dataset, run, tmp_path / "cv", folds=2, progress=False)
     cv = json.loads((tmp_path / "cv" / "cv.json").read_text())
-    assert cv["boxes"] == "mog2" and cv["summary_end_to_end"]
+    assert cv["config"]["run"]["sample"]["boxes"] == "mog2" and cv["summary_end_to_end"]
     for f in cv["folds"]:
         assert 0 < f["test_samples"] <= f["gt_test_samples"]
         for h, a in f["accuracy"].items():

@@ -4,15 +4,28 @@ from __future__ import annotations
 
 import argparse
 
-from sanet.training.config import ABLATIONS, RunConfig
+from sanet.model.config import ARCHS, PlusConfig
+from sanet.training.config import ABLATIONS, SIZES, RunConfig, TrainConfig
 
-# Input sizes: "paper" is the model's default (frame 240x320, crops 100x150 as H x W);
-# "quick" halves both, about 4.5x faster to train on a 2-core CPU.
-SIZES = {"paper": ((240, 320), (100, 150)), "quick": ((120, 160), (50, 75))}
+DEFAULTS = TrainConfig()  # the CLI's defaults are the library's
 
 
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("model and training")
+    g.add_argument(
+        "--arch",
+        choices=ARCHS,
+        default="paper",
+        help="paper: the paper's network; sanet+: the same streams with calibrated geometry, "
+        "foreground and motion inputs (default paper)",
+    )
+    g.add_argument(
+        "--plus",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a sanet+ setting (e.g. motion=false); repeatable",
+    )
     g.add_argument(
         "--size", choices=sorted(SIZES), default="paper", help="input sizes preset (default: paper)"
     )
@@ -24,30 +37,86 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         default="gt",
         help="crop boxes: gt, mog2 or a trained detector folder (default gt)",
     )
-    g.add_argument("--epochs", type=int, default=8)
-    g.add_argument("--batch-size", type=int, default=32)
-    g.add_argument("--lr", type=float, default=2e-3)
-    g.add_argument("--class-weights", choices=["none", "inverse"], default="none")
+    d = DEFAULTS
     g.add_argument(
-        "--patience", type=int, default=3, help="early-stopping patience in epochs (0: off)"
+        "--epochs", type=int, default=d.epochs, help=f"maximum epochs (default {d.epochs})"
     )
-    g.add_argument("--val-fraction", type=float, default=0.15)
+    g.add_argument(
+        "--budget-min",
+        type=float,
+        default=d.budget_min,
+        help="wall-clock budget per training in minutes: plans the epochs after the first one",
+    )
+    g.add_argument("--batch-size", type=int, default=d.batch_size)
+    g.add_argument("--lr", type=float, default=d.lr)
+    g.add_argument("--class-weights", choices=["none", "inverse"], default=d.class_weights)
+    g.add_argument(
+        "--patience",
+        type=int,
+        default=d.patience,
+        help=f"early-stopping patience in epochs (0: off; default {d.patience})",
+    )
+    g.add_argument("--val-fraction", type=float, default=d.val_fraction)
     g.add_argument("--no-augment", action="store_true")
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
-    g.add_argument("--accelerator", default="auto", help="Lightning accelerator: cpu, gpu, auto")
-    g.add_argument("--devices", default="auto", help="Lightning devices, e.g. 4")
-    g.add_argument("--strategy", default="auto", help="Lightning strategy, e.g. ddp")
-    g.add_argument("--num-nodes", type=int, default=1)
+    g.add_argument("--seed", type=int, default=d.seed)
+    g.add_argument("--threads", type=int, default=d.threads, help="torch threads (0: one per core)")
+    g.add_argument(
+        "--precision",
+        default=d.precision,
+        help="auto (bf16 where the CPU/GPU has it, else fp32), 32-true, bf16-mixed, ...",
+    )
+    g.add_argument("--accelerator", default=d.accelerator, help="Lightning accelerator: cpu, gpu")
+    g.add_argument("--devices", default=d.devices, help="Lightning devices, e.g. 4")
+    g.add_argument("--strategy", default=d.strategy, help="Lightning strategy, e.g. ddp")
+    g.add_argument("--num-nodes", type=int, default=d.num_nodes)
     g.add_argument("--no-progress", action="store_true")
 
 
+def plus_settings(items: list[str]) -> dict[str, object]:
+    """``KEY=VALUE`` strings -> PlusConfig overrides, typed like the field's default."""
+    defaults = PlusConfig()
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not hasattr(defaults, key):
+            known = ", ".join(PlusConfig.__dataclass_fields__)
+            raise ValueError(f"--plus {item!r}: expected KEY=VALUE with KEY one of {known}")
+        kind = type(getattr(defaults, key))
+        if kind is bool:
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(f"--plus {key}: expected true or false, got {value!r}")
+            out[key] = value.lower() in ("true", "1")
+        else:
+            try:
+                out[key] = kind(value)
+            except ValueError:
+                raise ValueError(
+                    f"--plus {key}: expected a {kind.__name__}, got {value!r}"
+                ) from None
+    return out
+
+
 def run_config_from_args(a: argparse.Namespace) -> RunConfig:
-    frame, crop = SIZES[a.size]
     devices = int(a.devices) if str(a.devices).isdigit() else a.devices
     return RunConfig.make(
-        frame_size=frame, crop_size=crop, ablation=a.ablation, boxes=a.boxes, epochs=a.epochs, batch_size=a.batch_size,
-        lr=a.lr, class_weights=a.class_weights, patience=a.patience, val_fraction=a.val_fraction,
-        augment=not a.no_augment, seed=a.seed, threads=a.threads, accelerator=a.accelerator,
-        devices=devices, strategy=a.strategy, num_nodes=a.num_nodes,
-    )  # fmt: skip
+        size=a.size,
+        arch=a.arch,
+        plus=plus_settings(a.plus) if a.plus else None,
+        ablation=a.ablation,
+        boxes=a.boxes,
+        epochs=a.epochs,
+        budget_min=a.budget_min,
+        batch_size=a.batch_size,
+        lr=a.lr,
+        class_weights=a.class_weights,
+        patience=a.patience,
+        val_fraction=a.val_fraction,
+        augment=not a.no_augment,
+        seed=a.seed,
+        threads=a.threads,
+        precision=a.precision,
+        accelerator=a.accelerator,
+        devices=devices,
+        strategy=a.strategy,
+        num_nodes=a.num_nodes,
+    )

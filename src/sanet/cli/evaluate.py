@@ -1,21 +1,33 @@
-"""``sanet evaluate MODEL DATA``: per-head accuracy and confusion matrices of a trained model."""
+"""``sanet evaluate MODEL DATA``: per-head accuracy, balanced accuracy and confusion matrices."""
 
 from __future__ import annotations
 
 import argparse
+
+from sanet.decoding import DECODE_MODES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("model", help="model directory (RUN/model from sanet train)")
     p.add_argument("data", help="data set directory")
     p.add_argument("--out", help="write evaluation.json and confusion.png here")
+    p.add_argument(
+        "--decode",
+        choices=DECODE_MODES,
+        default="viterbi",
+        help="also score sequence-decoded tracks (default viterbi; none: raw only)",
+    )
 
 
 def run(a: argparse.Namespace) -> int:
     from sanet.training.api import evaluate_model
 
-    res = evaluate_model(a.model, a.data, a.out)
-    print(f"{res['samples']} samples")
+    res = evaluate_model(a.model, a.data, a.out, decode=a.decode)
+    print(f"{res['samples']} samples; accuracy / balanced accuracy (%)")
     for h, acc in res["accuracy"].items():
-        print(f"  {h:>7}: {100 * acc:6.2f}%")
+        line = f"  {h:>7}: {100 * acc:6.2f} / {100 * res['balanced'][h]:6.2f}"
+        if h in res.get("decoded", {}):
+            d = res["decoded"][h]
+            line += f"   {a.decode}: {100 * d['accuracy']:6.2f} / {100 * d['balanced']:6.2f}"
+        print(line)
     return 0

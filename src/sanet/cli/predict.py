@@ -22,6 +22,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--detector", default="mog2", help="for frame folders: mog2 or a trained detector folder"
     )
+    p.add_argument(
+        "--decode",
+        choices=("none", "viterbi", "online"),
+        default="viterbi",
+        help="for data sets: add sequence-decoded labels per track (default viterbi)",
+    )
     p.add_argument("--every", type=int, default=1,
                    help="for frame folders: use every N-th frame, to match the rate the model was "
                         "trained at (simulated sets: 3 Hz, so 10 for a 30 Hz recording)")  # fmt: skip
@@ -32,10 +38,11 @@ def run(a: argparse.Namespace) -> int:
 
     fmt = a.format or ("jsonl" if a.out.endswith((".jsonl", ".json")) else "csv")
     if (Path(a.data) / "meta.json").exists():
-        from sanet.training.api import predict_dataset, write_predictions
+        from sanet.training.api import decode_dataset, predict_dataset, write_predictions
 
         cache, idx, probs = predict_dataset(a.model, a.data)
-        write_predictions(cache, idx, probs, a.out, fmt)
+        decoded = decode_dataset(a.model, cache, idx, probs, a.decode)
+        write_predictions(cache, idx, probs, a.out, fmt, decoded)
         print(f"wrote {len(idx)} predictions to {a.out}")
         return 0
     from sanet.runtime.pipeline import predict_folder

@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from sanet.data.format import Episode, RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.data.samples import SampleConfig, build_sample, to_tensors
+from sanet.model.geometry import NUM_GEOMETRY
 from sanet.tasks.spec import TaskSpec
 
 # A box source gives, for one episode, each expert's box per frame: {expert: (F, 4) int64},
@@ -35,6 +36,8 @@ from sanet.tasks.spec import TaskSpec
 BoxSource = Callable[[Episode], dict[int, np.ndarray]]
 
 ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
+CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
+CACHE_VERSION = 2  # 2: positions.npy (continuous poses) and the calibrated arrays
 
 
 def gt_boxes(episode: Episode) -> dict[int, np.ndarray]:
@@ -82,9 +85,8 @@ def gt_sample_counts(root: str | os.PathLike, cfg: SampleConfig) -> dict[str, in
 
 
 def cache_key(cfg: SampleConfig, source_name: str) -> str:
-    return hashlib.sha256(
-        dumps_json({"sample": cfg.to_dict(), "boxes": source_name}).encode()
-    ).hexdigest()[:12]
+    key = {"sample": cfg.to_dict(), "boxes": source_name, "version": CACHE_VERSION}
+    return hashlib.sha256(dumps_json(key).encode()).hexdigest()[:12]
 
 
 def build_cache(
@@ -137,6 +139,15 @@ def build_cache(
         "crop_rgb": ((n, T, ch, cw, 3), np.uint8),
         "crop_depth": ((n, T, ch, cw), np.uint16),
     }
+    if cfg.calibrated:
+        shapes |= {
+            "frame_fg": ((n, h, w), np.uint8),
+            "crop_fg": ((n, T, ch, cw), np.uint8),
+            "geometry": ((n, T, NUM_GEOMETRY), np.float32),
+            "frame_K": ((n, 4), np.float32),
+            "crop_K": ((n, 4), np.float32),
+            "pose": ((n, 3, 4), np.float32),
+        }
     arrays = {
         k: np.lib.format.open_memmap(tmp / f"{k}.npy", mode="w+", dtype=dt, shape=s)
         for k, (s, dt) in shapes.items()
@@ -144,6 +155,7 @@ def build_cache(
     heads = list(task.heads)
     labels = np.zeros((n, len(heads)), dtype=np.int64)
     meta = np.zeros((n, 3), dtype=np.int64)  # episode, frame, expert
+    positions = np.zeros((n, 4), dtype=np.float32)  # x, y, z, yaw of the expert (labels.csv)
     box_arr = np.zeros((n, 4), dtype=np.int64)
     i = 0
     bar = tqdm(total=n, desc="building sample cache", disable=not progress, unit="sample")
@@ -165,12 +177,13 @@ def build_cache(
                 [boxes[o][f] for o in boxes if o != e and _valid(boxes[o][f])]
                 for f in range(t - T + 1, t + 1)
             ]
-            s = build_sample(frames, tuple(boxes[e][t]), others, bg, cfg)
-            for k in ARRAYS:
+            s = build_sample(frames, tuple(boxes[e][t]), others, bg, cfg, ep.camera, task)
+            for k in arrays:
                 arrays[k][i] = s[k]
             r = rows[e]
             j = int(np.searchsorted(r["frame"], t))
             labels[i] = [r[hd][j] for hd in heads]
+            positions[i] = [r[c][j] for c in ("x", "y", "z", "yaw")]
             meta[i] = (ei, t, e)
             box_arr[i] = boxes[e][t]
             i += 1
@@ -178,14 +191,24 @@ def build_cache(
     bar.close()
     for a in arrays.values():
         a.flush()
+    names = list(arrays)
     del arrays
     np.save(tmp / "labels.npy", labels)
     np.save(tmp / "meta.npy", meta)
     np.save(tmp / "boxes.npy", box_arr)
-    atomic_write_json(tmp / "index.json", {
-        "heads": heads, "num_samples": n, "episodes": [ep.name for ep in episodes],
-        "sample_config": cfg.to_dict(), "box_source": source_name, "task": task.to_dict(),
-    })  # fmt: skip
+    np.save(tmp / "positions.npy", positions)
+    index = {
+        "heads": heads,
+        "num_samples": n,
+        "episodes": [ep.name for ep in episodes],
+        "fps": {ep.name: float(ep.info.get("fps", 0.0)) for ep in episodes},
+        "sample_config": cfg.to_dict(),
+        "box_source": source_name,
+        "task": task.to_dict(),
+        "arrays": names,
+        "version": CACHE_VERSION,
+    }
+    atomic_write_json(tmp / "index.json", index)
     try:
         os.replace(tmp, final)
     except OSError:
@@ -196,7 +219,7 @@ def build_cache(
 
 
 class SampleCache:
-    """A built sample cache, memory-mapped."""
+    """A built sample cache: memory-mapped, or held in memory with :meth:`to_memory`."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
@@ -204,28 +227,42 @@ class SampleCache:
         self.heads: list[str] = self.info["heads"]
         self.task = TaskSpec.from_dict(self.info["task"])
         self.config = SampleConfig.from_dict(self.info["sample_config"])
-        self.arrays = {k: np.load(self.path / f"{k}.npy", mmap_mode="r") for k in ARRAYS}
+        names = self.info.get("arrays", ARRAYS)
+        self.arrays = {k: np.load(self.path / f"{k}.npy", mmap_mode="r") for k in names}
         self.labels = np.load(self.path / "labels.npy")
         self.meta = np.load(self.path / "meta.npy")
         self.boxes = np.load(self.path / "boxes.npy")
+        self.positions = np.load(self.path / "positions.npy")
+        self.fps: dict[str, float] = self.info.get("fps", {})
         self.episode_names: list[str] = self.info["episodes"]
+        self.in_memory = False
 
     def __len__(self) -> int:
         return len(self.labels)
 
+    def to_memory(self) -> SampleCache:
+        """Read every array into RAM (compact dtypes, about 60 KB per ``quick`` sample), so a
+        training epoch gathers batches with one indexing call instead of page faults."""
+        if not self.in_memory:
+            self.arrays = {k: np.ascontiguousarray(v) for k, v in self.arrays.items()}
+            self.in_memory = True
+        return self
+
     def targets(self, head: str) -> np.ndarray:
         return self.labels[:, self.heads.index(head)]
 
-    def compact(self, i: int) -> dict[str, np.ndarray]:
-        return {k: np.array(self.arrays[k][i]) for k in ARRAYS}
+    def compact(self, i: int | np.ndarray) -> dict[str, np.ndarray]:
+        """Compact arrays of one sample, or of a batch when ``i`` is an index array."""
+        return {k: np.asarray(v[i]) for k, v in self.arrays.items()}
 
 
 class Augment:
-    """RGB-D augmentation applied to the network inputs of one sample (training only).
+    """RGB-D augmentation of a batch of network inputs (training only).
 
-    Colour: brightness and contrast jitter (the same for frame and crops). Depth:
-    multiplicative noise and pixel dropout to 0 (invalid). Crops: a small random shift
-    (the same for the three frames), standing in for detector box jitter.
+    Colour: brightness and contrast jitter (per sample, the same for its frame and crops).
+    Depth: multiplicative noise and pixel dropout to 0 (invalid). Crops: a small random
+    shift (per sample, the same for its three frames), standing in for detector box jitter.
+    Works on ``frame (B, C, H, W)`` and ``crops (B, T, C, h, w)`` with depth as channel 3.
     """
 
     def __init__(
@@ -237,42 +274,50 @@ class Augment:
         crop_shift: int = 4,
     ):
         self.brightness, self.contrast = brightness, contrast
-        self.depth_noise, self.depth_dropout, self.crop_shift = (
-            depth_noise,
-            depth_dropout,
-            crop_shift,
-        )
+        self.depth_noise, self.depth_dropout = depth_noise, depth_dropout
+        self.crop_shift = crop_shift
 
     def __call__(
         self, frame: torch.Tensor, crops: torch.Tensor, g: torch.Generator
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        def u(a: float) -> float:
-            return float(torch.empty(1).uniform_(-a, a, generator=g))
+        n = frame.shape[0]
+
+        def u(a: float) -> torch.Tensor:  # (B,) uniform in [-a, a]
+            return torch.empty(n).uniform_(-a, a, generator=g)
 
         b, c = 1.0 + u(self.brightness), 1.0 + u(self.contrast)
 
         def colour(x: torch.Tensor) -> torch.Tensor:
-            rgb = x[..., :3, :, :]
+            shape = (n,) + (1,) * (x.ndim - 1)
+            rgb, d = x[..., :3, :, :], x[..., 3:4, :, :]
             mean = rgb.mean(dim=(-1, -2, -3), keepdim=True)
-            x = x.clone()
-            x[..., :3, :, :] = ((rgb - mean) * c + mean) * b
-            x[..., :3, :, :].clamp_(0.0, 1.0)
-            d = x[..., 3, :, :]
+            rgb = (((rgb - mean) * c.view(shape) + mean) * b.view(shape)).clamp_(0.0, 1.0)
             noise = 1.0 + self.depth_noise * torch.randn(d.shape, generator=g)
             drop = torch.rand(d.shape, generator=g) < self.depth_dropout
-            x[..., 3, :, :] = torch.where(drop, torch.zeros_like(d), d * noise)
-            return x
+            d = torch.where(drop, torch.zeros_like(d), d * noise)
+            return torch.cat([rgb, d, x[..., 4:, :, :]], dim=-3)
 
         frame, crops = colour(frame), colour(crops)
         s = self.crop_shift
         if s > 0:
-            dy, dx = (int(torch.randint(-s, s + 1, (1,), generator=g)) for _ in range(2))
-            crops = torch.roll(crops, shifts=(dy, dx), dims=(-2, -1))
+            shifts = torch.randint(-s, s + 1, (n, 2), generator=g).tolist()
+            crops = torch.stack(
+                [
+                    torch.roll(x, (dy, dx), dims=(-2, -1))
+                    for x, (dy, dx) in zip(crops, shifts, strict=True)
+                ]
+            )
         return frame, crops
 
 
 class SANetDataset(Dataset):
-    """Samples of a cache (optionally a subset), as network inputs and per-head targets."""
+    """Samples of a cache (optionally a subset), as network inputs and per-head targets.
+
+    ``ds[k]`` gives one sample; a ``DataLoader`` with a batch sampler calls
+    :meth:`__getitems__`, which gathers a whole batch from the cache arrays at once,
+    converts it with one vectorised :func:`to_tensors` and augments it as a batch (see
+    :func:`batch_loader`): on a CPU this is several times faster than per-sample items.
+    """
 
     def __init__(
         self,
@@ -291,14 +336,42 @@ class SANetDataset(Dataset):
         return len(self.indices)
 
     def __getitem__(self, k: int) -> dict[str, Any]:
-        i = int(self.indices[k])
-        inputs = to_tensors(self.cache.compact(i), self.cache.config.max_depth)
-        frame, crops = inputs["frame"], inputs["crops"]
-        if self.augment is not None:
-            g = torch.Generator().manual_seed(hash((self.seed, self.epoch, i)) & 0x7FFFFFFF)
-            frame, crops = self.augment(frame, crops, g)
-        targets = {
-            h: torch.tensor(int(v))
-            for h, v in zip(self.cache.heads, self.cache.labels[i], strict=True)
+        batch = self.__getitems__([k])
+        return {
+            "inputs": {n: v[0] for n, v in batch["inputs"].items()},
+            "targets": {h: v[0] for h, v in batch["targets"].items()},
+            "index": int(batch["index"][0]),
         }
-        return {"frame": frame, "crops": crops, "targets": targets, "index": i}
+
+    def __getitems__(self, ks: list[int]) -> dict[str, Any]:
+        idx = self.indices[np.asarray(ks, dtype=np.int64)]
+        inputs = to_tensors(self.cache.compact(idx), self.cache.config.max_depth)
+        if self.augment is not None:
+            # one generator per batch, seeded by what the batch holds: reproducible per epoch
+            key = hash((self.seed, self.epoch, *idx[:4].tolist(), len(idx))) & 0x7FFFFFFF
+            g = torch.Generator().manual_seed(key)
+            inputs["frame"], inputs["crops"] = self.augment(inputs["frame"], inputs["crops"], g)
+        labels = torch.from_numpy(self.cache.labels[idx])
+        targets = {h: labels[:, j] for j, h in enumerate(self.cache.heads)}
+        targets["position"] = torch.from_numpy(self.cache.positions[idx, :3])
+        return {"inputs": inputs, "targets": targets, "index": torch.from_numpy(idx)}
+
+
+def _identity(batch: Any) -> Any:
+    return batch
+
+
+def batch_loader(
+    ds: SANetDataset, batch_size: int, shuffle: bool, seed: int, drop_last: bool = False
+) -> torch.utils.data.DataLoader:
+    """A DataLoader that fetches whole batches through :meth:`SANetDataset.__getitems__`."""
+    g = torch.Generator().manual_seed(seed)
+    return torch.utils.data.DataLoader(
+        ds,
+        batch_size=batch_size,
+        shuffle=shuffle,
+        generator=g,
+        num_workers=0,
+        drop_last=drop_last,
+        collate_fn=_identity,
+    )

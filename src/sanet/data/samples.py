@@ -9,6 +9,11 @@ data set cache, ``sanet predict`` and the live pipeline all call.
 Arrays are kept compact (uint8 RGB, uint16 depth in mm) until :func:`to_tensors`,
 which gives the network's float inputs: RGB in ``[0, 1]``, depth in metres divided by
 ``max_depth`` with 0 = invalid.
+
+With ``SampleConfig.calibrated`` (the ``sanet+`` recogniser), a sample also carries what
+the camera calibration tells (see :mod:`sanet.data.geometry`): a foreground channel for
+the frame and the crops, per-frame box geometry, the effective intrinsics of the resized
+frame and crops, and the camera pose.
 """
 
 from __future__ import annotations
@@ -20,7 +25,23 @@ import cv2
 import numpy as np
 import torch
 
-from sanet.detection.crop import Box, CropConfig, crop_sequence, mask_others, resize_depth
+from sanet.data.format import CameraInfo
+from sanet.data.geometry import (
+    GeometryConfig,
+    box_geometry,
+    camera_pose,
+    foreground,
+    resized_intrinsics,
+)
+from sanet.detection.crop import (
+    Box,
+    CropConfig,
+    buffered_box,
+    crop_sequence,
+    mask_others,
+    resize_depth,
+)
+from sanet.tasks.spec import TaskSpec
 
 
 @dataclass(frozen=True)
@@ -39,6 +60,8 @@ class SampleConfig:
         boxes: which boxes cut the crops: ``"gt"`` (the labels' boxes), ``"mog2"``
             (background subtraction) or the folder of a trained detector (see
             :func:`sanet.detection.source.box_source`); train on what inference will see.
+        calibrated: also cut the calibrated inputs of ``sanet+`` (needs the camera).
+        geometry: how (see :class:`GeometryConfig`); ``None``: the task's defaults.
     """
 
     frame_size: tuple[int, int] = (240, 320)
@@ -49,6 +72,8 @@ class SampleConfig:
     use_detection: bool = True
     mask_others: bool = True
     boxes: str = "gt"
+    calibrated: bool = False
+    geometry: GeometryConfig | None = None
 
     def __post_init__(self) -> None:
         if len(self.frame_size) != 2 or min(self.frame_size) < 8:
@@ -71,7 +96,12 @@ class SampleConfig:
             c["out_size"] = tuple(c["out_size"])
             d["crop"] = CropConfig(**c)
         d["frame_size"] = tuple(d["frame_size"])
+        if isinstance(d.get("geometry"), dict):
+            d["geometry"] = GeometryConfig(**d["geometry"])
         return cls(**d)
+
+    def geometry_for(self, task: TaskSpec) -> GeometryConfig:
+        return self.geometry or GeometryConfig.for_task(task)
 
 
 Frame = tuple[np.ndarray, np.ndarray]  # (rgb (H, W, 3) uint8, depth (H, W) uint16 mm)
@@ -83,6 +113,8 @@ def build_sample(
     others: list[list[Box]],
     background: Frame | None,
     cfg: SampleConfig,
+    camera: CameraInfo | None = None,
+    task: TaskSpec | None = None,
 ) -> dict[str, np.ndarray]:
     """One expert's inputs from the frames ``t-2 .. t``.
 
@@ -90,10 +122,14 @@ def build_sample(
         frames: ``cfg.num_frames`` raw frames, oldest first.
         box: the expert's box in the last frame (x1, y1, x2, y2).
         others: for each frame, the boxes of the other experts (to be masked).
-        background: the scene without experts, needed when masking others.
+        background: the scene without experts, needed when masking others (and for the
+            foreground channel of calibrated samples).
+        camera, task: the calibration and the task, needed when ``cfg.calibrated``.
 
     Returns compact arrays: ``frame_rgb (H, W, 3) uint8``, ``frame_depth (H, W) uint16``,
-    ``crop_rgb (T, h, w, 3) uint8``, ``crop_depth (T, h, w) uint16``.
+    ``crop_rgb (T, h, w, 3) uint8``, ``crop_depth (T, h, w) uint16``; calibrated samples
+    add ``frame_fg (H, W) uint8``, ``crop_fg (T, h, w) uint8``, ``geometry (T, G)``,
+    ``frame_K (4,)``, ``crop_K (4,)`` and ``pose (3, 4)`` float32.
     """
     if len(frames) != cfg.num_frames or len(others) != len(frames):
         raise ValueError(
@@ -118,20 +154,65 @@ def build_sample(
             [cv2.resize(f[0], (cw, ch), interpolation=cv2.INTER_AREA) for f in frames]
         )
         crop_depth = np.stack([resize_depth(f[1], (ch, cw)) for f in frames])
-    return {
+    out = {
         "frame_rgb": frame_rgb,
         "frame_depth": np.rint(frame_depth).astype(np.uint16),
         "crop_rgb": crop_rgb,
         "crop_depth": np.rint(crop_depth).astype(np.uint16),
     }
+    if cfg.calibrated:
+        out.update(calibrated_arrays(frames, box, background, cfg, camera, task))
+    return out
+
+
+def calibrated_arrays(
+    frames: list[Frame],
+    box: Box,
+    background: Frame | None,
+    cfg: SampleConfig,
+    camera: CameraInfo | None,
+    task: TaskSpec | None,
+) -> dict[str, np.ndarray]:
+    """The calibrated part of a sample (see :func:`build_sample`)."""
+    if camera is None or task is None:
+        raise ValueError(
+            "a calibrated (sanet+) sample needs the camera calibration (camera.json: intrinsics "
+            "and T_world_camera) and the task"
+        )
+    if not cfg.use_detection:
+        raise ValueError("calibrated samples need detection (crops around the expert's box)")
+    geo = cfg.geometry_for(task)
+    full = frames[-1][1].shape
+    crop = buffered_box(box, full, cfg.crop.r, cfg.crop.c_min)
+    masks = [foreground(rgb, depth, background, geo) for rgb, depth in frames]
+    h, w = cfg.frame_size
+    ch, cw = cfg.crop.out_size
+    x1, y1, x2, y2 = crop
+
+    def shrink(m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        return cv2.resize(m.astype(np.float32), size[::-1], interpolation=cv2.INTER_AREA) >= 0.5
+
+    return {
+        "frame_fg": shrink(masks[-1], (h, w)).astype(np.uint8),
+        "crop_fg": np.stack([shrink(m[y1:y2, x1:x2], (ch, cw)) for m in masks]).astype(np.uint8),
+        "geometry": box_geometry(frames, masks, crop, camera, geo),
+        "frame_K": resized_intrinsics(camera, (0, 0, full[1], full[0]), (h, w)),
+        "crop_K": resized_intrinsics(camera, crop, (ch, cw)),
+        "pose": camera_pose(camera),
+    }
+
+
+CALIBRATED_INPUTS = ("geometry", "frame_K", "crop_K", "pose")
 
 
 def to_tensors(sample: dict[str, np.ndarray], max_depth: float) -> dict[str, torch.Tensor]:
     """Network inputs of one compact sample (or a batch of them, leading dims kept).
 
     Returns the model's inputs by name (``SANet.input_names``): ``frame (..., 4, H, W)``
-    and ``crops (..., T, 4, h, w)`` float32. Every caller passes them on as
-    ``model(**inputs)``, so a model variant with more inputs needs no caller changes.
+    and ``crops (..., T, 4, h, w)`` float32 (RGB-D; a fifth, foreground channel for
+    calibrated samples, which also give ``geometry``, ``frame_K``, ``crop_K`` and
+    ``pose``). Every caller passes them on as ``model(**inputs)``, so a model variant with
+    more inputs needs no caller changes.
     """
     scale = 1.0 / (max_depth * 1000.0)  # mm -> fraction of max_depth
 
@@ -140,7 +221,13 @@ def to_tensors(sample: dict[str, np.ndarray], max_depth: float) -> dict[str, tor
         d = torch.from_numpy(depth.astype(np.float32)).mul_(scale).clamp_(0.0, 1.0)
         return torch.cat([c.movedim(-1, -3), d.unsqueeze(-3)], dim=-3)
 
-    return {
-        "frame": rgbd(sample["frame_rgb"], sample["frame_depth"]),
-        "crops": rgbd(sample["crop_rgb"], sample["crop_depth"]),
-    }
+    frame = rgbd(sample["frame_rgb"], sample["frame_depth"])
+    crops = rgbd(sample["crop_rgb"], sample["crop_depth"])
+    if "frame_fg" not in sample:
+        return {"frame": frame, "crops": crops}
+    fg = torch.from_numpy(np.ascontiguousarray(sample["frame_fg"])).float().unsqueeze(-3)
+    cfg_ = torch.from_numpy(np.ascontiguousarray(sample["crop_fg"])).float().unsqueeze(-3)
+    out = {"frame": torch.cat([frame, fg], -3), "crops": torch.cat([crops, cfg_], -3)}
+    for k in CALIBRATED_INPUTS:
+        out[k] = torch.from_numpy(np.ascontiguousarray(sample[k], dtype=np.float32))
+    return out

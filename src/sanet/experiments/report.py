@@ -7,15 +7,15 @@ from typing import Any
 
 import numpy as np
 
-from sanet.experiments.reproduce import (
-    ABLATION_CLAIMS,
-    NOISE,
-    PAPER_ABLATIONS,
-    PAPER_CENTROID_TYPICAL,
-    PAPER_ROBUST,
-    PAPER_TWO_STREAM,
-)
-from sanet.training.report import PAPER_TABLE2, markdown_table, paper_summary, plot_accuracy_bars
+from sanet.paper import TABLE2_SANET as PAPER_TABLE2
+from sanet.paper import TABLE2_TWO_STREAM as PAPER_TWO_STREAM
+from sanet.paper import TABLE3_ABLATIONS as PAPER_ABLATIONS
+from sanet.paper import TABLE3_CLAIMS as ABLATION_CLAIMS
+from sanet.paper import TABLE4_CENTROID as PAPER_CENTROID_TYPICAL
+from sanet.paper import TABLE5 as PAPER_ROBUST
+from sanet.training.report import markdown_table, paper_summary, plot_accuracy_bars
+
+NOISE = ("boxes", "human", "dim")  # the scenarios of the paper's noise test
 
 MARGIN = 1.0  # percentage points: a difference smaller than this is "no change"
 HEADS4 = ("X", "Y", "theta", "action")  # the patrol heads every table shows

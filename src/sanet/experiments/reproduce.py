@@ -32,76 +32,6 @@ from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
 from sanet.training.config import ABLATIONS, RunConfig
 
 ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
-NOISE = ("boxes", "human", "dim")
-
-# Paper numbers (percent: mean, std) for the tables we reproduce.
-PAPER_ABLATIONS = {
-    "no_relative": {
-        "X": (81.38, 1.50),
-        "Y": (91.44, 1.46),
-        "theta": (91.24, 1.26),
-        "action": (83.63, 1.86),
-    },
-    "no_temporal": {
-        "X": (96.56, 0.01),
-        "Y": (98.32, 0.01),
-        "theta": (79.43, 1.33),
-        "action": (78.86, 3.57),
-    },
-    "no_depth": {
-        "X": (87.23, 1.50),
-        "Y": (95.12, 1.49),
-        "theta": (83.56, 1.52),
-        "action": (81.12, 1.00),
-    },
-    "no_detection": {
-        "X": (68.74, 2.26),
-        "Y": (69.95, 1.26),
-        "theta": (21.65, 2.39),
-        "action": (33.89, 0.96),
-    },
-}
-PAPER_TWO_STREAM = {"patrol": {"action": (87.53, 0.61)}, "manipulation": {"action": (84.05, 3.39)}}
-PAPER_CENTROID_TYPICAL = {
-    "X": (94.15, 0.0),
-    "Y": (96.13, 0.0),
-    "theta": (93.16, 0.0),
-    "action": (78.26, 0.68),
-}
-PAPER_ROBUST = {
-    "SA-Net noise": {
-        "X": (92.65, 0.87),
-        "Y": (96.65, 0.72),
-        "theta": (95.23, 0.40),
-        "action": (95.12, 0.76),
-    },
-    "Centroid noise": {
-        "X": (34.20, 6.62),
-        "Y": (44.43, 1.42),
-        "theta": (23.23, 1.31),
-        "action": (42.45, 1.88),
-    },
-    "SA-Net occlusion": {
-        "X": (45.15, 0.87),
-        "Y": (54.60, 0.76),
-        "theta": (64.12, 0.99),
-        "action": (46.36, 1.00),
-    },
-    "Centroid occlusion": {
-        "X": (18.23, 2.13),
-        "Y": (17.34, 1.57),
-        "theta": (14.42, 0.15),
-        "action": (43.12, 0.80),
-    },
-}
-# Which heads each ablation should lower, as the paper says (Section 4.3).
-ABLATION_CLAIMS = {
-    "no_relative": ("X", "action"),
-    "no_temporal": ("theta", "action"),
-    "no_depth": ("X", "theta", "action"),
-    "no_detection": ("X", "Y", "theta", "action"),
-}
-
 
 # The lab-like hallway the main job uses: one building (appearance seed), four vantage
 # points looking along the corridor, an observer parked at marked spots (little jitter).
@@ -202,10 +132,7 @@ class Reproduction:
         return result
 
     def run_config(self, ablation: str | None = None) -> RunConfig:
-        from sanet.cli.common import SIZES
-
-        frame, crop = SIZES[self.cfg.size]
-        return RunConfig.make(frame_size=frame, crop_size=crop, ablation=ablation, epochs=self.cfg.epochs,
+        return RunConfig.make(size=self.cfg.size, ablation=ablation, epochs=self.cfg.epochs,
                               seed=self.cfg.seed, threads=self.threads)  # fmt: skip
 
     def data(self, name: str) -> Path:
@@ -263,30 +190,34 @@ class Reproduction:
 
     def two_stream(self) -> dict[str, Any]:
         from sanet.data.dataset import SampleCache, build_cache
-        from sanet.experiments.baselines.two_stream import (
-            TwoStreamConfig,
-            cross_validate_two_stream,
-        )
+        from sanet.experiments.baselines.methods import two_stream_cv
+        from sanet.experiments.baselines.two_stream import TwoStreamConfig
 
         def run():
             run_cfg = self.run_config()
             cache = SampleCache(
                 build_cache(self.data("patrol"), run_cfg.sample, progress=self.progress)
             )
-            r = cross_validate_two_stream(cache, self.data("patrol"), folds=self.cfg.folds, seed=self.cfg.seed,
-                                          out_dir=self.out / "two_stream",
-                                          cfg=TwoStreamConfig(epochs=self.cfg.two_stream_epochs, seed=self.cfg.seed))  # fmt: skip
-            return {"summary": r["summary"]}
+            cfg = TwoStreamConfig(epochs=self.cfg.two_stream_epochs, seed=self.cfg.seed)
+            r = two_stream_cv(self.data("patrol"), cache, self.out / "two_stream", self.cfg.folds,
+                              self.cfg.seed, cfg)  # fmt: skip
+            return {"summary": r.summary}
 
         return self._step("two_stream_patrol", run)
 
     def centroid_cv(self) -> dict[str, Any]:
-        from sanet.experiments.baselines import evaluate_centroid_cv
+        from sanet.data.dataset import SampleCache, build_cache
+        from sanet.experiments.baselines.methods import centroid_cv
 
         def run():
-            r = evaluate_centroid_cv(self.data("patrol"), folds=self.cfg.folds, seed=self.cfg.seed,
-                                     out_dir=self.out / "centroid", sample=self.run_config().sample)  # fmt: skip
-            return {"summary": r["summary"], "detection": r.get("detection")}
+            cache = SampleCache(build_cache(self.data("patrol"), self.run_config().sample,
+                                            progress=self.progress))  # fmt: skip
+            r = centroid_cv(self.data("patrol"), cache, self.out / "centroid", self.cfg.folds,
+                            self.cfg.seed)  # fmt: skip
+            rates = [f["info"]["detection_rate"] for f in r.folds]
+            return {"summary": r.summary, "summary_balanced": r.summary_balanced,
+                    "detection": {"detection": {"mean": 100 * float(np.mean(rates)),
+                                                "std": 100 * float(np.std(rates))}}}  # fmt: skip
 
         return self._step("centroid_patrol", run)
 

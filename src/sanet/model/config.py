@@ -30,6 +30,55 @@ def conv_out(n: int, kernel: int, stride: int = 1, padding: int = 0) -> int:
 
 
 @dataclass
+class PlusConfig:
+    """What the ``sanet+`` recogniser adds to the paper's streams; each part can be switched
+    off, so its contribution is measured by ablation (see ``docs/results.md``).
+
+    Attributes:
+        world_coords: per-pixel world coordinates (grid units; back-projected from depth
+            through the calibration) as input channels of the frame and the crops.
+        coordconv: normalised pixel coordinates (x, y in [-1, 1]) as input channels.
+        foreground: the foreground channel (depth or colour differs from the background).
+        motion: the differences of consecutive crops (RGB-D) as channels of the crops.
+        box_geometry: the per-frame box geometry (back-projected median foreground point,
+            floor contact, their displacements between frames) through an MLP to every head.
+        position_head: regress the expert's continuous position (grid units) from the
+            geometry and coordinate features; a soft one-hot of it per axis feeds the
+            coordinate heads. Needs ``box_geometry``.
+        geo_dim: width of the geometry features.
+        rbf_sigma: width (cells) of the soft one-hot of the regressed position.
+        position_weight: weight of the position regression loss (smooth L1, grid units).
+        max_depth: metres the depth channel's 1.0 stands for (the samples' ``max_depth``).
+    """
+
+    world_coords: bool = True
+    coordconv: bool = False
+    foreground: bool = True
+    motion: bool = True
+    box_geometry: bool = True
+    position_head: bool = True
+    geo_dim: int = 64
+    rbf_sigma: float = 0.3
+    position_weight: float = 1.0
+    max_depth: float = 8.0
+
+    def __post_init__(self) -> None:
+        for name in ("world_coords", "coordconv", "foreground", "motion", "box_geometry",
+                     "position_head"):  # fmt: skip
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"plus.{name} must be a bool, got {getattr(self, name)!r}")
+        if self.position_head and not self.box_geometry:
+            raise ValueError("plus.position_head needs plus.box_geometry")
+        if self.geo_dim < 1 or self.rbf_sigma <= 0 or self.position_weight < 0:
+            raise ValueError("plus.geo_dim >= 1, rbf_sigma > 0 and position_weight >= 0 needed")
+        if self.max_depth <= 0:
+            raise ValueError(f"plus.max_depth must be positive, got {self.max_depth}")
+
+
+ARCHS = ("paper", "sanet+")
+
+
+@dataclass
 class ModelConfig:
     """Sizes and ablation switches of SA-Net.
 
@@ -62,6 +111,8 @@ class ModelConfig:
         use_detection: ablation switch for the data pipeline only; False means the
             "crops" are resized full frames instead of detected boxes. The network is
             the same either way.
+        plus: ``None`` for the paper's network; a :class:`PlusConfig` for ``sanet+``, the
+            same streams with the calibrated inputs (see :mod:`sanet.model.sanet_plus`).
     """
 
     frame_size: tuple[int, int] = (240, 320)
@@ -82,8 +133,11 @@ class ModelConfig:
     use_temporal: bool = True
     use_depth: bool = True
     use_detection: bool = True
+    plus: PlusConfig | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.plus, dict):
+            self.plus = PlusConfig(**self.plus)
         for name in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
             _check_pair(name, getattr(self, name))
         if len(self.coord_pools) != 3:
@@ -121,6 +175,10 @@ class ModelConfig:
         self.feature_shapes()  # raises if any map collapses
 
     # -- derived sizes --------------------------------------------------------------
+    @property
+    def arch(self) -> str:
+        return "paper" if self.plus is None else "sanet+"
+
     @property
     def net_in_chans(self) -> int:
         """Channels the first conv of each stream sees, after slicing and masking."""
@@ -178,6 +236,11 @@ class ModelConfig:
         if unknown:
             raise ValueError(f"unknown ModelConfig keys: {sorted(unknown)}")
         d = dict(d)
+        if isinstance(d.get("plus"), dict):
+            plus_known = {f.name for f in fields(PlusConfig)}
+            if set(d["plus"]) - plus_known:
+                raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
+            d["plus"] = PlusConfig(**d["plus"])
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
             if key in d:
                 d[key] = tuple(d[key])

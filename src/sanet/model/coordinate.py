@@ -39,6 +39,8 @@ class CoordinateStream(nn.Module):
         coord_classes: classes of each absolute head, e.g. ``{"X": 18, "Y": 6}``.
         relative_classes: classes of each relative head, e.g. ``{"dX": 35, "dY": 11}``;
             empty when the relative part is ablated.
+        in_chans: channels of the frame (default: the paper's, ``config.net_in_chans``).
+        fuse_extra: width of extra features concatenated into the fusion FC (``sanet+``).
     """
 
     def __init__(
@@ -46,13 +48,15 @@ class CoordinateStream(nn.Module):
         config: ModelConfig,
         coord_classes: dict[str, int],
         relative_classes: dict[str, int],
+        in_chans: int | None = None,
+        fuse_extra: int = 0,
     ) -> None:
         super().__init__()
         f, (kh, kw) = config.filters, config.coord_kernel
         layers: list[nn.Module] = []
         pools = iter(config.coord_pools)
         for i in range(5):
-            in_ch = config.net_in_chans if i == 0 else f
+            in_ch = (in_chans or config.net_in_chans) if i == 0 else f
             layers.append(conv_block(in_ch, f, (kh, kw), 1, config.batch_norm))
             if i in (0, 2, 4):  # pools after conv 1, 3, 5
                 k, s = next(pools)
@@ -68,7 +72,7 @@ class CoordinateStream(nn.Module):
         self.relative_heads = nn.ModuleDict(
             {k: nn.Linear(config.fc_dim, n) for k, n in relative_classes.items()}
         )
-        fused = config.fc_dim + sum(relative_classes.values())
+        fused = config.fc_dim + sum(relative_classes.values()) + fuse_extra
         self.fuse = fc(fused, config.fc_dim, config.dropout)  # the "additional FC" of the paper
         self.coord_heads = nn.ModuleDict(
             {k: nn.Linear(config.fc_dim, n) for k, n in coord_classes.items()}
@@ -78,10 +82,11 @@ class CoordinateStream(nn.Module):
         x = self.convs(frame)  # (B, C, h, w)
         return self.fc(x.flatten(1))  # (B, fc_dim)
 
-    def forward_head(self, feats: Tensor) -> dict[str, Tensor]:
-        """Relative logits first, then absolute logits conditioned on them."""
+    def forward_head(self, feats: Tensor, extra: Tensor | None = None) -> dict[str, Tensor]:
+        """Relative logits first, then absolute logits conditioned on them (and ``extra``)."""
         rel = {k: head(feats) for k, head in self.relative_heads.items()}  # each (B, 2N-1)
-        fused = self.fuse(torch.cat([feats, *rel.values()], dim=1))  # (B, fc_dim)
+        parts = [feats, *rel.values()] + ([extra] if extra is not None else [])
+        fused = self.fuse(torch.cat(parts, dim=1))  # (B, fc_dim)
         out = {k: head(fused) for k, head in self.coord_heads.items()}  # each (B, N)
         return out | rel
 

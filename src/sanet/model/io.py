@@ -19,6 +19,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from sanet.model.build import build_model
 from sanet.model.config import ModelConfig
 from sanet.model.sanet import SANet
 from sanet.tasks.spec import TaskSpec
@@ -103,7 +104,7 @@ def load_checkpoint(
         state = load_file(str(weights_file), device=map_location)
     except (SafetensorError, OSError) as e:
         raise ValueError(f"unreadable checkpoint weights {weights_file}: {e}") from e
-    model = SANet(task, config)
+    model = build_model(task, config)
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as e:

@@ -38,11 +38,11 @@ def td_conv(in_ch: int, out_ch: int, config: ModelConfig) -> TimeDistributed:
 class CropEncoder(nn.Module):
     """The three layers shared by orientation and action: (B, T, C, h, w) -> (B, T, F, h', w')."""
 
-    def __init__(self, config: ModelConfig) -> None:
+    def __init__(self, config: ModelConfig, in_chans: int | None = None) -> None:
         super().__init__()
         f = config.filters
         self.layers = nn.Sequential(
-            td_conv(config.net_in_chans, f, config),
+            td_conv(in_chans or config.net_in_chans, f, config),
             td_conv(f, f, config),
             TimeDistributed(nn.MaxPool2d(*config.crop_pool)),
         )

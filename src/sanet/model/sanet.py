@@ -8,6 +8,7 @@ from torch import Tensor, nn
 from sanet.model.action import ActionStream
 from sanet.model.config import ModelConfig
 from sanet.model.coordinate import CoordinateStream
+from sanet.model.loss import multitask_loss
 from sanet.model.orientation import CropEncoder, OrientationStream
 from sanet.tasks.spec import TaskSpec
 
@@ -122,6 +123,15 @@ class SANet(nn.Module):
     def forward(self, frame: Tensor, crops: Tensor) -> dict[str, Tensor]:
         """frame: (B, C, H, W) at t; crops: (B, T, C, h, w) at t-2, t-1, t -> logits."""
         return self.forward_head(self.forward_features(frame, crops))
+
+    def loss(
+        self,
+        outputs: dict[str, Tensor],
+        targets: dict[str, Tensor],
+        class_weights: dict[str, Tensor] | None = None,
+    ) -> tuple[Tensor, dict[str, float]]:
+        """The paper's loss: the sum of per-head cross-entropies (:func:`multitask_loss`)."""
+        return multitask_loss(outputs, targets, class_weights)
 
     def num_params(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import os
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -13,11 +14,12 @@ import numpy as np
 
 from sanet.data.dataset import SampleCache, build_cache
 from sanet.data.format import atomic_write_json, atomic_write_text
+from sanet.decoding import decode_samples, load_decoder
 from sanet.model.io import load_checkpoint
 from sanet.training.config import RunConfig
-from sanet.training.cv import cache_episodes, episode_indices, stratified_episode_folds
+from sanet.training.cv import cache_episodes, episode_indices, score, stratified_episode_folds
 from sanet.training.fit import FitResult, fit, predict
-from sanet.training.report import confusion_matrix, plot_confusions
+from sanet.training.report import plot_confusions
 
 
 def train_dataset(
@@ -56,13 +58,36 @@ def predict_dataset(
     """Class probabilities of a trained model on every sample of a data set."""
     model, task, _, _ = load_checkpoint(model_dir)
     run = run_config_of(model_dir)
-    cache = SampleCache(build_cache(root, run.sample, progress=progress))
-    if cache.task.to_dict() != task.to_dict():
+    from sanet.data.format import RecordingSet
+
+    data_task = RecordingSet(root).task  # checked before any sample is cut
+    if data_task.to_dict() != task.to_dict():
         raise ValueError(
-            f"{root}: data set task {cache.task.name!r} does not match the model's task {task.name!r}"
+            f"{root}: data set task {data_task.name!r} does not match the model's task {task.name!r}"
         )
+    cache = SampleCache(build_cache(root, run.sample, progress=progress))
     idx = np.arange(len(cache))
     return cache, idx, predict(model, cache, idx)
+
+
+def decode_dataset(
+    model_dir: str | os.PathLike,
+    cache: SampleCache,
+    idx: np.ndarray,
+    probs: dict[str, np.ndarray],
+    mode: str,
+) -> dict[str, np.ndarray] | None:
+    """Sequence-decoded classes of a data set's samples (None for ``mode="none"``)."""
+    if mode == "none":
+        return None
+    decoder = load_decoder(model_dir)
+    if decoder is None:
+        raise FileNotFoundError(
+            f"{model_dir}/decoder.json: the model has no decoder (trained before decoding "
+            "existed); use --decode none or retrain"
+        )
+    meta = cache.meta[idx]
+    return decode_samples(decoder, probs, meta[:, [0, 2]], meta[:, 1], mode)
 
 
 def evaluate_model(
@@ -70,15 +95,28 @@ def evaluate_model(
     root: str | os.PathLike,
     out_dir: str | os.PathLike | None = None,
     progress: bool = True,
+    decode: str = "viterbi",
 ) -> dict[str, Any]:
-    """Per-head accuracy and confusion matrices of a trained model on a data set."""
+    """Per-head accuracy, balanced accuracy, per-class recall and confusion matrices of a
+    trained model on a data set, raw and (``decode``) sequence-decoded."""
     cache, idx, probs = predict_dataset(model_dir, root, progress)
-    result: dict[str, Any] = {"model": str(model_dir), "data": str(root), "samples": len(idx), "accuracy": {},
-                              "confusion": {}}  # fmt: skip
-    for h, p in probs.items():
-        y = cache.targets(h)[idx]
-        result["accuracy"][h] = float(np.mean(p.argmax(1) == y))
-        result["confusion"][h] = confusion_matrix(y, p.argmax(1), p.shape[1]).tolist()
+    task = cache.task
+    y = {h: cache.targets(h)[idx] for h in probs}
+    raw = score(task, y, {h: p.argmax(1) for h, p in probs.items()}, list(probs))
+    result: dict[str, Any] = {
+        "model": str(model_dir),
+        "data": str(root),
+        "samples": len(idx),
+        "accuracy": {h: s.accuracy for h, s in raw.items()},
+        "balanced": {h: s.balanced for h, s in raw.items()},
+        "scores": {h: asdict(s) for h, s in raw.items()},
+        "confusion": {h: s.confusion for h, s in raw.items()},
+    }
+    decoded = decode_dataset(model_dir, cache, idx, probs, decode)
+    if decoded is not None:
+        dec = score(task, y, decoded, list(decoded))
+        result["decode"] = decode
+        result["decoded"] = {h: asdict(s) for h, s in dec.items()}
     if out_dir is not None:
         out = Path(out_dir)
         atomic_write_json(out / "evaluation.json", result)
@@ -95,8 +133,10 @@ def write_predictions(
     probs: dict[str, np.ndarray],
     path: str | os.PathLike,
     fmt: str = "csv",
+    decoded: dict[str, np.ndarray] | None = None,
 ) -> None:
-    """Per-sample predictions with class probabilities, as CSV or JSON lines (written atomically)."""
+    """Per-sample predictions with class probabilities, as CSV or JSON lines (written
+    atomically); ``decoded`` adds a ``<head>_decoded`` column per decoded head."""
     task = cache.task
     names = {"theta": task.orientations, "action": task.actions}
     heads = list(probs)
@@ -111,20 +151,27 @@ def write_predictions(
             r[f"p_{h}"] = round(float(probs[h][k, c]), 6)
             if fmt == "jsonl":
                 r[f"probs_{h}"] = [round(float(v), 6) for v in probs[h][k]]
+        for h, v in (decoded or {}).items():
+            c = int(v[k])
+            r[f"{h}_decoded"] = names[h][c] if h in names else c
         rows.append(r)
     if fmt == "jsonl":
         atomic_write_text(path, "".join(json.dumps(r) + "\n" for r in rows))
     elif fmt == "csv":
         buf = io.StringIO()
-        cols = ["episode", "frame", "expert", "x1", "y1", "x2", "y2"] + [
-            c for h in heads for c in (h, f"p_{h}")
-        ]
+        dec_cols = [f"{h}_decoded" for h in (decoded or {})]
+        cols = (
+            ["episode", "frame", "expert", "x1", "y1", "x2", "y2"]
+            + [c for h in heads for c in (h, f"p_{h}")]
+            + dec_cols
+        )
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(cols)
         for r in rows:
             w.writerow(
                 [r["episode"], r["frame"], r["expert"], *r["box"]]
                 + [r[c] for h in heads for c in (h, f"p_{h}")]
+                + [r[c] for c in dec_cols]
             )
         atomic_write_text(path, buf.getvalue())
     else:

@@ -2,12 +2,48 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 from sanet.data.samples import SampleConfig
 from sanet.detection.crop import CropConfig
-from sanet.model.config import ModelConfig
+from sanet.model.config import ARCHS, ModelConfig, PlusConfig
+
+# Input size presets (frame (H, W), crops (H, W)): "paper" is the model's default
+# (frame 240x320, crops 100x150 as H x W); "quick" halves both, about 4.5x cheaper to train.
+SIZES: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
+    "paper": ((240, 320), (100, 150)),
+    "quick": ((120, 160), (50, 75)),
+}
+
+
+@functools.cache
+def cpu_has_bf16() -> bool:
+    """True when the CPU computes bfloat16 natively (AVX512-BF16 or AMX-BF16): there, bf16
+    autocast with channels-last roughly doubles a training step; elsewhere it is emulated."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    flags = set()
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            flags.update(line.split(":", 1)[1].split())
+            break
+    return bool(flags & {"avx512_bf16", "amx_bf16"})
+
+
+def resolve_precision(precision: str, accelerator: str) -> str:
+    """``"auto"`` -> ``"bf16-mixed"`` on GPUs and on CPUs with native bf16, else ``"32-true"``."""
+    if precision != "auto":
+        return precision
+    import torch
+
+    if accelerator in ("gpu", "cuda") or (accelerator == "auto" and torch.cuda.is_available()):
+        return "bf16-mixed" if torch.cuda.is_bf16_supported() else "16-mixed"
+    return "bf16-mixed" if cpu_has_bf16() else "32-true"
 
 
 @dataclass
@@ -15,9 +51,13 @@ class TrainConfig:
     """Optimisation settings.
 
     Attributes:
-        epochs: maximum epochs (early stopping may end sooner).
+        epochs: maximum epochs (early stopping or the budget may end sooner).
         batch_size: samples per step.
-        lr, weight_decay: AdamW settings; the learning rate follows a cosine schedule.
+        lr, weight_decay: AdamW settings; the learning rate follows a one-cycle schedule
+            (warm-up over the first epoch, cosine decay to the planned end, see
+            :mod:`sanet.training.schedule`).
+        budget_min: wall-clock budget of the run in minutes: after the first epoch, the
+            number of epochs is planned to fit it (at most ``epochs``). ``None``: no budget.
         class_weights: ``"none"`` (the paper's plain sum of cross-entropies) or
             ``"inverse"`` (each head's classes weighted by inverse training frequency,
             as in the lab's public port).
@@ -25,18 +65,23 @@ class TrainConfig:
         val_fraction: share of the training episodes held out for validation/early stopping.
         augment: RGB-D augmentation on the training samples.
         seed: seeds data order, augmentation and initialisation.
-        threads: torch intra-op threads (0 = leave torch's default).
+        threads: torch intra-op threads (0 = one per core the process may use).
         accelerator, devices, strategy, num_nodes: passed to the Lightning Trainer
             (e.g. ``"gpu"``, ``4``, ``"ddp"``) for multi-GPU/multi-node data-parallel runs.
-        precision: Lightning precision string (``"32-true"``, ``"bf16-mixed"``, ...).
+        precision: Lightning precision string (``"32-true"``, ``"bf16-mixed"``, ...) or
+            ``"auto"``: bf16 mixed precision where the hardware has it natively (see
+            :func:`resolve_precision`), fp32 elsewhere.
+        channels_last: channels-last memory order for the network and its 4D inputs.
+        in_memory: hold the sample cache in RAM during training (else memory-mapped).
     """
 
-    epochs: int = 8
-    batch_size: int = 32
-    lr: float = 2e-3
+    epochs: int = 40
+    batch_size: int = 64
+    lr: float = 3e-3
     weight_decay: float = 1e-4
+    budget_min: float | None = None
     class_weights: str = "none"
-    patience: int = 3
+    patience: int = 6
     val_fraction: float = 0.15
     augment: bool = True
     seed: int = 0
@@ -45,7 +90,9 @@ class TrainConfig:
     devices: int | str = "auto"
     strategy: str = "auto"
     num_nodes: int = 1
-    precision: str = "32-true"
+    precision: str = "auto"
+    channels_last: bool = True
+    in_memory: bool = True
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1:
@@ -54,6 +101,8 @@ class TrainConfig:
             )
         if self.lr <= 0:
             raise ValueError(f"lr must be positive, got {self.lr}")
+        if self.budget_min is not None and self.budget_min <= 0:
+            raise ValueError(f"budget_min must be positive minutes, got {self.budget_min}")
         if self.class_weights not in ("none", "inverse"):
             raise ValueError(
                 f"class_weights must be 'none' or 'inverse', got {self.class_weights!r}"
@@ -62,6 +111,8 @@ class TrainConfig:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
         if self.patience < 0:
             raise ValueError(f"patience must be >= 0, got {self.patience}")
+        if self.threads < 0:
+            raise ValueError(f"threads must be >= 0 (0: one per core), got {self.threads}")
 
 
 @dataclass
@@ -85,6 +136,14 @@ class RunConfig:
             raise ValueError(f"model seq_len {m.seq_len} != sample num_frames {s.num_frames}")
         if m.use_detection != s.use_detection:
             raise ValueError("model.use_detection and sample.use_detection must agree")
+        if (m.plus is not None) != s.calibrated:
+            raise ValueError(
+                "a sanet+ model needs calibrated samples and the paper's model plain ones"
+            )
+        if m.plus is not None and m.plus.max_depth != s.max_depth:
+            raise ValueError(
+                f"model plus.max_depth {m.plus.max_depth} != sample max_depth {s.max_depth}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -101,18 +160,34 @@ class RunConfig:
     @classmethod
     def make(
         cls,
-        frame_size: tuple[int, int] = (240, 320),
-        crop_size: tuple[int, int] = (100, 150),
+        frame_size: tuple[int, int] | None = None,
+        crop_size: tuple[int, int] | None = None,
         ablation: str | None = None,
         boxes: str = "gt",
+        size: str = "paper",
+        arch: str = "paper",
+        plus: dict[str, Any] | None = None,
         **train: Any,
     ) -> RunConfig:
         """A consistent run config for given input sizes and an optional paper ablation.
+
+        Sizes come from the ``size`` preset (:data:`SIZES`) unless given explicitly.
+        ``arch`` is ``"paper"`` (the paper's network) or ``"sanet+"`` (with calibrated
+        inputs; ``plus`` overrides :class:`~sanet.model.config.PlusConfig` fields).
 
         ``ablation`` is one of :data:`ABLATIONS`: ``"no_relative"``, ``"no_temporal"``,
         ``"no_depth"``, ``"no_detection"``. ``boxes`` picks the crops' box source
         (``"gt"``, ``"mog2"`` or a trained detector's folder).
         """
+        if size not in SIZES:
+            raise ValueError(f"unknown size {size!r}; known: {', '.join(SIZES)}")
+        if arch not in ARCHS:
+            raise ValueError(f"unknown arch {arch!r}; known: {', '.join(ARCHS)}")
+        if plus and arch != "sanet+":
+            raise ValueError("plus settings apply to arch 'sanet+' only")
+        plus_cfg = PlusConfig(**(plus or {})) if arch == "sanet+" else None
+        frame_size = frame_size or SIZES[size][0]
+        crop_size = crop_size or SIZES[size][1]
         flags = {
             "use_relative": True,
             "use_temporal": True,
@@ -123,9 +198,16 @@ class RunConfig:
             if ablation not in ABLATIONS:
                 raise ValueError(f"unknown ablation {ablation!r}; known: {', '.join(ABLATIONS)}")
             flags[ABLATIONS[ablation]] = False
-        model = ModelConfig(frame_size=tuple(frame_size), crop_size=tuple(crop_size), **flags)
-        sample = SampleConfig(frame_size=tuple(frame_size), crop=CropConfig(out_size=tuple(crop_size)),
-                              use_detection=flags["use_detection"], boxes=boxes)  # fmt: skip
+        model = ModelConfig(
+            frame_size=tuple(frame_size), crop_size=tuple(crop_size), plus=plus_cfg, **flags
+        )
+        sample = SampleConfig(
+            frame_size=tuple(frame_size),
+            crop=CropConfig(out_size=tuple(crop_size)),
+            use_detection=flags["use_detection"],
+            boxes=boxes,
+            calibrated=plus_cfg is not None,
+        )
         return cls(model=model, sample=sample, train=TrainConfig(**train))
 
 

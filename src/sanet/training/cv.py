@@ -1,38 +1,84 @@
-"""Stratified k-fold cross-validation, split by episode (paper Section 4.2, Table 2).
+"""The cross-validation engine: one fold plan, one loop, one scorer, for every method.
 
-The paper splits frames; consecutive frames of a recording are near-identical, so a
-frame split puts almost the same image on both sides and measures memory, not
-recognition. Here every episode lies wholly in one fold. Folds are *stratified* by
-the episode's vantage point and scenario: episodes of each stratum are dealt out in
-turn (in a seeded shuffle), each to the fold that holds the fewest samples among the
-folds with the fewest episodes of that stratum, so every fold sees every vantage point
-and folds are of similar size. Inside each training part, a further stratified share
-of episodes is held out for validation (early stopping, best checkpoint); the test fold
-is never looked at during training.
+**Splits** (:func:`plan_folds`), all over the samples of one sample cache:
+
+* ``episode`` (default): every episode lies wholly in one fold. Consecutive frames of a
+  recording are near-identical, so a frame split puts almost the same image on both
+  sides and measures memory, not recognition. Folds are *stratified* by the episode's
+  vantage point and scenario: episodes of each stratum are dealt out in turn (in a seeded
+  shuffle), each to the fold that holds the fewest samples among the folds with the
+  fewest episodes of that stratum.
+* ``frame``: the paper's protocol (Section 4.2): samples, stratified by their
+  (theta, action) class, dealt into k folds regardless of episode.
+* ``vantage``: leave one vantage point out: one fold per vantage point of the data set
+  (``folds`` is ignored), trained on the others.
+* ``appearance``: leave one hallway appearance out (episodes record theirs), one fold
+  per appearance.
+
+Inside each training part a stratified ``val_fraction`` of the episodes (of the
+samples, for the frame split) is held out for validation (early stopping, best
+checkpoint); the test fold is never looked at during training.
+
+**Methods** plug in as a :class:`Method`: ``run_fold(fold, out_dir) -> FoldOutput``
+(class probabilities or hard labels for the fold's test samples). SA-Net is
+:class:`SANetMethod`; the baselines live in :mod:`sanet.experiments.baselines`.
+
+**Results accumulate per fold**: each fold's scores go to ``OUT/foldK/result.json`` as
+soon as the fold ends; a later call finds them and runs only the missing folds, and
+``cv.json``/``report.md`` are rebuilt from every fold present, stating which are missing.
+``OUT/cv_config.json`` pins what the folder holds (method, run config, split, seed): a
+call with another configuration is refused instead of mixing results.
 """
 
 from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from sanet.data.dataset import SampleCache, build_cache, gt_sample_counts
-from sanet.data.format import RecordingSet, atomic_write_json
+from sanet.data.format import RecordingSet, atomic_write_json, dumps_json, read_json
+from sanet.decoding import TransitionModel, decode_samples
 from sanet.training.config import RunConfig
-from sanet.training.fit import fit, predict
-from sanet.training.report import confusion_matrix, summarize_folds
+from sanet.training.metrics import HeadScore, summarize_folds
+
+SPLITS = ("episode", "frame", "vantage", "appearance")
+SPLIT_TEXT = {
+    "episode": "stratified by vantage/scenario, split by episode",
+    "frame": "stratified by (theta, action) class, split by frame (the paper's protocol)",
+    "vantage": "leave one vantage point out (train on the others)",
+    "appearance": "leave one hallway appearance out (train on the others)",
+}
 
 
+# -- fold plans -------------------------------------------------------------------------
 def episode_strata(root: str | os.PathLike) -> dict[str, str]:
     """Stratum (``vantage/scenario``) of each episode of a data set, by episode name."""
     out = {}
     for ep in RecordingSet(root).episodes():
         out[ep.name] = f"{ep.camera.vantage or '?'}/{ep.info.get('scenario', 'typical')}"
+    return out
+
+
+def episode_groups(root: str | os.PathLike, key: str) -> dict[str, str]:
+    """Group of each episode for a leave-one-group-out split (``vantage`` or ``appearance``)."""
+    out = {}
+    for ep in RecordingSet(root).episodes():
+        if key == "vantage":
+            out[ep.name] = ep.camera.vantage or "?"
+        else:
+            value = ep.info.get("appearance")
+            if value is None:
+                raise ValueError(
+                    f"{ep.path}/episode.json: no 'appearance' recorded; generate the data set with "
+                    "--set appearance_seed=[a,b,...] to split by hallway appearance"
+                )
+            out[ep.name] = str(value)
     return out
 
 
@@ -65,6 +111,22 @@ def stratified_episode_folds(
     return [sorted(f) for f in folds]
 
 
+def stratified_sample_folds(strata: np.ndarray, k: int, seed: int = 0) -> list[np.ndarray]:
+    """Deal sample indices into ``k`` folds, each stratum in turn (seeded shuffle)."""
+    if len(strata) < k:
+        raise ValueError(f"{len(strata)} samples cannot fill {k} folds")
+    rng = np.random.default_rng(seed)
+    folds: list[list[int]] = [[] for _ in range(k)]
+    start = 0
+    for s in np.unique(strata):
+        idx = np.flatnonzero(strata == s)
+        rng.shuffle(idx)
+        for j, i in enumerate(idx):
+            folds[(start + j) % k].append(int(i))
+        start += len(idx)  # the next stratum starts where this one ended: folds stay even
+    return [np.sort(np.asarray(f, dtype=np.int64)) for f in folds]
+
+
 def fold_plan(
     names: list[str],
     strata: dict[str, str],
@@ -73,26 +135,36 @@ def fold_plan(
     seed: int,
     val_fraction: float,
 ) -> list[tuple[list[str], list[str], list[str]]]:
-    """(train, validation, test) episode names of every fold: the one split all methods share.
-
-    Test folds come from :func:`stratified_episode_folds`; inside each training part a
-    stratified ``val_fraction`` of episodes (seeded by ``seed + fold``) is held out for
-    validation. SA-Net, its ablations and the baselines all call this, so they are
-    trained and scored on identical episodes.
-    """
+    """(train, validation, test) episode names of every fold of the episode split."""
     split = stratified_episode_folds(names, strata, sizes, folds, seed)
-    plan = []
-    for f, test_eps in enumerate(split):
-        train_eps = [n for g, fold in enumerate(split) if g != f for n in fold]
-        val_eps: list[str] = []
-        if val_fraction > 0 and len(train_eps) >= 2:
-            kv = max(2, round(1 / val_fraction))
-            val_eps = stratified_episode_folds(
-                train_eps, strata, sizes, min(kv, len(train_eps)), seed + f
-            )[0]
-            train_eps = [n for n in train_eps if n not in val_eps]
-        plan.append((train_eps, val_eps, test_eps))
-    return plan
+    return [_with_val(f, split, names, strata, sizes, seed, val_fraction) for f in range(folds)]
+
+
+def _with_val(f, split, names, strata, sizes, seed, val_fraction):
+    test_eps = split[f]
+    train_eps = [n for n in names if n not in set(test_eps)]
+    val_eps: list[str] = []
+    if val_fraction > 0 and len(train_eps) >= 2:
+        kv = max(2, round(1 / val_fraction))
+        val_eps = stratified_episode_folds(
+            train_eps, strata, sizes, min(kv, len(train_eps)), seed + f
+        )[0]
+        train_eps = [n for n in train_eps if n not in val_eps]
+    return sorted(train_eps), val_eps, sorted(test_eps)
+
+
+@dataclass
+class Fold:
+    """One fold: sample indices of the cache and the episodes they come from."""
+
+    index: int
+    name: str
+    train: np.ndarray
+    val: np.ndarray
+    test: np.ndarray
+    train_episodes: list[str]
+    val_episodes: list[str]
+    test_episodes: list[str]
 
 
 def cache_episodes(
@@ -105,19 +177,302 @@ def cache_episodes(
     return names, strata, sizes
 
 
-@dataclass
-class CVResult:
-    folds: list[dict[str, Any]] = field(default_factory=list)
-    summary: dict[str, dict[str, float]] = field(default_factory=dict)
-    summary_end_to_end: dict[str, dict[str, float]] | None = (
-        None  # detector boxes: misses count wrong
-    )
-    seconds: float = 0.0
-
-
 def episode_indices(cache: SampleCache, names: list[str]) -> np.ndarray:
     ids = [cache.episode_names.index(n) for n in names]
     return np.flatnonzero(np.isin(cache.meta[:, 0], ids))
+
+
+def plan_folds(
+    root: str | os.PathLike,
+    cache: SampleCache,
+    split: str = "episode",
+    folds: int = 5,
+    seed: int = 0,
+    val_fraction: float = 0.15,
+) -> list[Fold]:
+    """The folds of a split (see the module docstring); the one plan every method shares."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+    names, strata, sizes = cache_episodes(root, cache)
+    if split == "frame":
+        return _frame_folds(cache, names, folds, seed, val_fraction)
+    if split == "episode":
+        plans = fold_plan(names, strata, sizes, folds, seed, val_fraction)
+        labels = [f"fold {f}" for f in range(folds)]
+    else:
+        groups = episode_groups(root, split)
+        values = sorted({groups[n] for n in names})
+        if len(values) < 2:
+            raise ValueError(
+                f"{root}: split {split!r} needs episodes of 2 or more {split}s, got {values}"
+            )
+        split_eps = [[n for n in names if groups[n] == v] for v in values]
+        plans = [_with_val(f, split_eps, names, strata, sizes, seed, val_fraction)
+                 for f in range(len(values))]  # fmt: skip
+        labels = [f"{split} {v}" for v in values]
+    return [
+        Fold(f, labels[f], *(episode_indices(cache, e) for e in plan), *plan)
+        for f, plan in enumerate(plans)
+    ]
+
+
+def _frame_folds(cache: SampleCache, names: list[str], k: int, seed: int, val_fraction: float):
+    joint = cache.targets("theta") * 1000 + cache.targets("action")
+    split = stratified_sample_folds(joint, k, seed)
+    out = []
+    for f, test in enumerate(split):
+        rest = np.sort(np.concatenate([s for g, s in enumerate(split) if g != f]))
+        val = np.zeros(0, np.int64)
+        if val_fraction > 0:
+            kv = max(2, round(1 / val_fraction))
+            val = rest[stratified_sample_folds(joint[rest], kv, seed + f)[0]]
+            rest = np.setdiff1d(rest, val)
+        eps = [
+            sorted({cache.episode_names[i] for i in cache.meta[s, 0]}) for s in (rest, val, test)
+        ]
+        out.append(Fold(f, f"fold {f}", rest, val, test, *eps))
+    return out
+
+
+# -- methods and scores -----------------------------------------------------------------
+@dataclass
+class FoldOutput:
+    """What a method gives for a fold's test samples (in ``fold.test`` order).
+
+    ``probs``: head -> ``(n, classes)``; or ``labels``: head -> ``(n,)`` with -1 for "no
+    answer" (always wrong). ``decoder``: a transition model fitted on the training labels,
+    when the method's probabilities are to be sequence-decoded. ``info``: free-form
+    (epochs, timings, learning curves).
+    """
+
+    probs: dict[str, np.ndarray] | None = None
+    labels: dict[str, np.ndarray] | None = None
+    decoder: TransitionModel | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def predicted(self) -> dict[str, np.ndarray]:
+        if self.labels is not None:
+            return self.labels
+        return {h: p.argmax(1) for h, p in (self.probs or {}).items()}
+
+
+class Method(Protocol):
+    """A recogniser the CV engine can train and test on one fold."""
+
+    label: str
+
+    def config(self) -> dict[str, Any]: ...
+
+    def run_fold(self, cache: SampleCache, fold: Fold, out_dir: Path) -> FoldOutput: ...
+
+
+class SANetMethod:
+    """SA-Net (either architecture) trained by :func:`sanet.training.fit.fit` per fold."""
+
+    def __init__(self, run: RunConfig, label: str | None = None, progress: bool = False):
+        self.run = run
+        self.label = label or ("SA-Net" if run.model.arch == "paper" else "sanet+")
+        self.progress = progress
+
+    def config(self) -> dict[str, Any]:
+        return {"method": "sanet", "run": self.run.to_dict()}
+
+    def run_fold(self, cache: SampleCache, fold: Fold, out_dir: Path) -> FoldOutput:
+        from sanet.training.fit import fit, predict
+
+        fr = fit(cache, fold.train, fold.val, self.run, out_dir, progress=self.progress,
+                 extra={"fold": fold.index, "test_episodes": fold.test_episodes,
+                        "val_episodes": fold.val_episodes})  # fmt: skip
+        probs = predict(fr.model, cache, fold.test)
+        np.savez_compressed(out_dir / "test_predictions.npz", indices=fold.test,
+                            **{f"prob_{h}": p for h, p in probs.items()})  # fmt: skip
+        info = {k: fr.info[k] for k in ("epochs_run", "planned_epochs", "best_epoch", "stopped_by",
+                                        "train_seconds", "seconds_per_epoch", "precision")}  # fmt: skip
+        info["curves"] = learning_curves(fr.history)
+        return FoldOutput(probs=probs, decoder=fr.decoder, info=info)
+
+
+def learning_curves(history: list[dict[str, float]]) -> dict[str, list[float | None]]:
+    """Per epoch: ``train/acc_<head>``, ``val/acc_<head>``, losses (None where not logged)."""
+    by_epoch: dict[int, dict[str, float]] = {}
+    for row in history:
+        if "epoch" in row:
+            by_epoch.setdefault(int(row["epoch"]), {}).update(
+                {k: v for k, v in row.items() if k.startswith(("train/", "val/"))}
+            )
+    keys = sorted({k for r in by_epoch.values() for k in r})
+    epochs = sorted(by_epoch)
+    return {"epoch": epochs, **{k: [by_epoch[e].get(k) for e in epochs] for k in keys}}
+
+
+def score(
+    task, y: dict[str, np.ndarray], pred: dict[str, np.ndarray], heads: Sequence[str]
+) -> dict[str, HeadScore]:
+    """:class:`HeadScore` per head; a prediction of -1 ("no answer") is wrong."""
+    sizes = task.head_sizes()
+    out = {}
+    for h in heads:
+        if h not in pred:
+            continue
+        n = sizes[h]
+        p = np.asarray(pred[h])
+        s = HeadScore.of(y[h], np.where(p < 0, n, p), n + 1)  # class n: "no answer"
+        s.recall = s.recall[:n]
+        s.confusion = [row[:n] for row in s.confusion[:n]]
+        out[h] = s
+    return out
+
+
+def score_fold(
+    cache: SampleCache, fold: Fold, output: FoldOutput, decode: Sequence[str], lag: int = 2
+) -> dict[str, Any]:
+    """Per-head scores of a fold's output, raw and, with a decoder, sequence-decoded."""
+    task = cache.task
+    heads = [h for h in (*task.state_heads, "action", *task.relative_heads)]
+    y = {h: cache.targets(h)[fold.test] for h in heads}
+    pred = output.predicted()
+    result: dict[str, Any] = {
+        "fold": fold.index, "name": fold.name, "test_episodes": fold.test_episodes,
+        "val_episodes": fold.val_episodes, "train_samples": len(fold.train),
+        "val_samples": len(fold.val), "test_samples": len(fold.test),
+        "scores": {h: asdict(s) for h, s in score(task, y, pred, heads).items()},
+        "info": output.info,
+    }  # fmt: skip
+    result["accuracy"] = {h: s["accuracy"] for h, s in result["scores"].items()}
+    if output.probs is not None and output.decoder is not None and decode:
+        tracks = cache.meta[fold.test][:, [0, 2]]
+        frames = cache.meta[fold.test, 1]
+        result["decoded"] = {}
+        for mode in decode:
+            lab = decode_samples(output.decoder, output.probs, tracks, frames, mode, lag)
+            s = score(task, y, lab, list(lab))
+            result["decoded"][mode] = {h: asdict(v) for h, v in s.items()}
+    return result
+
+
+# -- the loop ---------------------------------------------------------------------------
+@dataclass
+class CVResult:
+    folds: list[dict[str, Any]]
+    summary: dict[str, dict[str, float]]
+    summary_balanced: dict[str, dict[str, float]]
+    summary_decoded: dict[str, dict[str, dict[str, float]]]
+    missing: list[int]
+    path: Path
+
+
+def run_cv(
+    root: str | os.PathLike,
+    cache: SampleCache,
+    method: Method,
+    folds: list[Fold],
+    out_dir: str | os.PathLike,
+    only_folds: Sequence[int] | None = None,
+    decode: Sequence[str] = ("viterbi", "online"),
+    split: str = "episode",
+    seed: int = 0,
+    end_to_end: dict[str, int] | None = None,
+) -> CVResult:
+    """Train and test ``method`` on ``folds`` (or ``only_folds`` of them) into ``out_dir``.
+
+    ``end_to_end``: test samples each episode would have with ground-truth boxes (detector
+    boxes make no sample for a missed expert; the end-to-end rows count those wrong).
+    """
+    out = Path(out_dir)
+    known = [f.index for f in folds]
+    if only_folds is not None:
+        bad = sorted(set(only_folds) - set(known))
+        if bad:
+            raise ValueError(f"--only-folds {bad}: this split has folds {known}")
+    pinned = {"config": method.config(), "label": method.label, "split": split, "seed": seed,
+              "fold_indices": known, "data": str(Path(root).resolve()), "cache": cache.path.name}  # fmt: skip
+    _pin(out, pinned)
+    for fold in folds:
+        if only_folds is not None and fold.index not in only_folds:
+            continue
+        path = out / f"fold{fold.index}" / "result.json"
+        if path.exists():
+            continue  # done by an earlier call into the same folder
+        t0 = time.time()
+        (out / f"fold{fold.index}").mkdir(parents=True, exist_ok=True)
+        output = method.run_fold(cache, fold, out / f"fold{fold.index}")
+        result = score_fold(cache, fold, output, decode)
+        result["seconds"] = time.time() - t0
+        if end_to_end is not None:
+            n_gt = sum(end_to_end.get(e, 0) for e in fold.test_episodes)
+            result["gt_test_samples"] = n_gt
+            result["accuracy_end_to_end"] = {
+                h: a * len(fold.test) / n_gt if n_gt else float("nan")
+                for h, a in result["accuracy"].items()
+            }
+        atomic_write_json(path, result)
+    return collect(out, cache, method.label, split, known)
+
+
+def _pin(out: Path, pinned: dict[str, Any]) -> None:
+    path = out / "cv_config.json"
+    if path.exists():
+        old = read_json(path)
+        if dumps_json(old) != dumps_json(pinned):
+            diff = sorted(k for k in pinned if dumps_json(old.get(k)) != dumps_json(pinned[k]))
+            raise ValueError(
+                f"{out}: holds a cross-validation with another {', '.join(diff)}; "
+                "use another --out (its results are kept)"
+            )
+    elif out.exists() and any(out.iterdir()):
+        raise FileExistsError(
+            f"{out}: exists, is not empty and is not a cross-validation folder; use another --out"
+        )
+    atomic_write_json(path, pinned)
+
+
+def collect(out: Path, cache: SampleCache, label: str, split: str, known: list[int]) -> CVResult:
+    """Rebuild ``cv.json`` from every ``foldK/result.json`` present."""
+    folds = []
+    for k in known:
+        p = out / f"fold{k}" / "result.json"
+        if p.exists():
+            folds.append(read_json(p))
+    missing = [k for k in known if k not in {f["fold"] for f in folds}]
+
+    def summ(key: str, mode: str | None = None) -> dict[str, dict[str, float]]:
+        rows = []
+        for f in folds:
+            src = f["scores"] if mode is None else f.get("decoded", {}).get(mode)
+            if src is not None:
+                rows.append({h: s[key] for h, s in src.items()})
+        return summarize_folds(rows)
+
+    modes = sorted({m for f in folds for m in f.get("decoded", {})})
+    result = CVResult(
+        folds=folds,
+        summary=summ("accuracy"),
+        summary_balanced=summ("balanced"),
+        summary_decoded={m: summ("accuracy", m) for m in modes},
+        missing=missing,
+        path=out / "cv.json",
+    )
+    doc = {
+        "label": label,
+        "split": split,
+        "split_text": SPLIT_TEXT[split],
+        "folds": folds,
+        "missing_folds": missing,
+        "summary": result.summary,
+        "summary_balanced": result.summary_balanced,
+        "summary_decoded": result.summary_decoded,
+        "summary_decoded_balanced": {m: summ("balanced", m) for m in modes},
+        "summary_end_to_end": summarize_folds(
+            [f["accuracy_end_to_end"] for f in folds if "accuracy_end_to_end" in f]
+        )
+        or None,
+        "num_samples": len(cache),
+        "num_episodes": len(cache.episode_names),
+        "seconds": float(sum(f.get("seconds", 0.0) for f in folds)),
+        **{k: v for k, v in read_json(out / "cv_config.json").items() if k != "label"},
+    }
+    atomic_write_json(result.path, doc)
+    return result
 
 
 def cross_validate(
@@ -127,51 +482,16 @@ def cross_validate(
     folds: int = 5,
     cache: SampleCache | None = None,
     progress: bool = True,
-    label: str = "SA-Net",
+    label: str | None = None,
     only_folds: list[int] | None = None,
+    split: str = "episode",
+    decode: Sequence[str] = ("viterbi", "online"),
 ) -> CVResult:
-    """k-fold CV of SA-Net on a data set; writes per-fold models, predictions and ``cv.json``."""
-    t0 = time.time()
-    out = Path(out_dir)
+    """k-fold CV of SA-Net (``run``) on a data set: :func:`run_cv` with :class:`SANetMethod`."""
     cache = cache or SampleCache(build_cache(root, run.sample, progress=progress))
-    names, strata, sizes = cache_episodes(root, cache)
-    # with detector boxes a missed expert makes no sample: count it wrong end to end
-    gt_counts = gt_sample_counts(root, run.sample) if run.sample.boxes != "gt" else None
-    plan = fold_plan(names, strata, sizes, folds, run.train.seed, run.train.val_fraction)
-    result = CVResult()
-    for f, (train_eps, val_eps, test_eps) in enumerate(plan):
-        if only_folds is not None and f not in only_folds:
-            continue
-        tr, va, te = (episode_indices(cache, e) for e in (train_eps, val_eps, test_eps))
-        fr = fit(cache, tr, va, run, out / f"fold{f}", progress=progress,
-                 extra={"fold": f, "test_episodes": test_eps, "val_episodes": val_eps})  # fmt: skip
-        probs = predict(fr.model, cache, te)
-        fold = {"fold": f, "test_episodes": test_eps, "val_episodes": val_eps, "train_samples": len(tr),
-                "val_samples": len(va), "test_samples": len(te), "epochs_run": fr.epochs_run, "accuracy": {},
-                "confusion": {}}  # fmt: skip
-        for h, p in probs.items():
-            y = cache.targets(h)[te]
-            pred = p.argmax(1)
-            fold["accuracy"][h] = float(np.mean(pred == y)) if len(y) else float("nan")
-            fold["confusion"][h] = confusion_matrix(y, pred, p.shape[1]).tolist()
-        if gt_counts is not None:
-            n_gt = sum(gt_counts.get(e, 0) for e in test_eps)
-            fold["gt_test_samples"] = n_gt
-            fold["accuracy_end_to_end"] = {h: a * len(te) / n_gt if n_gt else float("nan")
-                                           for h, a in fold["accuracy"].items()}  # fmt: skip
-        np.savez_compressed(out / f"fold{f}" / "test_predictions.npz", indices=te,
-                            **{f"prob_{h}": p for h, p in probs.items()})  # fmt: skip
-        result.folds.append(fold)
-    result.summary = summarize_folds([f["accuracy"] for f in result.folds])
-    if gt_counts is not None:
-        result.summary_end_to_end = summarize_folds(
-            [f["accuracy_end_to_end"] for f in result.folds]
-        )
-    result.seconds = time.time() - t0
-    atomic_write_json(out / "cv.json", {
-        "label": label, "folds": result.folds, "summary": result.summary,
-        "summary_end_to_end": result.summary_end_to_end, "boxes": run.sample.boxes, "seconds": result.seconds,
-        "run": run.to_dict(), "data": str(root), "num_samples": len(cache), "num_episodes": len(names),
-        "split": "stratified by vantage/scenario, split by episode",
-    })  # fmt: skip
-    return result
+    plan = plan_folds(root, cache, split, folds, run.train.seed, run.train.val_fraction)
+    e2e = gt_sample_counts(root, run.sample) if run.sample.boxes != "gt" else None
+    method = SANetMethod(run, label, progress)
+    return run_cv(
+        root, cache, method, plan, out_dir, only_folds, decode, split, run.train.seed, e2e
+    )

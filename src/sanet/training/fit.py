@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,14 +24,17 @@ import numpy as np
 import torch
 from lightning.pytorch.callbacks import Callback, EarlyStopping, ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
-from torch.utils.data import DataLoader
 
-from sanet.data.dataset import Augment, SampleCache, SANetDataset
+from sanet.data.dataset import Augment, SampleCache, SANetDataset, batch_loader
+from sanet.data.format import atomic_write_json
+from sanet.decoding import DECODER_NAME, TransitionModel, label_sequences
+from sanet.model.build import build_model
 from sanet.model.io import save_checkpoint
 from sanet.model.sanet import SANet
 from sanet.training.checkpoint_io import SafetensorsCheckpointIO
-from sanet.training.config import RunConfig
+from sanet.training.config import RunConfig, resolve_precision
 from sanet.training.module import SANetModule
+from sanet.training.schedule import TimeBudget
 
 
 @dataclass
@@ -40,6 +44,31 @@ class FitResult:
     epochs_run: int
     best_score: float | None
     history: list[dict[str, float]]
+    info: dict[str, Any] | None = None  # what config.json's "extra" holds (timing, stop reason)
+    decoder: TransitionModel | None = None  # fitted on the training labels, saved beside
+
+
+def fit_decoder(cache: SampleCache, indices: np.ndarray) -> TransitionModel:
+    """The sequence decoder's transition model, counted on the labels of ``indices``."""
+    heads = [*(a.upper() for a in cache.task.axes), "theta", "action"]
+    meta = cache.meta[indices]
+    labels = {h: cache.targets(h)[indices] for h in heads}
+    seqs = label_sequences(labels, meta[:, [0, 2]], meta[:, 1])
+    eps = {cache.episode_names[i] for i in np.unique(meta[:, 0])}
+    rates = sorted({cache.fps.get(e, 0.0) for e in eps} - {0.0})
+    if len(rates) > 1:
+        raise ValueError(
+            f"training episodes recorded at different rates {rates}: one model, one rate"
+        )
+    return TransitionModel.fit(cache.task, seqs, rates[0] if rates else 0.0)
+
+
+def default_threads() -> int:
+    """Cores this process may run on (torch's default can count hyper-threads)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def inverse_frequency_weights(
@@ -76,13 +105,6 @@ def _quiet_lightning() -> None:
         warnings.filterwarnings("ignore", message=pattern)
 
 
-def _loader(ds: SANetDataset, batch_size: int, shuffle: bool, seed: int) -> DataLoader:
-    g = torch.Generator().manual_seed(seed)
-    return DataLoader(
-        ds, batch_size=batch_size, shuffle=shuffle, generator=g, num_workers=0, drop_last=False
-    )
-
-
 def fit(
     cache: SampleCache,
     train_idx: np.ndarray,
@@ -104,16 +126,19 @@ def fit(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _quiet_lightning()
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+    torch.set_num_threads(cfg.threads or default_threads())
     L.seed_everything(cfg.seed, workers=True, verbose=False)
     task = cache.task
+    if cfg.in_memory:
+        cache.to_memory()
     train_ds = SANetDataset(cache, train_idx, Augment() if cfg.augment else None, seed=cfg.seed)
-    train_dl = _loader(train_ds, cfg.batch_size, True, cfg.seed)
+    # drop a last batch of 1: batch norm cannot train on it
+    drop_last = len(train_idx) % cfg.batch_size == 1
+    train_dl = batch_loader(train_ds, cfg.batch_size, True, cfg.seed, drop_last=drop_last)
     has_val = val_idx is not None and len(val_idx) > 0
-    val_dl = _loader(SANetDataset(cache, val_idx), 64, False, cfg.seed) if has_val else None
+    val_dl = batch_loader(SANetDataset(cache, val_idx), 128, False, cfg.seed) if has_val else None
 
-    probe = SANet(task, run.model)  # only to know which heads exist under this config
+    probe = build_model(task, run.model)  # only to know which heads exist under this config
     weights = (
         inverse_frequency_weights(cache, train_idx, probe.heads)
         if cfg.class_weights == "inverse"
@@ -123,42 +148,84 @@ def fit(
 
     ckpt_dir = out / "checkpoints"
     callbacks = [_EpochSetter(train_ds), *(callbacks or [])]
+    budget = None
+    if cfg.budget_min is not None:
+        budget = TimeBudget(cfg.budget_min, module.schedule, len(train_dl))
+        callbacks.append(budget)
+    early = None
     if has_val:
         best = ModelCheckpoint(
             dirpath=ckpt_dir, filename="best", monitor="val/acc_mean", mode="max", save_last=True
         )
         callbacks.append(best)
         if cfg.patience > 0:
-            callbacks.append(
-                EarlyStopping(monitor="val/acc_mean", mode="max", patience=cfg.patience)
-            )
+            early = EarlyStopping(monitor="val/acc_mean", mode="max", patience=cfg.patience)
+            callbacks.append(early)
     else:
         best = ModelCheckpoint(dirpath=ckpt_dir, filename="best", save_last=True)
         callbacks.append(best)
+    precision = resolve_precision(cfg.precision, cfg.accelerator)
     trainer = L.Trainer(
-        max_epochs=cfg.epochs, accelerator=cfg.accelerator, devices=cfg.devices, strategy=cfg.strategy,
-        num_nodes=cfg.num_nodes, precision=cfg.precision, callbacks=callbacks,
-        logger=CSVLogger(out, name="logs", version=""), plugins=[SafetensorsCheckpointIO()],
-        enable_progress_bar=progress, enable_model_summary=False, deterministic=True,
-        num_sanity_val_steps=0, log_every_n_steps=max(1, min(10, len(train_dl))),
-    )  # fmt: skip
+        max_epochs=cfg.epochs,
+        accelerator=cfg.accelerator,
+        devices=cfg.devices,
+        strategy=cfg.strategy,
+        num_nodes=cfg.num_nodes,
+        precision=precision,
+        callbacks=callbacks,
+        logger=CSVLogger(out, name="logs", version=""),
+        plugins=[SafetensorsCheckpointIO()],
+        enable_progress_bar=progress,
+        enable_model_summary=False,
+        deterministic=True,
+        num_sanity_val_steps=0,
+        log_every_n_steps=max(1, min(10, len(train_dl))),
+    )
     last = ckpt_dir / "last.ckpt"
+    t0 = time.perf_counter()
     trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resume and last.exists() else None)
+    seconds = time.perf_counter() - t0
 
     score = best.best_model_score
     if has_val and best.best_model_path:
         state = SafetensorsCheckpointIO().load_checkpoint(best.best_model_path)["state_dict"]
         module.load_state_dict(state)
     history = _history(out / "logs" / "metrics.csv")
-    model = module.model.cpu().eval()
+    model = module.model.cpu().eval().to(memory_format=torch.contiguous_format)
+    if early is not None and early.stopped_epoch > 0:
+        stop = f"early stopping (no validation gain in {cfg.patience} epochs)"
+    elif budget is not None and budget.planned is not None and budget.planned < cfg.epochs:
+        stop = f"budget ({cfg.budget_min:g} min: {budget.planned} epochs planned)"
+    else:
+        stop = f"max epochs ({cfg.epochs})"
     info = {
-        "seed": cfg.seed, "run": run.to_dict(), "epochs_run": trainer.current_epoch,
+        "seed": cfg.seed,
+        "run": run.to_dict(),
+        "epochs_run": trainer.current_epoch,
         "best_val_acc_mean": float(score) if score is not None else None,
-        "train_samples": int(len(train_idx)), "val_samples": int(len(val_idx)) if has_val else 0,
-        "sample_cache": str(cache.path), **(extra or {}),
-    }  # fmt: skip
+        "best_epoch": _best_epoch(history),
+        "stopped_by": stop,
+        "planned_epochs": budget.planned if budget is not None else cfg.epochs,
+        "seconds_per_epoch": budget.epoch_seconds if budget is not None else None,
+        "train_seconds": seconds,
+        "precision": precision,
+        "threads": torch.get_num_threads(),
+        "train_samples": int(len(train_idx)),
+        "val_samples": int(len(val_idx)) if has_val else 0,
+        "sample_cache": str(cache.path),
+        **(extra or {}),
+    }
     model_dir = save_checkpoint(out / "model", model, extra=info)
-    return FitResult(model, model_dir, trainer.current_epoch, info["best_val_acc_mean"], history)
+    decoder = fit_decoder(cache, train_idx)
+    atomic_write_json(model_dir / DECODER_NAME, decoder.to_dict())
+    return FitResult(
+        model, model_dir, trainer.current_epoch, info["best_val_acc_mean"], history, info, decoder
+    )
+
+
+def _best_epoch(history: list[dict[str, float]]) -> int | None:
+    vals = [(h["val/acc_mean"], int(h["epoch"])) for h in history if "val/acc_mean" in h]
+    return max(vals, key=lambda v: (v[0], -v[1]))[1] if vals else None
 
 
 def _history(path: Path) -> list[dict[str, float]]:
@@ -179,10 +246,10 @@ def predict(
 ) -> dict[str, np.ndarray]:
     """Class probabilities per head for cached samples: head -> (N, classes)."""
     model.eval()
-    dl = _loader(SANetDataset(cache, indices), batch_size, False, 0)
+    dl = batch_loader(SANetDataset(cache, indices), batch_size, False, 0)
     out: dict[str, list[np.ndarray]] = {}
     for batch in dl:
-        logits = model(batch["frame"], batch["crops"])
-        for h, v in logits.items():
-            out.setdefault(h, []).append(torch.softmax(v, 1).numpy())
+        logits = model(**batch["inputs"])
+        for h in model.heads:
+            out.setdefault(h, []).append(torch.softmax(logits[h].float(), 1).numpy())
     return {h: np.concatenate(v) for h, v in out.items()}

@@ -9,42 +9,15 @@ from typing import Any
 import numpy as np
 
 from sanet.data.format import atomic_write_bytes, atomic_write_text
+from sanet.paper import TABLE2_SANET
+from sanet.training.metrics import (  # noqa: F401 (re-exported for the report writers)
+    balanced_accuracy,
+    confusion_matrix,
+    summarize_folds,
+)
 
-# The paper's Table 2 (5-fold CV on its physical data), in percent: mean, std.
-PAPER_TABLE2: dict[str, dict[str, tuple[float, float]]] = {
-    "patrol": {
-        "X": (98.85, 0.02),
-        "Y": (99.97, 0.014),
-        "theta": (99.99, 0.01),
-        "action": (99.74, 0.01),
-    },
-    "manipulation": {
-        "X": (97.64, 0.02),
-        "Y": (95.22, 0.01),
-        "Z": (96.16, 0.49),
-        "theta": (98.17, 0.04),
-        "action": (99.13, 0.02),
-    },  # fmt: skip
-}
 COLUMNS = ("X", "Y", "Z", "theta", "action")
-
-
-def confusion_matrix(y: np.ndarray, pred: np.ndarray, n: int) -> np.ndarray:
-    """Counts ``[true, predicted]`` of an ``n``-class head."""
-    m = np.zeros((n, n), dtype=np.int64)
-    np.add.at(m, (np.asarray(y, dtype=np.int64), np.asarray(pred, dtype=np.int64)), 1)
-    return m
-
-
-def summarize_folds(fold_accs: list[dict[str, float]]) -> dict[str, dict[str, float]]:
-    """Per head: mean and (population) std of the fold accuracies, in percent."""
-    heads = sorted({h for a in fold_accs for h in a})
-    out = {}
-    for h in heads:
-        v = np.array([a[h] for a in fold_accs if h in a and np.isfinite(a[h])]) * 100
-        if len(v):
-            out[h] = {"mean": float(v.mean()), "std": float(v.std()), "folds": len(v)}
-    return out
+NAMES = {"theta": "θ"}
 
 
 def fmt_cell(s: dict[str, float] | None) -> str:
@@ -70,32 +43,117 @@ def paper_summary(table: dict[str, tuple[float, float]]) -> dict[str, dict[str, 
     return {h: {"mean": m, "std": s} for h, (m, s) in table.items()}
 
 
-def cv_report(cv: dict[str, Any], task_name: str) -> str:
-    """Markdown report of one cross-validation run, beside the paper's Table 2."""
-    boxes = cv.get("boxes", "gt")
+def cv_report(cv: dict[str, Any], task) -> str:
+    """Markdown report of one cross-validation run (``cv.json``), beside the paper's Table 2.
+
+    Rows: accuracy and balanced accuracy (mean per-class recall), raw and sequence-decoded;
+    then per-class recall per head, the relative heads, and one line per fold with its
+    training (epochs, where the validation curve peaked, why it stopped, time).
+    """
+    task_name = task.name
+    boxes = cv.get("config", {}).get("run", {}).get("sample", {}).get("boxes", "gt")
+    label = cv.get("label", "SA-Net")
+    cols = tuple(c for c in COLUMNS if c in cv["summary"])
     rows = [
-        (task_name, f"{cv.get('label', 'SA-Net')} (ours, simulated, {boxes} boxes)", cv["summary"])
+        (task_name, f"{label} (ours, {boxes} boxes): accuracy", cv["summary"]),
+        (task_name, "... balanced accuracy", cv.get("summary_balanced")),
     ]
+    for mode, summ in cv.get("summary_decoded", {}).items():
+        rows.append((task_name, f"... decoded ({mode}): accuracy", summ))
+        rows.append(
+            (task_name, f"... decoded ({mode}): balanced", cv["summary_decoded_balanced"][mode])
+        )
     if cv.get("summary_end_to_end"):
         rows.append(
             (task_name, "... end to end (missed detections count wrong)", cv["summary_end_to_end"])
         )
-    if task_name in PAPER_TABLE2:
-        rows.append((task_name, "SA-Net (paper, physical)", paper_summary(PAPER_TABLE2[task_name])))
-    text = [f"# Cross-validation: {task_name}\n", markdown_table(rows)]
-    rel = {h: s for h, s in cv["summary"].items() if h.startswith("d")}
+    if task_name in TABLE2_SANET:
+        rows.append((task_name, "SA-Net (paper, physical, frame split)",
+                     paper_summary(TABLE2_SANET[task_name])))  # fmt: skip
+    folds = cv["folds"]
+    text = [f"# Cross-validation: {label} on {task_name}\n\n", markdown_table(rows, cols)]
+    text.append(
+        f"\n{len(folds)} folds ({cv.get('split_text', cv.get('split', ''))}), "
+        f"{cv.get('num_episodes', '?')} episodes, {cv.get('num_samples', '?')} samples; "
+        f"seed {cv.get('seed', '?')}; {cv.get('seconds', 0):.0f} s of training and testing.\n"
+    )
+    if cv.get("missing_folds"):
+        text.append(f"\n**Missing folds** (not run yet): {cv['missing_folds']}; the summary "
+                    "covers the folds present only.\n")  # fmt: skip
+    text.append("\n" + recall_table(folds, task))
+    rel = {h: v for h, v in cv["summary"].items() if h.startswith("d")}
     if rel:
         text.append("\nRelative-offset heads (training aid): " +
-                    ", ".join(f"{h} {fmt_cell(s)}" for h, s in sorted(rel.items())) + "\n")  # fmt: skip
-    text.append(f"\n{len(cv['folds'])} folds, {cv.get('num_episodes', '?')} episodes, "
-                f"{cv.get('num_samples', '?')} samples; split: {cv.get('split', '')}; "
-                f"wall time {cv.get('seconds', 0):.0f} s.\n")  # fmt: skip
-    for f in cv["folds"]:
-        accs = ", ".join(f"{h} {100 * a:.2f}" for h, a in f["accuracy"].items())
+                    ", ".join(f"{h} {fmt_cell(v)}" for h, v in sorted(rel.items())) + "\n")  # fmt: skip
+    text.append("\n| fold | test samples | epochs (best) | stopped by | train s | "
+                + " | ".join(NAMES.get(c, c) for c in cols) + " |\n|---|---|---|---|---|"
+                + "---|" * len(cols) + "\n")  # fmt: skip
+    for f in folds:
+        info = f.get("info", {})
+        accs = " | ".join(
+            f"{100 * f['accuracy'][c]:.1f}" if c in f["accuracy"] else "" for c in cols
+        )
         text.append(
-            f"- fold {f['fold']}: {f['test_samples']} test samples, {f['epochs_run']} epochs: {accs}\n"
+            f"| {f.get('name', f['fold'])} | {f['test_samples']} | {info.get('epochs_run', '')} "
+            f"({info.get('best_epoch', '')}) | {info.get('stopped_by', '')} | "
+            f"{info.get('train_seconds', 0) or 0:.0f} | {accs} |\n"
         )
     return "".join(text)
+
+
+def recall_table(folds: list[dict[str, Any]], task) -> str:
+    """Per-class recall (%), mean over folds, raw and decoded, one row per head."""
+    names = {"theta": list(task.orientations), "action": list(task.actions)}
+    lines = ["Per-class recall (%, mean over folds):\n\n| head | | classes |\n|---|---|---|\n"]
+    modes = [None] + sorted({m for f in folds for m in f.get("decoded", {})})
+    for h in (*task.state_heads, "action"):
+        for mode in modes:
+            rec = [f["scores"][h]["recall"] if mode is None else f["decoded"][mode][h]["recall"]
+                   for f in folds if h in f["scores"] and (mode is None or mode in f.get("decoded", {}))]  # fmt: skip
+            if not rec:
+                continue
+            with np.errstate(all="ignore"):
+                import warnings
+
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    mean = np.nanmean(np.asarray(rec, dtype=float), axis=0)
+            labels = names.get(h, [str(i) for i in range(len(mean))])
+            cells = ", ".join(f"{n} {100 * v:.0f}" for n, v in zip(labels, mean, strict=True)
+                              if np.isfinite(v))  # fmt: skip
+            lines.append(f"| {NAMES.get(h, h)} | {mode or 'raw'} | {cells} |\n")
+    return "".join(lines)
+
+
+def plot_learning_curves(folds: list[dict[str, Any]], heads: tuple[str, ...], path) -> bool:
+    """Train (dashed) and validation (solid) accuracy per epoch, one panel per head, one
+    colour per fold; returns False when no fold logged curves."""
+    curves = [(f.get("name", f["fold"]), f.get("info", {}).get("curves")) for f in folds]
+    curves = [(n, c) for n, c in curves if c and c.get("epoch")]
+    if not curves:
+        return False
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(heads), figsize=(3.0 * len(heads), 3.0), squeeze=False)
+    for ax, h in zip(axes[0], heads, strict=True):
+        for i, (name, c) in enumerate(curves):
+            colour = f"C{i % 10}"
+            for split, style in (("train", "--"), ("val", "-")):
+                ys = c.get(f"{split}/acc_{h}")
+                if ys:
+                    pts = [
+                        (e, 100 * y) for e, y in zip(c["epoch"], ys, strict=True) if y is not None
+                    ]
+                    if pts:
+                        ax.plot(*zip(*pts, strict=True), style, color=colour, lw=1,
+                                label=f"{name} {split}" if h == heads[0] else None)  # fmt: skip
+        ax.set_title(NAMES.get(h, h))
+        ax.set_xlabel("epoch", fontsize=8)
+        ax.set_ylim(0, 100)
+    axes[0][0].set_ylabel("accuracy (%)")
+    fig.legend(fontsize=6, loc="lower center", ncol=min(6, 2 * len(curves)))
+    fig.subplots_adjust(bottom=0.3)
+    save_figure(fig, path)
+    return True
 
 
 def plot_confusions(
@@ -174,15 +232,20 @@ def plot_accuracy_bars(
 
 
 def write_cv_outputs(cv: dict[str, Any], task, out_dir: str | os.PathLike) -> Path:
-    """``report.md`` and ``confusion.png`` (summed over folds) for a ``cv.json``."""
+    """``report.md``, ``confusion.png`` (summed over folds) and ``curves.png`` for a ``cv.json``."""
     out = Path(out_dir)
-    atomic_write_text(out / "report.md", cv_report(cv, task.name))
-    heads = [
-        h for h in (*task.state_heads, "action") if cv["folds"] and h in cv["folds"][0]["confusion"]
-    ]
-    conf = {h: np.sum([np.asarray(f["confusion"][h]) for f in cv["folds"]], axis=0) for h in heads}
-    names = {"theta": list(task.orientations), "action": list(task.actions)}
-    plot_confusions(
-        conf, names, out / "confusion.png", title=f"{cv.get('label', 'SA-Net')} — {task.name}"
-    )
+    folds = cv["folds"]
+    heads = tuple(h for h in (*task.state_heads, "action") if folds and h in folds[0]["scores"])
+    report = cv_report(cv, task)
+    if heads:
+        conf = {h: np.sum([np.asarray(f["scores"][h]["confusion"]) for f in folds], axis=0)
+                for h in heads}  # fmt: skip
+        names = {"theta": list(task.orientations), "action": list(task.actions)}
+        plot_confusions(
+            conf, names, out / "confusion.png", title=f"{cv.get('label', '')} — {task.name}"
+        )
+        if plot_learning_curves(folds, heads, out / "curves.png"):
+            report += "\n![learning curves: train dashed, validation solid](curves.png)\n"
+        report += "\n![confusion matrices, summed over folds](confusion.png)\n"
+    atomic_write_text(out / "report.md", report)
     return out / "report.md"

@@ -11,8 +11,13 @@ from sanet.experiments.baselines.centroid_eval import (
     CalibrationGrid,
     calibrate,
     evaluate_centroid,
-    evaluate_centroid_cv,
     scoring_samples,
+)
+from sanet.experiments.baselines.methods import (
+    CentroidMethod,
+    TwoStreamMethod,
+    centroid_cv,
+    two_stream_cv,
 )
 
 __all__ = [
@@ -20,7 +25,10 @@ __all__ = [
     "CentroidConfig",
     "calibrate",
     "evaluate_centroid",
-    "evaluate_centroid_cv",
+    "CentroidMethod",
+    "TwoStreamMethod",
+    "centroid_cv",
+    "two_stream_cv",
     "predict_episode",
     "scoring_samples",
 ]

@@ -19,10 +19,8 @@
   detection thresholds (``tol_l x tol_ab x min_area``) at default tracking settings,
   then the track settings (``window x surface_offset x move_factor``) at the best
   detection. ``fallback_theta`` is the most frequent training orientation.
-* **Cross-validation** (:func:`evaluate_centroid_cv`) uses SA-Net's test folds,
-  :func:`sanet.training.cv.fold_plan` on the same episode strata, per-episode sample
-  counts and seed; the method is calibrated on all the other folds' episodes (it has no
-  early stopping, so SA-Net's validation episodes are training episodes here).
+* **Cross-validation**: :class:`~sanet.experiments.baselines.methods.CentroidMethod` in
+  the CV engine (:mod:`sanet.training.cv`), on SA-Net's folds.
 """
 
 from __future__ import annotations
@@ -39,7 +37,7 @@ import cv2
 import numpy as np
 
 from sanet.data.dataset import SampleCache, gt_boxes, sample_index
-from sanet.data.format import Episode, RecordingSet, atomic_write_json
+from sanet.data.format import Episode, RecordingSet
 from sanet.data.samples import SampleConfig
 from sanet.experiments.baselines.centroid import (
     CentroidConfig,
@@ -49,8 +47,6 @@ from sanet.experiments.baselines.centroid import (
     rgb_to_lab,
 )
 from sanet.tasks.spec import TaskSpec
-from sanet.training.cv import episode_strata, fold_plan
-from sanet.training.report import summarize_folds
 
 Samples = dict[str, np.ndarray]  # episode name -> (m, 2) int64 rows (frame, expert)
 
@@ -300,46 +296,3 @@ def evaluate_centroid(
         n: predict_from_blobs(ep, task, cfg, episode_blobs(ep, [cfg])[0]) for n, ep in eps.items()
     }
     return score(task, preds, eps, samples)
-
-
-def evaluate_centroid_cv(
-    root: str | os.PathLike,
-    folds: int = 5,
-    seed: int = 0,
-    out_dir: str | os.PathLike | None = None,
-    cache: SampleCache | None = None,
-    sample: SampleConfig | None = None,
-    grid: CalibrationGrid | None = None,
-) -> dict[str, Any]:
-    """k-fold CV of the centroid method on SA-Net's folds; writes ``centroid_cv.json`` to ``out_dir``.
-
-    Returns ``{"folds": [...], "summary": summarize_folds(accuracies), "detection": ...}``.
-    """
-    t0 = time.time()
-    samples = scoring_samples(root, cache, sample)
-    strata = episode_strata(root)
-    names = [n for n in samples if n in strata]
-    sizes = {n: len(samples[n]) for n in names}
-    # no validation episodes: calibration has nothing to stop early, it uses all training folds
-    plan = fold_plan(names, strata, sizes, folds, seed, val_fraction=0.0)
-    out: list[dict[str, Any]] = []
-    for f, (train_eps, _, test_eps) in enumerate(plan):
-        t1 = time.time()
-        cfg = calibrate(root, train_eps, grid, samples)
-        t2 = time.time()
-        r = evaluate_centroid(root, cfg, test_eps, samples)
-        out.append({"fold": f, "test_episodes": test_eps, "test_samples": r["num_samples"],
-                    "accuracy": r["accuracy"], "detection_rate": r["detection_rate"],
-                    "train_accuracy": cfg.info["train_accuracy"], "config": cfg.to_dict(),
-                    "calibrate_s": t2 - t1, "test_s": time.time() - t2})  # fmt: skip
-    result = {
-        "label": "Centroid (Bogert & Doshi)", "folds": out,
-        "summary": summarize_folds([f["accuracy"] for f in out]),
-        "detection": summarize_folds([{"detection": f["detection_rate"]} for f in out]),
-        "seconds": time.time() - t0, "seed": seed, "data": str(root),
-        "num_samples": int(sum(sizes.values())), "num_episodes": len(names),
-        "split": "stratified by vantage/scenario, split by episode (as sanet.training.cv)",
-    }  # fmt: skip
-    if out_dir is not None:
-        atomic_write_json(Path(out_dir) / "centroid_cv.json", result)
-    return result

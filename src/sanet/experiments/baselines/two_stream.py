@@ -23,7 +23,7 @@ Two VGG-style networks, trained from scratch, look at one sample each::
   its own cross-entropy (plus the learned fusion's), so both learn on their own.
 * **Training**: AdamW with a cosine schedule, seeded; the best epoch by validation
   accuracy of the fused prediction on the fold's validation episodes is kept; folds and
-  validation episodes come from :func:`sanet.training.cv.fold_plan`, as SA-Net's. No augmentation:
+  validation episodes are the CV engine's (:mod:`sanet.training.cv`), as SA-Net's. No augmentation:
   flips would swap ``turn_left`` and ``turn_right``.
 * **Target**: the action only, as in the paper.
 """
@@ -31,24 +31,18 @@ Two VGG-style networks, trained from scratch, look at one sample each::
 from __future__ import annotations
 
 import math
-import os
 import time
-from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import cv2
 import numpy as np
 import torch
-from safetensors.torch import save_file
 from torch import nn
 from torch.nn import functional as F
 
 from sanet.data.dataset import SampleCache
-from sanet.data.format import atomic_write_json
-from sanet.experiments.baselines.flow import FlowConfig, flow_cache
-from sanet.training.cv import cache_episodes, episode_indices, fold_plan
-from sanet.training.report import confusion_matrix, summarize_folds
+from sanet.experiments.baselines.flow import FlowConfig
 
 VGG11 = (64, "M", 128, "M", 256, 256, "M", 512, 512, "M", 512, 512, "M")
 
@@ -231,72 +225,3 @@ def _train(
     if best is not None:
         model.load_state_dict(best[1])
     return model.eval(), history
-
-
-def cross_validate_two_stream(
-    cache: SampleCache,
-    root: str | os.PathLike,
-    folds: int = 5,
-    seed: int = 0,
-    out_dir: str | os.PathLike | None = None,
-    cfg: TwoStreamConfig | None = None,
-    progress: bool = False,
-) -> dict[str, Any]:
-    """k-fold CV of the two-stream net on SA-Net's folds (action only).
-
-    Train, validation and test episodes are :func:`sanet.training.cv.fold_plan`'s, as
-    for SA-Net's :func:`~sanet.training.cv.cross_validate` with the same cache and seed. Writes
-    ``two_stream_cv.json`` (and ``fold*/two_stream.safetensors``) to ``out_dir``.
-    """
-    t0 = time.time()
-    cfg = cfg or TwoStreamConfig(seed=seed)
-    cfg = replace(cfg, seed=seed)  # one seed for folds, inner split and training, as SA-Net's CV
-    flow = flow_cache(cache, cfg.flow, progress=progress)
-    t_flow = time.time() - t0
-    names, strata, sizes = cache_episodes(root, cache)
-    plan = fold_plan(names, strata, sizes, folds, seed, cfg.val_fraction)
-    y_all = torch.from_numpy(cache.targets("action").astype(np.int64))
-    ncls = cache.task.head_sizes()["action"]
-    results = []
-    for f, (train_eps, val_eps, test_eps) in enumerate(plan):
-        t1 = time.time()
-        tr, va, te = (episode_indices(cache, e) for e in (train_eps, val_eps, test_eps))
-        xs = {
-            k: load_inputs(cache, idx, cfg, flow) for k, idx in (("tr", tr), ("va", va), ("te", te))
-        }
-        model, hist = train_two_stream(*xs["tr"], y_all[tr], ncls, cfg, (*xs["va"], y_all[va]))
-        p = predict_proba(model, *xs["te"])
-        y = y_all[te].numpy()
-        acc = {
-            k: float(np.mean(v.argmax(1) == y)) if len(y) else float("nan") for k, v in p.items()
-        }
-        results.append({"fold": f, "test_episodes": test_eps, "val_episodes": val_eps,
-                        "train_samples": len(tr), "val_samples": len(va), "test_samples": len(te),
-                        "accuracy": {"action": acc["fused"]}, "stream_accuracy": acc,
-                        "confusion": {"action": confusion_matrix(y, p["fused"].argmax(1), ncls).tolist()},
-                        "history": hist, "seconds": time.time() - t1})  # fmt: skip
-        if out_dir is not None:
-            d = Path(out_dir) / f"fold{f}"
-            d.mkdir(parents=True, exist_ok=True)
-            save_file(
-                {k: v.contiguous() for k, v in model.state_dict().items()},
-                str(d / "two_stream.safetensors"),
-            )
-            atomic_write_json(d / "config.json", {"two_stream": cfg.to_dict(), "fold": f,
-                                                  "num_classes": ncls, "actions": list(cache.task.actions)})  # fmt: skip
-        if progress:
-            print(
-                f"two-stream fold {f}: action {100 * acc['fused']:.2f} ({time.time() - t1:.0f} s)"
-            )
-    out = {
-        "label": "Two-stream CNN (Rezazadegan et al.)", "folds": results,
-        "summary": summarize_folds([r["accuracy"] for r in results]),
-        "stream_summary": summarize_folds([r["stream_accuracy"] for r in results]),
-        "config": cfg.to_dict(), "seed": seed, "data": str(root), "sample_cache": str(cache.path),
-        "num_samples": len(cache), "num_episodes": len(names), "flow_seconds": t_flow,
-        "seconds": time.time() - t0,
-        "split": "stratified by vantage/scenario, split by episode (as sanet.training.cv)",
-    }  # fmt: skip
-    if out_dir is not None:
-        atomic_write_json(Path(out_dir) / "two_stream_cv.json", out)
-    return out

@@ -1,0 +1,187 @@
+"""Calibrated geometry of a sample: what an observer with a calibrated RGB-D camera knows.
+
+Every episode (and every live stream) comes with its camera's intrinsics and
+``T_world_camera`` (``camera.json``). The paper's network ignores them; the ``sanet+``
+recogniser is given them, as inputs computed here from the frames, the expert's box,
+the stored background and the calibration (no learning, no labels):
+
+* **Foreground** (:func:`foreground`): pixels whose depth differs from the background's
+  by more than ``depth_threshold`` (or that have a reading where the background has
+  none), and, where there is no depth, whose colour differs by more than
+  ``colour_threshold``. One ``uint8`` channel beside RGB-D for the frame and the crops.
+* **Box geometry** (:func:`box_geometry`), per frame ``t-2, t-1, t``: the median world
+  point of the expert's foreground pixels in its (buffered) box, back-projected through
+  the intrinsics and ``T_world_camera`` (:func:`back_project`), the same point pushed
+  ``surface_offset`` further along the horizontal viewing ray (the depth camera sees the
+  near surface, the label is the robot's centre), the box's floor contact point (the ray
+  through the bottom centre of the box meets the floor ``z = floor_z``: it needs no depth,
+  so it still works beyond the sensor's range), and validity and size terms. Positions are
+  world metres; the network converts them to grid units with its task.
+* **Effective intrinsics** (:func:`resized_intrinsics`) of the resized frame and of the
+  resized crop, so the network can back-project every input pixel itself
+  (:class:`sanet.model.geometry.WorldCoordinates`).
+
+Sampling a moving observer is out of scope: the camera pose is per episode.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from sanet.data.format import CameraInfo
+from sanet.model.geometry import GEOMETRY_FEATURES, NUM_GEOMETRY
+from sanet.tasks.spec import TaskSpec
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    """How calibrated inputs are cut from frames.
+
+    Attributes:
+        depth_threshold: metres by which a pixel's depth must differ from the background's
+            to be foreground.
+        colour_threshold: sum of absolute RGB differences (0-765) from the background for
+            pixels without a depth reading to be foreground.
+        surface_offset: metres added along the horizontal viewing ray to the median
+            foreground point (0.12 m for a TurtleBot's 0.18 m radius base).
+        floor_z: world height of the floor for the floor-contact estimate, ``None`` when
+            the expert does not stand on a floor (an arm's end effector).
+        min_pixels: foreground pixels needed for a median point.
+    """
+
+    depth_threshold: float = 0.08
+    colour_threshold: float = 60.0
+    surface_offset: float = 0.12
+    floor_z: float | None = 0.0
+    min_pixels: int = 4
+
+    def __post_init__(self) -> None:
+        if self.depth_threshold <= 0 or self.colour_threshold <= 0:
+            raise ValueError("depth_threshold and colour_threshold must be positive")
+        if self.surface_offset < 0 or self.min_pixels < 1:
+            raise ValueError("surface_offset must be >= 0 and min_pixels >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def for_task(cls, task: TaskSpec) -> GeometryConfig:
+        """Defaults per task: ground robots stand on the floor, an end effector does not."""
+        if task.motion == "planar":
+            return cls()
+        return cls(surface_offset=0.0, floor_z=None)
+
+
+def foreground(
+    rgb: np.ndarray,
+    depth_mm: np.ndarray,
+    background: tuple[np.ndarray, np.ndarray] | None,
+    cfg: GeometryConfig,
+) -> np.ndarray:
+    """``uint8`` mask (1 = foreground) of a frame against the background (all ones without one)."""
+    if background is None:
+        return np.ones(depth_mm.shape, np.uint8)
+    bg_rgb, bg_depth = background
+    d = depth_mm.astype(np.float32)
+    b = bg_depth.astype(np.float32)
+    thr = 1000.0 * cfg.depth_threshold
+    by_depth = (d > 0) & ((b == 0) | (np.abs(d - b) > thr))
+    colour = np.abs(rgb.astype(np.int16) - bg_rgb.astype(np.int16)).sum(-1) > cfg.colour_threshold
+    return (by_depth | ((d == 0) & colour)).astype(np.uint8)
+
+
+def back_project(
+    camera: CameraInfo, u: np.ndarray, v: np.ndarray, depth_m: np.ndarray
+) -> np.ndarray:
+    """World points ``(N, 3)`` of pixels ``(u, v)`` with z-depth ``depth_m`` (metres)."""
+    T = np.asarray(camera.T_world_camera, dtype=np.float64)
+    pc = np.stack(
+        [(u - camera.cx) / camera.fx * depth_m, (v - camera.cy) / camera.fy * depth_m, depth_m], -1
+    )
+    return pc @ T[:3, :3].T + T[:3, 3]
+
+
+def floor_contact(camera: CameraInfo, u: float, v: float, floor_z: float) -> np.ndarray | None:
+    """Where the ray through pixel ``(u, v)`` meets the plane ``z = floor_z`` (None if never)."""
+    T = np.asarray(camera.T_world_camera, dtype=np.float64)
+    ray = T[:3, :3] @ np.array([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, 1.0])
+    origin = T[:3, 3]
+    if ray[2] >= -1e-6 or origin[2] <= floor_z:
+        return None
+    return origin + (floor_z - origin[2]) / ray[2] * ray
+
+
+def box_geometry(
+    frames: list[tuple[np.ndarray, np.ndarray]],
+    masks: list[np.ndarray],
+    box: tuple[int, int, int, int],
+    camera: CameraInfo,
+    cfg: GeometryConfig,
+) -> np.ndarray:
+    """``(T, NUM_GEOMETRY)`` float32 features of the expert in ``box`` in every frame.
+
+    ``frames`` are the raw (masked) frames ``t-2 .. t`` at the camera's resolution,
+    ``masks`` their foreground masks, ``box`` the buffered crop box (the same for every
+    frame, as the crops).
+    """
+    h, w = frames[-1][1].shape
+    if (camera.width, camera.height) != (w, h):
+        raise ValueError(
+            f"frames are {w}x{h} but the camera calibration is for {camera.width}x{camera.height}"
+        )
+    x1, y1, x2, y2 = (int(v) for v in box)
+    cam_pos = np.asarray(camera.T_world_camera, dtype=np.float64)[:3, 3]
+    out = np.zeros((len(frames), NUM_GEOMETRY), np.float32)
+    feat = {n: i for i, n in enumerate(GEOMETRY_FEATURES)}
+    area = max(1, (x2 - x1) * (y2 - y1))
+    for t, ((_, depth), mask) in enumerate(zip(frames, masks, strict=True)):
+        row = out[t]
+        fg = mask[y1:y2, x1:x2] > 0
+        d = depth[y1:y2, x1:x2]
+        vv, uu = np.nonzero(fg & (d > 0))
+        n_fg = int(fg.sum())
+        row[feat["fg_frac"]] = n_fg / area
+        row[feat["depth_frac"]] = len(vv) / max(1, n_fg)
+        if len(vv) >= cfg.min_pixels:
+            pts = back_project(camera, uu + x1, vv + y1, d[vv, uu] / 1000.0)
+            raw = np.median(pts, axis=0)
+            ray = raw[:2] - cam_pos[:2]
+            dist = float(np.linalg.norm(ray))
+            pushed = raw.copy()
+            if dist > 1e-6:
+                pushed[:2] += cfg.surface_offset * ray / dist
+            row[0:3] = pushed
+            row[3:6] = raw
+            row[feat["p_valid"]] = 1.0
+            row[feat["range"]] = float(np.linalg.norm(raw - cam_pos)) / 8.0
+        if cfg.floor_z is not None:
+            hit = floor_contact(camera, (x1 + x2) / 2.0 - 0.5, y2 - 0.5, cfg.floor_z)
+            if hit is not None:
+                row[6:8] = hit[:2]
+                row[feat["f_valid"]] = 1.0
+        row[feat["bu"]], row[feat["bv"]] = (x1 + x2) / (2.0 * w), (y1 + y2) / (2.0 * h)
+        row[feat["bw"]], row[feat["bh"]] = (x2 - x1) / w, (y2 - y1) / h
+        row[feat["cx"] : feat["cz"] + 1] = cam_pos
+    return out
+
+
+def resized_intrinsics(
+    camera: CameraInfo, box: tuple[int, int, int, int], out_size: tuple[int, int]
+) -> np.ndarray:
+    """``(fx, fy, cx, cy)`` of the image that ``box`` (x1, y1, x2, y2) of the camera image
+    becomes when resized to ``out_size = (H, W)`` (pixel centres kept aligned)."""
+    x1, y1, x2, y2 = box
+    sx, sy = out_size[1] / (x2 - x1), out_size[0] / (y2 - y1)
+    return np.array(
+        [camera.fx * sx, camera.fy * sy, (camera.cx + 0.5 - x1) * sx - 0.5,
+         (camera.cy + 0.5 - y1) * sy - 0.5],
+        np.float32,
+    )  # fmt: skip
+
+
+def camera_pose(camera: CameraInfo) -> np.ndarray:
+    """``(3, 4)`` float32 rotation and translation (metres) of ``T_world_camera``."""
+    return np.asarray(camera.T_world_camera, dtype=np.float32)[:3, :4].copy()

@@ -1,0 +1,485 @@
+"""Sequence decoding: per-frame head probabilities -> a consistent state-action trajectory.
+
+A hidden Markov model over the joint state ``s = (cell, heading, action)`` of one expert
+track. The network's per-head posteriors are the evidence: the emission score of ``s``
+at frame ``t`` is ``sum_h log p_h(s_h | frame t) - prior_weight * log prior_h(s_h)``
+(posteriors turned into scaled likelihoods, as in hybrid HMM/ANN recognisers). The
+transition model factorises the task's structure::
+
+    P(s_t | s_t-1) = P(a_t | a_t-1) * P(theta_t | theta_t-1, a_t) * P(cell_t - cell_t-1 | theta_t-1, a_t)
+
+with the cell change restricted to the neighbourhood ``{-1, 0, 1}^ndim`` (a cell moves
+only to itself or a neighbour between frames) and the probabilities counted on the
+training label sequences at the data's frame rate, so "the heading changes only by a
+turn" and "the action agrees with the state change" are learnt from the labels' own
+definition rather than written in by hand, and the same code serves the patrol and the
+manipulation task. Combinations the training labels never show back off to tables
+pooled over the previous heading (the chance that the heading stays, per action; the
+cell moves, per action), so an unseen (heading, action) pair still keeps its heading.
+
+* :meth:`HMMDecoder.viterbi`: the MAP trajectory of a whole track (offline).
+* :meth:`HMMDecoder.marginals`: forward-backward posteriors per head (offline).
+* :class:`OnlineDecoder`: fixed-lag smoothing for live use: each frame's labels are
+  released ``lag`` frames later, from the forward messages and a backward pass over the
+  last ``lag`` frames.
+
+Gaps in a track (frames where the expert was not seen) advance the chain by that many
+transitions without evidence; a gap longer than ``max_gap`` starts a new segment.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.special import logsumexp
+
+from sanet.tasks.spec import TaskSpec
+
+NEG = -1e9  # log of "impossible" (finite, so that sums stay defined)
+
+
+@dataclass(frozen=True)
+class DecoderConfig:
+    """Smoothing of the counted transitions and the weight of the class priors.
+
+    Attributes:
+        smoothing: pseudo-count added to every outcome of the pooled tables and priors.
+        backoff: pseudo-counts with which each (heading, action) row is pulled toward
+            the pooled table.
+        prior_weight: how much of the training class prior is divided out of the
+            network's posteriors (1: scaled likelihoods, 0: posteriors as they are).
+        floor: smallest probability any head's posterior is taken to be (no log 0).
+        max_gap: longest run of missing frames bridged by the chain.
+    """
+
+    smoothing: float = 0.5
+    backoff: float = 2.0
+    prior_weight: float = 0.5
+    floor: float = 1e-4
+    max_gap: int = 6
+
+    def __post_init__(self) -> None:
+        if self.smoothing <= 0 or self.backoff <= 0:
+            raise ValueError("smoothing and backoff must be positive")
+        if not 0 <= self.prior_weight <= 1 or not 0 < self.floor < 0.1:
+            raise ValueError("prior_weight in [0, 1] and floor in (0, 0.1) needed")
+        if self.max_gap < 1:
+            raise ValueError(f"max_gap must be >= 1, got {self.max_gap}")
+
+
+@dataclass
+class TransitionModel:
+    """Counted transition tables of one task at one frame rate (log probabilities).
+
+    ``log_action[a, a']``; ``log_heading[theta, a', theta']``;
+    ``log_move[theta, a', k]`` over the neighbourhood offsets ``moves[k]``;
+    ``log_prior[head]`` the training class frequencies.
+    """
+
+    task: dict[str, Any]
+    fps: float
+    moves: list[list[int]]
+    log_action: np.ndarray
+    log_heading: np.ndarray
+    log_move: np.ndarray
+    log_prior: dict[str, np.ndarray]
+    config: DecoderConfig = field(default_factory=DecoderConfig)
+    transitions_counted: int = 0
+
+    @property
+    def spec(self) -> TaskSpec:
+        return TaskSpec.from_dict(self.task)
+
+    # -- estimation -------------------------------------------------------------------
+    @classmethod
+    def fit(
+        cls,
+        task: TaskSpec,
+        sequences: list[dict[str, np.ndarray]],
+        fps: float,
+        config: DecoderConfig | None = None,
+    ) -> TransitionModel:
+        """Count transitions on label sequences (head -> ``(T,)`` classes, and ``frame``)."""
+        config = config or DecoderConfig()
+        coords = [a.upper() for a in task.axes]
+        nt, na = len(task.orientations), len(task.actions)
+        moves = [list(m) for m in itertools.product((-1, 0, 1), repeat=task.ndim)]
+        move_index = {tuple(m): k for k, m in enumerate(moves)}
+        s = config.smoothing
+        c_action = np.full((na, na), s)
+        c_heading = np.zeros((nt, na, nt))
+        c_move = np.zeros((nt, na, len(moves)))
+        sizes = task.head_sizes()
+        c_prior = {h: np.full(sizes[h], s) for h in (*coords, "theta", "action")}
+        n = 0
+        for seq in sequences:
+            frames = np.asarray(seq["frame"])
+            for h in c_prior:
+                np.add.at(c_prior[h], np.asarray(seq[h]), 1)
+            for i in np.flatnonzero(np.diff(frames) == 1):
+                a0, a1 = int(seq["action"][i]), int(seq["action"][i + 1])
+                t0, t1 = int(seq["theta"][i]), int(seq["theta"][i + 1])
+                d = tuple(int(seq[c][i + 1]) - int(seq[c][i]) for c in coords)
+                c_action[a0, a1] += 1
+                c_heading[t0, a1, t1] += 1
+                if d in move_index:
+                    c_move[t0, a1, move_index[d]] += 1
+                n += 1
+
+        def norm(c: np.ndarray) -> np.ndarray:
+            return c / c.sum(-1, keepdims=True)
+
+        # back-off tables pooled over the previous heading
+        eye = np.eye(nt, dtype=bool)
+        stay = (c_heading[:, :, :][np.broadcast_to(eye[:, None, :], c_heading.shape)]
+                .reshape(nt, na).sum(0) + s) / (c_heading.sum((0, 2)) + 2 * s)  # fmt: skip
+        other = (1 - stay) / max(1, nt - 1)
+        back_heading = np.where(eye[:, None, :], stay[None, :, None], other[None, :, None])
+        back_move = norm(c_move.sum(0) + s)[None]  # (1, na, moves)
+        k = config.backoff
+        heading = (c_heading + k * back_heading) / (c_heading.sum(-1, keepdims=True) + k)
+        move = (c_move + k * back_move) / (c_move.sum(-1, keepdims=True) + k)
+
+        return cls(task=task.to_dict(), fps=float(fps), moves=moves,
+                   log_action=np.log(norm(c_action)), log_heading=np.log(heading),
+                   log_move=np.log(move),
+                   log_prior={h: np.log(norm(v)) for h, v in c_prior.items()}, config=config,
+                   transitions_counted=n)  # fmt: skip
+
+    # -- (de)serialisation --------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "fps": self.fps,
+            "moves": self.moves,
+            "log_action": self.log_action.tolist(),
+            "log_heading": self.log_heading.tolist(),
+            "log_move": self.log_move.tolist(),
+            "log_prior": {h: v.tolist() for h, v in self.log_prior.items()},
+            "config": asdict(self.config),
+            "transitions_counted": self.transitions_counted,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TransitionModel:
+        try:
+            return cls(
+                task=d["task"], fps=float(d["fps"]), moves=[list(m) for m in d["moves"]],
+                log_action=np.asarray(d["log_action"]), log_heading=np.asarray(d["log_heading"]),
+                log_move=np.asarray(d["log_move"]),
+                log_prior={h: np.asarray(v) for h, v in d["log_prior"].items()},
+                config=DecoderConfig(**d.get("config", {})),
+                transitions_counted=int(d.get("transitions_counted", 0)),
+            )  # fmt: skip
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"invalid decoder file: {e}") from None
+
+
+class HMMDecoder:
+    """Decodes one track at a time with a :class:`TransitionModel` (see module docstring)."""
+
+    def __init__(self, model: TransitionModel) -> None:
+        self.model = model
+        task = model.spec
+        self.task = task
+        self.coords = [a.upper() for a in task.axes]
+        self.shape = (*task.grid_shape, len(task.orientations), len(task.actions))
+        self.nd = task.ndim
+
+    # -- pieces -------------------------------------------------------------------------
+    def emissions(self, probs: dict[str, np.ndarray]) -> np.ndarray:
+        """``(T, *shape)`` emission scores from per-head probabilities ``head -> (T, n)``."""
+        cfg = self.model.config
+        heads = [*self.coords, "theta", "action"]
+        t_len = len(probs[heads[0]])
+        out = np.zeros((t_len, *self.shape))
+        for axis, h in enumerate(heads):
+            lp = np.log(np.clip(np.asarray(probs[h], np.float64), cfg.floor, 1.0))
+            lp = lp - cfg.prior_weight * self.model.log_prior[h]
+            view = [t_len] + [1] * len(self.shape)
+            view[axis + 1] = lp.shape[1]
+            out += lp.reshape(view)
+        return out
+
+    def _prior(self) -> np.ndarray:
+        heads = [*self.coords, "theta", "action"]
+        out = np.zeros(self.shape)
+        for axis, h in enumerate(heads):
+            view = [1] * len(self.shape)
+            view[axis] = len(self.model.log_prior[h])
+            out = out + self.model.log_prior[h].reshape(view)
+        return out
+
+    def _shift(self, x: np.ndarray, d: list[int], forward: bool) -> np.ndarray:
+        """``y[c] = x[c - d]`` (forward) or ``x[c + d]`` (backward) on the cell axes; NEG outside."""
+        y = np.full_like(x, NEG)
+        src, dst = [], []
+        for ax, off in enumerate(d):
+            off = off if forward else -off
+            n = x.shape[ax]
+            if off >= 0:
+                src.append(slice(0, n - off))
+                dst.append(slice(off, n))
+            else:
+                src.append(slice(-off, n))
+                dst.append(slice(0, n + off))
+        y[tuple(dst)] = x[tuple(src)]
+        return y
+
+    def step(self, prev: np.ndarray, reduce: str) -> tuple[np.ndarray, tuple | None]:
+        """One transition of scores ``prev`` (max-product or sum-product).
+
+        Returns the new scores and, for ``max``, the back-pointers (action, move, heading).
+        """
+        m = self.model
+        red = np.max if reduce == "max" else logsumexp
+        nd = self.nd
+        # 1. a -> a': (..., theta, a, 1) + (a, a')
+        s1 = prev[..., :, None] + m.log_action
+        ptr_a = np.argmax(s1, axis=-2) if reduce == "max" else None
+        s1 = red(s1, axis=-2)  # (cells, theta, a')
+        # 2. cell move, given theta (previous) and a'
+        cands = np.stack(
+            [self._shift(s1, d, True) + m.log_move[:, :, k] for k, d in enumerate(m.moves)]
+        )
+        ptr_m = np.argmax(cands, axis=0) if reduce == "max" else None
+        s2 = red(cands, axis=0)  # (cells', theta, a')
+        # 3. theta -> theta' given a': (cells', theta, a', theta')
+        s3 = s2[..., None] + m.log_heading
+        ptr_t = np.argmax(s3, axis=nd) if reduce == "max" else None
+        s3 = red(s3, axis=nd)  # (cells', a', theta')
+        new = np.swapaxes(s3, -1, -2)  # (cells', theta', a')
+        return new, (ptr_a, ptr_m, ptr_t) if reduce == "max" else None
+
+    def back_step(self, nxt: np.ndarray) -> np.ndarray:
+        """Backward message: ``nxt`` = emission + beta at t -> beta at t-1 (sum-product)."""
+        m = self.model
+        nd = self.nd
+        b1 = np.swapaxes(nxt, -1, -2)  # (cells', a', theta')
+        b2 = logsumexp(np.expand_dims(b1, nd) + m.log_heading, axis=-1)  # (cells', theta, a')
+        cands = np.stack(
+            [self._shift(b2, d, False) + m.log_move[:, :, k] for k, d in enumerate(m.moves)]
+        )
+        b3 = logsumexp(cands, axis=0)  # (cells, theta, a')
+        return logsumexp(b3[..., None, :] + m.log_action, axis=-1)  # (cells, theta, a)
+
+    def _advance(self, prev: np.ndarray, gap: int, reduce: str):
+        ptrs = []
+        for _ in range(gap):
+            prev, p = self.step(prev, reduce)
+            ptrs.append(p)
+        return prev, ptrs
+
+    def segments(self, frames: np.ndarray) -> list[np.ndarray]:
+        """Index runs of a track whose frame gaps the chain bridges."""
+        frames = np.asarray(frames)
+        cut = np.flatnonzero(np.diff(frames) > self.model.config.max_gap) + 1
+        return np.split(np.arange(len(frames)), cut)
+
+    # -- decoders -----------------------------------------------------------------------
+    def viterbi(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
+        """MAP trajectory: head -> ``(T,)`` classes for the frames of one track."""
+        out = {h: np.zeros(len(frames), np.int64) for h in (*self.coords, "theta", "action")}
+        for seg in self.segments(frames):
+            path = self._viterbi(self.emissions({h: v[seg] for h, v in probs.items()}),
+                                 np.asarray(frames)[seg])  # fmt: skip
+            for i, state in zip(seg, path, strict=True):
+                for j, h in enumerate(out):
+                    out[h][i] = state[j]
+        return out
+
+    def _viterbi(self, em: np.ndarray, frames: np.ndarray) -> list[tuple[int, ...]]:
+        score = self._prior() + em[0]
+        history = []
+        for t in range(1, len(em)):
+            score, ptrs = self._advance(score, int(frames[t] - frames[t - 1]), "max")
+            score = score + em[t]
+            history.append(ptrs)
+        state = np.unravel_index(int(np.argmax(score)), self.shape)
+        path = [tuple(int(v) for v in state)]
+        for ptrs in reversed(history):
+            for ptr_a, ptr_m, ptr_t in reversed(ptrs):
+                state = self._back(state, ptr_a, ptr_m, ptr_t)
+            path.append(state)
+        return path[::-1]
+
+    def _back(self, state, ptr_a, ptr_m, ptr_t) -> tuple[int, ...]:
+        *cell, th1, a1 = state
+        th0 = int(ptr_t[(*cell, a1, th1)])
+        k = int(ptr_m[(*cell, th0, a1)])
+        prev_cell = [c - d for c, d in zip(cell, self.model.moves[k], strict=True)]
+        a0 = int(ptr_a[(*prev_cell, th0, a1)])
+        return (*prev_cell, th0, a0)
+
+    def marginals(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
+        """Forward-backward posteriors: head -> ``(T, n)`` for the frames of one track."""
+        heads = (*self.coords, "theta", "action")
+        sizes = self.shape
+        out = {h: np.zeros((len(frames), sizes[j])) for j, h in enumerate(heads)}
+        frames = np.asarray(frames)
+        for seg in self.segments(frames):
+            em = self.emissions({h: v[seg] for h, v in probs.items()})
+            f = frames[seg]
+            alpha = [self._prior() + em[0]]
+            for t in range(1, len(em)):
+                a, _ = self._advance(alpha[-1], int(f[t] - f[t - 1]), "sum")
+                alpha.append(a + em[t])
+            beta = np.zeros(self.shape)
+            post = [None] * len(em)
+            for t in range(len(em) - 1, -1, -1):
+                post[t] = alpha[t] + beta
+                if t > 0:
+                    nxt = em[t] + beta
+                    for _ in range(int(f[t] - f[t - 1])):
+                        nxt = self.back_step(nxt)
+                    beta = nxt
+            for i, p in zip(seg, post, strict=True):
+                p = np.exp(p - logsumexp(p))
+                for j, h in enumerate(heads):
+                    axes = tuple(a for a in range(len(sizes)) if a != j)
+                    out[h][i] = p.sum(axis=axes)
+        return out
+
+
+class OnlineDecoder:
+    """Fixed-lag smoothing for one live track: :meth:`push` one frame's head probabilities,
+    get back the decoded labels of the frame ``lag`` frames earlier (once it exists).
+
+    ``lag = 0`` is filtering (forward messages only). :meth:`flush` releases the frames
+    still held, smoothed with everything seen.
+    """
+
+    def __init__(self, model: TransitionModel, lag: int = 2) -> None:
+        if lag < 0:
+            raise ValueError(f"lag must be >= 0, got {lag}")
+        self.dec = HMMDecoder(model)
+        self.lag = lag
+        self.reset()
+
+    def reset(self) -> None:
+        self.alpha: np.ndarray | None = None
+        self.window: list[tuple[int, np.ndarray, np.ndarray]] = []  # (frame, alpha, emission)
+        self.last_frame: int | None = None
+
+    def push(self, frame: int, probs: dict[str, np.ndarray]) -> list[tuple[int, dict[str, int]]]:
+        """Add frame ``frame``'s probabilities (head -> ``(n,)``); returns released frames."""
+        em = self.dec.emissions({h: np.asarray(v)[None] for h, v in probs.items()})[0]
+        released = []
+        gap = None if self.last_frame is None else frame - self.last_frame
+        if gap is not None and gap <= 0:
+            raise ValueError(f"frames must increase: {frame} after {self.last_frame}")
+        if gap is None or gap > self.dec.model.config.max_gap:
+            released = self.flush()
+            alpha = self.dec._prior() + em
+        else:
+            alpha, _ = self.dec._advance(self.alpha, gap, "sum")
+            alpha = alpha + em
+        self.alpha, self.last_frame = alpha, frame
+        self.window.append((frame, alpha, em))
+        if len(self.window) > self.lag:
+            released.append(self._release(0))
+            self.window.pop(0)
+        return released
+
+    def flush(self) -> list[tuple[int, dict[str, int]]]:
+        out = [self._release(i) for i in range(len(self.window))]
+        self.window = []
+        return out
+
+    def _release(self, i: int) -> tuple[int, dict[str, int]]:
+        beta = np.zeros(self.dec.shape)
+        for j in range(len(self.window) - 1, i, -1):
+            nxt = self.window[j][2] + beta
+            for _ in range(self.window[j][0] - self.window[j - 1][0]):
+                nxt = self.dec.back_step(nxt)
+            beta = nxt
+        post = self.window[i][1] + beta
+        p = np.exp(post - logsumexp(post))
+        heads = (*self.dec.coords, "theta", "action")
+        labels = {}
+        for j, h in enumerate(heads):
+            axes = tuple(a for a in range(p.ndim) if a != j)
+            labels[h] = int(np.argmax(p.sum(axis=axes)))
+        return self.window[i][0], labels
+
+
+DECODE_MODES = ("none", "viterbi", "online")
+
+
+def decode_samples(
+    model: TransitionModel,
+    probs: dict[str, np.ndarray],
+    tracks: np.ndarray,
+    frames: np.ndarray,
+    mode: str = "viterbi",
+    lag: int = 2,
+) -> dict[str, np.ndarray]:
+    """Decoded classes of samples from many tracks: head -> ``(N,)``.
+
+    ``tracks`` ``(N,)`` or ``(N, k)`` names the track of each sample (e.g. episode and
+    expert), ``frames`` its frame index; samples may come in any order. ``mode``:
+    ``"viterbi"`` (MAP path per track) or ``"online"`` (fixed-lag smoothing, as live).
+    """
+    if mode not in DECODE_MODES[1:]:
+        raise ValueError(f"unknown decode mode {mode!r}; use one of {DECODE_MODES[1:]}")
+    dec = HMMDecoder(model)
+    heads = (*dec.coords, "theta", "action")
+    n = len(frames)
+    out = {h: np.zeros(n, np.int64) for h in heads}
+    keys = np.asarray(tracks).reshape(n, -1)
+    _, track_id = np.unique(keys, axis=0, return_inverse=True)
+    for tid in np.unique(track_id):
+        sel = np.flatnonzero(track_id.ravel() == tid)
+        sel = sel[np.argsort(np.asarray(frames)[sel], kind="stable")]
+        f = np.asarray(frames)[sel]
+        p = {h: np.asarray(probs[h])[sel] for h in heads}
+        if mode == "viterbi":
+            lab = dec.viterbi(p, f)
+            for h in heads:
+                out[h][sel] = lab[h]
+        else:
+            online = OnlineDecoder(model, lag)
+            got = []
+            for i, fr in enumerate(f):
+                got += online.push(int(fr), {h: p[h][i] for h in heads})
+            got += online.flush()
+            pos = {int(fr): k for k, fr in zip(sel, f, strict=True)}
+            for fr, lab in got:
+                for h in heads:
+                    out[h][pos[fr]] = lab[h]
+    return out
+
+
+def label_sequences(
+    labels: dict[str, np.ndarray], tracks: np.ndarray, frames: np.ndarray
+) -> list[dict[str, np.ndarray]]:
+    """Per-track label sequences sorted by frame (the input of :meth:`TransitionModel.fit`)."""
+    n = len(frames)
+    keys = np.asarray(tracks).reshape(n, -1)
+    _, track_id = np.unique(keys, axis=0, return_inverse=True)
+    out = []
+    for tid in np.unique(track_id):
+        sel = np.flatnonzero(track_id.ravel() == tid)
+        sel = sel[np.argsort(np.asarray(frames)[sel], kind="stable")]
+        out.append({"frame": np.asarray(frames)[sel], **{h: v[sel] for h, v in labels.items()}})
+    return out
+
+
+DECODER_NAME = "decoder.json"  # beside a checkpoint's model.safetensors
+
+
+def load_decoder(model_dir) -> TransitionModel | None:
+    """The transition model saved beside a checkpoint by training, or None if there is none."""
+    import json
+    from pathlib import Path
+
+    path = Path(model_dir) / DECODER_NAME
+    if not path.exists():
+        return None
+    try:
+        return TransitionModel.from_dict(json.loads(path.read_text()))
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None

@@ -1,0 +1,180 @@
+"""Calibrated geometry inside the network: world coordinates of every pixel, box geometry.
+
+:class:`WorldCoordinates` back-projects each pixel of an input image (the resized frame or
+a resized crop) through its effective intrinsics ``(fx, fy, cx, cy)`` and the camera pose
+``(3, 4)``, using the image's own depth channel: three channels of world coordinates in
+grid units (``(p - origin) / cell_size``; a 2D task's z stays in metres), 0 where there
+is no depth. It is plain tensor arithmetic, so it exports to ONNX.
+
+:class:`GeometryEncoder` turns the per-frame box geometry of :mod:`sanet.data.geometry`
+(median foreground point, floor contact, validity, box size, camera position; metres)
+into grid units, adds the displacements between consecutive frames (where both ends are
+valid), and embeds them with an MLP.
+
+:func:`soft_one_hot` is the per-axis encoding of a continuous position the coordinate
+heads read: ``exp(-(p - c_i)^2 / (2 sigma^2))`` over the cell centres ``c_i``.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from sanet.tasks.spec import TaskSpec
+
+# The per-frame box-geometry features, in order: the contract between the data layer,
+# which computes them (sanet.data.geometry.box_geometry), and this encoder.
+GEOMETRY_FEATURES = (
+    "px", "py", "pz",  # median foreground world point, pushed by surface_offset (m)
+    "rx", "ry", "rz",  # the same point before the push (m)
+    "fx", "fy",  # floor contact of the box's bottom centre (m; 0 if none)
+    "p_valid", "f_valid",  # 1 where the two estimates exist
+    "fg_frac", "depth_frac",  # foreground share of the box; valid-depth share of the foreground
+    "range",  # camera distance of the median point (metres / 8)
+    "bu", "bv", "bw", "bh",  # box centre and size (fractions of the image)
+    "cx", "cy", "cz",  # camera position (m)
+)  # fmt: skip
+NUM_GEOMETRY = len(GEOMETRY_FEATURES)
+POINT, RAW, FLOOR = slice(0, 3), slice(3, 6), slice(6, 8)
+P_VALID, F_VALID, CAMERA = 8, 9, slice(17, 20)
+
+
+class GridFrame(nn.Module):
+    """World metres <-> grid units of a task (buffers, so they travel with the model)."""
+
+    def __init__(self, task: TaskSpec) -> None:
+        super().__init__()
+        origin, scale = torch.zeros(3), torch.ones(3)
+        origin[: task.ndim] = torch.tensor(task.origin)
+        scale[: task.ndim] = torch.tensor(task.cell_size)
+        self.register_buffer("origin", origin, persistent=False)
+        self.register_buffer("scale", scale, persistent=False)
+
+    def forward(self, p: Tensor) -> Tensor:
+        """``(..., 3)`` metres -> grid units."""
+        return (p - self.origin) / self.scale
+
+
+class WorldCoordinates(nn.Module):
+    """``(B, ..., H, W)`` depth (fraction of ``max_depth``) -> ``(B, ..., 3, H, W)`` grid coords."""
+
+    def __init__(self, task: TaskSpec, max_depth: float) -> None:
+        super().__init__()
+        self.grid = GridFrame(task)
+        self.max_depth = max_depth
+
+    def forward(self, depth: Tensor, K: Tensor, pose: Tensor) -> Tensor:
+        """depth ``(B, T, H, W)`` or ``(B, H, W)``; K ``(B, 4)``; pose ``(B, 3, 4)``."""
+        squeeze = depth.ndim == 3
+        if squeeze:
+            depth = depth.unsqueeze(1)
+        b, _, h, w = depth.shape
+        d = depth.float() * self.max_depth  # (B, T, H, W) metres
+        v = torch.arange(h, device=d.device, dtype=d.dtype).view(1, 1, h, 1)
+        u = torch.arange(w, device=d.device, dtype=d.dtype).view(1, 1, 1, w)
+        fx, fy, cx, cy = (K[:, i].float().view(b, 1, 1, 1) for i in range(4))
+        cam = torch.stack([(u - cx) / fx * d, (v - cy) / fy * d, d], dim=-1)  # (B, T, H, W, 3)
+        R, t = pose[:, :, :3].float(), pose[:, :, 3].float()
+        world = torch.einsum("bij,bthwj->bthwi", R, cam) + t.view(b, 1, 1, 1, 3)
+        grid = self.grid(world) * (d > 0).unsqueeze(-1)  # 0 where there is no reading
+        out = grid.permute(0, 1, 4, 2, 3)  # (B, T, 3, H, W)
+        return out[:, 0] if squeeze else out
+
+
+def pixel_coordinates(h: int, w: int, like: Tensor) -> Tensor:
+    """``(2, H, W)`` CoordConv channels: x and y in [-1, 1]."""
+    y = torch.linspace(-1.0, 1.0, h, device=like.device, dtype=like.dtype)
+    x = torch.linspace(-1.0, 1.0, w, device=like.device, dtype=like.dtype)
+    return torch.stack([x.view(1, w).expand(h, w), y.view(h, 1).expand(h, w)])
+
+
+class GeometryEncoder(nn.Module):
+    """``(B, T, G)`` box geometry (metres) -> ``(B, geo_dim)`` features, motion evidence and
+    the geometric position estimate.
+
+    Features are scaled to order one: positions as fractions of the grid, displacements
+    between frames in decimetres, their speeds, and *motion evidence* per direction class:
+    for planar tasks ``g * cos(heading of the motion - class heading)`` per orientation,
+    for cartesian tasks the signed component along each action's axis, both gated by the
+    motion's size (``g = |d| / sqrt(|d|^2 + motion_scale^2)``) so that a still expert gives
+    no evidence. At 3 Hz a patroller moves about 7 cm between frames, the median point's
+    noise is about 3 cm, so the evidence over ``t-2 -> t`` is strong.
+    """
+
+    MOTION_SCALE = 0.03  # metres: motions much smaller than this give little evidence
+
+    def __init__(self, task: TaskSpec, num_features: int, seq_len: int, dim: int) -> None:
+        super().__init__()
+        self.grid = GridFrame(task)
+        size = torch.ones(3)
+        size[: task.ndim] = torch.tensor(task.grid_shape, dtype=torch.float32)
+        self.register_buffer("size", size, persistent=False)
+        self.planar = task.motion == "planar"
+        if self.planar:
+            yaw = torch.tensor(task.orientation_yaws, dtype=torch.float32)
+            dirs = torch.stack([torch.cos(yaw), torch.sin(yaw), torch.zeros_like(yaw)], 1)
+        else:  # one unit vector per action "+x", "-y", ... (the others: zero)
+            dirs = torch.zeros(len(task.actions), 3)
+            for k, a in enumerate(task.actions):
+                if len(a) == 2 and a[0] in "+-" and a[1] in "xyz":
+                    dirs[k, "xyz".index(a[1])] = 1.0 if a[0] == "+" else -1.0
+        self.register_buffer("dirs", dirs, persistent=False)
+        mask = torch.tensor([1.0, 1.0, 0.0 if self.planar else 1.0])  # a ground robot's z: noise
+        self.register_buffer("axis_mask", mask, persistent=False)
+        self.num_directions = len(dirs)
+        pairs = seq_len * (seq_len - 1) // 2
+        width = seq_len * 20 + pairs * (4 + self.num_directions)
+        self.mlp = nn.Sequential(
+            nn.Linear(width, 2 * dim), nn.ReLU(inplace=True), nn.Linear(2 * dim, dim),
+            nn.ReLU(inplace=True),
+        )  # fmt: skip
+        self.num_features = dim
+
+    def base_position(self, geo: Tensor, ndim: int) -> Tensor:
+        """The geometric position estimate at the last frame, ``(B, ndim)`` grid units: the
+        median foreground point, else the floor contact, else 0 (then the head must learn)."""
+        last = geo[:, -1].float()
+        point = self.grid(last[:, POINT])
+        floor = self.grid(torch.cat([last[:, FLOOR], torch.zeros_like(last[:, :1])], -1))
+        pv, fv = last[:, P_VALID : P_VALID + 1], last[:, F_VALID : F_VALID + 1]
+        base = pv * point + (1 - pv) * fv * floor
+        return base[:, :ndim]
+
+    def motion_evidence(self, geo: Tensor) -> Tensor:
+        """``(B, n_directions)`` evidence of the motion from the first to the last frame."""
+        return self._pairs(geo.float())[1][-1]
+
+    def _pairs(self, geo: Tensor) -> tuple[list[Tensor], list[Tensor]]:
+        """Per frame pair (i < j): [dx, dy, dz (dm), speed] and the direction evidence."""
+        pv = geo[..., P_VALID]
+        feats, evidence = [], []
+        t_len = geo.shape[1]
+        for i in range(t_len):
+            for j in range(i + 1, t_len):
+                both = (pv[:, i] * pv[:, j]).unsqueeze(1)
+                d = (geo[:, j, POINT] - geo[:, i, POINT]) * both * self.axis_mask  # metres
+                norm = d.norm(dim=1, keepdim=True)
+                gate = norm / torch.sqrt(norm**2 + self.MOTION_SCALE**2)
+                unit = d / torch.sqrt(norm**2 + 1e-12)
+                evidence.append(gate * (unit @ self.dirs.T))
+                feats.append(torch.cat([10 * d, 10 * norm], 1))
+        return feats, evidence
+
+    def forward(self, geo: Tensor) -> Tensor:
+        geo = geo.float()
+        pv, fv = geo[..., P_VALID : P_VALID + 1], geo[..., F_VALID : F_VALID + 1]
+        point = self.grid(geo[..., POINT]) / self.size * pv
+        raw = self.grid(geo[..., RAW]) / self.size * pv
+        floor3 = torch.cat([geo[..., FLOOR], torch.zeros_like(pv)], -1)
+        floor = (self.grid(floor3) / self.size)[..., :2] * fv
+        cam = self.grid(geo[..., CAMERA]) / self.size
+        steps = torch.cat([point, raw, floor, geo[..., 8:17], cam], dim=-1)  # (B, T, 20)
+        feats, evidence = self._pairs(geo)
+        x = torch.cat([steps.flatten(1), *feats, *evidence], dim=1)
+        return self.mlp(x)
+
+
+def soft_one_hot(p: Tensor, n: int, sigma: float) -> Tensor:
+    """``(B,)`` continuous grid coordinate -> ``(B, n)`` Gaussian bumps at the cell centres."""
+    centres = torch.arange(n, device=p.device, dtype=p.dtype) + 0.5
+    return torch.exp(-((p.unsqueeze(1) - centres) ** 2) / (2 * sigma**2))

@@ -1,0 +1,193 @@
+"""``sanet+``: the paper's three streams, given what a calibrated observer knows.
+
+The streams, the relative heads and the fusion are the paper's (:class:`SANet`); what
+changes is what they see and what the heads are told::
+
+    frame (B,5,H,W) = RGB-D + foreground      crops (B,T,5,h,w), frame_K/crop_K (B,4), pose (B,3,4)
+      + validity + world x,y,z (grid units, back-projected through K and pose) [+ CoordConv]
+      crops also + (crop_t - crop_t-1) RGB-D motion channels
+        |                                           |
+    coordinate stream (paper)                 crop encoder -> orientation / action streams (paper)
+        |                                           |
+    geometry (B,T,G): median foreground point, floor contact, validity, box; their motion
+      -> GeometryEncoder MLP = f_geo ---------------+--> every head's fusion
+      -> position head: continuous (x, y[, z]) in grid units = the median foreground point
+           (else the floor contact) + a learnt correction (regressed, smooth L1)
+           -> soft one-hot per axis -> X, Y[, Z] fusion and a direct, learned-scale logit term
+      -> motion evidence (direction of the median point's motion, t-2 -> t) -> a direct,
+         learned-scale logit term of theta (planar tasks) or of the action (cartesian)
+
+Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
+measured by ablation. The model's extra output ``position`` is not a class head.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from sanet.model.action import ActionStream
+from sanet.model.config import ModelConfig
+from sanet.model.coordinate import CoordinateStream, fc
+from sanet.model.geometry import (
+    NUM_GEOMETRY,
+    GeometryEncoder,
+    WorldCoordinates,
+    pixel_coordinates,
+    soft_one_hot,
+)
+from sanet.model.loss import multitask_loss
+from sanet.model.orientation import CropEncoder, OrientationStream
+from sanet.model.sanet import SANet
+from sanet.tasks.spec import TaskSpec
+
+
+class SANetPlus(SANet):
+    """SA-Net with calibrated geometry, foreground and motion inputs (see module docstring)."""
+
+    input_names = ("frame", "crops", "geometry", "frame_K", "crop_K", "pose")
+
+    def __init__(self, task: TaskSpec, config: ModelConfig) -> None:
+        nn.Module.__init__(self)
+        if config.plus is None:
+            raise ValueError("SANetPlus needs config.plus (a PlusConfig)")
+        if not config.use_depth or config.in_chans != 4:
+            raise ValueError("sanet+ needs RGB-D inputs (use_depth=True, in_chans=4)")
+        self.task, self.config = task, config
+        plus = self.plus = config.plus
+        sizes = task.head_sizes()
+        self.coord_names = [k for k in task.state_heads if k != "theta"]
+        coord = {k: sizes[k] for k in self.coord_names}
+        relative = {k: sizes[k] for k in task.relative_heads} if config.use_relative else {}
+        self.heads = tuple(
+            h for h in task.heads if config.use_relative or h not in task.relative_heads
+        )
+        extra = 3 * plus.world_coords + 2 * plus.coordconv + plus.foreground
+        frame_chans = config.net_in_chans + extra
+        crop_chans = frame_chans + 4 * plus.motion
+        self.world = WorldCoordinates(task, plus.max_depth)
+
+        geo = plus.geo_dim if plus.box_geometry else 0
+        rbf = sum(coord.values()) if plus.position_head else 0
+        self.coordinate = CoordinateStream(config, coord, relative, frame_chans, geo + rbf)
+        self.encoder = CropEncoder(config, crop_chans)
+        self.orientation = OrientationStream(
+            config, self.coordinate.num_features + geo, sizes["theta"]
+        )
+        state_dim = self.coordinate.num_features + self.orientation.num_features + geo
+        self.action = ActionStream(config, state_dim, sizes["action"])
+        if plus.box_geometry:
+            self.geometry = GeometryEncoder(task, NUM_GEOMETRY, config.time_steps, geo)
+        if plus.position_head:
+            self.position = nn.Sequential(
+                fc(geo + self.coordinate.num_features, config.fc_dim, 0.0),
+                nn.Linear(config.fc_dim, task.ndim),
+            )
+            nn.init.normal_(self.position[-1].weight, std=1e-3)  # start at the geometric estimate
+            nn.init.zeros_(self.position[-1].bias)
+            self.rbf_scale = nn.Parameter(torch.full((len(coord),), 4.0))
+        if plus.box_geometry:  # motion evidence straight into the head it names
+            self.motion_head = "theta" if task.motion == "planar" else "action"
+            self.motion_scale = nn.Parameter(torch.tensor(2.0))
+
+    # -- inputs -----------------------------------------------------------------------
+    def _channels(self, x: Tensor, K: Tensor, pose: Tensor) -> Tensor:
+        """RGB-D + foreground ``(B, [T,] 5, h, w)`` -> the stream's input channels."""
+        plus = self.plus
+        rgbd, fg = x[..., :4, :, :], x[..., 4:5, :, :]
+        parts = [rgbd, (rgbd[..., 3:4, :, :] > 0).to(x.dtype)]  # + depth validity
+        if plus.world_coords:
+            parts.append(self.world(rgbd[..., 3, :, :], K, pose).to(x.dtype))
+        if plus.coordconv:
+            h, w = x.shape[-2:]
+            parts.append(pixel_coordinates(h, w, x).expand(*x.shape[:-3], 2, h, w))
+        if plus.foreground:
+            parts.append(fg)
+        return torch.cat(parts, dim=-3)
+
+    def forward_features(
+        self,
+        frame: Tensor,
+        crops: Tensor,
+        geometry: Tensor,
+        frame_K: Tensor,
+        crop_K: Tensor,
+        pose: Tensor,
+    ) -> dict[str, Tensor]:
+        if not self.config.use_temporal:
+            crops, geometry = crops[:, -1:], geometry[:, -1:]
+        frame_in = self._channels(frame, frame_K, pose)  # (B, C', H, W)
+        crops_in = self._channels(crops, crop_K, pose)  # (B, T, C', h, w)
+        if self.plus.motion:
+            rgbd = crops[:, :, :4]
+            diff = torch.cat([torch.zeros_like(rgbd[:, :1]), rgbd[:, 1:] - rgbd[:, :-1]], dim=1)
+            crops_in = torch.cat([crops_in, diff], dim=2)  # (B, T, C'+4, h, w)
+
+        feats = {"coordinate": self.coordinate.forward_features(frame_in)}  # (B, fc_dim)
+        enc = self.encoder(crops_in)  # (B, T, F, h', w')
+        feats["orientation"] = self.orientation.forward_features(enc)  # (B, fc_dim)
+        feats["motion"] = self.action.forward_features(enc)  # (B, F*h''*w'')
+        if self.plus.box_geometry:
+            feats["geometry"] = self.geometry(geometry)  # (B, geo_dim)
+            feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
+            feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
+        return feats
+
+    def forward_head(self, feats: dict[str, Tensor]) -> dict[str, Tensor]:
+        f_coord, f_orient = feats["coordinate"], feats["orientation"]
+        geo = [feats["geometry"]] if "geometry" in feats else []
+        out: dict[str, Tensor] = {}
+        extra = list(geo)
+        if self.plus.position_head:
+            # the geometric estimate plus a learnt correction, (B, ndim) grid units
+            pos = feats["base_position"] + self.position(torch.cat([*geo, f_coord], dim=1))
+            out["position"] = pos
+            bumps = [
+                soft_one_hot(pos[:, i], self.task.grid_shape[i], self.plus.rbf_sigma)
+                for i in range(len(self.coord_names))
+            ]
+            extra.extend(bumps)
+        logits = self.coordinate.forward_head(f_coord, torch.cat(extra, 1) if extra else None)
+        if self.plus.position_head:
+            for i, k in enumerate(self.coord_names):  # evidence straight from the position
+                logits[k] = logits[k] + self.rbf_scale[i] * bumps[i]
+        logits["theta"] = self.orientation.forward_head(f_orient, torch.cat([f_coord, *geo], 1))
+        state = torch.cat([f_coord, *geo], 1)
+        logits["action"] = self.action.forward_head(feats["motion"], state, f_orient)
+        if "motion_evidence" in feats:  # heading (planar) or action (cartesian) from the motion
+            k = self.motion_head
+            logits[k] = logits[k] + self.motion_scale * feats["motion_evidence"]
+        out.update({k: logits[k] for k in self.heads})
+        return out
+
+    def forward(
+        self,
+        frame: Tensor,
+        crops: Tensor,
+        geometry: Tensor,
+        frame_K: Tensor,
+        crop_K: Tensor,
+        pose: Tensor,
+    ) -> dict[str, Tensor]:
+        """Logits per head (and ``position``, grid units) from the calibrated inputs."""
+        return self.forward_head(
+            self.forward_features(frame, crops, geometry, frame_K, crop_K, pose)
+        )
+
+    def loss(
+        self,
+        outputs: dict[str, Tensor],
+        targets: dict[str, Tensor],
+        class_weights: dict[str, Tensor] | None = None,
+    ) -> tuple[Tensor, dict[str, float]]:
+        """The paper's summed cross-entropies plus the position regression (smooth L1)."""
+        logits = {k: v for k, v in outputs.items() if k in self.heads}
+        total, parts = multitask_loss(logits, targets, class_weights)
+        if "position" in outputs and "position" in targets:
+            target = self.world.grid(targets["position"].float())[:, : self.task.ndim]
+            reg = F.smooth_l1_loss(outputs["position"].float(), target)
+            total = total + self.plus.position_weight * reg
+            parts["position"] = reg.item()
+            parts["loss"] = total.item()
+        return total, parts

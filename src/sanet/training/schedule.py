@@ -1,0 +1,76 @@
+"""The learning-rate schedule and the wall-clock budget of a training run.
+
+One cycle: a linear warm-up over the first epoch (from ``lr / 10`` to ``lr``), then a
+cosine decay to ``lr / 50`` at the last planned step. Without a budget the plan is
+``epochs`` epochs. With ``TrainConfig.budget_min`` the first epoch is timed
+(validation included) and the plan becomes as many epochs as fit the budget (at most
+``epochs``); the plan is fixed from then on and recorded, so the run can be repeated
+exactly with ``--epochs`` set to it. Early stopping may still end a run sooner.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import lightning as L
+from lightning.pytorch.callbacks import Callback
+
+WARMUP_START = 0.1  # fraction of the peak learning rate at step 0
+FINAL = 0.02  # fraction of the peak learning rate at the last planned step
+
+
+class OneCycle:
+    """``LambdaLR`` factor of step ``s``: warm-up over ``warmup`` steps, cosine to the end.
+
+    ``total`` can be re-planned (see :class:`TimeBudget`) as long as it is not below the
+    warm-up; steps past ``total`` keep the final factor.
+    """
+
+    def __init__(self, warmup: int, total: int) -> None:
+        self.warmup = max(1, warmup)
+        self.total = max(total, self.warmup + 1)
+
+    def __call__(self, step: int) -> float:
+        if step < self.warmup:
+            return WARMUP_START + (1.0 - WARMUP_START) * step / self.warmup
+        p = min(1.0, (step - self.warmup) / max(1, self.total - self.warmup))
+        return FINAL + (1.0 - FINAL) * 0.5 * (1.0 + math.cos(math.pi * p))
+
+
+class TimeBudget(Callback):
+    """Plans the number of epochs from the first epoch's duration and a budget in minutes.
+
+    After epoch 1 the plan is ``floor(budget / seconds_per_epoch)`` epochs (at least 1, at
+    most the trainer's ``max_epochs``); the schedule's end moves there and the trainer
+    stops after the planned epochs. ``summary()`` says what was planned and why it ended.
+    """
+
+    def __init__(self, budget_min: float, schedule: OneCycle, steps_per_epoch: int) -> None:
+        self.budget_s = 60.0 * budget_min
+        self.schedule, self.steps_per_epoch = schedule, steps_per_epoch
+        self.planned: int | None = None
+        self.epoch_seconds: float | None = None
+        self._t0 = 0.0
+
+    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._t0 = time.perf_counter()
+        self._start_epoch = trainer.current_epoch
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        done = trainer.current_epoch + 1
+        if self.planned is None:
+            self.epoch_seconds = (time.perf_counter() - self._t0) / (done - self._start_epoch)
+            fit = int(self.budget_s // max(self.epoch_seconds, 1e-6))
+            self.planned = max(1, min(trainer.max_epochs, fit))
+            self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)
+        if done >= self.planned:
+            trainer.should_stop = True
+
+    def state_dict(self) -> dict:
+        return {"planned": self.planned, "epoch_seconds": self.epoch_seconds}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.planned, self.epoch_seconds = state.get("planned"), state.get("epoch_seconds")
+        if self.planned is not None:
+            self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)

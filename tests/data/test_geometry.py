@@ -1,0 +1,85 @@
+"""Calibrated geometry: back-projection, floor contact, foreground, box geometry, intrinsics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sanet.data.format import CameraInfo
+from sanet.data.geometry import (
+    GeometryConfig,
+    back_project,
+    box_geometry,
+    floor_contact,
+    foreground,
+    resized_intrinsics,
+)
+from sanet.model.geometry import GEOMETRY_FEATURES
+
+F = {n: i for i, n in enumerate(GEOMETRY_FEATURES)}
+
+
+def looking_along_x(height: float = 1.0, w: int = 64, h: int = 48) -> CameraInfo:
+    """A level camera at (0, 0, height) looking along world +x (OpenCV axes: x right, y down)."""
+    R = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # camera -> world
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, (0.0, 0.0, height)
+    return CameraInfo(width=w, height=h, fx=40.0, fy=40.0, cx=(w - 1) / 2, cy=(h - 1) / 2,
+                      T_world_camera=T.tolist(), observer_cell=[0, 0])  # fmt: skip
+
+
+def test_back_projection_and_floor_contact_are_exact():
+    cam = looking_along_x()
+    p = back_project(cam, np.array([cam.cx]), np.array([cam.cy]), np.array([3.0]))
+    assert np.allclose(p, [[3.0, 0.0, 1.0]])
+    # a pixel 10 rows below the centre sees the floor at x = f * height / 10
+    hit = floor_contact(cam, cam.cx, cam.cy + 10, 0.0)
+    assert np.allclose(hit, [4.0, 0.0, 0.0])
+    assert floor_contact(cam, cam.cx, cam.cy - 5, 0.0) is None  # above the horizon
+
+
+def test_foreground_by_depth_and_by_colour_where_depth_is_missing():
+    bg_rgb = np.full((4, 4, 3), 50, np.uint8)
+    bg_depth = np.full((4, 4), 3000, np.uint16)
+    rgb, depth = bg_rgb.copy(), bg_depth.copy()
+    depth[0, 0] = 2000  # 1 m nearer: foreground
+    depth[1, 1] = 3020  # 2 cm: sensor noise, background
+    depth[2, 2], rgb[2, 2] = 0, 200  # no reading, other colour: foreground
+    depth[3, 3] = 0  # no reading, same colour: background
+    fg = foreground(rgb, depth, (bg_rgb, bg_depth), GeometryConfig())
+    assert fg.dtype == np.uint8
+    assert {tuple(v) for v in np.argwhere(fg)} == {(0, 0), (2, 2)}
+    assert foreground(rgb, depth, None, GeometryConfig()).all()
+
+
+def test_box_geometry_finds_an_object_and_its_motion():
+    cam = looking_along_x()
+    cfg = GeometryConfig(surface_offset=0.1)
+    frames, masks = [], []
+    for step in range(3):  # a flat patch 4 m ahead, drifting one column right per frame
+        depth = np.zeros((48, 64), np.uint16)
+        mask = np.zeros((48, 64), np.uint8)
+        x0 = 30 + step
+        depth[20:30, x0 : x0 + 4] = 4000
+        mask[20:30, x0 : x0 + 4] = 1
+        frames.append((np.zeros((48, 64, 3), np.uint8), depth))
+        masks.append(mask)
+    g = box_geometry(frames, masks, (26, 16, 40, 34), cam, cfg)
+    assert g.shape == (3, len(GEOMETRY_FEATURES))
+    assert np.all(g[:, F["p_valid"]] == 1) and np.all(g[:, F["f_valid"]] == 1)
+    assert np.allclose(g[:, F["px"]], 4.1, atol=1e-3)  # 4 m plus the surface offset
+    assert np.allclose(g[:, F["rx"]], 4.0, atol=1e-3)
+    assert np.all(np.diff(g[:, F["py"]]) < 0)  # moving right in the image = toward -y
+    with pytest.raises(ValueError, match="calibration is for"):
+        box_geometry([(f[0][:10], f[1][:10]) for f in frames], masks, (0, 0, 5, 5), cam, cfg)
+
+
+def test_resized_intrinsics_keep_rays():
+    cam = looking_along_x()
+    box = (10, 8, 42, 40)
+    fx, fy, cx, cy = resized_intrinsics(cam, box, (16, 16))
+    # the ray through the crop's pixel j (centre) is the ray through the source pixel it covers
+    j = 3
+    u_src = box[0] - 0.5 + (j + 0.5) * (box[2] - box[0]) / 16
+    assert np.isclose((j - cx) / fx, (u_src - cam.cx) / cam.fx)
+    assert np.isclose(fy / cam.fy, 16 / 32)

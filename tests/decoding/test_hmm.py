@@ -1,0 +1,139 @@
+"""The HMM decoder: counted transitions, Viterbi, forward-backward, fixed-lag online decoding."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from sanet.decoding import (
+    HMMDecoder,
+    OnlineDecoder,
+    TransitionModel,
+    decode_samples,
+    label_sequences,
+)
+from sanet.tasks import PATROL
+
+E = PATROL.orientations.index("E")
+FWD, STOP, LEFT = (PATROL.actions.index(a) for a in ("forward", "stop", "turn_left"))
+
+
+def patrol_track(n: int = 40, seed: int = 0) -> dict[str, np.ndarray]:
+    """An expert driving east along y = 2, one cell every 4 frames, with stops and a turn."""
+    rng = np.random.default_rng(seed)
+    x, theta, rows = 2, E, []
+    for t in range(n):
+        if t in (18, 19):  # a left turn on the spot: E -> N half-way
+            action, theta = LEFT, (PATROL.orientations.index("N") if t == 19 else theta)
+        elif t in (20, 21, 22):
+            action = STOP
+        else:
+            action = FWD if theta == E else STOP
+            if action == FWD and t % 4 == 0 and t > 0:
+                x += 1
+        rows.append((x, 2, theta, action))
+    a = np.array(rows)
+    del rng
+    return {"frame": np.arange(n), "X": a[:, 0], "Y": a[:, 1], "theta": a[:, 2], "action": a[:, 3]}
+
+
+def noisy_probs(track: dict[str, np.ndarray], flip: float, seed: int) -> dict[str, np.ndarray]:
+    """Per-head probabilities that put most mass on the truth, but on a wrong class for a
+    ``flip`` share of frames (a per-frame classifier's independent mistakes)."""
+    rng = np.random.default_rng(seed)
+    sizes = PATROL.head_sizes()
+    out = {}
+    for h in ("X", "Y", "theta", "action"):
+        n = len(track[h])
+        p = np.full((n, sizes[h]), 0.02 / sizes[h])
+        wrong = rng.random(n) < flip
+        cls = np.where(wrong, rng.integers(0, sizes[h], n), track[h])
+        p[np.arange(n), cls] += 0.6
+        p[np.arange(n), track[h]] += 0.3
+        out[h] = p / p.sum(1, keepdims=True)
+    return out
+
+
+def fitted(seeds=range(6)) -> TransitionModel:
+    seqs = [patrol_track(seed=s) for s in seeds]
+    return TransitionModel.fit(PATROL, seqs, fps=3.0)
+
+
+def test_counted_transitions_encode_the_task_structure():
+    m = fitted()
+    assert m.transitions_counted == 6 * 39
+    moves = [tuple(d) for d in m.moves]
+    east = moves.index((1, 0))
+    # going forward while facing east moves the cell east (or keeps it) far more than west
+    assert m.log_move[E, FWD, east] > m.log_move[E, FWD, moves.index((-1, 0))] + 2
+    # stopping never changes the heading in the data: staying is the most likely outcome
+    north = PATROL.orientations.index("N")
+    assert np.argmax(m.log_heading[north, STOP]) == north
+    probs = np.exp(m.log_action)
+    assert np.allclose(probs.sum(1), 1.0)
+
+
+def test_viterbi_beats_per_frame_argmax_on_noisy_evidence():
+    m = fitted()
+    dec = HMMDecoder(m)
+    track = patrol_track(seed=9)
+    probs = noisy_probs(track, flip=0.3, seed=1)
+    raw = {h: p.argmax(1) for h, p in probs.items()}
+    path = dec.viterbi(probs, track["frame"])
+    for h in ("X", "theta", "action"):
+        assert np.mean(path[h] == track[h]) > np.mean(raw[h] == track[h]), h
+    assert np.mean(path["X"] == track["X"]) > 0.95
+    # a consistent trajectory: the cell moves at most one step between frames
+    assert np.all(np.abs(np.diff(path["X"])) <= 1)
+
+
+def test_marginals_are_distributions_and_online_with_full_lag_equals_offline():
+    m = fitted()
+    dec = HMMDecoder(m)
+    track = patrol_track(n=12, seed=3)
+    probs = noisy_probs(track, flip=0.2, seed=2)
+    marg = dec.marginals(probs, track["frame"])
+    for h, p in marg.items():
+        assert np.allclose(p.sum(1), 1.0), h
+    online = OnlineDecoder(m, lag=len(track["frame"]))
+    got = []
+    for i, f in enumerate(track["frame"]):
+        got += online.push(int(f), {h: p[i] for h, p in probs.items()})
+    got += online.flush()
+    assert [f for f, _ in got] == list(track["frame"])
+    for (_, lab), i in zip(got, range(12), strict=True):
+        assert all(lab[h] == int(marg[h][i].argmax()) for h in lab)
+
+
+def test_online_lag_releases_frames_late_and_gaps_split_tracks():
+    m = fitted()
+    online = OnlineDecoder(m, lag=2)
+    track = patrol_track(n=6)
+    probs = noisy_probs(track, flip=0.0, seed=0)
+    released = [online.push(t, {h: p[t] for h, p in probs.items()}) for t in range(6)]
+    assert [len(r) for r in released] == [0, 0, 1, 1, 1, 1]
+    assert released[2][0][0] == 0  # frame 0 comes out when frame 2 arrives
+    with pytest.raises(ValueError, match="increase"):
+        online.push(5, {h: p[0] for h, p in probs.items()})
+    dec = HMMDecoder(m)
+    assert [len(s) for s in dec.segments(np.array([0, 1, 2, 20, 21]))] == [3, 2]
+
+
+def test_decode_samples_groups_tracks_in_any_order_and_round_trips():
+    m = TransitionModel.from_dict(json.loads(json.dumps(fitted().to_dict())))
+    a, b = patrol_track(n=10, seed=1), patrol_track(n=10, seed=2)
+    order = np.random.default_rng(0).permutation(20)
+    tracks = np.repeat([0, 1], 10)[order]
+    frames = np.concatenate([a["frame"], b["frame"]])[order]
+    pa, pb = noisy_probs(a, 0.0, 0), noisy_probs(b, 0.0, 1)
+    probs = {h: np.concatenate([pa[h], pb[h]])[order] for h in pa}
+    for mode in ("viterbi", "online"):
+        lab = decode_samples(m, probs, tracks, frames, mode)
+        truth = np.concatenate([a["X"], b["X"]])[order]
+        assert np.array_equal(lab["X"], truth), mode
+    seqs = label_sequences({"X": np.arange(20)[order]}, tracks, frames)
+    assert len(seqs) == 2 and all(np.all(np.diff(s["frame"]) > 0) for s in seqs)
+    with pytest.raises(ValueError, match="decode mode"):
+        decode_samples(m, probs, tracks, frames, "beam")

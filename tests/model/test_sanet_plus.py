@@ -1,0 +1,90 @@
+"""sanet+: the paper's streams with calibrated inputs; world coordinates; ablation switches."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from sanet.model import PlusConfig, SANetPlus, build_model, load_checkpoint, save_checkpoint
+from sanet.model.export import OnnxSANet, export_onnx
+from sanet.model.geometry import WorldCoordinates
+from sanet.tasks import PATROL
+
+from .helpers import ARM, TINY, make_plus_inputs, make_targets
+
+PLUS = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16))
+
+
+def targets(model, batch):
+    t = make_targets(model, batch)
+    t["position"] = torch.rand(batch, 3) * 4.0
+    return t
+
+
+@pytest.mark.parametrize("task", [PATROL, ARM], ids=["patrol2d", "arm3d"])
+def test_heads_position_and_every_parameter_learns(task):
+    torch.manual_seed(0)
+    model = build_model(task, PLUS)
+    assert isinstance(model, SANetPlus) and PLUS.arch == "sanet+"
+    inputs = make_plus_inputs(PLUS, task, batch=3)
+    out = model(**inputs)
+    sizes = task.head_sizes()
+    assert out["position"].shape == (3, task.ndim)
+    for h in model.heads:
+        assert out[h].shape == (3, sizes[h]) and torch.isfinite(out[h]).all(), h
+    loss, parts = model.loss(out, targets(model, 3))
+    assert "position" in parts and torch.isfinite(loss)
+    loss.backward()
+    missing = [n for n, p in model.named_parameters() if p.grad is None or p.grad.abs().sum() == 0]
+    assert not missing, missing
+
+
+def test_world_coordinates_back_project_the_depth():
+    wc = WorldCoordinates(PATROL, max_depth=8.0)
+    depth = torch.full((1, 3, 4), 4.0 / 8.0)  # 4 m everywhere
+    depth[0, 0, 0] = 0.0
+    K = torch.tensor([[2.0, 2.0, 1.5, 1.0]])
+    pose = torch.tensor([[[0.0, 0.0, 1.0, 1.0], [-1.0, 0.0, 0.0, 0.5], [0.0, -1.0, 0.0, 1.0]]])
+    xyz = wc(depth, K, pose)  # (1, 3, 3, 4) grid units: 0.5 m cells from the origin
+    assert xyz.shape == (1, 3, 3, 4)
+    assert torch.allclose(xyz[0, 0, 1, 1], torch.tensor((1.0 + 4.0) / 0.5))  # x = 1 m + 4 m
+    assert torch.all(xyz[0, :, 0, 0] == 0)  # no reading: no coordinates
+
+
+@pytest.mark.parametrize(
+    "switch", ["world_coords", "foreground", "motion", "box_geometry", "coordconv"]
+)
+def test_each_switch_builds_and_runs(switch):
+    changes = {switch: not getattr(PlusConfig(), switch)}
+    if switch == "box_geometry":
+        changes["position_head"] = False
+    plus = dataclasses.replace(PlusConfig(geo_dim=8), **changes)
+    cfg = dataclasses.replace(TINY, plus=plus)
+    model = build_model(PATROL, cfg).eval()
+    out = model(**make_plus_inputs(cfg, PATROL))
+    assert out["action"].shape == (2, 4)
+    with pytest.raises(ValueError, match="needs plus.box_geometry"):
+        PlusConfig(box_geometry=False, position_head=True)
+
+
+def test_save_load_and_onnx_match_eager(tmp_path):
+    torch.manual_seed(1)
+    model = build_model(PATROL, PLUS).eval()
+    inputs = make_plus_inputs(PLUS, PATROL, batch=2)
+    save_checkpoint(tmp_path / "ck", model)
+    back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
+    assert isinstance(back, SANetPlus) and cfg.plus == PLUS.plus
+    with torch.no_grad():
+        want = model(**inputs)
+        assert all(torch.equal(back(**inputs)[h], want[h]) for h in want)
+    path = export_onnx(model, tmp_path / "plus.onnx", inputs)
+    runner = OnnxSANet(path, num_threads=1)
+    assert set(runner.input_names) == set(model.input_names)
+    other = make_plus_inputs(PLUS, PATROL, batch=3, seed=2)
+    got = runner(**other)
+    with torch.no_grad():
+        ref = model(**other)
+    for h in ref:
+        assert (got[h] - ref[h]).abs().max().item() < 1e-3, h
