@@ -117,3 +117,33 @@ def test_camera_projection_of_point_on_axis():
     cam = _camera()
     uv, z = cam.project(np.array([[0.0, 0.0, 2.0]]))
     assert np.allclose(uv, [[4.0, 3.0]]) and np.allclose(z, [2.0])
+
+
+def test_atomic_writes_get_the_permissions_of_the_umask(tmp_path):
+    import os
+
+    from sanet.data.format import atomic_write_text
+
+    old = os.umask(0o027)
+    try:
+        atomic_write_text(tmp_path / "a.txt", "x")
+        os.umask(0o002)
+        atomic_write_text(tmp_path / "b.txt", "x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o640
+    assert (tmp_path / "b.txt").stat().st_mode & 0o777 == 0o664
+
+
+def test_frame_sizes_are_read_from_png_headers(tmp_path):
+    from sanet.data.format import DataFormatError, check_frame_sizes, png_size, write_png
+
+    for i, (h, w) in enumerate([(48, 64), (48, 64), (30, 40)]):
+        write_png(tmp_path / f"{i}.png", np.zeros((h, w, 3), np.uint8))
+    assert png_size(tmp_path / "0.png") == (64, 48)
+    assert check_frame_sizes([tmp_path / "0.png", tmp_path / "1.png"]) == (64, 48)
+    with pytest.raises(DataFormatError, match=r"2\.png: 40x30 pixels, but 0\.png"):
+        check_frame_sizes(sorted(tmp_path.glob("*.png")))
+    (tmp_path / "bad.png").write_bytes(b"GIF89a" + bytes(30))
+    with pytest.raises(DataFormatError, match="not a PNG"):
+        png_size(tmp_path / "bad.png")

@@ -9,17 +9,27 @@ Layout (``FORMAT_VERSION = 1``)::
           episode.json          written last: its presence marks a complete episode
           camera.json           intrinsics (fx, fy, cx, cy, width, height), T_world_camera (4x4,
                                 OpenCV camera axes: x right, y down, z forward), observer cell/pose
-          labels.csv            one row per (frame, expert), columns LABEL_COLUMNS
+          labels.csv            one row per (frame, expert), columns LABEL_COLUMNS: the
+                                continuous pose x, y, z (m), yaw (rad; for the arm its base
+                                yaw, not its orientation class), the classes X Y Z theta
+                                action dX dY dZ (-1 = undefined), the box and the visible
+                                fraction of the expert (occluded and out-of-frame parts
+                                count as hidden)
           rgb/000000.png        8-bit RGB
           depth/000000.png      16-bit depth in millimetres, 0 = invalid (TUM RGB-D convention)
           mask/000000.png       8-bit instance ids: 0 = background, k + 1 = expert k
           background/rgb.png    the scene without experts (for masking), same conventions
           background/depth.png
 
-Every file is written to a temporary name and renamed into place; an episode is
-built in ``ep_XXXXX.partial/`` and renamed to ``ep_XXXXX/`` only when complete, so an
-interrupted run never leaves a half episode that looks whole, and a resumed run
-redoes exactly the incomplete episodes.
+Every file is written to a temporary name and renamed into place (with the permissions
+the umask gives, like any other file); an episode is built in ``ep_XXXXX.partial/`` and
+renamed to ``ep_XXXXX/`` only when complete, so an interrupted run never leaves a half
+episode that looks whole, and a resumed run redoes exactly the incomplete episodes.
+
+Reading checks what a bad file would otherwise turn into a crash far from its cause:
+frames must have the size camera.json gives, label classes must lie in the task's
+ranges (:meth:`Episode.check_labels`), and an all-zero depth image is reported
+(:class:`DataWarning`), once per folder.
 """
 
 from __future__ import annotations
@@ -29,7 +39,9 @@ import io
 import json
 import os
 import shutil
+import struct
 import tempfile
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,6 +65,10 @@ class DataFormatError(ValueError):
     """A file of a data set is missing or does not hold what the format says."""
 
 
+class DataWarning(UserWarning):
+    """Data that is readable but probably not what was meant (e.g. depth with no reading)."""
+
+
 # -- atomic writes ---------------------------------------------------------------------
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
@@ -60,6 +76,8 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name + ".", suffix=".tmp")
     try:
+        # mkstemp makes the file 0600; give it what open() would, so a data set can be shared
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
         os.replace(tmp, path)
@@ -67,6 +85,13 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    """The process umask (reading it means setting it: set it straight back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -144,7 +169,56 @@ def read_png(path: str | os.PathLike, expect: str | None = None) -> np.ndarray:
                 f"{path}: expected a {expect} image ({'H x W x 3' if nd == 3 else 'H x W'} {np.dtype(dt).name}), "
                 f"got shape {img.shape} {img.dtype}"
             )
+        if expect == "depth" and not img.any():
+            _warn_zero_depth(path)
     return img
+
+
+_ZERO_DEPTH_FOLDERS: set[Path] = set()
+
+
+def _warn_zero_depth(path: Path) -> None:
+    """Warn (once per folder) that a depth image holds no valid reading at all."""
+    folder = path.resolve().parent
+    if folder in _ZERO_DEPTH_FOLDERS:
+        return
+    _ZERO_DEPTH_FOLDERS.add(folder)
+    warnings.warn(
+        f"{path}: depth image is all zero (no valid reading); the depth channel carries no "
+        f"information (a wrong depth scale or topic?); further such frames in {folder.name}/ "
+        "are not reported",
+        DataWarning,
+        stacklevel=3,
+    )
+
+
+def png_size(path: str | os.PathLike) -> tuple[int, int]:
+    """``(width, height)`` of a PNG from its header, without decoding it."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(24)
+    except FileNotFoundError:
+        raise DataFormatError(f"{path}: file is missing") from None
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
+        raise DataFormatError(f"{path}: not a PNG file")
+    w, h = struct.unpack(">II", head[16:24])
+    return int(w), int(h)
+
+
+def check_frame_sizes(paths: list[Path], what: str = "frames") -> tuple[int, int]:
+    """The one ``(width, height)`` of PNG ``paths``; a clear error naming the first that differs."""
+    if not paths:
+        raise DataFormatError(f"no {what} to check")
+    first = png_size(paths[0])
+    for p in paths[1:]:
+        size = png_size(p)
+        if size != first:
+            raise DataFormatError(
+                f"{p}: {size[0]}x{size[1]} pixels, but {paths[0].name} and the {what} before it "
+                f"are {first[0]}x{first[1]}; all {what} of a stream must have one resolution"
+            )
+    return first
 
 
 def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
@@ -329,20 +403,51 @@ class Episode:
     def name(self) -> str:
         return self.path.name
 
+    def _image(self, path: Path, expect: str) -> np.ndarray:
+        img = read_png(path, expect)
+        want = (self.camera.height, self.camera.width)
+        if img.shape[:2] != want:
+            raise DataFormatError(
+                f"{path}: {img.shape[1]}x{img.shape[0]} pixels, but {self.path / 'camera.json'} "
+                f"gives {want[1]}x{want[0]}; every image of an episode must have the camera's size"
+            )
+        return img
+
     def rgb(self, i: int) -> np.ndarray:
-        return read_png(self.path / "rgb" / frame_name(i), "rgb")
+        return self._image(self.path / "rgb" / frame_name(i), "rgb")
 
     def depth_mm(self, i: int) -> np.ndarray:
-        return read_png(self.path / "depth" / frame_name(i), "depth")
+        return self._image(self.path / "depth" / frame_name(i), "depth")
 
     def mask(self, i: int) -> np.ndarray:
-        return read_png(self.path / "mask" / frame_name(i), "mask")
+        return self._image(self.path / "mask" / frame_name(i), "mask")
 
     def background(self) -> tuple[np.ndarray, np.ndarray] | None:
         p = self.path / "background"
         if not (p / "rgb.png").exists():
             return None
-        return read_png(p / "rgb.png", "rgb"), read_png(p / "depth.png", "depth")
+        return self._image(p / "rgb.png", "rgb"), self._image(p / "depth.png", "depth")
+
+    def check_labels(self, head_sizes: dict[str, int]) -> None:
+        """Every class column lies in ``0 .. size - 1`` or is ``-1`` (undefined): a clear error
+        naming the file, column and row otherwise (rather than an index error in training)."""
+        path = self.path / "labels.csv"
+        for head, size in head_sizes.items():
+            v = self.labels.get(head)
+            if v is None:
+                continue
+            bad = np.flatnonzero((v < -1) | (v >= size))
+            if len(bad):
+                i = int(bad[0])
+                raise DataFormatError(
+                    f"{path}: column {head!r} holds {int(v[i])} in row {i + 2} (frame "
+                    f"{int(self.labels['frame'][i])}, expert {int(self.labels['expert'][i])}); "
+                    f"expected a class 0..{size - 1} or -1 (undefined)"
+                    + (f", and {len(bad) - 1} more such rows" if len(bad) > 1 else "")
+                )
+        frames, experts = self.labels["frame"], self.labels["expert"]
+        if len(frames) and (frames.min() < 0 or experts.min() < 0):
+            raise DataFormatError(f"{path}: columns 'frame' and 'expert' must be >= 0")
 
     def rows(self, expert: int) -> dict[str, np.ndarray]:
         """The label columns of one expert, ordered by frame."""
@@ -376,7 +481,12 @@ class RecordingSet:
         return TaskSpec.from_dict(self.meta["task"])
 
     def episodes(self) -> list[Episode]:
-        return [Episode(p) for p in self.episode_paths]
+        """The complete episodes, their label classes checked against the task's ranges."""
+        sizes = self.task.head_sizes()
+        eps = [Episode(p) for p in self.episode_paths]
+        for ep in eps:
+            ep.check_labels(sizes)
+        return eps
 
     def __len__(self) -> int:
         return len(self.episode_paths)
