@@ -51,8 +51,7 @@ def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch
 
 @pytest.mark.parametrize("argv", [["train", "x"], ["cv", "x", "--out", "o", "--ablation", "bogus"]])
 def test_bad_arguments_exit_nonzero(argv):
-    with pytest.raises(SystemExit):
-        main(argv)
+    assert main(argv) == 2  # argparse's usage error, returned rather than raised
 
 
 def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, monkeypatch):

@@ -40,5 +40,4 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys, extra, message):
 
 
 def test_unknown_world_is_rejected_by_the_parser():
-    with pytest.raises(SystemExit):
-        main(["generate", "moon", "--out", "x"])
+    assert main(["generate", "moon", "--out", "x"]) == 2

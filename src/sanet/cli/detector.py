@@ -6,23 +6,30 @@ import argparse
 import json
 from pathlib import Path
 
+from sanet.cli.common import int_at_least, number_in, out_dir, positive_number
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest="detector_command", metavar="ACTION", required=True)
     t = sub.add_parser("train", help="train a detector from scratch on a data set's label boxes")
     t.add_argument("data", help="data set directory (as written by sanet generate)")
-    t.add_argument("--out", required=True, help="checkpoint folder to write")
+    t.add_argument("--out", type=out_dir, required=True, help="checkpoint folder to write")
     t.add_argument("--model", choices=["ssdlite", "fcos"], default="ssdlite")
     t.add_argument("--in-chans", type=int, choices=[3, 4], default=3, help="3: RGB, 4: RGB-D")
-    t.add_argument("--epochs", type=int, default=12)
-    t.add_argument("--max-images", type=int, default=160, help="training frames in all")
-    t.add_argument("--batch-size", type=int, default=8)
-    t.add_argument("--lr", type=float, default=2e-3)
-    t.add_argument("--val-fraction", type=float, default=0.25, help="episodes held out")
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--epochs", type=int_at_least(1), default=12)
+    t.add_argument("--max-images", type=int_at_least(1), default=160, help="training frames in all")
+    t.add_argument("--batch-size", type=int_at_least(1), default=8)
+    t.add_argument("--lr", type=positive_number, default=2e-3)
+    t.add_argument(
+        "--val-fraction",
+        type=number_in(0.0, 1.0, hi_open=True),
+        default=0.25,
+        help="episodes held out",
+    )
+    t.add_argument("--seed", type=int_at_least(0), default=0)
     t.add_argument(
         "--threads",
-        type=int,
+        type=int_at_least(0),
         default=0,
         help="torch threads (0: torch default; 1 is much faster on a busy CPU)",
     )
@@ -35,8 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="auto: the checkpoint's held-out episodes if it was trained on DATA, else all",
     )  # fmt: skip
     e.add_argument("--onnx", action="store_true", help="run the checkpoint's model.onnx")
-    e.add_argument("--min-visible", type=float, default=0.25)
-    e.add_argument("--threads", type=int, default=0)
+    e.add_argument("--min-visible", type=number_in(0.0, 1.0), default=0.25)
+    e.add_argument("--threads", type=int_at_least(0), default=0)
     e.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
 

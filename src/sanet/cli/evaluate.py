@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 
+from sanet.cli.common import out_dir
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("model", help="model directory (RUN/model from sanet train)")
     p.add_argument("data", help="data set directory")
-    p.add_argument("--out", help="write evaluation.json and confusion.png here")
+    p.add_argument("--out", type=out_dir, help="write evaluation.json and confusion.png here")
 
 
 def run(a: argparse.Namespace) -> int:

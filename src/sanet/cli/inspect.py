@@ -5,12 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sanet.cli.common import int_at_least, out_file
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", help="data set directory")
-    p.add_argument("--sheet", help="contact sheet PNG path (default: DATA/contact_sheet.png)")
-    p.add_argument("--frames", type=int, default=12, help="frames on the contact sheet")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--sheet", type=out_file, help="contact sheet PNG path (default: DATA/contact_sheet.png)"
+    )
+    p.add_argument("--frames", type=int_at_least(1), default=12, help="frames on the contact sheet")
+    p.add_argument("--seed", type=int_at_least(0), default=0)
 
 
 def run(a: argparse.Namespace) -> int:

@@ -13,16 +13,18 @@ import io
 import json
 from pathlib import Path
 
+from sanet.cli.common import int_at_least, out_file
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("model", help="model directory (RUN/model from sanet train)")
     p.add_argument("data", help="data set directory, or a folder with rgb/ and depth/ frames")
-    p.add_argument("--out", required=True, help="output file (.csv or .jsonl)")
+    p.add_argument("--out", type=out_file, required=True, help="output file (.csv or .jsonl)")
     p.add_argument("--format", choices=["csv", "jsonl"], help="default: from the file extension")
     p.add_argument(
         "--detector", default="mog2", help="for frame folders: mog2 or a trained detector folder"
     )
-    p.add_argument("--every", type=int, default=1,
+    p.add_argument("--every", type=int_at_least(1), default=1,
                    help="for frame folders: use every N-th frame, to match the rate the model was "
                         "trained at (simulated sets: 3 Hz, so 10 for a 30 Hz recording)")  # fmt: skip
 
@@ -38,8 +40,11 @@ def run(a: argparse.Namespace) -> int:
         write_predictions(cache, idx, probs, a.out, fmt)
         print(f"wrote {len(idx)} predictions to {a.out}")
         return 0
-    from sanet.runtime.pipeline import predict_folder
+    from sanet.data.format import check_frame_sizes
+    from sanet.runtime.pipeline import frame_pairs, predict_folder
 
+    pairs = frame_pairs(a.data)  # one resolution for all frames, or an error naming the file
+    check_frame_sizes([p for pair in pairs for p in pair], "frames")
     rows = predict_folder(a.model, a.data, a.detector, every=a.every)
     if fmt == "jsonl":
         atomic_write_text(a.out, "".join(json.dumps(r) + "\n" for r in rows))

@@ -5,10 +5,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from sanet.cli.common import int_at_least, out_dir
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--out", required=True, help="output directory (resumable: finished steps are kept)"
+        "--out",
+        type=out_dir,
+        required=True,
+        help="output directory (resumable: finished steps are kept)",
     )
     p.add_argument(
         "--quick", action="store_true", help="tiny sizes (minutes; for CI and smoke tests)"
@@ -22,8 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run the ablations on the first N folds only (default 2; quick 2)")  # fmt: skip
     p.add_argument("--epochs", type=int, help="SA-Net epochs per fold (default 6; quick 1)")
     p.add_argument("--manipulation-episodes", type=int, help="0 skips the manipulation task")
-    p.add_argument("--workers", type=int, default=2, help="generator worker processes")
-    p.add_argument("--jobs", type=int, default=1,
+    p.add_argument("--workers", type=int_at_least(1), default=2, help="generator worker processes")
+    p.add_argument("--jobs", type=int_at_least(1), default=1,
                    help="steps run at once in separate processes, one thread each (e.g. 2 on 2 cores)")  # fmt: skip
     p.add_argument("--progress", action="store_true", help="show progress bars")
 
