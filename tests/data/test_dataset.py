@@ -55,10 +55,13 @@ def test_concurrent_cache_builds_do_not_clobber_each_other(synthetic_dataset, mo
     import shutil
 
     import sanet.data.dataset as dataset
+    from sanet.data.fingerprint import data_fingerprint
 
     cfg = dataclasses.replace(CFG, min_visible=0.3)  # a cache no other test has built
-    other = synthetic_dataset / "cache" / (dataset.cache_key(cfg, "gt") + ".partial-999999")
-    other.mkdir(parents=True)  # another process's half-built cache
+    key = dataset.cache_key(cfg, "gt", data_fingerprint(synthetic_dataset))
+    # another live process's half-built cache (our parent process stands in for it)
+    other = synthetic_dataset / "cache" / f"{key}.partial-{os.getppid()}"
+    other.mkdir(parents=True)
     (other / "frame_rgb.npy").write_bytes(b"half")
     real_replace = os.replace
 
@@ -77,3 +80,4 @@ def test_concurrent_cache_builds_do_not_clobber_each_other(synthetic_dataset, mo
     assert (path / "index.json").exists() and len(SampleCache(path)) > 0
     assert (other / "frame_rgb.npy").read_bytes() == b"half"  # left alone
     assert not any(p.name.endswith(f"partial-{os.getpid()}") for p in path.parent.iterdir())
+    shutil.rmtree(other)

@@ -4,8 +4,12 @@ Decoding four PNGs per sample every epoch would dominate training on a CPU, so t
 samples of a data set are built once (:func:`build_cache`: each frame is decoded
 once, masked, cropped and resized by :func:`sanet.data.samples.build_sample`) into
 ``.npy`` arrays under ``DIR/cache/KEY/`` (memory-mapped when read), with ``KEY`` a
-hash of the sample config and the box source. The cache is written to a temporary
-folder and renamed into place, so an interrupted build is simply redone.
+hash of the sample config, the box source and the data's fingerprint
+(:func:`sanet.data.fingerprint.data_fingerprint`), so a changed data set (an episode
+deleted, added or relabelled) gets a new cache and the superseded one is removed. The
+cache is written to ``KEY.partial-PID/`` and renamed into place, so an interrupted build
+is simply redone; a failed build removes its folder, and the folders of builds whose
+process died (killed) are removed by the next build.
 
 Which boxes cut the crops is a *box source*: ground truth from the labels (default,
 for upper bounds and until a detector is trained) or a detector's boxes (see
@@ -14,6 +18,7 @@ for upper bounds and until a detector is trained) or a detector's boxes (see
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -26,6 +31,7 @@ import torch
 from torch.utils.data import Dataset
 from tqdm import tqdm
 
+from sanet.data.fingerprint import data_fingerprint
 from sanet.data.format import Episode, RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.data.samples import SampleConfig, build_sample, to_tensors
 from sanet.tasks.spec import TaskSpec
@@ -81,10 +87,51 @@ def gt_sample_counts(root: str | os.PathLike, cfg: SampleConfig) -> dict[str, in
     return {ep.name: len(sample_index(ep, task, cfg, gt_boxes(ep))) for ep in rs.episodes()}
 
 
-def cache_key(cfg: SampleConfig, source_name: str) -> str:
+def cache_key(cfg: SampleConfig, source_name: str, fingerprint: str = "") -> str:
+    """The cache folder name: a hash of the sample settings, the box source and the data."""
     return hashlib.sha256(
-        dumps_json({"sample": cfg.to_dict(), "boxes": source_name}).encode()
+        dumps_json({"sample": cfg.to_dict(), "boxes": source_name, "data": fingerprint}).encode()
     ).hexdigest()[:12]
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def remove_stale_partials(cache_dir: Path) -> list[Path]:
+    """Remove ``*.partial-PID`` build folders whose process is gone (killed mid-build)."""
+    removed = []
+    for p in cache_dir.glob("*.partial-*"):
+        pid = p.name.rpartition("-")[2]
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
+
+
+def remove_superseded(cache_dir: Path, current: Path) -> list[Path]:
+    """Remove caches of the same sample settings and box source built from older data."""
+    info = read_json(current / "index.json")
+    removed = []
+    for p in cache_dir.iterdir():
+        if p == current or not (p / "index.json").is_file():
+            continue
+        with contextlib.suppress(ValueError, OSError):
+            old = read_json(p / "index.json")
+            same = (old.get("sample_config"), old.get("box_source")) == (
+                info["sample_config"],
+                info["box_source"],
+            )
+            if same and old.get("data_fingerprint") != info["data_fingerprint"]:
+                shutil.rmtree(p, ignore_errors=True)
+                removed.append(p)
+    return removed
 
 
 def build_cache(
@@ -107,8 +154,8 @@ def build_cache(
             box_source, source_name = make_source(cfg.boxes)
     source_name = source_name or "custom"
     rs = RecordingSet(root)
-    task = rs.task
-    final = Path(root) / "cache" / cache_key(cfg, source_name)
+    fingerprint = data_fingerprint(root)
+    final = Path(root) / "cache" / cache_key(cfg, source_name, fingerprint)
     if (final / "index.json").exists():
         return final
     # one scratch folder per process: two runs building the same cache at once (say a CV
@@ -117,6 +164,33 @@ def build_cache(
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
+    remove_stale_partials(final.parent)
+    try:
+        _fill_cache(tmp, rs, cfg, box_source, source_name, fingerprint, progress)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    try:
+        os.replace(tmp, final)
+    except OSError:
+        if not (final / "index.json").exists():
+            raise
+        shutil.rmtree(tmp)  # another process finished the same cache first: use that one
+    remove_superseded(final.parent, final)
+    return final
+
+
+def _fill_cache(
+    tmp: Path,
+    rs: RecordingSet,
+    cfg: SampleConfig,
+    box_source: BoxSource,
+    source_name: str,
+    fingerprint: str,
+    progress: bool,
+) -> None:
+    """Build the cache's arrays and index.json in the scratch folder ``tmp``."""
+    root, task = rs.root, rs.task
     episodes = rs.episodes()
     plan = []
     for ei, ep in enumerate(episodes):
@@ -124,7 +198,6 @@ def build_cache(
         plan.append((ei, ep, boxes, sample_index(ep, task, cfg, boxes)))
     n = sum(len(p[3]) for p in plan)
     if n == 0:
-        shutil.rmtree(tmp)
         raise ValueError(
             f"{root}: no usable samples (no expert visible on the grid with {cfg.num_frames} frames)"
         )
@@ -185,14 +258,8 @@ def build_cache(
     atomic_write_json(tmp / "index.json", {
         "heads": heads, "num_samples": n, "episodes": [ep.name for ep in episodes],
         "sample_config": cfg.to_dict(), "box_source": source_name, "task": task.to_dict(),
+        "data_fingerprint": fingerprint,
     })  # fmt: skip
-    try:
-        os.replace(tmp, final)
-    except OSError:
-        if not (final / "index.json").exists():
-            raise
-        shutil.rmtree(tmp)  # another process finished the same cache first: use that one
-    return final
 
 
 class SampleCache:

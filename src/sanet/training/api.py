@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from sanet.data.dataset import SampleCache, build_cache
-from sanet.data.format import atomic_write_json, atomic_write_text
+from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
 from sanet.model.io import load_checkpoint
 from sanet.training.config import RunConfig
 from sanet.training.cv import cache_episodes, episode_indices, stratified_episode_folds
@@ -56,11 +56,14 @@ def predict_dataset(
     """Class probabilities of a trained model on every sample of a data set."""
     model, task, _, _ = load_checkpoint(model_dir)
     run = run_config_of(model_dir)
-    cache = SampleCache(build_cache(root, run.sample, progress=progress))
-    if cache.task.to_dict() != task.to_dict():
+    data_task = RecordingSet(root).task  # checked before the (long) cache build
+    if data_task.to_dict() != task.to_dict():
+        what = "is" if data_task.name != task.name else "has other settings than"
         raise ValueError(
-            f"{root}: data set task {cache.task.name!r} does not match the model's task {task.name!r}"
+            f"{root}: the data set's task {data_task.name!r} {what} the model's task "
+            f"{task.name!r} ({model_dir}); evaluate a model on data of the task it was trained on"
         )
+    cache = SampleCache(build_cache(root, run.sample, progress=progress))
     idx = np.arange(len(cache))
     return cache, idx, predict(model, cache, idx)
 
