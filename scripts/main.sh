@@ -18,5 +18,5 @@ $S generate patrol --episodes "$EPISODES" --out "$OUT/data" --frames "$FRAMES" -
   --set 'camera_height=[0.7,0.8]' --set yaw_jitter_deg=2 --set tilt_jitter_deg=1 --set camera_jitter=0.02 \
   --workers 2 --resume --no-progress
 $S inspect "$OUT/data" --sheet "$OUT/contact_sheet.png"
-$S cv "$OUT/data" --folds 5 --size quick --epochs "${EPOCHS:-5}" --seed 0 --out "$OUT/cv" --no-progress
+$S cv "$OUT/data" --folds 5 --size quick --epochs "${EPOCHS:-5}" --seed 0 --out "$OUT/cv" --resume --no-progress
 echo "report: $OUT/cv/report.md, confusion matrices: $OUT/cv/confusion.png, data: $OUT/data"

@@ -94,9 +94,10 @@ def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
     assert first.epochs_run == 1
     res = fit(cache, idx, None, run, tmp_path / "r", resume=True, progress=False)
     assert res.epochs_run == 2
-    assert [int(h["epoch"]) for h in res.history if "train/loss" in h] == [
-        1
-    ]  # only the missing epoch ran
+    # only the missing epoch ran, and the log keeps the epoch logged before the interruption
+    assert [int(h["epoch"]) for h in res.history if "train/loss" in h] == [0, 1]
+    assert [h for h in res.history if h.get("epoch") == 0] == first.history
+    assert not (tmp_path / "r" / "logs" / "metrics.csv.before-resume").exists()
 
 
 def test_cross_validation_writes_report(synthetic_dataset, tmp_path):

@@ -6,17 +6,31 @@ import argparse
 import json
 from pathlib import Path
 
-from sanet.cli.common import add_run_arguments, run_config_from_args
+from sanet.cli.common import add_run_arguments, int_at_least, out_dir, run_config_from_args
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", help="data set directory")
-    p.add_argument("--folds", type=int, default=5)
+    p.add_argument("--folds", type=int_at_least(2), default=5)
     p.add_argument(
-        "--out", required=True, help="output directory: fold*/, cv.json, report.md, confusion.png"
+        "--out",
+        type=out_dir,
+        required=True,
+        help="output directory: fold*/, cv.json, report.md, confusion.png",
     )
     p.add_argument(
-        "--only-folds", type=int, nargs="+", help="run only these folds of the same split"
+        "--only-folds",
+        type=int_at_least(0),
+        nargs="+",
+        help="run only these folds of the same split (into a new OUT or this CV's own OUT)",
+    )
+    p.add_argument(
+        "--resume", action="store_true", help="run the folds of the CV in OUT that are not finished"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an earlier CV in OUT, or redo folds it has finished",
     )
     add_run_arguments(p)
 
@@ -24,11 +38,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(a: argparse.Namespace) -> int:
     from sanet.data.format import RecordingSet
     from sanet.training.cv import cross_validate
+    from sanet.training.outdir import finished_folds, run_dir, run_identity
     from sanet.training.report import write_cv_outputs
 
+    bad = sorted(f for f in a.only_folds or [] if f >= a.folds)
+    if bad:
+        raise ValueError(
+            f"--only-folds {bad[0]}: folds are numbered 0..{a.folds - 1} (--folds {a.folds})"
+        )
     run_cfg = run_config_from_args(a)
-    progress = not a.no_progress
-    cross_validate(a.data, run_cfg, a.out, a.folds, progress=progress, only_folds=a.only_folds)
+    ident = run_identity("cv", a.data, run_cfg, folds=a.folds)
+    only = sorted(set(a.only_folds)) if a.only_folds else None
+    done = [] if a.force else finished_folds(a.out, a.folds)
+    redo = sorted(set(only or []) & set(done))
+    if redo:  # checked first: a typo must not cost a finished fold (nor claim the folder)
+        raise FileExistsError(
+            f"{a.out}: fold(s) {', '.join(map(str, redo))} already finished; pass --force to redo "
+            "them, or name other folds"
+        )
+    with run_dir(a.out, ident, resume=a.resume or a.only_folds is not None, force=a.force):
+        if a.resume and done:
+            only = [f for f in (only or range(a.folds)) if f not in done]
+            print(f"resuming: folds {', '.join(map(str, done))} finished, running {only or 'none'}")
+        if only != []:
+            cross_validate(
+                a.data, run_cfg, a.out, a.folds, progress=not a.no_progress, only_folds=only
+            )
     cv = json.loads((Path(a.out) / "cv.json").read_text())
     report = write_cv_outputs(cv, RecordingSet(a.data).task, a.out)
     print(report.read_text())

@@ -5,7 +5,9 @@ progress, callback state). :class:`SafetensorsCheckpointIO` stores it as a folde
 ``NAME.ckpt/`` holding ``tensors.safetensors`` and ``tree.json``, where the JSON keeps
 the structure (including integer dict keys, tuples and ``None``) and points at the
 tensors by name. Nothing is ever unpickled on load, so a checkpoint from a stranger is
-safe to open. The folder is written under a temporary name and renamed into place.
+safe to open. The folder is written under a temporary name and renamed into place; the
+checkpoint it replaces is first renamed to ``NAME.ckpt.old``, so a process killed between
+the two renames leaves one complete checkpoint, which :func:`recover_tree` puts back.
 """
 
 from __future__ import annotations
@@ -75,9 +77,24 @@ def save_tree(tree: dict[str, Any], path: str | os.PathLike) -> None:
     # safetensors refuses shared storage; clone views so each tensor owns its memory
     save_file({k: v.clone() for k, v in tensors.items()}, str(tmp / "tensors.safetensors"))
     atomic_write_text(tmp / "tree.json", json.dumps(structure))
+    old = path.with_name(path.name + ".old")
+    if old.exists():
+        shutil.rmtree(old)
     if path.exists():
-        shutil.rmtree(path)
+        os.replace(path, old)
     os.replace(tmp, path)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+def recover_tree(path: str | os.PathLike) -> bool:
+    """Put back ``path`` from ``path.old`` if a save was killed between its two renames."""
+    path = Path(path)
+    old = path.with_name(path.name + ".old")
+    if not path.exists() and (old / "tree.json").exists():
+        os.replace(old, path)
+        return True
+    return False
 
 
 def load_tree(path: str | os.PathLike) -> dict[str, Any]:

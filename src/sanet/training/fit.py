@@ -28,9 +28,10 @@ from torch.utils.data import DataLoader
 from sanet.data.dataset import Augment, SampleCache, SANetDataset
 from sanet.model.io import save_checkpoint
 from sanet.model.sanet import SANet
-from sanet.training.checkpoint_io import SafetensorsCheckpointIO
+from sanet.training.checkpoint_io import SafetensorsCheckpointIO, recover_tree
 from sanet.training.config import RunConfig
 from sanet.training.module import SANetModule
+from sanet.training.outdir import preserved_log
 
 
 @dataclass
@@ -138,12 +139,15 @@ def fit(
     trainer = L.Trainer(
         max_epochs=cfg.epochs, accelerator=cfg.accelerator, devices=cfg.devices, strategy=cfg.strategy,
         num_nodes=cfg.num_nodes, precision=cfg.precision, callbacks=callbacks,
-        logger=CSVLogger(out, name="logs", version=""), plugins=[SafetensorsCheckpointIO()],
+        logger=CSVLogger(out, name="logs", version="", flush_logs_every_n_steps=1),  # rows survive a kill
+        plugins=[SafetensorsCheckpointIO()],
         enable_progress_bar=progress, enable_model_summary=False, deterministic=True,
         num_sanity_val_steps=0, log_every_n_steps=max(1, min(10, len(train_dl))),
     )  # fmt: skip
     last = ckpt_dir / "last.ckpt"
-    trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resume and last.exists() else None)
+    resuming = resume and (recover_tree(last) or last.exists())
+    with preserved_log(out / "logs" / "metrics.csv", enabled=resuming):  # Lightning deletes it
+        trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resuming else None)
 
     score = best.best_model_score
     if has_val and best.best_model_path:
