@@ -10,8 +10,17 @@ merge their ``episodes/``, or into one folder with ``--resume``.
 from __future__ import annotations
 
 import argparse
+import json
 
-from sanet.sim.generator import WORLDS, GeneratorConfig, RunOptions, generate, parse_shard
+from sanet.cli.common import int_at_least, out_dir, positive_number
+from sanet.sim.generator import (
+    WORLDS,
+    GeneratorConfig,
+    RunOptions,
+    generate,
+    make_world,
+    parse_shard,
+)
 from sanet.sim.scenarios import SCENARIOS
 from sanet.sim.sensor import SensorConfig
 
@@ -19,24 +28,30 @@ from sanet.sim.sensor import SensorConfig
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     d, s = GeneratorConfig.__dataclass_fields__, SensorConfig()
     parser.add_argument("world", choices=sorted(WORLDS), help="which world to simulate")
-    parser.add_argument("--out", required=True, help="output data set directory")
+    parser.add_argument("--out", type=out_dir, required=True, help="output data set directory")
     parser.add_argument(
         "--episodes",
-        type=int,
+        type=int_at_least(1),
         default=d["episodes"].default,
         help="number of episodes (default %(default)s)",
     )
     parser.add_argument(
         "--frames",
-        type=int,
+        type=int_at_least(2),
         default=d["frames"].default,
         help="frames per episode (default %(default)s)",
     )
     parser.add_argument(
-        "--fps", type=float, default=d["fps"].default, help="frame rate in Hz (default %(default)s)"
+        "--fps",
+        type=positive_number,
+        default=d["fps"].default,
+        help="frame rate in Hz (default %(default)s)",
     )
     parser.add_argument(
-        "--seed", type=int, default=d["seed"].default, help="base seed (default %(default)s)"
+        "--seed",
+        type=int_at_least(0),
+        default=d["seed"].default,
+        help="base seed (default %(default)s)",
     )
     parser.add_argument(
         "--scenario", default="typical", help=f"one of {', '.join(SCENARIOS)} (default %(default)s)"
@@ -48,7 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--height", type=int, default=s.height, help="image height (default %(default)s)"
     )
     parser.add_argument(
-        "--workers", type=int, default=1, help="worker processes (default %(default)s)"
+        "--workers", type=int_at_least(1), default=1, help="worker processes (default %(default)s)"
     )
     parser.add_argument(
         "--shard",
@@ -70,9 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def parse_overrides(items: list[str]) -> dict:
-    """``KEY=VALUE`` pairs to a dict: VALUE as JSON when it parses, a list if it has commas."""
-    import json
-
+    """``KEY=VALUE`` pairs to a dict: VALUE as JSON when it parses, else a comma list (each
+    item as JSON when it parses, e.g. ``0.6,0.9``) or a string."""
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -81,11 +95,23 @@ def parse_overrides(items: list[str]) -> dict:
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:
-            out[key] = value.split(",") if "," in value else value
+            out[key] = [_json_or_text(v) for v in value.split(",")] if "," in value else value
     return out
 
 
+def _json_or_text(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
 def run(args: argparse.Namespace) -> int:
+    overrides = parse_overrides(args.set)
+    try:
+        make_world(args.world, overrides)
+    except ValueError as e:
+        raise ValueError(f"--set: {e}") from None
     cfg = GeneratorConfig(
         world=args.world,
         episodes=args.episodes,
@@ -94,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         scenario=args.scenario,
         sensor=SensorConfig(width=args.width, height=args.height),
-        world_config=parse_overrides(args.set),
+        world_config=overrides,
     )
     opts = RunOptions(
         workers=args.workers,

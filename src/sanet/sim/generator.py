@@ -17,10 +17,17 @@ World protocol, and add one factory to :data:`WORLDS`.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
 import multiprocessing as mp
+import os
 import queue
+import shutil
+import signal
+import sys
+import threading
 import time
+import types
 import typing
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -56,11 +63,63 @@ def dataclass_from_dict(cls: type, values: dict[str, Any]) -> Any:
             v = dataclass_from_dict(hint, v)
         elif typing.get_origin(hint) is tuple and isinstance(v, (list, tuple)):
             v = tuple(tuple(x) if isinstance(x, list) else x for x in v)
+        if not _fits(v, hint):
+            raise ValueError(f"{cls.__name__}.{key}: expected {_describe(hint)}, got {v!r}")
         kwargs[key] = v
     try:
         return cls(**kwargs)
-    except TypeError as e:
-        raise ValueError(f"{cls.__name__}: {e}") from None
+    except (TypeError, ValueError) as e:
+        msg = str(e)
+        raise ValueError(
+            msg if msg.startswith(cls.__name__) else f"{cls.__name__}: {msg}"
+        ) from None
+
+
+_SCALARS = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+
+
+def _fits(v: Any, hint: Any) -> bool:
+    """Whether ``v`` (from JSON or a config) has the type a config field declares.
+
+    Checked: the scalar types, tuples of them and ``X | None``; anything else passes (its
+    dataclass validates it)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint in _SCALARS:
+        if isinstance(v, bool):
+            return hint is bool
+        return isinstance(v, float | int) if hint is float else isinstance(v, hint)
+    if origin is tuple:
+        if not isinstance(v, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_fits(x, args[0]) for x in v)
+        return len(v) == len(args) and all(_fits(x, a) for x, a in zip(v, args, strict=True))
+    if origin in (typing.Union, types.UnionType):
+        return any(_fits(v, a) for a in args)
+    return not (dataclasses.is_dataclass(hint) and isinstance(v, str | int | float | list))
+
+
+def _plural(hint: Any) -> str:
+    return _describe(hint).removeprefix("an ").removeprefix("a ") + "s"
+
+
+def _describe(hint: Any) -> str:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint in _SCALARS:
+        return _SCALARS[hint]
+    if hint is type(None):
+        return "null"
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_plural(args[0])}"
+        if len(set(args)) == 1:
+            return f"a list of {len(args)} {_plural(args[0])}"
+        return f"a list of {len(args)} ({', '.join(_describe(a) for a in args)})"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if dataclasses.is_dataclass(hint):
+        return f"an object of {hint.__name__} fields"
+    return str(hint)
 
 
 def _patrol_world(options: dict[str, Any]) -> World:
@@ -193,11 +252,41 @@ def pending_episodes(root: Path, cfg: GeneratorConfig, shard: tuple[int, int]) -
 
 # -- workers --------------------------------------------------------------------------------
 _WORKER: dict[str, Any] = {}
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def _init_worker(progress: Any) -> None:
+def _die_with_parent(parent: int, stop: Any) -> None:
+    """End this worker when the generating process ends, however it ends.
+
+    The parent's own clean-up (Ctrl-C, SIGTERM, an error) sets ``stop``; a parent killed
+    with SIGKILL cannot clean up, so on Linux the kernel kills the worker with it
+    (``prctl(PR_SET_PDEATHSIG, SIGKILL)``, through ctypes: the standard library has no
+    wrapper). Everywhere, a watchdog thread also exits when ``stop`` is set or the parent
+    is gone (``getppid()`` changes when the worker is re-parented). A worker killed
+    mid-episode leaves only ``ep_XXXXX.partial/``, which readers ignore and a resumed
+    run redoes from scratch.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while not stop.wait(0.2):
+            if os.getppid() != parent:
+                os._exit(1)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+def _init_worker(progress: Any, stop: Any, parent: int) -> None:
     import cv2
 
+    # Ctrl-C reaches the whole process group: the parent alone decides what happens
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(parent, stop)
     cv2.setNumThreads(1)
     _WORKER["progress"] = progress
 
@@ -218,6 +307,9 @@ def generate(
 
     Returns a summary: episodes written and skipped, frames written, seconds.
     An existing non-empty ``out`` without ``resume`` is an error that leaves it intact.
+    An interruption (an exception, ``KeyboardInterrupt``) stops the workers and removes
+    the half-made episodes of this call; complete episodes stay, and ``resume`` makes
+    the rest, byte-identical to an uninterrupted run.
     """
     run = run or RunOptions()
     root = open_for_writing(out, build_meta(cfg), resume=run.resume)
@@ -238,6 +330,9 @@ def generate(
                 write_episode(world, cfg, root, index, on_frame=lambda: bar.update(1))
         else:
             _run_pool(root, cfg, todo, min(run.workers, len(todo)), bar)
+    except BaseException:
+        remove_partial_episodes(root, todo)
+        raise
     finally:
         bar.close()
     seconds = time.perf_counter() - start
@@ -250,15 +345,27 @@ def generate(
     }
 
 
+def remove_partial_episodes(root: Path, indices: list[int]) -> None:
+    """Remove the ``.partial`` folders of these episodes (after their writers stopped)."""
+    for i in indices:
+        p = root / "episodes" / f"ep_{i:05d}.partial"
+        if p.exists():
+            shutil.rmtree(p, ignore_errors=True)
+
+
 def _run_pool(root: Path, cfg: GeneratorConfig, todo: list[int], workers: int, bar: tqdm) -> None:
     """Episodes in spawned worker processes (each makes its own renderers).
 
     A process pool executor rather than ``multiprocessing.Pool``: a worker that dies
     (killed, out of memory, failing to start) breaks the pool with an error instead of
-    being replaced silently while the caller waits forever.
+    being replaced silently while the caller waits forever. On any exit but success
+    the workers are stopped (not waited for: an episode can take minutes) before the
+    caller removes what they left half-made; see :func:`_die_with_parent` for a parent
+    that is killed outright.
     """
     ctx = mp.get_context("spawn")
     progress = ctx.Queue()
+    stop = ctx.Event()
 
     def drain(timeout: float | None) -> None:
         with contextlib.suppress(queue.Empty):
@@ -266,18 +373,19 @@ def _run_pool(root: Path, cfg: GeneratorConfig, todo: list[int], workers: int, b
             while True:
                 bar.update(progress.get_nowait())
 
-    with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_init_worker, initargs=(progress,)
-    ) as pool:
+    pool = ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(progress, stop, os.getpid())
+    )
+    try:
         futures = [pool.submit(_worker_episode, str(root), cfg, i) for i in todo]
-        try:
-            while not all(f.done() for f in futures):
-                drain(0.2)
-                failed = next((f for f in futures if f.done() and f.exception() is not None), None)
-                if failed is not None:
-                    raise failed.exception()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+        while not all(f.done() for f in futures):
+            drain(0.2)
+            failed = next((f for f in futures if f.done() and f.exception() is not None), None)
+            if failed is not None:
+                raise failed.exception()
         drain(None)
+    except BaseException:
+        stop.set()  # every worker exits within 0.2 s, wherever it is
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
