@@ -12,8 +12,11 @@ Label definitions (what frame ``t`` gets):
 * **Orientation** ``theta`` (planar tasks): the class whose heading is nearest to the
   yaw, with wrap-around (a robot half-way through a turn from N to E at 45 degrees
   belongs to whichever is nearer; exactly 45 degrees goes to the lower class index).
-  Cartesian tasks carry their orientation label in the pose's yaw slot as a class
-  index computed by the task's world (see :func:`orientation_class`).
+  Cartesian tasks' orientation is not a yaw: their world computes the classes and
+  passes them to :func:`label_track` as ``orientation`` (the manipulation world: the
+  gripper's pointing direction, :mod:`sanet.tasks.manipulation`). The pose's yaw slot
+  (the ``yaw`` column of labels.csv) stays a continuous angle in radians for every task
+  and is not used for any cartesian label: for the arm it is the base joint's yaw.
 * **Action** of frame ``t`` is the motion executed between frames ``t-1`` and ``t``
   (for ``t = 0``: between frames 0 and 1), i.e. what the three frames ``t-2, t-1, t``
   that SA-Net sees can show.

@@ -3,10 +3,13 @@
 Per frame the core renders one shaded RGB pass and one segmentation pass (geom ids and
 depth) of the full scene, and a segmentation pass with only the experts shown, to count
 the pixels each expert would cover without occluders: ``visible = visible pixels /
-unoccluded pixels``. Experts whose projected bounds overlap are rendered alone, so an
-expert hiding another one is counted as an occluder; experts out of view are not
-rendered at all. The background is the scene with experts, their attachments and
-moving distractors hidden.
+unoccluded pixels``, where the unoccluded pixels include those beyond the image border
+(a robot 90 % out of frame is 10 % visible at most): an expert whose unoccluded
+silhouette touches the border is rendered once more alone in a view widened to hold all
+of it, which gives the share of it inside the frame. Experts whose projected bounds
+overlap are rendered alone, so an expert hiding another one is counted as an occluder;
+experts out of view are not rendered at all. The background is the scene with experts,
+their attachments and moving distractors hidden.
 """
 
 from __future__ import annotations
@@ -50,16 +53,17 @@ def camera_info(plan: EpisodePlan, cfg: GeneratorConfig) -> CameraInfo:
     )
 
 
-def projected_rect(
+def projected_bounds(
     cam: CameraInfo, centres: np.ndarray, radii: np.ndarray, near: float = 0.05
 ) -> tuple[int, int, int, int] | None:
-    """A pixel rectangle ``(x1, y1, x2, y2)`` (clipped to the image) that surely contains the
-    projection of the spheres ``centres`` (N, 3) / ``radii`` (N,); None if it misses the image."""
+    """A pixel rectangle ``(x1, y1, x2, y2)``, not clipped to the image, that surely contains
+    the projection of the spheres ``centres`` (N, 3) / ``radii`` (N,); None if a sphere
+    reaches behind the camera (no finite rectangle holds it)."""
     T = np.linalg.inv(np.asarray(cam.T_world_camera))
     p = centres @ T[:3, :3].T + T[:3, 3]
     r = radii
     if np.any(p[:, 2] - r <= near):
-        return (0, 0, cam.width, cam.height)  # reaches behind the camera: be conservative
+        return None
     lo_z, hi_z = p[:, 2] - r, p[:, 2] + r
     bounds = []
     for axis, f, c in ((0, cam.fx, cam.cx), (1, cam.fy, cam.cy)):
@@ -68,8 +72,45 @@ def projected_rect(
         hi = np.maximum(hi_v / lo_z, hi_v / hi_z).max() * f + c
         bounds.append((int(np.floor(lo + 0.5)), int(np.floor(hi + 0.5)) + 1))
     (x1, x2), (y1, y2) = bounds
-    x1, y1, x2, y2 = max(x1, 0), max(y1, 0), min(x2, cam.width), min(y2, cam.height)
+    return x1, y1, x2, y2
+
+
+def projected_rect(
+    cam: CameraInfo, centres: np.ndarray, radii: np.ndarray, near: float = 0.05
+) -> tuple[int, int, int, int] | None:
+    """:func:`projected_bounds` clipped to the image; None if it misses the image."""
+    b = projected_bounds(cam, centres, radii, near)
+    if b is None:
+        return (0, 0, cam.width, cam.height)  # reaches behind the camera: be conservative
+    x1, y1, x2, y2 = max(b[0], 0), max(b[1], 0), min(b[2], cam.width), min(b[3], cam.height)
     return (x1, y1, x2, y2) if x1 < x2 and y1 < y2 else None
+
+
+MAX_WIDE_SCALE = 12.0  # widest view for the in-frame share (fovy 43 deg -> 157 deg)
+
+
+def wide_scale(cam: CameraInfo, bounds: tuple[int, int, int, int] | None) -> float:
+    """How much wider than the image a view must be to hold ``bounds`` (with a margin)."""
+    if bounds is None:
+        return MAX_WIDE_SCALE
+    x1, y1, x2, y2 = bounds
+    cx, cy = (cam.width - 1) / 2, (cam.height - 1) / 2
+    rx = max(cx - x1, x2 - 1 - cx) / (cam.width / 2)
+    ry = max(cy - y1, y2 - 1 - cy) / (cam.height / 2)
+    return float(np.clip(1.1 * max(rx, ry, 1.0), 1.5, MAX_WIDE_SCALE))
+
+
+def in_frame_share(wide: np.ndarray, scale: float) -> float:
+    """Share of a silhouette (bool mask of a view ``scale`` times wider) inside the image."""
+    total = int(np.count_nonzero(wide))
+    if total == 0:
+        return 1.0  # too small to show at the wide view's coarse pixels
+    h, w = wide.shape
+    cx, cy = (w - 1) / 2, (h - 1) / 2
+    u, v = np.arange(w), np.arange(h)
+    cols = np.abs(u - cx) <= w / (2 * scale)
+    rows = np.abs(v - cy) <= h / (2 * scale)
+    return int(np.count_nonzero(wide[np.ix_(rows, cols)])) / total
 
 
 def _overlap(a: tuple[int, ...], b: tuple[int, ...]) -> bool:
@@ -101,6 +142,10 @@ class ExpertMeter:
         self, r: RGBDRenderer, data: mujoco.MjData, mask: np.ndarray
     ) -> list[dict[str, Any]]:
         """Box (x1, y1 inclusive; x2, y2 exclusive; -1s if unseen) and visible fraction per expert."""
+        bounds = [
+            projected_bounds(self.cam, data.geom_xpos[g], rad)
+            for g, rad in zip(self.geoms, self.radii, strict=True)
+        ]
         rects = [
             projected_rect(self.cam, data.geom_xpos[g], rad)
             for g, rad in zip(self.geoms, self.radii, strict=True)
@@ -111,11 +156,19 @@ class ExpertMeter:
         }
         together = [k for k in seen if k not in alone]
         full = np.zeros(self.k, np.int64)
+        share = np.ones(self.k)  # of each expert's unoccluded silhouette, inside the frame
         for batch in ([together] if together else []) + [[k] for k in sorted(alone)]:
             _, _, ids = r.render(data, groups=[expert_group(k) for k in batch], rgb=False)
             inst = self.mask(ids)
             for k in batch:
-                full[k] = cv2.countNonZero((inst == k + 1).view(np.uint8))
+                own = inst == k + 1
+                full[k] = cv2.countNonZero(own.view(np.uint8))
+                if full[k] and (
+                    own[0].any() or own[-1].any() or own[:, 0].any() or own[:, -1].any()
+                ):
+                    scale = wide_scale(self.cam, bounds[k])
+                    wide = r.render_ids_wide(data, [expert_group(k)], scale)
+                    share[k] = in_frame_share(self.mask(wide) == k + 1, scale)
         out = []
         for k in range(self.k):
             own = (mask == k + 1).view(np.uint8)
@@ -130,7 +183,7 @@ class ExpertMeter:
                     "y1": y,
                     "x2": x + w,
                     "y2": y + h,
-                    "visible": min(1.0, n / max(full[k], 1)),
+                    "visible": min(1.0, n / max(full[k], 1)) * float(share[k]),
                 }
             )
         return out

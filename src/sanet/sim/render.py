@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import math
 import os
 from collections.abc import Iterable
 
@@ -134,6 +135,24 @@ class RGBDRenderer:
             )
             ids = self._decode(np.flipud(self._seg))
         return out_rgb, depth, ids
+
+    def render_ids_wide(
+        self, data: mujoco.MjData, groups: Iterable[int], scale: float
+    ) -> np.ndarray:
+        """Geom ids (H, W) of a view ``scale`` times as wide and high, same centre and size.
+
+        The camera's field of view is widened so that the image spans ``scale`` times the
+        extent (a pixel covers ``scale x scale`` pixels of the normal view); the normal view
+        is the centred ``1 / scale`` of it. Used to measure what lies outside the frame.
+        """
+        cid = self._cam.fixedcamid
+        fovy = float(self.model.cam_fovy[cid])
+        half = math.radians(fovy) / 2
+        self.model.cam_fovy[cid] = math.degrees(2 * math.atan(scale * math.tan(half)))
+        try:
+            return self.render(data, groups, rgb=False)[2]
+        finally:
+            self.model.cam_fovy[cid] = fovy
 
     def _decode(self, seg: np.ndarray) -> np.ndarray:
         """Geom id per pixel from the id colours of a segmentation pass."""
