@@ -255,7 +255,7 @@ _WORKER: dict[str, Any] = {}
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def _die_with_parent(parent: int, stop: Any) -> None:
+def die_with_parent(parent: int, stop: Any) -> None:
     """End this worker when the generating process ends, however it ends.
 
     The parent's own clean-up (Ctrl-C, SIGTERM, an error) sets ``stop``; a parent killed
@@ -286,7 +286,7 @@ def _init_worker(progress: Any, stop: Any, parent: int) -> None:
 
     # Ctrl-C reaches the whole process group: the parent alone decides what happens
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent(parent, stop)
+    die_with_parent(parent, stop)
     cv2.setNumThreads(1)
     _WORKER["progress"] = progress
 
@@ -360,7 +360,7 @@ def _run_pool(root: Path, cfg: GeneratorConfig, todo: list[int], workers: int, b
     (killed, out of memory, failing to start) breaks the pool with an error instead of
     being replaced silently while the caller waits forever. On any exit but success
     the workers are stopped (not waited for: an episode can take minutes) before the
-    caller removes what they left half-made; see :func:`_die_with_parent` for a parent
+    caller removes what they left half-made; see :func:`die_with_parent` for a parent
     that is killed outright.
     """
     ctx = mp.get_context("spawn")
