@@ -1,11 +1,83 @@
-"""Arguments shared by the training subcommands, mapped onto a RunConfig."""
+"""Arguments shared by the subcommands: checked argument types, and the training arguments
+mapped onto a RunConfig.
+
+The types reject a bad value while the arguments are parsed, so the message names the flag
+(``sanet train: error: argument --threads: expected an integer >= 0, got '-2'``, exit 2)
+before any work is done.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+from collections.abc import Callable
+from pathlib import Path
 
 from sanet.model.config import ARCHS, PlusConfig
 from sanet.training.config import ABLATIONS, SIZES, RunConfig, TrainConfig
+
+
+def int_at_least(lo: int) -> Callable[[str], int]:
+    """An argparse type: an integer ``>= lo``."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < lo:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}")
+        return v
+
+    parse.__name__ = f"integer >= {lo}"
+    return parse
+
+
+def number_in(lo: float, hi: float, hi_open: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number in ``[lo, hi]`` (``[lo, hi)`` with ``hi_open``)."""
+    interval = f"[{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (math.isfinite(v) and lo <= v and (v < hi if hi_open else v <= hi)):
+            raise argparse.ArgumentTypeError(f"expected a number in {interval}, got {text!r}")
+        return v
+
+    parse.__name__ = f"number in {interval}"
+    return parse
+
+
+def positive_number(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def out_dir(text: str) -> str:
+    """An argparse type: a directory to write into (it may not exist yet, but is no file)."""
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} exists and is not a directory")
+    return text
+
+
+def out_file(text: str) -> str:
+    """An argparse type: a file to write (it may exist and will be replaced, but is no folder)."""
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a directory; expected a file name")
+    if text.endswith(("/", "\\")):
+        raise argparse.ArgumentTypeError(f"{text} names a directory; expected a file name")
+    return text
+
 
 DEFAULTS = TrainConfig()  # the CLI's defaults are the library's
 
@@ -39,27 +111,32 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
     d = DEFAULTS
     g.add_argument(
-        "--epochs", type=int, default=d.epochs, help=f"maximum epochs (default {d.epochs})"
+        "--epochs",
+        type=int_at_least(1),
+        default=d.epochs,
+        help=f"maximum epochs (default {d.epochs})",
     )
     g.add_argument(
         "--budget-min",
-        type=float,
+        type=positive_number,
         default=d.budget_min,
         help="wall-clock budget per training in minutes: plans the epochs after the first one",
     )
-    g.add_argument("--batch-size", type=int, default=d.batch_size)
-    g.add_argument("--lr", type=float, default=d.lr)
+    g.add_argument("--batch-size", type=int_at_least(1), default=d.batch_size)
+    g.add_argument("--lr", type=positive_number, default=d.lr)
     g.add_argument("--class-weights", choices=["none", "inverse"], default=d.class_weights)
     g.add_argument(
         "--patience",
-        type=int,
+        type=int_at_least(0),
         default=d.patience,
         help=f"early-stopping patience in epochs (0: off; default {d.patience})",
     )
-    g.add_argument("--val-fraction", type=float, default=d.val_fraction)
+    g.add_argument("--val-fraction", type=number_in(0.0, 1.0, hi_open=True), default=d.val_fraction)
     g.add_argument("--no-augment", action="store_true")
-    g.add_argument("--seed", type=int, default=d.seed)
-    g.add_argument("--threads", type=int, default=d.threads, help="torch threads (0: one per core)")
+    g.add_argument("--seed", type=int_at_least(0), default=d.seed)
+    g.add_argument(
+        "--threads", type=int_at_least(0), default=d.threads, help="torch threads (0: one per core)"
+    )
     g.add_argument(
         "--precision",
         default=d.precision,
@@ -68,7 +145,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--accelerator", default=d.accelerator, help="Lightning accelerator: cpu, gpu")
     g.add_argument("--devices", default=d.devices, help="Lightning devices, e.g. 4")
     g.add_argument("--strategy", default=d.strategy, help="Lightning strategy, e.g. ddp")
-    g.add_argument("--num-nodes", type=int, default=d.num_nodes)
+    g.add_argument("--num-nodes", type=int_at_least(1), default=d.num_nodes)
     g.add_argument("--no-progress", action="store_true")
 
 

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from sanet.cli.common import out_dir
 from sanet.decoding import DECODE_MODES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("model", help="model directory (RUN/model from sanet train)")
     p.add_argument("data", help="data set directory")
-    p.add_argument("--out", help="write evaluation.json and confusion.png here")
+    p.add_argument("--out", type=out_dir, help="write evaluation.json and confusion.png here")
     p.add_argument(
         "--decode",
         choices=DECODE_MODES,

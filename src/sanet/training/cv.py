@@ -419,7 +419,7 @@ def _pin(out: Path, pinned: dict[str, Any]) -> None:
                 f"{out}: holds a cross-validation with another {', '.join(diff)}; "
                 "use another --out (its results are kept)"
             )
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and any(p.name != "sanet-run.json" for p in out.iterdir()):
         raise FileExistsError(
             f"{out}: exists, is not empty and is not a cross-validation folder; use another --out"
         )

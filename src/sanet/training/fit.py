@@ -31,9 +31,10 @@ from sanet.decoding import DECODER_NAME, TransitionModel, label_sequences
 from sanet.model.build import build_model
 from sanet.model.io import save_checkpoint
 from sanet.model.sanet import SANet
-from sanet.training.checkpoint_io import SafetensorsCheckpointIO
+from sanet.training.checkpoint_io import SafetensorsCheckpointIO, recover_tree
 from sanet.training.config import RunConfig, resolve_precision
 from sanet.training.module import SANetModule
+from sanet.training.outdir import preserved_log
 from sanet.training.schedule import TimeBudget
 
 
@@ -173,7 +174,8 @@ def fit(
         num_nodes=cfg.num_nodes,
         precision=precision,
         callbacks=callbacks,
-        logger=CSVLogger(out, name="logs", version=""),
+        # every row written at once: a killed run keeps what it logged
+        logger=CSVLogger(out, name="logs", version="", flush_logs_every_n_steps=1),
         plugins=[SafetensorsCheckpointIO()],
         enable_progress_bar=progress,
         enable_model_summary=False,
@@ -182,8 +184,10 @@ def fit(
         log_every_n_steps=max(1, min(10, len(train_dl))),
     )
     last = ckpt_dir / "last.ckpt"
+    resuming = resume and (recover_tree(last) or last.exists())
     t0 = time.perf_counter()
-    trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resume and last.exists() else None)
+    with preserved_log(out / "logs" / "metrics.csv", enabled=resuming):  # Lightning deletes it
+        trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resuming else None)
     seconds = time.perf_counter() - t0
 
     score = best.best_model_score
