@@ -322,7 +322,10 @@ class Episode:
             read_json(self.path / "camera.json"), str(self.path / "camera.json")
         )
         self.labels = read_labels(self.path / "labels.csv")
-        self.num_frames = int(self.labels["frame"].max()) + 1 if len(self.labels["frame"]) else 0
+        # an episode without label rows (a recording imported without poses) counts its frames
+        # from episode.json
+        n = int(self.labels["frame"].max()) + 1 if len(self.labels["frame"]) else 0
+        self.num_frames = n or int(self.info.get("frames", 0))
         self.num_experts = int(self.labels["expert"].max()) + 1 if len(self.labels["expert"]) else 0
 
     @property
