@@ -20,6 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("sanet.cli.predict", "per-frame predictions with class probabilities"),
     "reproduce": ("sanet.cli.reproduce", "the paper's evaluation (Tables 2-5) on simulated data"),
     "detector": ("sanet.cli.detector", "train and evaluate expert detectors"),
+    "import": ("sanet.cli.importer", "import a ROS 1/ROS 2 bag or MCAP recording as a data set"),
+    "export": ("sanet.cli.export", "state-action trajectories as JSONL, LeRobot parquet or NumPy"),
 }
 
 

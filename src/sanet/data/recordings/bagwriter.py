@@ -104,7 +104,8 @@ class RecordingWriter:
         self._w.close()
 
     # -- messages ------------------------------------------------------------------------
-    def _write(self, topic: str, msgtype: str, msg: Any, t_ns: int) -> None:
+    def write(self, topic: str, msgtype: str, msg: Any, t_ns: int) -> None:
+        """Any message (built from ``self.T``, the typestore's types), logged at bag time ``t_ns``."""
         if topic not in self._conns:
             self._conns[topic] = self._w.add_connection(topic, msgtype, typestore=self.ts)
         data = (
@@ -114,7 +115,8 @@ class RecordingWriter:
         )
         self._w.write(self._conns[topic], t_ns, data)
 
-    def _header(self, t_ns: int, frame: str) -> Any:
+    def header(self, t_ns: int, frame: str) -> Any:
+        """A std_msgs/Header stamped ``t_ns`` in ``frame``."""
         stamp = self.T["builtin_interfaces/msg/Time"](
             sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000
         )
@@ -125,7 +127,7 @@ class RecordingWriter:
     def _image(self, t_ns: int, img: np.ndarray, encoding: str) -> Any:
         h, w = img.shape[:2]
         data = np.ascontiguousarray(img).view(np.uint8).reshape(-1)
-        header = self._header(t_ns, self.layout.camera_frame)
+        header = self.header(t_ns, self.layout.camera_frame)
         return self.T["sensor_msgs/msg/Image"](
             header=header,
             height=h,
@@ -136,41 +138,54 @@ class RecordingWriter:
             data=data,
         )
 
-    def frame(self, t_ns: int, rgb: np.ndarray, depth_mm: np.ndarray) -> None:
-        """One RGB-D frame stamped ``t_ns`` (depth ``depth_delay`` later), with camera_info."""
+    def raw(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
+        """Bytes logged as they are (for tests of readers: a message that does not deserialise)."""
+        if topic not in self._conns:
+            self._conns[topic] = self._w.add_connection(topic, msgtype, typestore=self.ts)
+        self._w.write(self._conns[topic], t_ns, data)
+
+    def frame(
+        self, t_ns: int, rgb: np.ndarray, depth_mm: np.ndarray, recv_ns: int | None = None
+    ) -> None:
+        """One RGB-D frame stamped ``t_ns`` (depth ``depth_delay`` later), with camera_info.
+
+        ``recv_ns``: the bag (receive) time, if not the stamp.
+        """
         lay = self.layout
+        recv = t_ns if recv_ns is None else recv_ns
+        delay = round(lay.depth_delay * 1e9)
         if lay.rgb_encoding in ("png", "jpeg"):
             ok, buf = cv2.imencode("." + lay.rgb_encoding, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
             assert ok
             msg = self.T["sensor_msgs/msg/CompressedImage"](
-                header=self._header(t_ns, lay.camera_frame),
+                header=self.header(t_ns, lay.camera_frame),
                 format=lay.rgb_encoding,
                 data=buf.reshape(-1),
             )
-            self._write(
+            self.write(
                 lay.rgb_topic.rstrip("/") + "/compressed",
                 "sensor_msgs/msg/CompressedImage",
                 msg,
-                t_ns,
+                recv,
             )
         else:
             img = rgb[..., ::-1] if lay.rgb_encoding == "bgr8" else rgb
-            self._write(
+            self.write(
                 lay.rgb_topic,
                 "sensor_msgs/msg/Image",
                 self._image(t_ns, img, lay.rgb_encoding),
-                t_ns,
+                recv,
             )
-        td = t_ns + round(lay.depth_delay * 1e9)
+        td = t_ns + delay
         if lay.depth_encoding == "32FC1":
             m = depth_mm.astype(np.float32) / np.float32(1000.0)
             m[depth_mm == 0] = np.nan
             dmsg = self._image(td, m, "32FC1")
         else:
             dmsg = self._image(td, depth_mm.astype(np.uint16), "16UC1")
-        self._write(lay.depth_topic, "sensor_msgs/msg/Image", dmsg, td)
+        self.write(lay.depth_topic, "sensor_msgs/msg/Image", dmsg, recv + delay)
         if lay.camera_info:
-            self._write(lay.info_topic, "sensor_msgs/msg/CameraInfo", self._camera_info(t_ns), t_ns)
+            self.write(lay.info_topic, "sensor_msgs/msg/CameraInfo", self._camera_info(t_ns), recv)
 
     def _camera_info(self, t_ns: int) -> Any:
         c = self.camera
@@ -182,7 +197,7 @@ class RecordingWriter:
         roi = self.T["sensor_msgs/msg/RegionOfInterest"](
             x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
         )
-        header = self._header(t_ns, self.layout.camera_frame)
+        header = self.header(t_ns, self.layout.camera_frame)
         return self.T["sensor_msgs/msg/CameraInfo"](
             header=header,
             height=c.height,
@@ -210,7 +225,7 @@ class RecordingWriter:
         _, q = self._geometry(position, quat)
         tr = self.T["geometry_msgs/msg/Transform"](translation=v, rotation=q)
         return self.T["geometry_msgs/msg/TransformStamped"](
-            header=self._header(t_ns, parent), child_frame_id=child, transform=tr
+            header=self.header(t_ns, parent), child_frame_id=child, transform=tr
         )
 
     def tf(
@@ -220,7 +235,7 @@ class RecordingWriter:
         msg = self.T["tf2_msgs/msg/TFMessage"](
             transforms=[self._transform(t_ns, *tr) for tr in transforms]
         )
-        self._write("/tf_static" if static else "/tf", "tf2_msgs/msg/TFMessage", msg, t_ns)
+        self.write("/tf_static" if static else "/tf", "tf2_msgs/msg/TFMessage", msg, t_ns)
 
     def camera_tf(self, t_ns: int) -> None:
         """The camera pose as a chain world -> camera_link (x forward) -> optical frame."""
@@ -234,9 +249,10 @@ class RecordingWriter:
         ]
         self.tf(t_ns, chain, static=True)
 
-    def pose(self, k: int, t_ns: int, position, quat) -> None:
+    def pose(self, k: int, t_ns: int, position, quat, recv_ns: int | None = None) -> None:
         """Robot ``k``'s pose in the world frame, published as the layout says."""
         kind, world = self.layout.pose_kind(k), self.layout.world_frame
+        recv = t_ns if recv_ns is None else recv_ns
         if kind == "tf":  # world -> robotK/odom (a fixed offset) -> robotK/base_link
             odom = np.array([0.5 * (k + 1), -0.25, 0.0])
             chain = [
@@ -249,21 +265,21 @@ class RecordingWriter:
         pose = self.T["geometry_msgs/msg/Pose"](position=p, orientation=q)
         if kind == "pose":
             msg = self.T["geometry_msgs/msg/PoseStamped"](
-                header=self._header(t_ns, world), pose=pose
+                header=self.header(t_ns, world), pose=pose
             )
-            self._write(f"/robot{k}/pose", "geometry_msgs/msg/PoseStamped", msg, t_ns)
+            self.write(f"/robot{k}/pose", "geometry_msgs/msg/PoseStamped", msg, recv)
             return
         zero = self.T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
         twist = self.T["geometry_msgs/msg/Twist"](linear=zero, angular=zero)
         msg = self.T["nav_msgs/msg/Odometry"](
-            header=self._header(t_ns, world),
+            header=self.header(t_ns, world),
             child_frame_id=f"robot{k}/base_link",
             pose=self.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
             twist=self.T["geometry_msgs/msg/TwistWithCovariance"](
                 twist=twist, covariance=np.zeros(36)
             ),
         )
-        self._write(f"/robot{k}/odom", "nav_msgs/msg/Odometry", msg, t_ns)
+        self.write(f"/robot{k}/odom", "nav_msgs/msg/Odometry", msg, recv)
 
 
 def pointing_quat(theta: int, orientations: tuple[str, ...]) -> np.ndarray:

@@ -128,7 +128,8 @@ def occlusion_margin(z: float) -> float:
 def _silhouette(cam: CameraInfo, parts: list[np.ndarray]):
     """Pixel rectangle, filled silhouette inside it and camera-depth range of an extent; None
     if it misses the image or reaches past the camera plane."""
-    proj = [cam.project(p) for p in parts]
+    with np.errstate(divide="ignore", invalid="ignore"):  # points on the camera plane
+        proj = [cam.project(p) for p in parts]
     z = np.concatenate([pz for _, pz in proj])
     if np.any(z <= NEAR):
         return None

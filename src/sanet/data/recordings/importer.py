@@ -102,6 +102,8 @@ class ImportConfig:
         for name in ("rgb", "depth"):
             if not getattr(self, name):
                 raise ValueError(f"import: the {name} topic must be given")
+        if self.rgb == self.depth:
+            raise ValueError(f"import: colour and depth must be two topics, both are {self.rgb!r}")
         for p in self.poses:
             if not p or p == "tf:":
                 raise ValueError(f"import: pose source {p!r} must be a topic or tf:FRAME")
@@ -268,6 +270,11 @@ def import_recording(
         old_meta = rs.meta
         first_index = 1 + max((int(p.name[3:]) for p in rs.episode_paths), default=-1)
     cal = load_calibration(cfg.calibration) if cfg.calibration else {}
+    if "observer_cell" in cal and len(cal["observer_cell"]) != task.ndim:
+        raise DataFormatError(
+            f"{cfg.calibration}: observer_cell {cal['observer_cell']} has {len(cal['observer_cell'])} "
+            f"axes, task {task.name!r} has {task.ndim}"
+        )
     notes: list[str] = []
     with Bag(bag_path) as bag:
         info_topic = cfg.camera_info or default_camera_info(bag, cfg.rgb)

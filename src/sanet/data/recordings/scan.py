@@ -149,11 +149,15 @@ def list_topics(bag: Bag) -> list[dict[str, Any]]:
     last: dict[str, int] = {}
     sample: dict[str, Any] = {}
     images = [t for t, info in topics.items() if info.msgtype in IMAGE_TYPES]
+    tfs = {t: {} for t, info in topics.items() if info.msgtype in TF_TYPES}
     for topic, t_ns, i, raw in bag.raw(list(topics)):
         first.setdefault(topic, t_ns)
         last[topic] = t_ns
         if topic in images and i == 0:
             sample[topic] = bag.decode(topic, i, raw)
+        if topic in tfs:
+            for parent, child, *_ in transforms_of(bag.decode(topic, i, raw)):
+                tfs[topic][f"{parent.lstrip('/')} -> {child.lstrip('/')}"] = None
     rows = []
     for name, info in topics.items():
         n, span = info.count, (last.get(name, 0) - first.get(name, 0)) / NS
@@ -174,6 +178,7 @@ def list_topics(bag: Bag) -> list[dict[str, Any]]:
             row["role"] = "--pose"
         elif info.msgtype in TF_TYPES:
             row["role"] = "tf (--pose tf:FRAME, camera pose)"
+            row["encoding"] = ", ".join(tfs[name])
         rows.append(row)
     return rows
 

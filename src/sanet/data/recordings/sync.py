@@ -10,7 +10,8 @@ All stamps are header stamps in integer nanoseconds.
 3. **Episodes**: a pause longer than ``split_gap`` seconds between consecutive frames
    starts a new episode (``None``: one episode per recording).
 4. **Rate**: with ``fps``, frames are kept on a grid of ``1 / fps`` from each episode's
-   first frame: per grid slot, the frame nearest to it (slots with no frame stay empty;
+   first frame: per grid slot, the frame nearest to it if it is within about half the
+   recording's frame interval of the slot (slots with no such frame stay empty;
    the labels' times are the frames' own stamps, so an empty slot is a longer step).
 """
 
@@ -119,5 +120,7 @@ def at_rate(plan: FramePlan, fps: float | None, topic: str, notes: list[str]) ->
     err = np.abs(t - slot / fps)
     order = np.lexsort((err, slot))  # by slot, then nearest first
     first = np.concatenate([[True], np.diff(slot[order]) > 0])
-    keep = np.sort(order[first])
+    # a slot is filled only by a frame near it: within half the recording's frame interval
+    near = err[order] <= 0.55 * float(np.median(np.diff(t)))
+    keep = np.sort(order[first & near])
     return FramePlan(plan.rgb[keep], plan.depth[keep], plan.stamps[keep])
