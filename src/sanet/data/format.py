@@ -13,8 +13,8 @@ Layout (``FORMAT_VERSION = 1``)::
           rgb/000000.png        8-bit RGB
           depth/000000.png      16-bit depth in millimetres, 0 = invalid (TUM RGB-D convention)
           mask/000000.png       8-bit instance ids: 0 = background, k + 1 = expert k
-          background/rgb.png    the scene without experts (for masking), same conventions
-          background/depth.png
+          background/rgb.png    the scene without experts (for masking), same conventions; for
+          background/depth.png  an imported recording, the temporal median of its frames
 
 Every file is written to a temporary name and renamed into place; an episode is
 built in ``ep_XXXXX.partial/`` and renamed to ``ep_XXXXX/`` only when complete, so an

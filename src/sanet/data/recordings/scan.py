@@ -95,7 +95,10 @@ def scan(
     wanted = list(dict.fromkeys([rgb, depth, *pose_topics, *tf_topics]))
     if camera_info is not None:
         wanted.append(camera_info)
-    for topic, _, i, msg in bag.messages(wanted):
+    for topic, _, i, raw in bag.raw(wanted):
+        if topic == camera_info and info is not None:
+            continue  # the first CameraInfo is the one used; the rest are not decoded
+        msg = bag.decode(topic, i, raw)
         if topic in (rgb, depth):
             stamps[topic].append(stamp_ns(msg))
             compressed = hasattr(msg, "format")
