@@ -189,7 +189,7 @@ def test_append_adds_episodes_and_records_the_recordings(tmp_path):
     s = import_recording(tmp_path / "b.bag", tmp_path / "out", cfg, append=True, progress=False)
     assert s["episodes"] == ["ep_00001"]
     rs = RecordingSet(tmp_path / "out")
-    assert len(rs) == 2 and [p.endswith(".bag") for p in rs.meta["recordings"]] == [True, True]
+    assert len(rs) == 2 and [r["path"][-5:] for r in rs.meta["recordings"]] == ["a.bag", "b.bag"]
 
 
 def test_without_poses_frames_are_written_unlabelled(synthetic_dataset, tmp_path):

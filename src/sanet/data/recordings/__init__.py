@@ -5,6 +5,7 @@
   ``--list``;
 * :mod:`~sanet.data.recordings.sync` — colour/depth pairing by stamp, episodes, frame rate;
 * :mod:`~sanet.data.recordings.transforms` — quaternions, pose tracks, the tf buffer;
+* :mod:`~sanet.data.recordings.camera` — intrinsics, calibration file or tf camera pose, world frame;
 * :mod:`~sanet.data.recordings.geometry` — robot extents projected to boxes, masks, visibility;
 * :mod:`~sanet.data.recordings.labels` — poses to labels with :func:`sanet.labeling.label_track`;
 * :mod:`~sanet.data.recordings.writing` — the second pass that writes the episodes;

@@ -38,17 +38,15 @@ from sanet.data.format import (
     DataFormatError,
     RecordingSet,
     atomic_write_json,
-    read_json,
 )
 from sanet.data.recordings.bagio import Bag
+from sanet.data.recordings.camera import camera_pose, intrinsics, load_calibration, world_frame
 from sanet.data.recordings.geometry import observer_cell_of, parse_extent
 from sanet.data.recordings.labels import pose_tracks
 from sanet.data.recordings.scan import default_camera_info, scan
 from sanet.data.recordings.sync import NS, at_rate, pair_frames, split_episodes
 from sanet.data.recordings.writing import EpisodeJob, write_episodes
 from sanet.tasks import get_task
-
-INTRINSICS = ("fx", "fy", "cx", "cy")
 
 
 @dataclass
@@ -129,112 +127,11 @@ class ImportConfig:
         return asdict(self)
 
 
-def load_calibration(path: str | os.PathLike) -> dict[str, Any]:
-    """A calibration file: ``T_world_camera`` (checked to be a rigid 4x4) and optional extras."""
-    cal = read_json(path)
-    if not isinstance(cal, dict) or "T_world_camera" not in cal:
-        raise DataFormatError(f"{path}: a calibration file needs the key T_world_camera (4x4)")
-    T = np.asarray(cal["T_world_camera"], dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise DataFormatError(f"{path}: T_world_camera must be a 4x4 matrix of numbers")
-    R = T[:3, :3]
-    if not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-3):
-        raise DataFormatError(
-            f"{path}: T_world_camera is not a rigid transform (rotation part not orthonormal "
-            "or last row not 0 0 0 1)"
-        )
-    return cal
-
-
 def recording_format(path: Path) -> str:
     if path.is_dir():
         meta = (path / "metadata.yaml").read_text(errors="replace")
         return "rosbag2-mcap" if "storage_identifier: mcap" in meta else "rosbag2-sqlite3"
     return {".bag": "rosbag1", ".mcap": "mcap", ".db3": "rosbag2-sqlite3"}.get(path.suffix, "?")
-
-
-def _intrinsics(cfg: ImportConfig, sc, info_topic: str | None, cal: dict, notes: list[str]) -> dict:
-    w, h = sc.rgb_size
-    if sc.depth_size != sc.rgb_size:
-        dw, dh = sc.depth_size
-        raise DataFormatError(
-            f"depth topic {cfg.depth} is {dw}x{dh} but colour topic {cfg.rgb} is {w}x{h}: "
-            "the depth must be registered to the colour camera (e.g. depth_registered / "
-            "aligned_depth_to_color)"
-        )
-    if sc.camera_info is not None:
-        k = sc.camera_info
-        if (k["width"], k["height"]) != (w, h):
-            raise DataFormatError(
-                f"camera_info topic {info_topic} is for {k['width']}x{k['height']} images, "
-                f"colour topic {cfg.rgb} is {w}x{h}"
-            )
-        if k["distorted"]:
-            notes.append(
-                f"camera_info topic {info_topic} has distortion coefficients: the images are "
-                "used as they are (record the rectified image_rect topics for exact boxes)"
-            )
-        return {key: k[key] for key in (*INTRINSICS, "width", "height")}
-    where = f"camera_info topic {info_topic!r} " if info_topic else "no camera_info topic "
-    if all(key in cal for key in INTRINSICS):
-        notes.append(f"{where}for {cfg.rgb}: intrinsics taken from {cfg.calibration}")
-        if (int(cal.get("width", w)), int(cal.get("height", h))) != (w, h):
-            raise DataFormatError(
-                f"{cfg.calibration}: intrinsics are for another image size than {cfg.rgb}'s {w}x{h}"
-            )
-        return {**{key: float(cal[key]) for key in INTRINSICS}, "width": w, "height": h}
-    raise DataFormatError(
-        f"{where}for colour topic {cfg.rgb} in the bag: pass --camera-info TOPIC, or put the "
-        "intrinsics (fx, fy, cx, cy) in the --calibration file"
-    )
-
-
-def _camera_poses(cfg, sc, cal, world, stamps_rel, notes) -> tuple[np.ndarray, str]:
-    """T_world_camera for one episode and where it came from."""
-    if cfg.calibration is not None:
-        return np.asarray(cal["T_world_camera"], dtype=np.float64), f"calibration {cfg.calibration}"
-    frame = cfg.camera_frame or sc.rgb_frame
-    if sc.has_tf and frame in sc.tf.frames():
-        try:
-            T, ok = sc.tf.lookup(world, frame, stamps_rel, cfg.max_pose_gap, cfg.tolerance)
-        except ValueError as e:
-            raise DataFormatError(f"camera pose from tf: {e}") from None
-        if not ok.all():
-            raise DataFormatError(
-                f"camera pose from tf: {world} -> {frame} is unknown at {int((~ok).sum())} of "
-                f"{len(ok)} frames (publish it on /tf_static, or pass --calibration)"
-            )
-        move = np.linalg.norm(T[:, :3, 3] - T[0, :3, 3], axis=1).max()
-        turn = np.arccos(
-            np.clip((np.trace(T[0, :3, :3].T @ T[:, :3, :3], axis1=1, axis2=2) - 1) / 2, -1, 1)
-        ).max()
-        if move > 0.01 or turn > np.radians(0.5):
-            raise DataFormatError(
-                f"camera pose from tf: frame {frame} moves {move:.3f} m / {np.degrees(turn):.2f} "
-                "deg during the episode; the data set format holds one camera pose per episode "
-                "(split the recording with --split-gap, or record a parked observer)"
-            )
-        return T[0], f"tf {world} -> {frame}"
-    if cfg.poses:
-        raise DataFormatError(
-            f"no camera pose: pass --calibration FILE (T_world_camera), or record tf from the "
-            f"world to the camera frame {frame!r}"
-        )
-    notes.append("no camera pose (no --calibration, no tf): T_world_camera is the identity")
-    return np.eye(4), "none (identity)"
-
-
-def _world_frame(cfg: ImportConfig, sc, cal: dict) -> str | None:
-    world = cfg.world_frame or cal.get("world_frame")
-    if world is not None or not sc.has_tf:
-        return world
-    frame = cfg.camera_frame or sc.rgb_frame
-    if cfg.calibration is None and frame in sc.tf.frames():
-        return sc.tf.root_of(frame)
-    for p in cfg.poses:
-        if p.startswith("tf:") and p[3:] in sc.tf.frames():
-            return sc.tf.root_of(p[3:])
-    return None
 
 
 def _scratch(out: Path) -> Path:
@@ -285,8 +182,8 @@ def import_recording(
             raise DataFormatError(
                 f"{bag_path}: pose source tf:... needs /tf or /tf_static, the bag has neither"
             )
-        intr = _intrinsics(cfg, sc, info_topic, cal, notes)
-        world = _world_frame(cfg, sc, cal)
+        intr = intrinsics(cfg, sc, info_topic, cal, notes)
+        world = world_frame(cfg, sc, cal)
         plan = pair_frames(
             sc.rgb_stamps, sc.depth_stamps, cfg.tolerance, (cfg.rgb, cfg.depth), notes
         )
@@ -303,40 +200,8 @@ def import_recording(
             )
         all_rel = np.concatenate([(p.stamps - origin) / NS for p in episodes])
         tracks = pose_tracks(cfg, sc, world, origin, all_rel, notes)
-        jobs, at = [], 0
-        for i, p in enumerate(episodes):
-            rel = (p.stamps - origin) / NS
-            T_cam, cam_src = _camera_poses(cfg, sc, cal, world, rel, notes)
-            cam = CameraInfo(
-                **intr,
-                T_world_camera=T_cam.tolist(),
-                observer_cell=[
-                    int(c) for c in cal.get("observer_cell", observer_cell_of(task, T_cam))
-                ],
-                observer_pose=[*T_cam[:3, 3].tolist(), float(np.arctan2(T_cam[1, 2], T_cam[0, 2]))],
-                vantage=cfg.vantage if cfg.vantage is not None else str(cal.get("vantage", "")),
-            )
-            sel = slice(at, at + len(p))
-            at += len(p)
-            info = {
-                "world": "recording",
-                "scenario": "recording",
-                "source": str(bag_path),
-                "source_format": recording_format(bag_path),
-                "camera_source": cam_src,
-                "world_frame": world,
-                "start_stamp_ns": int(p.stamps[0]),
-                "fps": cfg.fps or (len(p) - 1) / max((p.stamps[-1] - p.stamps[0]) / NS, 1e-9),
-                "topics": {
-                    "rgb": cfg.rgb,
-                    "depth": cfg.depth,
-                    "camera_info": info_topic,
-                    "poses": list(cfg.poses),
-                },
-            }
-            jobs.append(
-                EpisodeJob(first_index + i, p, cam, [(T[sel], ok[sel]) for T, ok in tracks], info)
-            )
+        ctx = {"cfg": cfg, "task": task, "sc": sc, "cal": cal, "world": world, "notes": notes}
+        jobs = _jobs(ctx, episodes, tracks, intr, origin, first_index, bag_path, info_topic)
         scratch = _scratch(out)
         if scratch.exists():
             shutil.rmtree(scratch)
@@ -358,6 +223,44 @@ def import_recording(
     }
 
 
+def _jobs(
+    ctx: dict, episodes, tracks, intr, origin, first_index, bag_path, info_topic
+) -> list[EpisodeJob]:
+    """One job per episode: its frames, camera (pose, observer cell), robot poses and info."""
+    cfg, task, cal = ctx["cfg"], ctx["task"], ctx["cal"]
+    jobs, at = [], 0
+    for i, p in enumerate(episodes):
+        rel = (p.stamps - origin) / NS
+        T_cam, cam_src = camera_pose(cfg, ctx["sc"], cal, ctx["world"], rel, ctx["notes"])
+        cell = cal.get("observer_cell", observer_cell_of(task, T_cam))
+        heading = float(np.arctan2(T_cam[1, 2], T_cam[0, 2]))  # of the optical axis
+        cam = CameraInfo(
+            **intr,
+            T_world_camera=T_cam.tolist(),
+            observer_cell=[int(c) for c in cell],
+            observer_pose=[*T_cam[:3, 3].tolist(), heading],
+            vantage=cfg.vantage if cfg.vantage is not None else str(cal.get("vantage", "")),
+        )
+        sel = slice(at, at + len(p))
+        at += len(p)
+        span = max((p.stamps[-1] - p.stamps[0]) / NS, 1e-9)
+        info = {
+            "world": "recording",
+            "scenario": "recording",
+            "source": str(bag_path),
+            "source_format": recording_format(bag_path),
+            "camera_source": cam_src,
+            "world_frame": ctx["world"],
+            "start_stamp_ns": int(p.stamps[0]),
+            "fps": cfg.fps or (len(p) - 1) / span,
+            "topics": {"rgb": cfg.rgb, "depth": cfg.depth, "camera_info": info_topic},
+            "poses": list(cfg.poses),
+        }
+        robots = [(T[sel], ok[sel]) for T, ok in tracks]
+        jobs.append(EpisodeJob(first_index + i, p, cam, robots, info))
+    return jobs
+
+
 def _meta(cfg: ImportConfig, task, bag_path: Path, old: dict | None) -> dict[str, Any]:
     from importlib.metadata import version
 
@@ -366,14 +269,15 @@ def _meta(cfg: ImportConfig, task, bag_path: Path, old: dict | None) -> dict[str
     import sanet
     from sanet.data.format import FORMAT_VERSION
 
+    entry = {"path": str(bag_path), "importer": cfg.to_dict()}
     if old is not None:
-        return {**old, "recordings": [*old.get("recordings", []), str(bag_path)]}
+        return {**old, "recordings": [*old.get("recordings", []), entry]}
     return {
         "task": task.to_dict(),
         "generator": {"importer": cfg.to_dict()},
         "seed": None,
         "world": "recording",
-        "recordings": [str(bag_path)],
+        "recordings": [entry],
         "format_version": FORMAT_VERSION,
         "versions": {
             "sanet": sanet.__version__,
