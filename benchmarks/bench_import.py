@@ -6,7 +6,11 @@ frames (a textured corridor with sensor-like noise, so PNG encoding costs what i
 camera image, and two moving robots), rgb8 colour, 16UC1 depth, camera_info at 30 Hz and two
 Odometry topics at 50 Hz. It is then imported twice, keeping every frame and keeping 3 Hz
 (a simulated-set model's rate), each timed once; the ratio is import time / recording time
-(below 1: faster than real time). Needs ~3 GB of temporary disk; everything is deleted after.
+(below 1: faster than real time), and the process's CPU time (both threads; on an idle
+2-core machine the wall time approaches half of it, on a shared one it is longer). Needs
+~3 GB of temporary disk; everything is deleted after. First (``--boxes N``, needs
+``MUJOCO_GL=egl``), N rendered patrol episodes go through a bag and back, and the imported
+boxes are compared with the renderer's.
 """
 
 from __future__ import annotations
@@ -32,14 +36,62 @@ def size_of(path: Path) -> int:
     return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*"))
 
 
+def box_agreement(tmp: Path, episodes: int) -> None:
+    """Simulated patrol episodes (320x240) written as bags and imported: the imported boxes
+    and visible fractions against the renderer's, on robots with visible >= 0.25."""
+    import numpy as np
+    from recording_helpers import iou
+
+    from sanet.data.format import RecordingSet
+    from sanet.data.recordings.bagwriter import write_episode_bag
+    from sanet.sim.generator import GeneratorConfig, RunOptions, generate
+    from sanet.sim.sensor import SensorConfig
+
+    cfg = GeneratorConfig(
+        episodes=episodes, frames=6, fps=3.0, seed=1, sensor=SensorConfig(width=320, height=240)
+    )
+    generate(tmp / "sim", cfg, RunOptions(progress=False))
+    lay = BagLayout(pose_kinds=("odometry",))
+    ious, vis = [], []
+    for ep in RecordingSet(tmp / "sim").episodes():
+        bag = tmp / f"{ep.name}.bag"
+        write_episode_bag(ep, bag, lay)
+        poses = tuple(f"/robot{k}/odom" for k in range(ep.num_experts))
+        icfg = ImportConfig(
+            rgb=lay.rgb_topic,
+            depth=lay.depth_topic,
+            poses=poses,
+            calibration=str(ep.path / "camera.json"),
+        )
+        import_recording(bag, tmp / f"imp_{ep.name}", icfg, progress=False)
+        got = RecordingSet(tmp / f"imp_{ep.name}").episodes()[0].labels
+        for i in np.flatnonzero(ep.labels["visible"] >= 0.25):
+            box = ("x1", "y1", "x2", "y2")
+            ious.append(iou([ep.labels[c][i] for c in box], [got[c][i] for c in box]))
+            vis.append(abs(ep.labels["visible"][i] - got["visible"][i]))
+    ious = np.array(ious)
+    print(
+        f"== boxes: {episodes} simulated episodes x 6 frames (320x240, seed 1), {len(ious)} visible robots"
+    )
+    print(
+        f"IoU with the renderer's boxes: mean {ious.mean():.3f}, 10th percentile "
+        f"{np.percentile(ious, 10):.3f}, min {ious.min():.3f}; visible fraction off by {np.mean(vis):.3f} on average"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--storage", default="rosbag1", choices=["rosbag1", "sqlite3", "mcap"])
+    ap.add_argument(
+        "--boxes", type=int, default=8, help="simulated episodes for the box check (0: skip)"
+    )
     ap.add_argument("--tmp", help="temporary folder (default: the system's)")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_import_", dir=a.tmp))
     try:
+        if a.boxes:
+            box_agreement(tmp, a.boxes)
         lay = BagLayout(storage=a.storage, pose_kinds=("odometry",))
         bag = tmp / ("rec.bag" if a.storage == "rosbag1" else "rec")
         t0 = time.perf_counter()
@@ -61,12 +113,14 @@ def main() -> None:
                 fps=fps,
             )
             out = tmp / f"out_{fps}"
+            cpu0 = time.process_time()
             s = import_recording(bag, out, cfg, progress=False)
+            cpu = time.process_time() - cpu0  # all threads of this process
             rec, sec = s["recording_seconds"], s["seconds"]
             label = "every frame (30 Hz)" if fps is None else f"--fps {fps:g}"
             print(
-                f"import, {label:<20} {s['frames']:>5} frames in {sec:6.1f} s "
-                f"({s['frames'] / sec:6.1f} frames/s): {sec / rec:.2f} x the recording's {rec:.1f} s"
+                f"import, {label:<20} {s['frames']:>5} frames in {sec:6.1f} s wall, {cpu:6.1f} s CPU "
+                f"({s['frames'] / sec:5.1f} frames/s): {sec / rec:.2f} x the recording's {rec:.1f} s"
             )
             shutil.rmtree(out)
         load = ", ".join(f"{v:.1f}" for v in os.getloadavg())

@@ -11,22 +11,26 @@ labels the simulated sets, over each stretch of frames where the robot's pose is
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from sanet.data.format import DataFormatError
 from sanet.data.recordings.geometry import pointing_classes
+from sanet.data.recordings.scan import Scan
 from sanet.data.recordings.sync import NS, ordered
 from sanet.data.recordings.transforms import PoseTrack, yaw_of
 from sanet.labeling import cell_of, label_track, orientation_class, relative_offset_class
 from sanet.tasks.spec import TaskSpec
 
+if TYPE_CHECKING:
+    from sanet.data.recordings.importer import ImportConfig
+
 Track = tuple[np.ndarray, np.ndarray]  # (F, 4, 4) T_world_robot, (F,) bool: pose known
 
 
 def pose_tracks(
-    cfg, sc, world: str | None, origin: int, t: np.ndarray, notes: list[str]
+    cfg: ImportConfig, sc: Scan, world: str | None, origin: int, t: np.ndarray, notes: list[str]
 ) -> list[Track]:
     """Per pose source of ``cfg.poses``: its poses at the frame times ``t`` (s after ``origin``)."""
     out = []

@@ -14,7 +14,7 @@ from __future__ import annotations
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -26,6 +26,9 @@ from sanet.data.recordings.geometry import extent_for, measure, parse_extent
 from sanet.data.recordings.labels import Track, label_rows
 from sanet.data.recordings.sync import NS, FramePlan
 from sanet.tasks.spec import TaskSpec
+
+if TYPE_CHECKING:
+    from sanet.data.recordings.importer import ImportConfig
 
 BACKGROUND_FRAMES = 25
 
@@ -59,7 +62,7 @@ class _Progress:
 
 def write_episodes(
     bag: Bag,
-    cfg: Any,
+    cfg: ImportConfig,
     task: TaskSpec,
     jobs: list[EpisodeJob],
     root: Path,
