@@ -219,7 +219,7 @@ def depth_image(msg: Any, topic: str) -> np.ndarray:
             _, a, b = struct.unpack("<iff", data[:12].tobytes())
             v = raw.astype(np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
-                m = np.where(v > b, a / (v - b), 0.0)
+                m = np.where(v > 0, a / (v - b), 0.0)  # 0 marks no reading
             return depth_to_mm(m)
         return raw
     enc = msg.encoding
