@@ -154,6 +154,8 @@ def import_recording(
     bag_path, out = Path(bag_path), Path(out)
     task = get_task(cfg.task)
     first_index, old_meta = 0, None
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"{out}: exists and is a file, not a data set folder")
     if out.exists() and any(out.iterdir()):
         if not append:
             raise FileExistsError(
