@@ -18,8 +18,8 @@ Layout (``FORMAT_VERSION = 1``)::
           rgb/000000.png        8-bit RGB
           depth/000000.png      16-bit depth in millimetres, 0 = invalid (TUM RGB-D convention)
           mask/000000.png       8-bit instance ids: 0 = background, k + 1 = expert k
-          background/rgb.png    the scene without experts (for masking), same conventions
-          background/depth.png
+          background/rgb.png    the scene without experts (for masking), same conventions; for
+          background/depth.png  an imported recording, the temporal median of its frames
 
 Every file is written to a temporary name and renamed into place (with the permissions
 the umask gives, like any other file); an episode is built in ``ep_XXXXX.partial/`` and
@@ -396,7 +396,10 @@ class Episode:
             read_json(self.path / "camera.json"), str(self.path / "camera.json")
         )
         self.labels = read_labels(self.path / "labels.csv")
-        self.num_frames = int(self.labels["frame"].max()) + 1 if len(self.labels["frame"]) else 0
+        # an episode without label rows (a recording imported without poses) counts its frames
+        # from episode.json
+        n = int(self.labels["frame"].max()) + 1 if len(self.labels["frame"]) else 0
+        self.num_frames = n or int(self.info.get("frames", 0))
         self.num_experts = int(self.labels["expert"].max()) + 1 if len(self.labels["expert"]) else 0
 
     @property
