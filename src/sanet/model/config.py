@@ -45,6 +45,11 @@ class PlusConfig:
         position_head: regress the expert's continuous position (grid units) from the
             geometry and coordinate features; a soft one-hot of it per axis feeds the
             coordinate heads. Needs ``box_geometry``.
+        stream_dropout: in training, the share of samples whose image-state features (the
+            coordinate and orientation streams) are zeroed before fusion, so that every head
+            also learns to work from the calibrated evidence alone: on 30 episodes the image
+            streams memorise the training hallway views and, unchecked, overrule the geometry
+            on new episodes and vantage points.
         geo_dim: width of the geometry features.
         rbf_sigma: width (cells) of the soft one-hot of the regressed position.
         position_weight: weight of the position regression loss (smooth L1, grid units).
@@ -57,6 +62,7 @@ class PlusConfig:
     motion: bool = True
     box_geometry: bool = True
     position_head: bool = True
+    stream_dropout: float = 0.5
     geo_dim: int = 64
     rbf_sigma: float = 0.3
     position_weight: float = 1.0
@@ -69,6 +75,8 @@ class PlusConfig:
                 raise ValueError(f"plus.{name} must be a bool, got {getattr(self, name)!r}")
         if self.position_head and not self.box_geometry:
             raise ValueError("plus.position_head needs plus.box_geometry")
+        if not 0 <= self.stream_dropout < 1:
+            raise ValueError(f"plus.stream_dropout must be in [0, 1), got {self.stream_dropout}")
         if self.geo_dim < 1 or self.rbf_sigma <= 0 or self.position_weight < 0:
             raise ValueError("plus.geo_dim >= 1, rbf_sigma > 0 and position_weight >= 0 needed")
         if self.max_depth <= 0:

@@ -81,15 +81,14 @@ class SANetPlus(SANet):
             self.geometry = GeometryEncoder(task, NUM_GEOMETRY, config.time_steps, geo)
         if plus.position_head:
             self.position = nn.Sequential(
-                fc(geo + self.coordinate.num_features, config.fc_dim, 0.0),
-                nn.Linear(config.fc_dim, task.ndim),
+                fc(geo, config.fc_dim, 0.0), nn.Linear(config.fc_dim, task.ndim)
             )
             nn.init.normal_(self.position[-1].weight, std=1e-3)  # start at the geometric estimate
             nn.init.zeros_(self.position[-1].bias)
             self.rbf_scale = nn.Parameter(torch.full((len(coord),), 4.0))
         if plus.box_geometry:  # motion evidence straight into the head it names
             self.motion_head = "theta" if task.motion == "planar" else "action"
-            self.motion_scale = nn.Parameter(torch.tensor(2.0))
+            self.motion_scale = nn.Parameter(torch.tensor(4.0))
 
     # -- inputs -----------------------------------------------------------------------
     def _channels(self, x: Tensor, K: Tensor, pose: Tensor) -> Tensor:
@@ -134,14 +133,24 @@ class SANetPlus(SANet):
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
         return feats
 
+    def _stream_dropout(self, *feats: Tensor) -> list[Tensor]:
+        """Zero the image-state features of a random share of the samples (training only)."""
+        p = self.plus.stream_dropout
+        if not self.training or p == 0:
+            return list(feats)
+        keep = (torch.rand(feats[0].shape[0], 1, device=feats[0].device) >= p).to(feats[0].dtype)
+        return [f * keep / (1 - p) for f in feats]
+
     def forward_head(self, feats: dict[str, Tensor]) -> dict[str, Tensor]:
         f_coord, f_orient = feats["coordinate"], feats["orientation"]
         geo = [feats["geometry"]] if "geometry" in feats else []
+        if geo:  # with calibrated evidence to fall back on, the image streams are dropped out
+            f_coord, f_orient = self._stream_dropout(f_coord, f_orient)
         out: dict[str, Tensor] = {}
         extra = list(geo)
         if self.plus.position_head:
-            # the geometric estimate plus a learnt correction, (B, ndim) grid units
-            pos = feats["base_position"] + self.position(torch.cat([*geo, f_coord], dim=1))
+            # the geometric estimate plus a correction learnt from the geometry, grid units
+            pos = feats["base_position"] + self.position(geo[0])
             out["position"] = pos
             bumps = [
                 soft_one_hot(pos[:, i], self.task.grid_shape[i], self.plus.rbf_sigma)

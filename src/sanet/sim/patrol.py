@@ -94,8 +94,10 @@ class PatrolConfig:
     shadows: bool = False  # real shadows cost ~3x render time on a CPU; robots get blob shadows
     # None: a new hallway look (textures, colours, lights, fixtures) every episode (domain
     # randomisation); an int: one building for the whole data set, drawn from this seed,
-    # as in a lab that records in one hallway (camera, exposure and motion still vary).
-    appearance_seed: int | None = None
+    # as in a lab that records in one hallway (camera, exposure and motion still vary); a
+    # list: one building per seed, dealt to the episodes in turn (``sanet cv --split
+    # appearance`` holds one out). Each episode records its ``appearance``.
+    appearance_seed: int | tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         unknown = set(self.vantages) - set(VANTAGES)
@@ -183,7 +185,10 @@ class PatrolWorld:
         times = np.arange(frames) / fps
         duration = float(times[-1]) + 1.0
         sb = SceneBuilder("patrol")
-        look = rng if cfg.appearance_seed is None else np.random.default_rng(cfg.appearance_seed)
+        seeds = cfg.appearance_seed
+        if isinstance(seeds, list | tuple):
+            seeds = seeds[index % len(seeds)]
+        look = rng if seeds is None else np.random.default_rng(seeds)
         build_hallway(sb, task, look, cfg.wall_height, scenario.light_scale, cfg.shadows)
 
         family, routes = patrol_routes(rng, cfg.route_families)
@@ -206,6 +211,7 @@ class PatrolWorld:
             anim.positions[body] = np.column_stack([xyyaw[:, :2], np.zeros(frames)])
             anim.quaternions[body] = np.array([yaw_quat(y) for y in xyyaw[:, 2]])
         info: dict = {
+            "appearance": f"seed{seeds}" if seeds is not None else f"episode{index}",
             "route_family": family,
             "marker_rgb": marker,
             "covers": covers,

@@ -27,7 +27,7 @@ from lightning.pytorch.loggers import CSVLogger
 
 from sanet.data.dataset import Augment, SampleCache, SANetDataset, batch_loader
 from sanet.data.format import atomic_write_json
-from sanet.decoding import DECODER_NAME, TransitionModel, label_sequences
+from sanet.decoding import DECODER_NAME, DecoderConfig, TransitionModel, label_sequences
 from sanet.model.build import build_model
 from sanet.model.io import save_checkpoint
 from sanet.model.sanet import SANet
@@ -49,8 +49,16 @@ class FitResult:
     decoder: TransitionModel | None = None  # fitted on the training labels, saved beside
 
 
-def fit_decoder(cache: SampleCache, indices: np.ndarray) -> TransitionModel:
-    """The sequence decoder's transition model, counted on the labels of ``indices``."""
+def fit_decoder(
+    cache: SampleCache, indices: np.ndarray, class_weights: str = "none"
+) -> TransitionModel:
+    """The sequence decoder's transition model, counted on the labels of ``indices``.
+
+    A network trained with inverse-frequency class weights already gives posteriors as if
+    the classes were equally likely (scaled likelihoods), so the decoder divides out no
+    prior then; a plain one has the training prior in its posteriors, half of which the
+    decoder divides out (see :class:`~sanet.decoding.DecoderConfig`).
+    """
     heads = [*(a.upper() for a in cache.task.axes), "theta", "action"]
     meta = cache.meta[indices]
     labels = {h: cache.targets(h)[indices] for h in heads}
@@ -61,7 +69,8 @@ def fit_decoder(cache: SampleCache, indices: np.ndarray) -> TransitionModel:
         raise ValueError(
             f"training episodes recorded at different rates {rates}: one model, one rate"
         )
-    return TransitionModel.fit(cache.task, seqs, rates[0] if rates else 0.0)
+    config = DecoderConfig(prior_weight=0.0 if class_weights == "inverse" else 0.5)
+    return TransitionModel.fit(cache.task, seqs, rates[0] if rates else 0.0, config)
 
 
 def default_threads() -> int:
@@ -220,7 +229,7 @@ def fit(
         **(extra or {}),
     }
     model_dir = save_checkpoint(out / "model", model, extra=info)
-    decoder = fit_decoder(cache, train_idx)
+    decoder = fit_decoder(cache, train_idx, cfg.class_weights)
     atomic_write_json(model_dir / DECODER_NAME, decoder.to_dict())
     return FitResult(
         model, model_dir, trainer.current_epoch, info["best_val_acc_mean"], history, info, decoder
