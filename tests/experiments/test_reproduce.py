@@ -4,33 +4,38 @@ import pytest
 
 from sanet.experiments.reproduce import ReproduceConfig, Reproduction
 
-TINY = ReproduceConfig(patrol_episodes=3, frames=24, width=96, height=72, robust_episodes=1, manipulation_episodes=0,
-                       folds=3, epochs=1, ablation_folds=1, two_stream_epochs=1, ablations=("no_temporal",))  # fmt: skip
+TINY = ReproduceConfig(patrol_episodes=4, frames=24, width=96, height=72, robust_episodes=1,
+                       appearance_episodes=1, manipulation_episodes=0, folds=2, epochs=1,
+                       budget_min=None, ablation_folds=1, two_stream_epochs=1,
+                       ablations=("no_temporal",), plus_ablations=("no_motion",),
+                       penetration_runs=1, penetration_sets=1)  # fmt: skip
 
 
 @pytest.mark.slow
 def test_reproduce_end_to_end_and_resume(tmp_path):
     out = tmp_path / "rep"
     report = Reproduction(out, TINY).run_all(jobs=2).read_text()  # two steps at a time
-    for title in (
-        "Table 2",
-        "Table 3",
-        "Table 4",
-        "Table 5",
-        "orderings",
-        "Two-stream CNN (paper)",
-        "87.53",
-    ):
-        assert title in report
+    for title in ("Table 2", "Table 3", "Table 4", "Table 5", "orderings", "leave one vantage",
+                  "Two-stream CNN (paper)", "87.53", "frame split", "sanet+, episode split",
+                  "decoded (viterbi)", "Frame split vs episode split", "where its validation"):  # fmt: skip
+        assert title in report, title
     results = json.loads((out / "results.json").read_text())
-    assert set(results["robustness"]["sanet"]) == {"boxes", "human", "dim", "occlusion"}
-    assert results["sanet_patrol"]["num_episodes"] == 3
-    # the ablation ran on fold 0 only, and is compared with SA-Net on that fold
-    assert set(results["ablations"]["no_temporal"]["per_fold"]) == {"0"}
-    assert set(results["sanet_patrol"]["per_fold"]) == {"0", "1", "2"}
-    assert "SA-Net full (ours, folds 0)" in report
-    for png in ("typical.png", "ablations.png", "robustness.png", "cv/patrol_full/confusion.png"):
+    steps = results["steps"]
+    rob = steps["robustness"]
+    assert set(rob["sanet"]) == {"patrol_boxes", "patrol_human", "patrol_dim", "patrol_occlusion",
+                                 "patrol_new_hallway"}  # fmt: skip
+    assert set(rob["sanet_plus_decoded"]) == set(rob["sanet"])
+    assert steps["cv_patrol_paper_episode"]["num_episodes"] == 4
+    assert steps["cv_patrol_paper_frame"]["split"] == "frame"
+    # the ablations ran on fold 0 only, and are compared with the full model on that fold
+    assert set(steps["cv_patrol_paper_episode_no_temporal"]["per_fold"]) == {"0"}
+    assert set(steps["cv_patrol_plus_episode_no_motion"]["per_fold"]) == {"0"}
+    assert set(steps["cv_patrol_paper_episode"]["per_fold"]) == {"0", "1"}
+    assert steps["cv_patrol_plus_vantage"]["split"] == "vantage"
+    assert steps["cv_patrol_plus_episode"]["summary_decoded"]["viterbi"]
+    for png in ("typical.png", "robustness.png"):
         assert (out / png).stat().st_size > 1000 and f"]({png})" in report
+    assert (out / "cv" / "patrol_plus_episode" / "curves.png").exists()
     # a second run finds every step done and recomputes nothing
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "steps").iterdir()}
     Reproduction(out, TINY).run_all()
@@ -47,3 +52,5 @@ def test_config_validation():
         ReproduceConfig(folds=3, ablation_folds=4)
     with pytest.raises(ValueError, match="unknown ablations"):
         ReproduceConfig(ablations=("no_wheels",))
+    with pytest.raises(ValueError, match="unknown plus_ablations"):
+        ReproduceConfig(plus_ablations=("no_wheels",))

@@ -25,7 +25,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--folds", type=int, help="cross-validation folds (default 5; quick 3)")
     p.add_argument("--ablation-folds", type=int,
                    help="run the ablations on the first N folds only (default 2; quick 2)")  # fmt: skip
-    p.add_argument("--epochs", type=int, help="SA-Net epochs per fold (default 6; quick 1)")
+    p.add_argument("--epochs", type=int, help="most epochs per training (default 40; quick 1)")
+    p.add_argument(
+        "--budget-min",
+        type=float,
+        help="wall-clock minutes per training (default 4: the epochs are planned to fit)",
+    )
     p.add_argument("--manipulation-episodes", type=int, help="0 skips the manipulation task")
     p.add_argument("--workers", type=int_at_least(1), default=2, help="generator worker processes")
     p.add_argument("--jobs", type=int_at_least(1), default=1,
@@ -37,8 +42,17 @@ def run(a: argparse.Namespace) -> int:
     from sanet.experiments.reproduce import ReproduceConfig, Reproduction
 
     cfg = ReproduceConfig.quick(a.seed) if a.quick else ReproduceConfig(seed=a.seed)
-    over = {"patrol_episodes": a.episodes, "frames": a.frames, "folds": a.folds, "epochs": a.epochs,
-            "fps": a.fps, "ablation_folds": a.ablation_folds, "manipulation_episodes": a.manipulation_episodes, "workers": a.workers}  # fmt: skip
+    over = {
+        "patrol_episodes": a.episodes,
+        "frames": a.frames,
+        "folds": a.folds,
+        "epochs": a.epochs,
+        "budget_min": a.budget_min,
+        "fps": a.fps,
+        "ablation_folds": a.ablation_folds,
+        "manipulation_episodes": a.manipulation_episodes,
+        "workers": a.workers,
+    }
     cfg = dataclasses.replace(cfg, **{k: v for k, v in over.items() if v is not None})
     if a.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {a.jobs}")

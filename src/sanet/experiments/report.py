@@ -7,18 +7,23 @@ from typing import Any
 
 import numpy as np
 
-from sanet.paper import TABLE2_SANET as PAPER_TABLE2
-from sanet.paper import TABLE2_TWO_STREAM as PAPER_TWO_STREAM
-from sanet.paper import TABLE3_ABLATIONS as PAPER_ABLATIONS
-from sanet.paper import TABLE3_CLAIMS as ABLATION_CLAIMS
-from sanet.paper import TABLE4_CENTROID as PAPER_CENTROID_TYPICAL
-from sanet.paper import TABLE5 as PAPER_ROBUST
+from sanet.paper import (
+    PENETRATION,
+    TABLE2_SANET,
+    TABLE2_TWO_STREAM,
+    TABLE3_ABLATIONS,
+    TABLE3_CLAIMS,
+    TABLE4_CENTROID,
+    TABLE4_SANET,
+    TABLE5,
+)
 from sanet.training.report import markdown_table, paper_summary, plot_accuracy_bars
-
-NOISE = ("boxes", "human", "dim")  # the scenarios of the paper's noise test
 
 MARGIN = 1.0  # percentage points: a difference smaller than this is "no change"
 HEADS4 = ("X", "Y", "theta", "action")  # the patrol heads every table shows
+HEADS5 = ("X", "Y", "Z", "theta", "action")
+NOISE = ("boxes", "human", "dim")  # the scenarios of the paper's noise test
+TARGETS = {"X": 97.0, "Y": 97.0, "theta": 97.0, "action": 95.0}  # sanet+, decoded (issue 11)
 
 
 def episodes_summary(per_episode: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
@@ -39,48 +44,68 @@ def folds_summary(
     return episodes_summary({f: per_fold[f] for f in folds if f in per_fold})
 
 
-def paired_change(full: dict[str, dict[str, float]], ablated: dict[str, dict[str, float]],
-                  head: str) -> tuple[float, float, int] | None:  # fmt: skip
+def paired_change(
+    full: dict[str, dict[str, float]], ablated: dict[str, dict[str, float]], head: str
+) -> tuple[float, float, int] | None:
     """Ablated minus full accuracy (points), mean and std over the folds both ran."""
     common = sorted(set(full) & set(ablated))
-    d = [100 * (ablated[f][head] - full[f][head]) for f in common
-         if head in full[f] and head in ablated[f]]  # fmt: skip
+    d = [
+        100 * (ablated[f][head] - full[f][head])
+        for f in common
+        if head in full[f] and head in ablated[f]
+    ]
     return (float(np.mean(d)), float(np.std(d)), len(d)) if d else None
 
 
-def robust_summaries(rob: dict[str, Any]) -> dict[str, dict[str, dict[str, float]]]:
-    """ "SA-Net noise", "Centroid occlusion", ...: mean ± std over the held-out episodes."""
-    agg = {}
-    for method, key in (("SA-Net", "sanet"), ("Centroid", "centroid")):
-        noise = {f"{s}/{e}": a for s in NOISE for e, a in rob[key][s].items()}
-        agg[f"{method} noise"] = episodes_summary(noise)
-        agg[f"{method} occlusion"] = episodes_summary(rob[key]["occlusion"])
-    return agg
+def robust_summaries(rob: dict[str, Any], key: str) -> dict[str, dict[str, dict[str, float]]]:
+    """Per test (noise, occlusion, new hallway): mean ± std over its held-out episodes."""
+    if key not in rob:
+        return {}
+    tests = {"noise": [f"patrol_{s}" for s in NOISE], "occlusion": ["patrol_occlusion"],
+             "new hallway": ["patrol_new_hallway"]}  # fmt: skip
+    out = {}
+    for test, sets in tests.items():
+        eps = {f"{s}/{e}": a for s in sets if s in rob[key] for e, a in rob[key][s].items()}
+        if eps:
+            out[test] = episodes_summary(eps)
+    return out
 
 
-def ablation_baseline(r: dict[str, Any]) -> tuple[dict[str, Any], str]:
-    """SA-Net's summary on the folds the ablations ran, and a label naming those folds."""
-    full_folds = r["sanet_patrol"].get("per_fold", {})
-    abl_folds = sorted(
-        {f for res in r["ablations"].values() for f in res.get("per_fold", {})}, key=int
-    )
-    if not (full_folds and abl_folds):
-        return r["sanet_patrol"]["summary"], "all folds"
-    return folds_summary(full_folds, abl_folds), f"folds {', '.join(abl_folds)}"
+def _step(r: dict[str, Any], name: str) -> dict[str, Any] | None:
+    return r["steps"].get(name)
+
+
+def _summ(r: dict[str, Any], name: str, key: str = "summary", mode: str | None = None):
+    s = _step(r, name)
+    if not s:
+        return None
+    if mode is not None:
+        return (s.get(key) or {}).get(mode)
+    return s.get(key)
 
 
 def write_report_plots(r: dict[str, Any], out: Path) -> None:
     """The report's bar charts, as PNGs in ``out`` (``render_report`` links those it finds)."""
-    full = r["sanet_patrol"]["summary"]
-    plots = {"typical.png": ({"SA-Net": full, "centroid": r["centroid_patrol"]["summary"],
-                              "two-stream CNN": r["two_stream_patrol"]["summary"]},
-                             "patrol, typical conditions: k-fold CV"),
-             "ablations.png": ({"SA-Net full": ablation_baseline(r)[0],
-                                **{f"w/o {a[3:]}": res["summary"] for a, res in r["ablations"].items()}},
-                               "ablations (same folds)"),
-             "robustness.png": (robust_summaries(r["robustness"]), "held-out noise and occlusion episodes")}  # fmt: skip
-    for name, (groups, title) in plots.items():
-        plot_accuracy_bars(groups, HEADS4, out / name, title)
+    groups = {
+        "SA-Net (paper net), episode split": _summ(r, "cv_patrol_paper_episode"),
+        "SA-Net (paper net), frame split": _summ(r, "cv_patrol_paper_frame"),
+        "sanet+ raw": _summ(r, "cv_patrol_plus_episode"),
+        "sanet+ decoded": _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi"),
+        "centroid": _summ(r, "centroid_patrol"),
+        "two-stream CNN": _summ(r, "two_stream_patrol"),
+    }
+    groups = {k: v for k, v in groups.items() if v}
+    if groups:
+        plot_accuracy_bars(groups, HEADS4, out / "typical.png", "patrol: k-fold CV")
+    rob = _step(r, "robustness")
+    if rob:
+        rg = {}
+        for key, name in (("sanet", "SA-Net"), ("sanet_plus_decoded", "sanet+ decoded"),
+                          ("centroid", "centroid")):  # fmt: skip
+            for test, s in robust_summaries(rob, key).items():
+                rg[f"{name}, {test}"] = s
+        if rg:
+            plot_accuracy_bars(rg, HEADS4, out / "robustness.png", "held-out episodes")
 
 
 def _image(out: Path, name: str, alt: str) -> str:
@@ -95,131 +120,247 @@ def _claim(ok: bool | None) -> str:
     return "n/a" if ok is None else ("holds" if ok else "**does not hold**")
 
 
+def _cv_rows(r: dict[str, Any], task: str, label: str) -> list[tuple]:
+    """Table 2 rows of one task: both networks, both splits, raw/balanced/decoded."""
+    rows = []
+    for step, method in (
+        (f"cv_{task}_paper_frame", "SA-Net (paper's network), frame split"),
+        (f"cv_{task}_paper_episode", "SA-Net (paper's network), episode split"),
+        (f"cv_{task}_plus_episode", "sanet+, episode split"),
+    ):
+        s = _step(r, step)
+        if not s:
+            continue
+        rows.append((label, f"{method}: accuracy", s["summary"]))
+        rows.append((label, "... balanced accuracy", s.get("summary_balanced")))
+        for mode in ("viterbi", "online"):
+            dec = (s.get("summary_decoded") or {}).get(mode)
+            if dec and "plus" in step:
+                rows.append((label, f"... decoded ({mode})", dec))
+                rows.append((label, f"... decoded ({mode}), balanced",
+                             s["summary_decoded_balanced"][mode]))  # fmt: skip
+    return rows
+
+
+def _training_lines(r: dict[str, Any]) -> list[str]:
+    lines = ["| CV | fold | epochs run (planned) | best epoch | stopped by | train min |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for name, s in r["steps"].items():
+        if not name.startswith("cv_") or not s or "training" not in s:
+            continue
+        for f, info in sorted(s["training"].items(), key=lambda kv: int(kv[0])):
+            if not info:
+                continue
+            lines.append(
+                f"| {name[3:]} | {f} | {info.get('epochs_run')} ({info.get('planned_epochs')}) | "
+                f"{info.get('best_epoch')} | {info.get('stopped_by')} | "
+                f"{(info.get('train_seconds') or 0) / 60:.1f} |"
+            )
+    return lines
+
+
+def _ablation_table(
+    r: dict[str, Any], full_step: str, variants: list[str], paper: bool
+) -> list[str]:
+    full = _step(r, full_step)
+    if not full:
+        return []
+    lines = ["| ablation | X | Y | θ | action | paper's claim |", "|---|---|---|---|---|---|"]
+    for v in variants:
+        s = _step(r, f"{full_step}_{v}")
+        if not s:
+            continue
+        cells = []
+        for h in HEADS4:
+            pc = paired_change(full.get("per_fold", {}), s.get("per_fold", {}), h)
+            cells.append("" if pc is None else f"{pc[0]:+.2f} ± {pc[1]:.2f}")
+        claim = ""
+        if paper:
+            checks = []
+            for h in TABLE3_CLAIMS[v]:
+                pc = paired_change(full.get("per_fold", {}), s.get("per_fold", {}), h)
+                checks.append(f"{h} lower: {_claim(None if pc is None else -pc[0] > MARGIN)}")
+            claim = "; ".join(checks)
+        lines.append(f"| {v} | " + " | ".join(cells) + f" | {claim} |")
+    return lines
+
+
 def render_report(r: dict[str, Any], out: Path) -> str:
     cfg = r["config"]
-    full = r["sanet_patrol"]["summary"]
-    lines = ["# SA-Net reproduction on the simulated worlds\n",
-             f"Made by `sanet reproduce` ({'--quick' if cfg['patrol_episodes'] <= 6 else 'full'}), seed {cfg['seed']}; "
-             f"{cfg['folds']}-fold CV split by episode, input size preset `{cfg['size']}`, {cfg['epochs']} epochs max. "
-             "Ours are mean ± std over folds (Tables 2-4) or over episodes (Table 5); the paper's numbers are from "
-             "its physical robots, so they are a reference, not a target to match digit for digit.\n"]  # fmt: skip
-
+    quick = cfg["patrol_episodes"] <= 6
+    lines = [
+        "# SA-Net reproduction on the simulated worlds\n",
+        f"Made by `sanet reproduce{' --quick' if quick else ''}`, seed {cfg['seed']}; "
+        f"{cfg['folds']}-fold CV, input size preset `{cfg['size']}`; every training at most "
+        f"{cfg['epochs']} epochs, {cfg['budget_min']} min of wall clock and patience "
+        f"{cfg['patience']}, loss weights `{cfg['class_weights']}`. Ours are mean ± std over "
+        "folds (Tables 2-4) or over held-out episodes (Table 5); the paper's numbers come from "
+        "its physical robots, a reference, not a target to match digit for digit. "
+        "*SA-Net (paper's network)* is the network exactly as the paper describes it; "
+        "*sanet+* is the recogniser sanet users run: the same streams given the camera "
+        "calibration, a foreground channel and motion cues, and sequence decoding.\n",
+    ]
     gen = r["generate"]
     lines.append("## Data\n")
-    lines.append("| set | episodes | frames | generation s |\n|---|---|---|---|")
+    lines.append("| set | episodes | frames (this run) | generation s |\n|---|---|---|---|")
     for name, g in gen.items():
         if isinstance(g, dict) and "written" in g:
             lines.append(
-                f"| {name} | {g['written'] + g['skipped']} | {g['frames']} (this run) | {g['seconds']:.0f} |"
+                f"| {name} | {g['written'] + g['skipped']} | {g['frames']} | {g['seconds']:.0f} |"
             )
-    lines.append(f"\nPatrol CV samples: {r['sanet_patrol'].get('num_samples')} "
-                 f"({r['sanet_patrol'].get('num_episodes')} episodes, {cfg['frames']} frames each at "
-                 f"{cfg['width']}x{cfg['height']}).\n")  # fmt: skip
+    s = _step(r, "cv_patrol_paper_episode") or {}
+    lines.append(f"\nPatrol CV samples: {s.get('num_samples')} ({s.get('num_episodes')} episodes, "
+                 f"{cfg['frames']} frames each at {cfg['width']}x{cfg['height']}, {cfg['fps']:g} Hz).\n")  # fmt: skip
 
-    lines.append("## Table 2: 5-fold cross-validation\n")
-    rows = [("Patrolling", "SA-Net (ours)", full), ("Patrolling", "SA-Net (paper)", paper_summary(PAPER_TABLE2["patrol"])),
-            ("Patrolling", "Two-stream CNN (ours)", r["two_stream_patrol"]["summary"]),
-            ("Patrolling", "Two-stream CNN (paper)", paper_summary(PAPER_TWO_STREAM["patrol"]))]  # fmt: skip
-    if "sanet_manipulation" in r:
-        rows += [("Manipulation", "SA-Net (ours)", r["sanet_manipulation"]["summary"]),
-                 ("Manipulation", "SA-Net (paper)", paper_summary(PAPER_TABLE2["manipulation"])),
-                 ("Manipulation", "Two-stream CNN (paper)", paper_summary(PAPER_TWO_STREAM["manipulation"]))]  # fmt: skip
-    lines.append(markdown_table(rows))
-    lines.append(_image(out, "typical.png", "SA-Net, centroid and two-stream CNN per head"))
+    lines.append("## Table 2: k-fold cross-validation\n")
+    rows = _cv_rows(r, "patrol", "Patrolling")
+    rows += [("Patrolling", "Two-stream CNN (ours), episode split", _summ(r, "two_stream_patrol")),
+             ("Patrolling", "SA-Net (paper, physical, frame split)", paper_summary(TABLE2_SANET["patrol"])),
+             ("Patrolling", "Two-stream CNN (paper)", paper_summary(TABLE2_TWO_STREAM["patrol"]))]  # fmt: skip
+    if cfg["manipulation_episodes"]:
+        rows += _cv_rows(r, "manipulation", "Manipulation")
+        rows += [("Manipulation", "SA-Net (paper, physical, frame split)",
+                  paper_summary(TABLE2_SANET["manipulation"])),
+                 ("Manipulation", "Two-stream CNN (paper)",
+                  paper_summary(TABLE2_TWO_STREAM["manipulation"]))]  # fmt: skip
+    lines.append(markdown_table(rows, HEADS5))
     lines.append(
-        _image(out, "cv/patrol_full/confusion.png", "SA-Net confusion matrices, all test folds")
+        "**Frame split vs episode split.** Under the paper's protocol (frame split) the test "
+        "frames' neighbours, a third of a second away and nearly the same image, are in "
+        "training: it measures how well the network fits and interpolates the recordings it "
+        "was trained on. Under the episode split every test frame comes from a recording the "
+        "model never saw: it measures recognition. The gap between the two rows is what the "
+        "paper's numbers leave unmeasured; the episode split is the one sanet reports.\n"
     )
+    lines.append(_image(out, "typical.png", "every method per head, patrol"))
+    for step in ("cv_patrol_plus_episode", "cv_patrol_paper_frame", "cv_patrol_paper_episode"):
+        st = _step(r, step)
+        if st and st.get("report"):
+            lines.append(f"- {step[3:]}: [report with learning curves and per-class recall]"
+                         f"({st['report']})")  # fmt: skip
+    lines.append(
+        "\n### Training: how long each fold trained and where its validation curve peaked\n"
+    )
+    lines += _training_lines(r)
+    lines.append("")
+
+    if cfg.get("vantage_split"):
+        lines.append("## Generalisation: leave one vantage point out\n")
+        lines.append("Trained on three vantage points, tested on the fourth (one fold each).\n")
+        rows = []
+        for step, method in (("cv_patrol_paper_vantage", "SA-Net (paper's network)"),
+                             ("cv_patrol_plus_vantage", "sanet+")):  # fmt: skip
+            st = _step(r, step)
+            if st:
+                rows.append(("Patrolling", f"{method}: accuracy", st["summary"]))
+                rows.append(("Patrolling", "... balanced", st.get("summary_balanced")))
+                if "plus" in step and st.get("summary_decoded"):
+                    rows.append(
+                        ("Patrolling", "... decoded (viterbi)", st["summary_decoded"]["viterbi"])
+                    )
+        lines.append(markdown_table(rows, HEADS4))
 
     lines.append("## Table 3: ablations (patrolling)\n")
-    full_folds = r["sanet_patrol"].get("per_fold", {})
-    same, tag = ablation_baseline(r)
-    lines.append(f"Each ablation is the same model with one switch off, trained and tested on the "
-                 f"same episodes as SA-Net ({tag} of the split).\n")  # fmt: skip
-    rows = [("Patrolling", f"SA-Net full (ours, {tag})", same)]
-    for a, res in r["ablations"].items():
-        rows.append(("Patrolling", f"w/o {a[3:]} (ours)", res["summary"]))
-        rows.append(("Patrolling", f"w/o {a[3:]} (paper)", paper_summary(PAPER_ABLATIONS[a])))
+    lines.append("Each is the full model with one part off, trained and tested on the same "
+                 f"episodes (the first {cfg['ablation_folds']} folds); change = ablated minus full, "
+                 "paired by fold, mean ± std (points); the paper's claim holds when the mean drop "
+                 f"exceeds {MARGIN:.0f} point.\n")  # fmt: skip
+    lines.append("**The paper's network:**\n")
+    lines += _ablation_table(r, "cv_patrol_paper_episode", list(cfg["ablations"]), paper=True)
+    rows = [("Patrolling", f"w/o {a[3:]} (paper)", paper_summary(TABLE3_ABLATIONS[a]))
+            for a in cfg["ablations"]]  # fmt: skip
+    lines.append("\nThe paper's own ablation rows:\n")
     lines.append(markdown_table(rows, HEADS4))
-    lines.append("Does each ablation lower the heads the paper says it lowers? Change = ablated minus "
-                 f"full, paired by fold (mean ± std); it holds if the mean drop exceeds {MARGIN:.0f} point.\n")  # fmt: skip
-    lines.append("| ablation | head | full | ablated | change | claim |\n|---|---|---|---|---|---|")
-    for a, res in r["ablations"].items():
-        for h in ABLATION_CLAIMS[a]:
-            f, v = _mean(same, h), _mean(res["summary"], h)
-            pc = paired_change(full_folds, res.get("per_fold", {}), h)
-            if pc is None and f is not None and v is not None:
-                pc = (v - f, 0.0, 0)
-            ok = None if pc is None else -pc[0] > MARGIN
-            change = "" if pc is None else f"{pc[0]:+.2f} ± {pc[1]:.2f}"
-            lines.append(f"| {a} | {h} | {f or 0:.2f} | {v or 0:.2f} | {change} | {_claim(ok)} |")
+    lines.append("**sanet+ (raw, before decoding): what each addition buys**\n")
+    lines += _ablation_table(r, "cv_patrol_plus_episode", list(cfg["plus_ablations"]), paper=False)
     lines.append("")
-    lines.append(_image(out, "ablations.png", "SA-Net and its ablations per head"))
 
-    cen = r["centroid_patrol"]["summary"]
-    lines.append("## Table 4: SA-Net vs the centroid method, typical conditions\n")
-    lines.append(markdown_table([
-        ("Patrolling", "SA-Net (ours)", full), ("Patrolling", "Centroid (ours)", cen),
-        ("Patrolling", "SA-Net (paper, physical)", paper_summary({"X": (97.23, 0.29), "Y": (98.12, 0.49),
-                                                                   "theta": (96.25, 0.67), "action": (96.16, 0.68)})),
-        ("Patrolling", "Centroid (paper, physical)", paper_summary(PAPER_CENTROID_TYPICAL)),
-    ], HEADS4))  # fmt: skip
-    det = r["centroid_patrol"].get("detection")
+    cen = _summ(r, "centroid_patrol")
+    lines.append("## Table 4: against the centroid method, typical conditions\n")
+    rows = [("Patrolling", "SA-Net (paper's network, ours)", _summ(r, "cv_patrol_paper_episode")),
+            ("Patrolling", "sanet+ decoded (ours)", _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi")),
+            ("Patrolling", "sanet+ raw (ours)", _summ(r, "cv_patrol_plus_episode")),
+            ("Patrolling", "Centroid (ours)", cen),
+            ("Patrolling", "SA-Net (paper, physical)", paper_summary(TABLE4_SANET["patrol"])),
+            ("Patrolling", "Centroid (paper, physical)", paper_summary(TABLE4_CENTROID))]  # fmt: skip
+    lines.append(markdown_table(rows, HEADS4))
+    det = (_step(r, "centroid_patrol") or {}).get("detection")
     if det and "detection" in det:
         lines.append(
             f"Centroid marker detection rate: {det['detection']['mean']:.1f}% of samples.\n"
         )
 
-    rob = r["robustness"]
-    lines.append(
-        "## Table 5: robustness (trained/calibrated on typical episodes, tested on held-out ones)\n"
-    )
-    rows = []
-    agg = robust_summaries(rob)
-    for test in ("noise", "occlusion"):
-        for method in ("SA-Net", "Centroid"):
-            rows.append((test, f"{method} (ours)", agg[f"{method} {test}"]))
-            rows.append(
-                (test, f"{method} (paper)", paper_summary(PAPER_ROBUST[f"{method} {test}"]))
-            )
-    lines.append(markdown_table(rows, HEADS4))
-    lines.append(
-        _image(
-            out, "robustness.png", "SA-Net and centroid on held-out noise and occlusion episodes"
-        )
-    )
-    lines.append("Per scenario (ours, mean over episodes):\n")
-    rows = [
-        (s, m, episodes_summary(rob[k][s]))
-        for s in rob["sanet"]
-        for m, k in (("SA-Net", "sanet"), ("Centroid", "centroid"))
-    ]
-    lines.append(markdown_table(rows, HEADS4))
-
-    lines.append("## The paper's orderings\n")
-    lines.append("| claim | ours | holds |\n|---|---|---|")
-    for h in HEADS4:
-        s, c = _mean(full, h), _mean(cen, h)
-        ok = None if s is None or c is None else s > c
+    rob = _step(r, "robustness")
+    if rob:
         lines.append(
-            f"| SA-Net above centroid on {h} (typical) | {s or 0:.2f} vs {c or 0:.2f} | {_claim(ok)} |"
+            "## Table 5: robustness (trained on the typical episodes, tested on held-out ones)\n"
         )
-    for test in ("noise", "occlusion"):
+        rows = []
+        for key, name in (("sanet", "SA-Net (paper's network)"), ("sanet_plus", "sanet+ raw"),
+                          ("sanet_plus_decoded", "sanet+ decoded"), ("centroid", "Centroid")):  # fmt: skip
+            for test, summ in robust_summaries(rob, key).items():
+                rows.append((test, f"{name} (ours)", summ))
+        for k, v in TABLE5.items():
+            rows.append((k.split()[1], f"{k.split()[0]} (paper)", paper_summary(v)))
+        lines.append(markdown_table(rows, HEADS4))
+        lines.append(
+            _image(out, "robustness.png", "held-out noise, occlusion and hallway episodes")
+        )
+
+    pen = _step(r, "penetration")
+    if pen and "skipped" not in pen:
+        lines.append("## Section 4.6: penetrating the patrol by IRL\n")
+        lines.append("| recogniser | success % (ours) | paper |\n|---|---|---|")
+        for k, v in pen.get("success", {}).items():
+            paper = PENETRATION.get(k)
+            lines.append(f"| {k} | {v['mean']:.1f} ± {v['std']:.1f} | "
+                         f"{'' if paper is None else f'{paper[0]:.1f} ± {paper[1]:.1f}'} |")  # fmt: skip
+        if pen.get("report"):
+            lines.append(f"\nFull report: [{pen['report']}]({pen['report']})\n")
+
+    lines.append("## The paper's orderings and sanet+'s targets\n")
+    lines.append("| claim | ours | holds |\n|---|---|---|")
+    plus_dec = _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi")
+    plus_raw = _summ(r, "cv_patrol_plus_episode")
+    plus_bal = _summ(r, "cv_patrol_plus_episode", "summary_decoded_balanced", "viterbi")
+    paper_ep = _summ(r, "cv_patrol_paper_episode")
+    paper_fr = _summ(r, "cv_patrol_paper_frame")
+    for h in HEADS4:
+        v = _mean(paper_fr, h)
+        lines.append(f"| paper's network, frame split, {h} >= 95 | {v or 0:.2f} | "
+                     f"{_claim(None if v is None else v >= 95)} |")  # fmt: skip
+    for h in HEADS4:
+        v = _mean(plus_dec, h)
+        lines.append(f"| sanet+ decoded {h} >= {TARGETS[h]:.0f} | {v or 0:.2f} | "
+                     f"{_claim(None if v is None else v >= TARGETS[h])} |")  # fmt: skip
+        b = _mean(plus_bal, h)
+        lines.append(f"| sanet+ decoded balanced {h} >= 90 | {b or 0:.2f} | "
+                     f"{_claim(None if b is None else b >= 90)} |")  # fmt: skip
+    for name, summ in (("sanet+ decoded", plus_dec), ("sanet+ raw", plus_raw),
+                       ("SA-Net (paper's network)", paper_ep)):  # fmt: skip
         for h in HEADS4:
-            s, c = _mean(agg[f"SA-Net {test}"], h), _mean(agg[f"Centroid {test}"], h)
+            s, c = _mean(summ, h), _mean(cen, h)
             ok = None if s is None or c is None else s > c
             lines.append(
-                f"| SA-Net above centroid on {h} under {test} | {s or 0:.2f} vs {c or 0:.2f} | {_claim(ok)} |"
+                f"| {name} above centroid on {h} | {s or 0:.2f} vs {c or 0:.2f} | {_claim(ok)} |"
             )
-    ts = _mean(r["two_stream_patrol"]["summary"], "action")
-    sa = _mean(full, "action")
+    ts, sa = _mean(_summ(r, "two_stream_patrol"), "action"), _mean(paper_ep, "action")
     lines.append(f"| SA-Net above the two-stream CNN on action | {sa or 0:.2f} vs {ts or 0:.2f} | "
                  f"{_claim(None if ts is None or sa is None else sa > ts)} |")  # fmt: skip
+    if rob:
+        for test in ("noise", "occlusion"):
+            a = robust_summaries(rob, "sanet_plus_decoded").get(test)
+            c = robust_summaries(rob, "centroid").get(test)
+            for h in HEADS4:
+                s_, c_ = _mean(a, h), _mean(c, h)
+                ok = None if s_ is None or c_ is None else s_ > c_
+                lines.append(f"| sanet+ decoded above centroid on {h} under {test} | "
+                             f"{s_ or 0:.2f} vs {c_ or 0:.2f} | {_claim(ok)} |")  # fmt: skip
 
     lines.append("\n## Wall times\n")
     for k, v in r.get("step_seconds", {}).items():
         if v is not None:
             lines.append(f"- {k}: {v / 60:.1f} min")
-    for a, res in r["ablations"].items():
-        lines.append(f"- cv ablation {a}: {res.get('seconds', 0) / 60:.1f} min")
-    lines.append(f"\nMachine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs.\n")
+    lines.append(f"\nMachine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs, "
+                 f"{r['machine']['jobs']} jobs.\n")  # fmt: skip
     return "\n".join(lines) + "\n"

@@ -1,19 +1,28 @@
-"""``sanet reproduce``: the paper's evaluation (Tables 2-5) on the simulated worlds, one command.
+"""``sanet reproduce``: the paper's evaluation (Tables 2-5, Section 4.6) on the simulated worlds.
 
-Steps (each writes its JSON under ``OUT/`` and is skipped when that JSON exists, so an
-interrupted run resumes where it stopped):
+Steps (each writes its JSON under ``OUT/steps/`` and is skipped when that JSON exists, so
+an interrupted run resumes where it stopped; CV steps also keep their finished folds):
 
-1. data: a typical patrol set, four held-out robustness sets (``boxes``, ``human``,
-   ``dim``: the paper's noise test; ``occlusion``: its 50% occlusion test) with other
-   seeds, and a manipulation set;
-2. Table 2: SA-Net k-fold CV on patrol and on manipulation; the two-stream CNN on the
-   same patrol folds (action only);
-3. Table 3: the four ablations, each a k-fold CV of the same model with one switch off;
-4. Table 4: the centroid method on the same folds (calibrated on the training folds);
-5. Table 5: SA-Net trained on all typical episodes and the centroid method calibrated
-   on them, both scored on every robustness episode (mean ± std over episodes);
-6. ``report.md`` + ``results.json``: every table with the paper's numbers beside ours,
-   the orderings the paper claims checked one by one, data sizes and wall times.
+1. data: a typical patrol set in the lab hallway, held-out robustness sets (``boxes``,
+   ``human``, ``dim``: the paper's noise test; ``occlusion``: its 50% occlusion test), a
+   held-out hallway appearance, and a manipulation set;
+2. Table 2: the paper's network (``paper``) under the paper's frame split and under the
+   episode split, and ``sanet+`` (raw and sequence-decoded) under the episode split, on
+   patrol and on manipulation; the two-stream CNN on the same patrol folds (action only);
+3. generalisation: leave one vantage point out, both networks;
+4. Table 3: the paper's four ablations, each a CV of the same model with one switch off,
+   on the first ``ablation_folds`` folds, compared paired with the full model there; and the
+   ``sanet+`` additions switched off one at a time, the same way;
+5. Table 4: the centroid method on the same folds (calibrated on the training folds);
+6. Table 5: both networks trained on all typical episodes and the centroid method
+   calibrated on them, scored on every robustness episode and on the new hallway;
+7. Section 4.6: the penetration game by IRL from what each recogniser sees (when the
+   ``lfo`` experiment is available);
+8. ``report.md`` + ``results.json``.
+
+Every training is bounded by ``budget_min`` minutes of wall clock (the epochs are planned
+after the first one) and stops early when validation stops improving for ``patience``
+epochs; the report says, per fold, how long it trained and where its curve peaked.
 """
 
 from __future__ import annotations
@@ -32,8 +41,18 @@ from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
 from sanet.training.config import ABLATIONS, RunConfig
 
 ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
+# sanet+ additions switched off one at a time (PlusConfig fields; box_geometry takes the
+# position head with it, which needs it)
+PLUS_ABLATIONS = {
+    "no_world_coords": {"world_coords": False},
+    "no_foreground": {"foreground": False},
+    "no_motion": {"motion": False},
+    "no_position_head": {"position_head": False},
+    "no_box_geometry": {"box_geometry": False, "position_head": False},
+    "no_stream_dropout": {"stream_dropout": 0.0},
+}
 
-# The lab-like hallway the main job uses: one building (appearance seed), four vantage
+# The lab-like hallway of the main job: one building (appearance seed), four vantage
 # points looking along the corridor, an observer parked at marked spots (little jitter).
 LAB_HALLWAY: dict[str, Any] = {
     "vantages": ["west_end", "east_end", "west_corner", "east_corner"],
@@ -44,6 +63,7 @@ LAB_HALLWAY: dict[str, Any] = {
     "camera_jitter": 0.02,
     "vantage_order": "cycle",  # each vantage gets its share of episodes (and of every fold)
 }
+NEW_HALLWAY_SEED = 7  # the held-out appearance: a building no training episode shows
 
 
 @dataclass
@@ -59,19 +79,25 @@ class ReproduceConfig:
     width: int = 320
     height: int = 240
     robust_episodes: int = 5  # per robustness scenario, as the paper's 5 runs each
+    appearance_episodes: int = 8  # in the held-out hallway
     manipulation_episodes: int = 20
     folds: int = 5
     size: str = "quick"
-    epochs: int = 6
+    epochs: int = 40  # at most; patience and the budget end a training sooner
+    patience: int = 6
+    budget_min: float | None = 4.0  # wall-clock minutes per training
+    class_weights: str = "inverse"
     # the ablations run on the first ``ablation_folds`` folds of the same split (the paper ran
-    # them "on a smaller data set") and are compared with SA-Net on those same folds
+    # them "on a smaller data set") and are compared with the full model on those same folds
     ablation_folds: int | None = 2
     two_stream_epochs: int = 6
     workers: int = 2
     ablations: tuple[str, ...] = tuple(ABLATIONS)
-    patrol_world: dict[str, Any] = field(
-        default_factory=lambda: dict(LAB_HALLWAY)
-    )  # every patrol set
+    plus_ablations: tuple[str, ...] = tuple(PLUS_ABLATIONS)
+    vantage_split: bool = True
+    penetration_runs: int = 30
+    penetration_sets: int = 3
+    patrol_world: dict[str, Any] = field(default_factory=lambda: dict(LAB_HALLWAY))
 
     def __post_init__(self) -> None:
         if self.patrol_episodes < self.folds:
@@ -89,11 +115,32 @@ class ReproduceConfig:
         unknown = set(self.ablations) - set(ABLATIONS)
         if unknown:
             raise ValueError(f"unknown ablations {sorted(unknown)}; known: {', '.join(ABLATIONS)}")
+        unknown = set(self.plus_ablations) - set(PLUS_ABLATIONS)
+        if unknown:
+            raise ValueError(
+                f"unknown plus_ablations {sorted(unknown)}; known: {', '.join(PLUS_ABLATIONS)}"
+            )
 
     @classmethod
     def quick(cls, seed: int = 0) -> ReproduceConfig:
-        return cls(seed=seed, patrol_episodes=6, frames=40, width=160, height=120, robust_episodes=1,
-                   manipulation_episodes=3, folds=3, epochs=1, ablation_folds=2, two_stream_epochs=1)  # fmt: skip
+        return cls(
+            seed=seed,
+            patrol_episodes=6,
+            frames=40,
+            width=160,
+            height=120,
+            robust_episodes=1,
+            appearance_episodes=2,
+            manipulation_episodes=3,
+            folds=3,
+            epochs=1,
+            budget_min=None,
+            ablation_folds=2,
+            two_stream_epochs=1,
+            plus_ablations=("no_motion",),
+            penetration_runs=2,
+            penetration_sets=1,
+        )
 
 
 class Reproduction:
@@ -106,7 +153,7 @@ class Reproduction:
         progress: bool = False,
         threads: int = 0,
     ):
-        """``threads``: torch threads per training (0 = torch's default); results do not
+        """``threads``: torch threads per training (0 = one per core); results do not
         depend on it, so it is not part of the configuration."""
         self.out, self.cfg, self.progress, self.threads = Path(out), cfg, progress, threads
         self.out.mkdir(parents=True, exist_ok=True)
@@ -118,7 +165,6 @@ class Reproduction:
                     f"{cfg_path}: {self.out} holds a run with another configuration; use another --out"
                 )
         atomic_write_json(cfg_path, asdict(cfg))
-        self.timings: dict[str, float] = {}
 
     # -- helpers ------------------------------------------------------------------------
     def _step(self, name: str, fn) -> dict[str, Any]:
@@ -131,9 +177,14 @@ class Reproduction:
         atomic_write_json(path, result)
         return result
 
-    def run_config(self, ablation: str | None = None) -> RunConfig:
-        return RunConfig.make(size=self.cfg.size, ablation=ablation, epochs=self.cfg.epochs,
-                              seed=self.cfg.seed, threads=self.threads)  # fmt: skip
+    def run_config(
+        self, arch: str = "paper", ablation: str | None = None, plus: dict | None = None
+    ) -> RunConfig:
+        c = self.cfg
+        return RunConfig.make(size=c.size, arch=arch, ablation=ablation, plus=plus, epochs=c.epochs,
+                              patience=c.patience, budget_min=c.budget_min,
+                              class_weights=c.class_weights, seed=c.seed,
+                              threads=self.threads)  # fmt: skip
 
     def data(self, name: str) -> Path:
         return self.out / "data" / name
@@ -144,20 +195,26 @@ class Reproduction:
         from sanet.sim.sensor import SensorConfig
 
         c = self.cfg
-        sets = [("patrol", "patrol", "typical", c.patrol_episodes, c.seed)]
+        hallway = dict(c.patrol_world)
+        sets = [("patrol", "patrol", "typical", c.patrol_episodes, c.seed, hallway)]
         sets += [
-            (f"patrol_{s}", "patrol", s, c.robust_episodes, c.seed + 1000 * (i + 1))
+            (f"patrol_{s}", "patrol", s, c.robust_episodes, c.seed + 1000 * (i + 1), hallway)
             for i, s in enumerate(ROBUSTNESS)
         ]
+        if c.appearance_episodes:
+            new = {**hallway, "appearance_seed": NEW_HALLWAY_SEED}
+            sets.append(("patrol_new_hallway", "patrol", "typical", c.appearance_episodes,
+                         c.seed + 9000, new))  # fmt: skip
         if c.manipulation_episodes:
             sets.append(
-                ("manipulation", "manipulation", "typical", c.manipulation_episodes, c.seed)
+                ("manipulation", "manipulation", "typical", c.manipulation_episodes, c.seed, {})
             )
         out = {}
-        for name, world, scenario, episodes, seed in sets:
-            g = GeneratorConfig(world=world, episodes=episodes, frames=c.frames, fps=c.fps, seed=seed, scenario=scenario,
+        for name, world, scenario, episodes, seed, world_cfg in sets:
+            g = GeneratorConfig(world=world, episodes=episodes, frames=c.frames, fps=c.fps,
+                                seed=seed, scenario=scenario,
                                 sensor=SensorConfig(width=c.width, height=c.height),
-                                world_config=dict(c.patrol_world) if world == "patrol" else {})  # fmt: skip
+                                world_config=world_cfg)  # fmt: skip
             out[name] = generate(
                 self.data(name),
                 g,
@@ -165,28 +222,43 @@ class Reproduction:
             )
         return out
 
-    def sanet_cv(self, dataset: str, ablation: str | None = None) -> dict[str, Any]:
+    def cv_step(
+        self, dataset: str, arch: str, split: str, variant: str | None = None
+    ) -> dict[str, Any]:
+        """One CV: ``variant`` is a paper ablation (paper) or a PLUS_ABLATIONS key (sanet+)."""
         from sanet.training.cv import cross_validate
         from sanet.training.report import write_cv_outputs
 
-        tag = f"{dataset}_{ablation or 'full'}"
+        tag = f"{dataset}_{'plus' if arch == 'sanet+' else arch}_{split}" + (
+            f"_{variant}" if variant else ""
+        )
         out = self.out / "cv" / tag
-
         only = None
-        if ablation is not None and self.cfg.ablation_folds is not None:
+        if variant is not None and self.cfg.ablation_folds is not None:
             only = list(range(self.cfg.ablation_folds))
+        if arch == "paper":
+            run = self.run_config("paper", ablation=variant)
+        else:
+            run = self.run_config("sanet+", plus=PLUS_ABLATIONS[variant] if variant else None)
+        label = ("SA-Net" if arch == "paper" else "sanet+") + (f" {variant}" if variant else "")
 
-        def run():
-            cross_validate(self.data(dataset), self.run_config(ablation), out, folds=self.cfg.folds,
-                           progress=self.progress, label=f"SA-Net {ablation or ''}".strip(),
-                           only_folds=only)  # fmt: skip
-            cv = json.loads((out / "cv.json").read_text())
+        def go():
+            res = cross_validate(self.data(dataset), run, out, folds=self.cfg.folds,
+                                 progress=self.progress, label=label, only_folds=only,
+                                 split=split)  # fmt: skip
+            cv = json.loads(res.path.read_text())
             write_cv_outputs(cv, RecordingSet(self.data(dataset)).task, out)
-            res = {k: cv[k] for k in ("summary", "num_samples", "num_episodes", "seconds")}
-            res["per_fold"] = {str(f["fold"]): f["accuracy"] for f in cv["folds"]}
-            return res
+            keys = ("summary", "summary_balanced", "summary_decoded", "summary_decoded_balanced",
+                    "num_samples", "num_episodes", "split", "split_text", "label")  # fmt: skip
+            r = {k: cv.get(k) for k in keys}
+            r["per_fold"] = {str(f["fold"]): f["accuracy"] for f in cv["folds"]}
+            r["training"] = {str(f["fold"]): f.get("info", {}) for f in cv["folds"]}
+            r["report"] = str(out.relative_to(self.out) / "report.md")
+            for f in cv["folds"]:
+                r["training"][str(f["fold"])].pop("curves", None)
+            return r
 
-        return self._step(f"cv_{tag}", run)
+        return self._step(f"cv_{tag}", go)
 
     def two_stream(self) -> dict[str, Any]:
         from sanet.data.dataset import SampleCache, build_cache
@@ -194,14 +266,12 @@ class Reproduction:
         from sanet.experiments.baselines.two_stream import TwoStreamConfig
 
         def run():
-            run_cfg = self.run_config()
-            cache = SampleCache(
-                build_cache(self.data("patrol"), run_cfg.sample, progress=self.progress)
-            )
+            cache = SampleCache(build_cache(self.data("patrol"), self.run_config().sample,
+                                            progress=self.progress))  # fmt: skip
             cfg = TwoStreamConfig(epochs=self.cfg.two_stream_epochs, seed=self.cfg.seed)
             r = two_stream_cv(self.data("patrol"), cache, self.out / "two_stream", self.cfg.folds,
                               self.cfg.seed, cfg)  # fmt: skip
-            return {"summary": r.summary}
+            return {"summary": r.summary, "summary_balanced": r.summary_balanced}
 
         return self._step("two_stream_patrol", run)
 
@@ -216,6 +286,7 @@ class Reproduction:
                             self.cfg.seed)  # fmt: skip
             rates = [f["info"]["detection_rate"] for f in r.folds]
             return {"summary": r.summary, "summary_balanced": r.summary_balanced,
+                    "per_fold": {str(f["fold"]): f["accuracy"] for f in r.folds},
                     "detection": {"detection": {"mean": 100 * float(np.mean(rates)),
                                                 "std": 100 * float(np.std(rates))}}}  # fmt: skip
 
@@ -224,42 +295,76 @@ class Reproduction:
     def robustness(self) -> dict[str, Any]:
         def run():
             from sanet.experiments.baselines import calibrate, evaluate_centroid, scoring_samples
-            from sanet.training.api import predict_dataset, train_dataset
+            from sanet.training.api import decode_dataset, predict_dataset, train_dataset
 
-            run_cfg = self.run_config()
-            model = train_dataset(
-                self.data("patrol"), run_cfg, self.out / "robust_model", progress=self.progress
-            )
             names = [p.name for p in RecordingSet(self.data("patrol")).episode_paths]
-            centroid_cfg = calibrate(self.data("patrol"), names, None, scoring_samples(self.data("patrol"),
-                                                                                       sample=run_cfg.sample))  # fmt: skip
-            out: dict[str, Any] = {"sanet": {}, "centroid": {}}
-            for s in ROBUSTNESS:
-                root = self.data(f"patrol_{s}")
-                cache, idx, probs = predict_dataset(model.model_dir, root, progress=self.progress)
-                out["sanet"][s] = per_episode_accuracy(cache, idx, probs)
-                samples = scoring_samples(root, sample=run_cfg.sample)
+            sample = self.run_config().sample
+            centroid_cfg = calibrate(self.data("patrol"), names, None,
+                                     scoring_samples(self.data("patrol"), sample=sample))  # fmt: skip
+            sets = [f"patrol_{s}" for s in ROBUSTNESS]
+            if self.cfg.appearance_episodes:
+                sets.append("patrol_new_hallway")
+            out: dict[str, Any] = {"sets": sets, "centroid": {}}
+            for arch, key in (("paper", "sanet"), ("sanet+", "sanet_plus")):
+                model = train_dataset(self.data("patrol"), self.run_config(arch),
+                                      self.out / f"robust_model_{key}", progress=self.progress)  # fmt: skip
+                out[key], out[f"{key}_decoded"] = {}, {}
+                for s in sets:
+                    cache, idx, probs = predict_dataset(
+                        model.model_dir, self.data(s), self.progress
+                    )
+                    out[key][s] = per_episode_accuracy(
+                        cache, idx, {h: p.argmax(1) for h, p in probs.items()}
+                    )
+                    dec = decode_dataset(model.model_dir, cache, idx, probs, "viterbi")
+                    out[f"{key}_decoded"][s] = per_episode_accuracy(cache, idx, dec)
+            for s in sets:
+                root = self.data(s)
+                samples = scoring_samples(root, sample=sample)
                 out["centroid"][s] = {ep: evaluate_centroid(root, centroid_cfg, [ep], samples)["accuracy"]
                                       for ep in sorted(samples)}  # fmt: skip
             return out
 
         return self._step("robustness", run)
 
+    def penetration(self) -> dict[str, Any]:
+        try:
+            from sanet.experiments.penetrate import run_penetration
+        except ImportError:
+            return {"skipped": "the penetration experiment (sanet lfo penetrate) is not installed"}
+
+        def run():
+            model = self.out / "robust_model_sanet_plus" / "model"
+            return run_penetration(self.out / "penetration", model=model, data=self.data("patrol"),
+                                   runs=self.cfg.penetration_runs, sets=self.cfg.penetration_sets,
+                                   seed=self.cfg.seed)  # fmt: skip
+
+        return self._step("penetration", run)
+
     def step_names(self) -> list[str]:
         """Every step after ``generate``, longest first (the order parallel jobs take them)."""
-        names = ["cv_patrol_full", *(f"cv_patrol_{a}" for a in self.cfg.ablations)]
-        names += ["robustness", "two_stream_patrol"]
-        if self.cfg.manipulation_episodes:
-            names.append("cv_manipulation_full")
-        return [*names, "centroid_patrol"]
+        c = self.cfg
+        names = ["cv_patrol_plus_episode", "cv_patrol_paper_episode", "cv_patrol_paper_frame"]
+        if c.vantage_split:
+            names += ["cv_patrol_plus_vantage", "cv_patrol_paper_vantage"]
+        if c.manipulation_episodes:
+            names += ["cv_manipulation_plus_episode", "cv_manipulation_paper_episode",
+                      "cv_manipulation_paper_frame"]  # fmt: skip
+        names += ["robustness"]
+        names += [f"cv_patrol_paper_episode_{a}" for a in c.ablations]
+        names += [f"cv_patrol_plus_episode_{a}" for a in c.plus_ablations]
+        return [*names, "two_stream_patrol", "centroid_patrol"]
 
     def run_step(self, name: str) -> dict[str, Any]:
         """Run (or load) one step by name."""
         if name.startswith("cv_"):
-            dataset, _, tag = name[3:].partition("_")
-            return self.sanet_cv(dataset, None if tag == "full" else tag)
+            dataset, arch, split, *variant = name[3:].split("_", 3)
+            arch = "sanet+" if arch == "plus" else arch
+            if dataset not in ("patrol", "manipulation") or arch not in ("paper", "sanet+"):
+                raise ValueError(f"unknown reproduction step {name!r}")
+            return self.cv_step(dataset, arch, split, variant[0] if variant else None)
         steps = {"robustness": self.robustness, "two_stream_patrol": self.two_stream,
-                 "centroid_patrol": self.centroid_cv}  # fmt: skip
+                 "centroid_patrol": self.centroid_cv, "penetration": self.penetration}  # fmt: skip
         if name not in steps:
             raise ValueError(f"unknown reproduction step {name!r}; known: {self.step_names()}")
         return steps[name]()
@@ -268,10 +373,14 @@ class Reproduction:
         """Build every sample cache the steps share, before parallel jobs read them."""
         from sanet.data.dataset import build_cache
 
-        for a in (None, *self.cfg.ablations):
-            build_cache(self.data("patrol"), self.run_config(a).sample, progress=self.progress)
-        if self.cfg.manipulation_episodes:
-            build_cache(self.data("manipulation"), self.run_config().sample, progress=self.progress)
+        sets = ["patrol"] + (["manipulation"] if self.cfg.manipulation_episodes else [])
+        for s in sets:
+            for arch in ("paper", "sanet+"):
+                build_cache(self.data(s), self.run_config(arch).sample, progress=self.progress)
+        for a in self.cfg.ablations:
+            build_cache(
+                self.data("patrol"), self.run_config(ablation=a).sample, progress=self.progress
+            )
 
     def run_all(self, jobs: int = 1) -> Path:
         """Every step, then the report. ``jobs`` > 1 runs that many steps at once in
@@ -290,21 +399,11 @@ class Reproduction:
                 for fut in futures:
                     fut.result()  # re-raises a failed step's error here
         steps = {n: self.run_step(n) for n in self.step_names()}  # loads what the jobs wrote
-        results: dict[str, Any] = {"generate": gen, "sanet_patrol": steps["cv_patrol_full"]}
-        if self.cfg.manipulation_episodes:
-            results["sanet_manipulation"] = steps["cv_manipulation_full"]
-        results["two_stream_patrol"] = steps["two_stream_patrol"]
-        results["centroid_patrol"] = steps["centroid_patrol"]
-        results["ablations"] = {a: steps[f"cv_patrol_{a}"] for a in self.cfg.ablations}
-        results["robustness"] = steps["robustness"]
-        results["config"] = asdict(self.cfg)
+        steps["penetration"] = self.run_step("penetration")  # after the robustness models
+        results: dict[str, Any] = {"generate": gen, "steps": steps, "config": asdict(self.cfg)}
         results["machine"] = {"platform": platform.platform(), "cpus": os.cpu_count(), "jobs": jobs}
         results["wall_seconds_this_invocation"] = time.time() - t0
-        results["step_seconds"] = {
-            k: v.get("seconds")
-            for k, v in results.items()
-            if isinstance(v, dict) and "seconds" in v
-        }
+        results["step_seconds"] = {k: v.get("seconds") for k, v in steps.items()}
         atomic_write_json(self.out / "results.json", results)
         from sanet.experiments.report import render_report, write_report_plots
 
@@ -325,7 +424,7 @@ def _pool_step(out: str, cfg: ReproduceConfig, name: str) -> str:
 
 
 def per_episode_accuracy(
-    cache, idx: np.ndarray, probs: dict[str, np.ndarray]
+    cache, idx: np.ndarray, labels: dict[str, np.ndarray]
 ) -> dict[str, dict[str, float]]:
     """Accuracy per head of every episode of a cache: episode -> head -> accuracy."""
     out: dict[str, dict[str, float]] = {}
@@ -333,7 +432,7 @@ def per_episode_accuracy(
     for e in np.unique(eps):
         sel = eps == e
         out[cache.episode_names[int(e)]] = {
-            h: float(np.mean(p[sel].argmax(1) == cache.targets(h)[idx][sel]))
-            for h, p in probs.items()
+            h: float(np.mean(np.asarray(p)[sel] == cache.targets(h)[idx][sel]))
+            for h, p in labels.items()
         }
     return out
