@@ -78,7 +78,12 @@ class PerSample(torch.utils.data.Dataset):
 def train_variant(
     v: Variant, cache: SampleCache, train: np.ndarray, run: RunConfig, epochs: int, seed: int
 ) -> tuple[float, SANetModule]:
-    """Train ``epochs`` epochs; returns (samples/s over all steps but the first, module)."""
+    """Train ``epochs`` epochs; returns (samples/s, module).
+
+    The rate is the batch size over the median time of a step (data fetch, conversion and
+    augmentation included; the first step, which sets up oneDNN, excluded): on a shared
+    machine the median is far less moved by other processes than the total time.
+    """
     torch.manual_seed(seed)
     run = replace(
         run,
@@ -103,9 +108,10 @@ def train_variant(
     opt = torch.optim.AdamW(module.model.parameters(), lr=v.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, module.schedule)
     autocast = torch.autocast("cpu", dtype=torch.bfloat16) if v.bf16 else contextlib.nullcontext()
-    n, t0 = 0, None
+    per_sample = []
     for epoch in range(epochs):
         ds.epoch = epoch
+        t0 = time.perf_counter()
         for batch in dl:
             with autocast:
                 loss, _, _ = module.compute_loss(batch)
@@ -113,11 +119,10 @@ def train_variant(
             loss.backward()
             opt.step()
             sched.step()
-            if t0 is None:
-                t0 = time.perf_counter()  # the first step (allocation, oneDNN set-up) is not timed
-            else:
-                n += len(batch["index"])
-    return n / (time.perf_counter() - t0), module
+            t1 = time.perf_counter()
+            per_sample.append((t1 - t0) / len(batch["index"]))
+            t0 = time.perf_counter()  # the next fetch is part of the next step
+    return 1.0 / float(np.median(per_sample[1:])), module
 
 
 def scores(module: SANetModule, cache: SampleCache, idx: np.ndarray) -> dict[str, tuple]:

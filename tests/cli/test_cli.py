@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from sanet.cli.main import main
+from sanet.tasks import PATROL
 
 
 def test_inspect_summary_and_sheet(synthetic_dataset, tmp_path, capsys):
@@ -37,6 +38,9 @@ def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch
     )
     ev = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
     assert ev["samples"] == 144 and set(ev["accuracy"]) >= {"X", "Y", "theta", "action"}
+    assert set(ev["balanced"]) >= {"X", "theta", "action"} and ev["decode"] == "viterbi"
+    assert set(ev["decoded"]) == {"X", "Y", "theta", "action"}
+    assert "viterbi:" in capsys.readouterr().out
     pred = tmp_path / "p.jsonl"
     assert main(["predict", str(run / "model"), str(synthetic_dataset), "--out", str(pred)]) == 0
     lines = [json.loads(x) for x in pred.read_text().splitlines()]
@@ -47,6 +51,24 @@ def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch
         "turn_right",
     )
     assert np.isclose(sum(lines[0]["probs_action"]), 1.0, atol=1e-4)
+    assert lines[0]["action_decoded"] in PATROL.actions and "X_decoded" in lines[0]
+
+
+def test_sanet_plus_trains_and_predicts(synthetic_dataset, tmp_path, monkeypatch):
+    import sanet.cli.common as common
+
+    monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
+    run = tmp_path / "plus"
+    argv = ["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
+            "--arch", "sanet+", "--plus", "geo_dim=8", "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    cfg = json.loads((run / "model" / "config.json").read_text())
+    assert cfg["model"]["plus"]["geo_dim"] == 8 and cfg["extra"]["run"]["sample"]["calibrated"]
+    pred = tmp_path / "p.csv"
+    assert main(["predict", str(run / "model"), str(synthetic_dataset), "--out", str(pred)]) == 0
+    assert "theta_decoded" in pred.read_text().splitlines()[0]
+    assert main([*argv[:3], str(tmp_path / "bad"), *argv[4:], "--plus", "wings=2"]) == 2
+    assert not (tmp_path / "bad").exists()
 
 
 @pytest.mark.parametrize("argv", [["train", "x"], ["cv", "x", "--out", "o", "--ablation", "bogus"]])

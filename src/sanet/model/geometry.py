@@ -103,7 +103,9 @@ class GeometryEncoder(nn.Module):
 
     MOTION_SCALE = 0.03  # metres: motions much smaller than this give little evidence
 
-    def __init__(self, task: TaskSpec, num_features: int, seq_len: int, dim: int) -> None:
+    def __init__(
+        self, task: TaskSpec, num_features: int, seq_len: int, dim: int, change: int = 0
+    ) -> None:
         super().__init__()
         self.grid = GridFrame(task)
         size = torch.ones(3)
@@ -123,7 +125,7 @@ class GeometryEncoder(nn.Module):
         self.register_buffer("axis_mask", mask, persistent=False)
         self.num_directions = len(dirs)
         pairs = seq_len * (seq_len - 1) // 2
-        width = seq_len * 20 + pairs * (4 + self.num_directions)
+        width = seq_len * 20 + pairs * (4 + self.num_directions) + change
         self.mlp = nn.Sequential(
             nn.Linear(width, 2 * dim), nn.ReLU(inplace=True), nn.Linear(2 * dim, dim),
             nn.ReLU(inplace=True),
@@ -144,6 +146,10 @@ class GeometryEncoder(nn.Module):
         """``(B, n_directions)`` evidence of the motion from the first to the last frame."""
         return self._pairs(geo.float())[1][-1]
 
+    def speeds(self, geo: Tensor) -> Tensor:
+        """``(B, pairs)`` distance (dm) the median point moved between each pair of frames."""
+        return torch.cat([f[:, -1:] for f in self._pairs(geo.float())[0]], dim=1)
+
     def _pairs(self, geo: Tensor) -> tuple[list[Tensor], list[Tensor]]:
         """Per frame pair (i < j): [dx, dy, dz (dm), speed] and the direction evidence."""
         pv = geo[..., P_VALID]
@@ -160,7 +166,9 @@ class GeometryEncoder(nn.Module):
                 feats.append(torch.cat([10 * d, 10 * norm], 1))
         return feats, evidence
 
-    def forward(self, geo: Tensor) -> Tensor:
+    def forward(self, geo: Tensor, change: Tensor | None = None) -> Tensor:
+        """``change``: optional ``(B, k)`` appearance-change features (see
+        :func:`appearance_change`)."""
         geo = geo.float()
         pv, fv = geo[..., P_VALID : P_VALID + 1], geo[..., F_VALID : F_VALID + 1]
         point = self.grid(geo[..., POINT]) / self.size * pv
@@ -170,8 +178,29 @@ class GeometryEncoder(nn.Module):
         cam = self.grid(geo[..., CAMERA]) / self.size
         steps = torch.cat([point, raw, floor, geo[..., 8:17], cam], dim=-1)  # (B, T, 20)
         feats, evidence = self._pairs(geo)
-        x = torch.cat([steps.flatten(1), *feats, *evidence], dim=1)
-        return self.mlp(x)
+        parts = [steps.flatten(1), *feats, *evidence]
+        if change is not None:
+            parts.append(change.float())
+        return self.mlp(torch.cat(parts, dim=1))
+
+
+def appearance_change(crops: Tensor, max_depth: float) -> Tensor:
+    """How much the expert's pixels change between consecutive crops: ``(B, 2 (T-1))``.
+
+    Per frame pair: the mean absolute RGB change over the foreground of the later crop
+    (x20: a still robot gives about 0.15, one turning on the spot 0.7, one driving 1.3 on
+    the simulated patrol), and the mean absolute depth change (decimetres) where both
+    crops have a reading. A turn on the spot moves no point of the track but changes the
+    robot's look; a stop changes neither.
+    """
+    rgb, depth, fg = crops[:, :, :3].float(), crops[:, :, 3].float(), crops[:, :, 4].float()
+    d_rgb = (rgb[:, 1:] - rgb[:, :-1]).abs().mean(2)  # (B, T-1, h, w)
+    both = ((depth[:, 1:] > 0) & (depth[:, :-1] > 0)).float() * fg[:, 1:]
+    d_depth = (depth[:, 1:] - depth[:, :-1]).abs() * max_depth * 10
+    mask = fg[:, 1:]
+    rgb_change = (d_rgb * mask).sum((2, 3)) / mask.sum((2, 3)).clamp_min(1.0)
+    depth_change = (d_depth * both).sum((2, 3)) / both.sum((2, 3)).clamp_min(1.0)
+    return torch.cat([20 * rgb_change, depth_change.clamp_max(10.0)], dim=1)
 
 
 def soft_one_hot(p: Tensor, n: int, sigma: float) -> Tensor:

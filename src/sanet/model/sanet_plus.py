@@ -9,7 +9,9 @@ changes is what they see and what the heads are told::
         |                                           |
     coordinate stream (paper)                 crop encoder -> orientation / action streams (paper)
         |                                           |
-    geometry (B,T,G): median foreground point, floor contact, validity, box; their motion
+    geometry (B,T,G): median foreground point, floor contact, validity, box; their motion;
+      and how much the expert's pixels change between crops (a turn on the spot changes its
+      look but moves no point)
       -> GeometryEncoder MLP = f_geo ---------------+--> every head's fusion
       -> position head: continuous (x, y[, z]) in grid units = the median foreground point
            (else the floor contact) + a learnt correction (regressed, smooth L1)
@@ -34,6 +36,7 @@ from sanet.model.geometry import (
     NUM_GEOMETRY,
     GeometryEncoder,
     WorldCoordinates,
+    appearance_change,
     pixel_coordinates,
     soft_one_hot,
 )
@@ -78,7 +81,8 @@ class SANetPlus(SANet):
         state_dim = self.coordinate.num_features + self.orientation.num_features + geo
         self.action = ActionStream(config, state_dim, sizes["action"])
         if plus.box_geometry:
-            self.geometry = GeometryEncoder(task, NUM_GEOMETRY, config.time_steps, geo)
+            change = 2 * (config.time_steps - 1) if plus.motion and plus.foreground else 0
+            self.geometry = GeometryEncoder(task, NUM_GEOMETRY, config.time_steps, geo, change)
         if plus.position_head:
             self.position = nn.Sequential(
                 fc(geo, config.fc_dim, 0.0), nn.Linear(config.fc_dim, task.ndim)
@@ -89,6 +93,13 @@ class SANetPlus(SANet):
         if plus.box_geometry:  # motion evidence straight into the head it names
             self.motion_head = "theta" if task.motion == "planar" else "action"
             self.motion_scale = nn.Parameter(torch.tensor(4.0))
+            # and a linear read of "how far did it move, how much did its look change" into
+            # the action logits: a turn on the spot changes the look but not the position
+            t = config.time_steps
+            n_in = t * (t - 1) // 2 + (2 * (t - 1) if plus.motion and plus.foreground else 0)
+            self.activity = nn.Linear(n_in, sizes["action"])
+            nn.init.zeros_(self.activity.weight)
+            nn.init.zeros_(self.activity.bias)
 
     # -- inputs -----------------------------------------------------------------------
     def _channels(self, x: Tensor, K: Tensor, pose: Tensor) -> Tensor:
@@ -128,7 +139,12 @@ class SANetPlus(SANet):
         feats["orientation"] = self.orientation.forward_features(enc)  # (B, fc_dim)
         feats["motion"] = self.action.forward_features(enc)  # (B, F*h''*w'')
         if self.plus.box_geometry:
-            feats["geometry"] = self.geometry(geometry)  # (B, geo_dim)
+            change = None
+            if self.plus.motion and self.plus.foreground:  # how much the robot's look changes
+                change = appearance_change(crops, self.plus.max_depth)  # (B, 2 (T-1))
+            feats["geometry"] = self.geometry(geometry, change)  # (B, geo_dim)
+            speeds = self.geometry.speeds(geometry)  # (B, pairs)
+            feats["activity"] = speeds if change is None else torch.cat([speeds, change], 1)
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
         return feats
@@ -167,6 +183,7 @@ class SANetPlus(SANet):
         if "motion_evidence" in feats:  # heading (planar) or action (cartesian) from the motion
             k = self.motion_head
             logits[k] = logits[k] + self.motion_scale * feats["motion_evidence"]
+            logits["action"] = logits["action"] + self.activity(feats["activity"])
         out.update({k: logits[k] for k in self.heads})
         return out
 
