@@ -14,13 +14,15 @@ which gives the network's float inputs: RGB in ``[0, 1]``, depth in metres divid
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
-import torch
 
 from sanet.detection.crop import Box, CropConfig, crop_sequence, mask_others, resize_depth
+
+if TYPE_CHECKING:
+    import torch
 
 
 @dataclass(frozen=True)
@@ -126,21 +128,34 @@ def build_sample(
     }
 
 
-def to_tensors(sample: dict[str, np.ndarray], max_depth: float) -> dict[str, torch.Tensor]:
-    """Network inputs of one compact sample (or a batch of them, leading dims kept).
+def to_arrays(sample: dict[str, np.ndarray], max_depth: float) -> dict[str, np.ndarray]:
+    """The network inputs of one compact sample (or a batch), as float32 numpy arrays.
 
-    Returns the model's inputs by name (``SANet.input_names``): ``frame (..., 4, H, W)``
-    and ``crops (..., T, 4, h, w)`` float32. Every caller passes them on as
-    ``model(**inputs)``, so a model variant with more inputs needs no caller changes.
+    The one place where compact samples become the model's named inputs
+    (``SANet.input_names``): ``frame (..., 4, H, W)`` and ``crops (..., T, 4, h, w)``.
+    ONNX Runtime is fed these directly (no torch in the process); :func:`to_tensors`
+    wraps them for PyTorch.
     """
-    scale = 1.0 / (max_depth * 1000.0)  # mm -> fraction of max_depth
+    scale = np.float32(1.0 / (max_depth * 1000.0))  # mm -> fraction of max_depth
 
-    def rgbd(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
-        c = torch.from_numpy(np.ascontiguousarray(rgb)).float().div_(255.0)
-        d = torch.from_numpy(depth.astype(np.float32)).mul_(scale).clamp_(0.0, 1.0)
-        return torch.cat([c.movedim(-1, -3), d.unsqueeze(-3)], dim=-3)
+    def rgbd(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        c = np.ascontiguousarray(rgb).astype(np.float32) / np.float32(255.0)
+        d = np.clip(depth.astype(np.float32) * scale, 0.0, 1.0)
+        return np.concatenate([np.moveaxis(c, -1, -3), d[..., None, :, :]], axis=-3)
 
     return {
         "frame": rgbd(sample["frame_rgb"], sample["frame_depth"]),
         "crops": rgbd(sample["crop_rgb"], sample["crop_depth"]),
     }
+
+
+def to_tensors(sample: dict[str, np.ndarray], max_depth: float) -> dict[str, torch.Tensor]:
+    """Network inputs of one compact sample (or a batch of them, leading dims kept).
+
+    Returns the model's inputs by name (``SANet.input_names``): ``frame (..., 4, H, W)``
+    and ``crops (..., T, 4, h, w)`` float32, made by :func:`to_arrays`. Every caller passes
+    them on as ``model(**inputs)``, so a model variant with more inputs needs no caller changes.
+    """
+    import torch  # here, so that the ONNX Runtime path never loads torch (~600 MB RSS)
+
+    return {k: torch.from_numpy(v) for k, v in to_arrays(sample, max_depth).items()}

@@ -28,16 +28,19 @@ import json
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from sanet.data.dataset import BoxSource, gt_boxes
 from sanet.data.samples import SampleConfig, build_sample
 from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou, valid_box
 from sanet.detection.crop import Box, median_background
 from sanet.detection.metrics import run_detector
 from sanet.detection.tracking import IoUTracker, TrackerConfig, track_episode
+
+if TYPE_CHECKING:  # sanet.data.dataset loads torch; the live path (ExpertStream) must not
+    from sanet.data.dataset import BoxSource
 
 TRACK_BONUS = 0.5  # added to the IoU of a (detection, expert) pair that agrees with the track
 
@@ -115,6 +118,8 @@ def detector_box_source(
     :func:`expert_boxes` statistics are appended to it.
     """
 
+    from sanet.data.dataset import gt_boxes
+
     def source(episode) -> dict[int, np.ndarray]:
         dets, _ = run_detector(detector, episode, use_background)
         boxes, s = expert_boxes(
@@ -167,6 +172,8 @@ def make_detector(
 def box_source(spec: str, **kwargs) -> tuple[BoxSource, str]:
     """A box source for ``build_cache`` and its cache name, from ``"gt"``, ``"mog2"`` or a
     detector checkpoint folder (``kwargs`` go to :func:`detector_box_source`)."""
+    from sanet.data.dataset import gt_boxes
+
     if spec == "gt":
         return gt_boxes, "gt"
     det, name = make_detector(spec)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import importlib.util
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,22 +27,29 @@ INPUT_NAMES = ("frame", "crops")
 def export_onnx(
     model: SANet,
     path: str | os.PathLike,
-    example_inputs: tuple[Tensor, Tensor],
+    example_inputs: tuple[Tensor, ...] | Mapping[str, Tensor],
     opset: int = 17,
     dynamo: bool | None = None,
 ) -> Path:
     """Export ``model`` (in eval mode) to a single ``.onnx`` file at ``path``.
 
+    The graph's inputs are named like ``model.input_names`` (so ONNX Runtime is fed by
+    name, whatever inputs a model variant takes).
+
     Args:
-        example_inputs: ``(frame, crops)`` of any batch size; the batch axis is dynamic.
+        example_inputs: the inputs in ``model.input_names`` order, or a dict keyed by them,
+            of any batch size; the batch axis is dynamic.
         dynamo: force the exporter; ``None`` picks dynamo when onnxscript is installed.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if dynamo is None:
         dynamo = importlib.util.find_spec("onnxscript") is not None
+    names = tuple(getattr(model, "input_names", INPUT_NAMES))
+    if isinstance(example_inputs, Mapping):
+        example_inputs = tuple(example_inputs[n] for n in names)
     heads = list(model.heads)
-    dynamic_axes = {name: {0: "batch"} for name in (*INPUT_NAMES, *heads)}
+    dynamic_axes = {name: {0: "batch"} for name in (*names, *heads)}
     kwargs = {"external_data": False} if dynamo else {}
     was_training = model.training
     model.eval()
@@ -53,7 +60,7 @@ def export_onnx(
                 model,
                 tuple(example_inputs),
                 str(path),
-                input_names=list(INPUT_NAMES),
+                input_names=list(names),
                 output_names=heads,
                 dynamic_axes=dynamic_axes,
                 opset_version=opset,

@@ -1,102 +1,134 @@
-"""The recognition pipeline on raw RGB-D frames: detect -> track -> crop/mask -> SA-Net -> labels.
+"""Offline paths over the streaming runtime: ``sanet stream`` and ``sanet predict FRAMES``.
 
-One :class:`Pipeline` serves recordings on disk (:func:`predict_folder`) and live
-streams alike: feed it frames with :meth:`Pipeline.step`, get one :class:`Prediction`
-per tracked expert. A frame where no expert is found (or the first ``T - 1`` frames,
-before a sequence exists) yields an empty list: "not found", never a made-up state.
+:func:`run_recordings` feeds recordings (see :mod:`sanet.runtime.sources`) frame by
+frame through one :class:`~sanet.runtime.stream.StreamRuntime`, optionally paced at
+their recorded rate, and hands each result to a callback. :func:`stream_to_files`
+writes the JSONL results (and an annotated video); :func:`predict_folder` gives the
+rows of ``sanet predict`` for a folder of raw frames.
 
-A folder of frames is ``rgb/*.png`` (8-bit colour) and ``depth/*.png`` (16-bit mm,
-0 = invalid), paired by sorted file name, with an optional ``background/rgb.png`` and
-``background/depth.png`` of the empty scene (else the temporal median of the first
-frames stands in for it).
+A frame the runtime cannot use stops an offline run with its error (the CLI exits 2);
+files already written stay as they were (see :mod:`sanet.runtime.output`).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from pathlib import Path
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
-import numpy as np
-import torch
+from sanet.runtime.output import JsonlWriter, VideoWriter, annotate
+from sanet.runtime.schema import FrameResult, jsonl_records
+from sanet.runtime.sources import Recording, SourceFrame, open_source
+from sanet.runtime.stream import RuntimeConfig, StreamRuntime
 
-from sanet.data.format import DataFormatError, read_png
-from sanet.data.samples import to_tensors
-from sanet.detection.crop import median_background
-from sanet.detection.source import ExpertStream, make_detector
-from sanet.model.io import load_checkpoint
-from sanet.model.sanet import SANet
-from sanet.training.api import run_config_of
+OnResult = Callable[[Recording, SourceFrame, FrameResult], None]
 
 
 @dataclass
-class Prediction:
-    """SA-Net's recognition of one tracked expert in one frame."""
+class RunSummary:
+    """What an offline run did: frame and expert counts, latency percentiles, lag."""
 
-    track_id: int | None
-    box: tuple[int, int, int, int]
-    detection_score: float
-    labels: dict[str, int]  # head -> class index
-    probs: dict[str, np.ndarray]  # head -> class probabilities
+    frames: int = 0
+    found: int = 0
+    experts: int = 0
+    latencies_ms: list[float] = field(default_factory=list)
+    max_lag_s: float = 0.0  # with realtime pacing: how far processing fell behind
 
+    def percentile(self, q: float) -> float:
+        if not self.latencies_ms:
+            return float("nan")
+        s = sorted(self.latencies_ms)
+        return s[min(len(s) - 1, round(q / 100 * (len(s) - 1)))]
 
-class Pipeline:
-    """Frames in, per-expert state-action predictions out (see module docstring)."""
-
-    def __init__(self, model_dir: str | os.PathLike, detector: str = "mog2", background=None):
-        self.model, self.task, _, _ = load_checkpoint(model_dir)
-        self.model: SANet = self.model.eval()
-        self.sample_cfg = run_config_of(model_dir).sample
-        det, self.detector_name = make_detector(detector)
-        self.stream = ExpertStream(det, self.sample_cfg, background)
-
-    def reset(self, background=None) -> None:
-        self.stream.reset(background)
-
-    @torch.no_grad()
-    def step(self, rgb: np.ndarray, depth_mm: np.ndarray) -> list[Prediction]:
-        result = self.stream.step(rgb, depth_mm)
-        if not result.found:
-            return []
-        samples = [inp.sample for inp in result.inputs]
-        batch = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
-        logits = self.model(**to_tensors(batch, self.sample_cfg.max_depth))
-        probs = {h: torch.softmax(v, 1).numpy() for h, v in logits.items()}
-        return [
-            Prediction(
-                inp.track_id,
-                tuple(int(v) for v in inp.box),
-                float(inp.score),
-                {h: int(p[i].argmax()) for h, p in probs.items()},
-                {h: p[i] for h, p in probs.items()},
-            )  # fmt: skip
-            for i, inp in enumerate(result.inputs)
-        ]
-
-
-def frame_pairs(folder: str | os.PathLike) -> list[tuple[Path, Path]]:
-    """(rgb, depth) PNG paths of a frame folder, paired by sorted name."""
-    folder = Path(folder)
-    rgb = sorted((folder / "rgb").glob("*.png"))
-    depth = sorted((folder / "depth").glob("*.png"))
-    if not rgb:
-        raise DataFormatError(f"{folder}/rgb: no PNG frames (expected rgb/*.png and depth/*.png)")
-    if [p.stem for p in rgb] != [p.stem for p in depth]:
-        raise DataFormatError(
-            f"{folder}: rgb/ and depth/ must hold the same file names ({len(rgb)} vs {len(depth)})"
+    def line(self) -> str:
+        med = statistics.median(self.latencies_ms) if self.latencies_ms else float("nan")
+        return (
+            f"{self.frames} frames, {self.found} with experts ({self.experts} expert results); "
+            f"latency median {med:.1f} ms, p95 {self.percentile(95):.1f} ms"
         )
-    return list(zip(rgb, depth, strict=True))
 
 
-def folder_background(folder: str | os.PathLike, pairs: list[tuple[Path, Path]], n: int = 30):
-    """The folder's stored background, else the temporal median of its first ``n`` frames."""
-    bg = Path(folder) / "background"
-    if (bg / "rgb.png").exists():
-        return read_png(bg / "rgb.png", "rgb"), read_png(bg / "depth.png", "depth")
-    step = max(1, len(pairs) // n)
-    return median_background(
-        [(read_png(r, "rgb"), read_png(d, "depth")) for r, d in pairs[::step][:n]]
-    )
+def run_recordings(
+    runtime: StreamRuntime,
+    recordings: list[Recording],
+    on_result: OnResult,
+    every: int = 1,
+    realtime: bool = False,
+) -> RunSummary:
+    """Run every recording through ``runtime`` (a fresh stream each), results to ``on_result``.
+
+    ``every``: use every n-th frame (the model's training rate; 10 for a 30 Hz recording of
+    a 3 Hz model). ``realtime``: wait until each frame's recorded time, as a live camera
+    would deliver it (``max_lag_s`` reports how far processing fell behind).
+    """
+    if every < 1:
+        raise ValueError(f"every must be >= 1, got {every}")
+    summary = RunSummary()
+    for rec in recordings:
+        runtime.start(rec.name, rec.camera, rec.background)
+        t_wall = t_rec = None
+        for f in rec.frames(every):
+            if realtime:
+                now = time.perf_counter()
+                if t_wall is None:
+                    t_wall, t_rec = now, f.stamp
+                wait = (f.stamp - t_rec) - (now - t_wall)
+                if wait > 0:
+                    time.sleep(wait)
+                summary.max_lag_s = max(summary.max_lag_s, -wait)
+            result = runtime.process(f.rgb, f.depth, f.stamp, f.index)
+            summary.frames += 1
+            summary.found += result.found
+            summary.experts += len(result.experts)
+            summary.latencies_ms.append(result.latency_ms)
+            on_result(rec, f, result)
+    return summary
+
+
+def stream_to_files(
+    config: RuntimeConfig,
+    source: str | os.PathLike,
+    out: str | os.PathLike,
+    video: str | os.PathLike | None = None,
+    every: int = 1,
+    realtime: bool = False,
+    calibration: str | os.PathLike | None = None,
+    fps: float = 30.0,
+    episodes: list[str] | None = None,
+    overwrite: bool = False,
+    log=print,
+) -> RunSummary:
+    """``sanet stream``: results of a source as JSONL at ``out`` (and an annotated ``video``)."""
+    recordings = open_source(source, calibration, fps, episodes)
+    runtime = StreamRuntime(config, log=log)
+    writer = JsonlWriter(out, overwrite)
+    vid = None
+    try:
+        if video is not None:
+            rates = [
+                len(r) / max(r.stamps[-1] - r.stamps[0], 1e-6) for r in recordings if len(r) > 1
+            ]
+            vid = VideoWriter(video, (rates[0] if rates else fps) / every, overwrite)
+
+        def on_result(rec: Recording, f: SourceFrame, r: FrameResult) -> None:
+            writer.write(jsonl_records(runtime.task, r))
+            if vid is not None:
+                vid.write(annotate(f.rgb, r, runtime.task))
+
+        summary = run_recordings(runtime, recordings, on_result, every, realtime)
+    except BaseException as e:
+        kept = writer.abort()
+        if vid is not None:
+            vid.abort()
+        if isinstance(e, ValueError):
+            raise type(e)(f"{e} ({writer.lines} result lines so far kept in {kept})") from e
+        raise
+    writer.commit()
+    if vid is not None:
+        vid.commit()
+    return summary
 
 
 def predict_folder(
@@ -104,6 +136,8 @@ def predict_folder(
     folder: str | os.PathLike,
     detector: str = "mog2",
     every: int = 1,
+    backend: str = "onnx",
+    threads: int = 1,
 ) -> list[dict]:
     """Predictions for every frame of a folder: one row per (frame, tracked expert), and one
     ``found: False`` row for a frame where no expert was recognised.
@@ -112,26 +146,28 @@ def predict_folder(
     t-2, t-1, t are consecutive frames *at the rate it was trained on* (3 Hz for the
     simulated sets), so a 30 Hz recording is read with ``every=10``.
     """
-    if every < 1:
-        raise ValueError(f"every must be >= 1, got {every}")
-    pairs = frame_pairs(folder)
-    pipe = Pipeline(model_dir, detector, folder_background(folder, pairs))
-    names = {"theta": pipe.task.orientations, "action": pipe.task.actions}
-    rows = []
-    for i, (r, d) in list(enumerate(pairs))[::every]:
-        preds = pipe.step(read_png(r, "rgb"), read_png(d, "depth"))
-        if not preds:
-            rows.append({"frame": i, "file": r.name, "found": False})
-        for p in preds:
+    recordings = open_source(folder)
+    runtime = StreamRuntime(
+        RuntimeConfig(str(model_dir), detector, backend, threads), log=lambda *_: None
+    )
+    names = {"theta": runtime.task.orientations, "action": runtime.task.actions}
+    rows: list[dict] = []
+
+    def on_result(rec: Recording, f: SourceFrame, r: FrameResult) -> None:
+        if not r.found:
+            rows.append({"frame": f.index, "file": f.name, "found": False})
+        for e in r.experts:
             row = {
-                "frame": i,
-                "file": r.name,
+                "frame": f.index,
+                "file": f.name,
                 "found": True,
-                "track_id": p.track_id,
-                "box": list(p.box),
+                "track_id": e.track_id,
+                "box": list(e.box),
             }
-            for h, c in p.labels.items():
+            for h, c in e.labels.items():
                 row[h] = names[h][c] if h in names else c
-                row[f"p_{h}"] = round(float(p.probs[h][c]), 6)
+                row[f"p_{h}"] = round(float(e.probs[h][c]), 6)
             rows.append(row)
+
+    run_recordings(runtime, recordings, on_result, every)
     return rows

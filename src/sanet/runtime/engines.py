@@ -1,0 +1,142 @@
+"""Inference backends of the runtime: SA-Net and the detector on ONNX Runtime or eager PyTorch.
+
+Both SA-Net engines take the model's named inputs as float32 numpy arrays (from
+:func:`sanet.data.samples.to_arrays`, batch first: several experts of one frame are one
+call) and return per-head class probabilities. ONNX Runtime is the default; eager
+PyTorch is the reference (tests compare the two) and a fallback (``backend="eager"``).
+The ONNX engine feeds the session by input name and never imports torch.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from sanet.detection.base import Detector
+from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
+
+BACKENDS = ("onnx", "eager")
+
+
+def softmax(logits: np.ndarray) -> np.ndarray:
+    z = logits - logits.max(axis=1, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=1, keepdims=True)
+
+
+class SANetEngine(Protocol):
+    """Named inputs ``{name: (B, ...) float32}`` in, ``{head: (B, classes)}`` probabilities out."""
+
+    heads: tuple[str, ...]
+    input_names: tuple[str, ...]
+
+    def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]: ...
+
+
+def _check_names(inputs: dict[str, np.ndarray], wanted: tuple[str, ...], what: str) -> None:
+    missing = [n for n in wanted if n not in inputs]
+    if missing:
+        raise ValueError(f"{what} needs inputs {list(wanted)}; missing {missing}")
+
+
+def ort_session(path: str | os.PathLike, threads: int):
+    """A CPU ONNX Runtime session with ``threads`` intra-op threads (0: its default)."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    if threads > 0:
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+
+
+class OnnxEngine:
+    """SA-Net exported to ONNX (see :mod:`sanet.runtime.onnx_cache`), on ONNX Runtime."""
+
+    def __init__(self, path: str | os.PathLike, info: ModelInfo, threads: int = 1):
+        self.path = Path(path)
+        self.session = ort_session(self.path, threads)
+        self.input_names = tuple(i.name for i in self.session.get_inputs())
+        outs = tuple(o.name for o in self.session.get_outputs())
+        if set(outs) != set(info.heads):
+            raise ValueError(f"{self.path}: outputs {outs} are not the model's heads {info.heads}")
+        self.heads = info.heads
+
+    def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        _check_names(inputs, self.input_names, str(self.path))
+        feeds = {n: np.ascontiguousarray(inputs[n], dtype=np.float32) for n in self.input_names}
+        outs = self.session.run(list(self.heads), feeds)
+        return {h: softmax(o) for h, o in zip(self.heads, outs, strict=True)}
+
+
+class EagerEngine:
+    """The checkpoint's ``SANet`` in eager PyTorch (loads torch)."""
+
+    def __init__(self, info: ModelInfo, threads: int = 1):
+        import torch
+
+        from sanet.model.io import load_checkpoint
+
+        if threads > 0:
+            torch.set_num_threads(threads)
+        self.model = load_checkpoint(info.path)[0].eval()
+        self.heads = tuple(self.model.heads)
+        self.input_names = tuple(self.model.input_names)
+
+    def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        import torch
+
+        _check_names(inputs, self.input_names, "SANet")
+        with torch.inference_mode():
+            logits = self.model(**{n: torch.from_numpy(inputs[n]) for n in self.input_names})
+            return {h: torch.softmax(v, 1).numpy() for h, v in logits.items()}
+
+
+def make_engine(info: ModelInfo, backend: str = "onnx", threads: int = 1, log=print) -> SANetEngine:
+    """The SA-Net engine for ``backend`` (``"onnx"`` exports on first use)."""
+    if backend == "eager":
+        return EagerEngine(info, threads)
+    if backend != "onnx":
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    from sanet.runtime.onnx_cache import sanet_onnx
+
+    return OnnxEngine(sanet_onnx(info.path, log=log), info, threads)
+
+
+def make_detector(spec: str, backend: str = "onnx", threads: int = 1, log=print) -> Detector:
+    """A detector for the runtime: ``"mog2"`` or a trained detector folder.
+
+    A trained detector runs its cached ONNX export under ``backend="onnx"`` and the
+    torchvision network otherwise. A SA-Net folder given as the detector is refused.
+    """
+    if spec == "mog2":
+        from sanet.detection.mog2 import BackgroundSubtractionDetector
+
+        return BackgroundSubtractionDetector()
+    path = Path(spec)
+    if not path.is_dir():
+        raise FileNotFoundError(f"detector {spec!r}: not 'mog2' or a detector checkpoint folder")
+    if not is_detector_checkpoint(path):
+        raise ValueError(
+            f"{path}: not a detector checkpoint (a SA-Net model?); expected a folder written by "
+            "sanet detector train, or 'mog2'"
+        )
+    if backend == "eager":
+        from sanet.detection.trained import load_detector
+
+        return load_detector(path)
+    from sanet.detection.export import OnnxDetector
+    from sanet.detection.trained import read_detector_config
+    from sanet.runtime.onnx_cache import detector_onnx
+
+    return OnnxDetector(detector_onnx(path, log=log), read_detector_config(path)[0], threads)
+
+
+def detector_frame_size(detector: Detector) -> tuple[int, int] | None:
+    """(H, W) a trained detector expects (its training size), ``None`` for any size."""
+    cfg = getattr(detector, "config", None)
+    size = getattr(cfg, "image_size", None)
+    return tuple(size) if size is not None and hasattr(cfg, "arch") else None

@@ -1,0 +1,182 @@
+"""The runtime's result schema (versioned): what ``sanet stream`` writes and the ROS 2 node publishes.
+
+Schema ``sanet.result/1``. ``sanet stream --out FILE.jsonl`` writes **one JSON line per
+frame and expert** (a frame where no expert was recognised gets one line with
+``found: false``); the ROS 2 node publishes **one message per processed frame**
+(std_msgs/String) whose ``experts`` list holds the same expert records. Field by field:
+
+Frame fields (on every JSONL line, and at the top of a ROS message):
+
+``schema``         ``"sanet.result/1"``; a reader should check the part before the slash
+                   and refuse a major version it does not know.
+``source``         the stream's name (episode name, folder name, ROS colour topic).
+``frame``          index of the frame in its source (folder/episode frame number; for ROS,
+                   the count of colour/depth pairs received).
+``stamp``          seconds: the recording's time of the frame, or the ROS header stamp.
+``found``          whether any expert was recognised in the frame.
+``reason``         when ``found`` is false: ``"history"`` (fewer than T frames seen),
+                   ``"background"`` (still learning the empty scene) or ``"no_expert"``.
+``latency_ms``     time from the frame entering the runtime to its results (detection,
+                   tracking, crops/masks, SA-Net); ROS messages add ``age_ms``, the time
+                   from the header stamp to publishing, and ``dropped``, the frames
+                   skipped so far because recognition was busy.
+
+Expert fields (JSONL: on the same line; ROS: each entry of ``experts``):
+
+``track_id``       the tracker's id for this expert (stable while it stays in view).
+``box``            ``[x1, y1, x2, y2]`` pixels of the frame (x2, y2 exclusive).
+``detection_score`` the detector's confidence in [0, 1].
+``heads``          per head (``X``, ``Y``[, ``Z``], ``theta``, ``action``, ``dX``...):
+                   ``{"label": L, "index": i, "p": p, "probs": [...]}``. ``index`` is the
+                   class index, ``p`` its probability, ``probs`` every class's probability
+                   (6 decimals); ``label`` is the class name for ``theta`` and ``action``,
+                   the grid cell for ``X``/``Y``/``Z`` and the signed cell offset
+                   (expert minus observer) for ``dX``/``dY``/``dZ``.
+``decoded``        the sequence decoder's labels for this track, or ``null`` when no decoder
+                   runs: ``{"frame": f, "labels": {head: label}}``, where ``frame`` may lag
+                   behind the current one (a bounded-lag decoder settles older frames).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sanet.tasks.spec import TaskSpec
+
+SCHEMA = "sanet.result"
+SCHEMA_VERSION = 1
+SCHEMA_ID = f"{SCHEMA}/{SCHEMA_VERSION}"
+REASONS = ("history", "background", "no_expert")
+
+
+@dataclass
+class Decoded:
+    """A sequence decoder's output for one track: labels of ``frame`` (which may lag)."""
+
+    frame: int
+    labels: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"frame": int(self.frame), "labels": dict(self.labels)}
+
+
+@dataclass
+class ExpertResult:
+    """One recognised expert in one frame."""
+
+    track_id: int | None
+    box: tuple[int, int, int, int]
+    detection_score: float
+    probs: dict[str, np.ndarray]  # head -> class probabilities
+    decoded: Decoded | None = None
+
+    @property
+    def labels(self) -> dict[str, int]:
+        """Head -> class index of the most probable class."""
+        return {h: int(p.argmax()) for h, p in self.probs.items()}
+
+
+@dataclass
+class FrameResult:
+    """Everything the runtime says about one frame."""
+
+    source: str
+    frame: int
+    stamp: float
+    experts: list[ExpertResult] = field(default_factory=list)
+    reason: str | None = None  # why nothing was found (see REASONS)
+    latency_ms: float = 0.0
+    timings_ms: dict[str, float] = field(default_factory=dict)  # per stage, not serialised
+
+    @property
+    def found(self) -> bool:
+        return bool(self.experts)
+
+
+def class_label(task: TaskSpec, head: str, index: int) -> Any:
+    """The human reading of a class: a name (theta, action), a cell or a signed offset."""
+    if head == "theta":
+        return task.orientations[index]
+    if head == "action":
+        return task.actions[index]
+    if head.startswith("d") and head in task.relative_heads:
+        n = task.grid_shape[task.relative_heads.index(head)]
+        return index - (n - 1)
+    return index
+
+
+def expert_record(task: TaskSpec, e: ExpertResult) -> dict[str, Any]:
+    heads = {}
+    for h, p in e.probs.items():
+        i = int(p.argmax())
+        heads[h] = {
+            "label": class_label(task, h, i),
+            "index": i,
+            "p": round(float(p[i]), 6),
+            "probs": [round(float(v), 6) for v in p],
+        }
+    return {
+        "track_id": e.track_id,
+        "box": [int(v) for v in e.box],
+        "detection_score": round(float(e.detection_score), 6),
+        "heads": heads,
+        "decoded": e.decoded.to_dict() if e.decoded is not None else None,
+    }
+
+
+def _frame_fields(r: FrameResult) -> dict[str, Any]:
+    d: dict[str, Any] = {
+        "schema": SCHEMA_ID,
+        "source": r.source,
+        "frame": int(r.frame),
+        "stamp": round(float(r.stamp), 6),
+        "found": r.found,
+    }
+    if not r.found:
+        d["reason"] = r.reason or "no_expert"
+    d["latency_ms"] = round(float(r.latency_ms), 3)
+    return d
+
+
+def jsonl_records(task: TaskSpec, r: FrameResult) -> list[dict[str, Any]]:
+    """The JSONL lines of a frame: one per expert, or one ``found: false`` line."""
+    base = _frame_fields(r)
+    if not r.found:
+        return [base]
+    return [{**base, **expert_record(task, e)} for e in r.experts]
+
+
+def frame_message(task: TaskSpec, r: FrameResult, **extra: Any) -> dict[str, Any]:
+    """The ROS message of a frame: frame fields, ``extra`` (age_ms, dropped) and ``experts``."""
+    return {**_frame_fields(r), **extra, "experts": [expert_record(task, e) for e in r.experts]}
+
+
+def check_record(d: dict[str, Any]) -> None:
+    """Raise ValueError naming the field if ``d`` is not a valid ``sanet.result/1`` line or message."""
+    schema = d.get("schema")
+    if not isinstance(schema, str) or schema.split("/")[0] != SCHEMA:
+        raise ValueError(f"schema: expected {SCHEMA_ID!r}, got {schema!r}")
+    if schema != SCHEMA_ID:
+        raise ValueError(f"schema: version {schema!r} is not {SCHEMA_ID!r}")
+    for k, t in (("source", str), ("frame", int), ("stamp", (int, float)), ("found", bool)):
+        if not isinstance(d.get(k), t):
+            raise ValueError(f"{k}: expected {t}, got {d.get(k)!r}")
+    experts = d["experts"] if "experts" in d else ([d] if d["found"] else [])
+    if not d["found"] and d.get("reason") not in REASONS:
+        raise ValueError(f"reason: expected one of {REASONS}, got {d.get('reason')!r}")
+    for e in experts:
+        box = e.get("box")
+        if not (isinstance(box, list) and len(box) == 4 and box[2] > box[0] and box[3] > box[1]):
+            raise ValueError(f"box: expected [x1, y1, x2, y2] with x2 > x1, y2 > y1, got {box!r}")
+        heads = e.get("heads")
+        if not isinstance(heads, dict) or not heads:
+            raise ValueError("heads: expected a non-empty object")
+        for h, v in heads.items():
+            probs = v.get("probs", [])
+            if not probs or abs(sum(probs) - 1.0) > 1e-3 or v.get("index") != int(np.argmax(probs)):
+                raise ValueError(f"heads.{h}: probs must sum to 1 and index be their argmax")
+        if "decoded" not in e:
+            raise ValueError("decoded: missing (null when no decoder runs)")
