@@ -20,6 +20,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("sanet.cli.predict", "per-frame predictions with class probabilities"),
     "reproduce": ("sanet.cli.reproduce", "the paper's evaluation (Tables 2-5) on simulated data"),
     "detector": ("sanet.cli.detector", "train and evaluate expert detectors"),
+    "stream": ("sanet.cli.stream", "the streaming runtime on a recorded source, to JSONL/video"),
+    "ros2": ("sanet.cli.ros2", "the ROS 2 recognition node and an episode replayer"),
 }
 
 

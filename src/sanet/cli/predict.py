@@ -25,6 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--every", type=int, default=1,
                    help="for frame folders: use every N-th frame, to match the rate the model was "
                         "trained at (simulated sets: 3 Hz, so 10 for a 30 Hz recording)")  # fmt: skip
+    p.add_argument(
+        "--eager", action="store_true", help="for frame folders: eager PyTorch, not ONNX Runtime"
+    )
 
 
 def run(a: argparse.Namespace) -> int:
@@ -40,7 +43,8 @@ def run(a: argparse.Namespace) -> int:
         return 0
     from sanet.runtime.pipeline import predict_folder
 
-    rows = predict_folder(a.model, a.data, a.detector, every=a.every)
+    backend = "eager" if a.eager else "onnx"
+    rows = predict_folder(a.model, a.data, a.detector, every=a.every, backend=backend)
     if fmt == "jsonl":
         atomic_write_text(a.out, "".join(json.dumps(r) + "\n" for r in rows))
     else:

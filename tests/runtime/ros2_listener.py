@@ -1,0 +1,62 @@
+"""A subscriber process for the ROS 2 tests: record the node's results and markers as JSON lines.
+
+Run as ``python ros2_listener.py OUT --results TOPIC --markers TOPIC --seconds S``; each
+line is ``{"topic", "t" (wall receive time), ...}`` with the parsed result message or a
+summary of the MarkerArray. It writes a ``{"ready": true}`` line once subscribed, and
+stops after ``--seconds`` or on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("out")
+    p.add_argument("--results", default="/sanet/results")
+    p.add_argument("--markers", default="/sanet/markers")
+    p.add_argument("--seconds", type=float, default=60.0)
+    a = p.parse_args()
+    rclpy.init()
+    node = rclpy.create_node("sanet_test_listener")
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    with open(a.out, "w", buffering=1) as out:
+
+        def on_result(m):
+            out.write(
+                json.dumps({"topic": "results", "t": time.time(), "msg": json.loads(m.data)}) + "\n"
+            )
+
+        def on_markers(m):
+            types = [int(x.type) for x in m.markers]
+            texts = [x.text for x in m.markers if x.text]
+            out.write(
+                json.dumps({"topic": "markers", "t": time.time(), "types": types, "texts": texts})
+                + "\n"
+            )
+
+        node.create_subscription(String, a.results, on_result, qos)
+        node.create_subscription(MarkerArray, a.markers, on_markers, qos)
+        out.write(json.dumps({"ready": True}) + "\n")
+        t_end = time.monotonic() + a.seconds
+        try:
+            while time.monotonic() < t_end and rclpy.ok():
+                rclpy.spin_once(node, timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+    node.destroy_node()
+    if rclpy.ok():
+        rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()
