@@ -33,6 +33,11 @@ want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "setup: installing sanet and its dependencies into .venv (a few minutes the first time)"
   .venv/bin/python -m pip install -q --upgrade pip
-  .venv/bin/python -m pip install -q -e ".[dev]"
+  # the ros2 extra (the ROS 2 node and its tests) where its wheels exist for this Python;
+  # elsewhere the ROS tests skip and say why
+  if ! .venv/bin/python -m pip install -q -e ".[dev,ros2]"; then
+    echo "setup: the ros2 extra did not install; installing without it (ROS tests will skip)" >&2
+    .venv/bin/python -m pip install -q -e ".[dev]"
+  fi
   echo "$want" >"$stamp"
 fi

@@ -2,7 +2,8 @@
 
 Run as ``python ros2_listener.py OUT --results TOPIC --markers TOPIC --seconds S``; each
 line is ``{"topic", "t" (wall receive time), ...}`` with the parsed result message or a
-summary of the MarkerArray. It writes a ``{"ready": true}`` line once subscribed, and
+summary of the MarkerArray. It writes a ``{"ready": true}`` line (and prints ``listener ready``) once the
+node's results publisher is discovered, and
 stops after ``--seconds`` or on SIGINT/SIGTERM.
 """
 
@@ -37,17 +38,23 @@ def main() -> None:
             )
 
         def on_markers(m):
-            types = [int(x.type) for x in m.markers]
-            texts = [x.text for x in m.markers if x.text]
-            out.write(
-                json.dumps({"topic": "markers", "t": time.time(), "types": types, "texts": texts})
-                + "\n"
-            )
+            rec = {
+                "topic": "markers",
+                "t": time.time(),
+                "types": [int(x.type) for x in m.markers],
+                "actions": [int(x.action) for x in m.markers],
+                "texts": [x.text for x in m.markers if x.text],
+            }
+            out.write(json.dumps(rec) + "\n")
 
         node.create_subscription(String, a.results, on_result, qos)
         node.create_subscription(MarkerArray, a.markers, on_markers, qos)
-        out.write(json.dumps({"ready": True}) + "\n")
         t_end = time.monotonic() + a.seconds
+        while node.count_publishers(a.results) < 1 and time.monotonic() < t_end:
+            rclpy.spin_once(node, timeout_sec=0.05)  # the node is up: its results will arrive
+        time.sleep(0.3)
+        out.write(json.dumps({"ready": True}) + "\n")
+        print("listener ready", flush=True)
         try:
             while time.monotonic() < t_end and rclpy.ok():
                 rclpy.spin_once(node, timeout_sec=0.1)
