@@ -28,3 +28,17 @@ def test_an_onnx_stream_runs_without_torch(tiny_model, frames):
         "assert sum(r['found'] for r in rows) == 24, rows\n"
     )
     assert loaded_after(code) == []
+
+
+def test_a_trained_detector_on_onnx_runs_without_torch(tiny_model, tiny_detector, episode):
+    code = (
+        "from sanet.data.format import Episode\n"
+        "from sanet.runtime import RuntimeConfig, StreamRuntime\n"
+        f"cfg = RuntimeConfig({str(tiny_model)!r}, {str(tiny_detector)!r}, max_experts=2)\n"
+        "rt = StreamRuntime(cfg)\n"
+        f"ep = Episode({str(episode)!r})\n"
+        "rt.start(ep.name, ep.camera, ep.background())\n"
+        "rs = [rt.process(ep.rgb(t), ep.depth_mm(t), float(t)) for t in range(4)]\n"
+        "assert rs[-1].found, rs[-1]\n"
+    )
+    assert loaded_after(code) == []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
 import pytest
 
 from sanet.model import SANet
@@ -83,3 +84,28 @@ def test_a_read_only_checkpoint_caches_in_the_user_cache(tmp_path, monkeypatch):
         assert sanet_onnx(m, log=lambda *_: None) == path and path.is_file()
     finally:
         m.chmod(0o755)
+
+
+@pytest.mark.slow
+def test_a_trained_detector_runs_from_its_cached_export(tiny_detector, tiny_model, episode):
+    from sanet.data.format import Episode
+    from sanet.detection.trained import load_detector
+    from sanet.runtime import RuntimeConfig, StreamRuntime
+    from sanet.runtime.checkpoint import detector_digest
+    from sanet.runtime.onnx_cache import detector_onnx
+
+    logs = []
+    path = detector_onnx(tiny_detector, log=logs.append)
+    assert logs == [] and detector_digest(tiny_detector) in path.name  # cached, not redone
+    ep = Episode(episode)
+    rgb, depth = ep.rgb(0), ep.depth_mm(0)
+    eager = load_detector(tiny_detector)
+    eager.min_score = 0.0
+    onnx = StreamRuntime(RuntimeConfig(str(tiny_model), str(tiny_detector)))._det.detector
+    onnx.min_score = 0.0
+    want, got = eager.detect(rgb, depth), onnx.detect(rgb, depth)
+    assert len(got) == len(want) == 20  # max_detections of an untrained net at threshold 0
+    # the same scores (ties among an untrained net's boxes may come in another order)
+    np.testing.assert_allclose(
+        sorted(d.score for d in got), sorted(d.score for d in want), atol=1e-4
+    )

@@ -15,13 +15,12 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from sanet.detection.base import Detection, Frame
 from sanet.detection.trained import (
     TrainedDetector,
     TrainedDetectorConfig,
-    frame_tensor,
+    frame_array,
     read_detector_config,
     to_detections,
 )
@@ -29,16 +28,23 @@ from sanet.detection.trained import (
 ONNX_NAME = "model.onnx"
 
 
-class _Flat(torch.nn.Module):
-    """``(1, C, H, W)`` tensor in, ``(boxes, scores)`` out: an exportable signature."""
+def _flat(model):
+    """``(1, C, H, W)`` tensor in, ``(boxes, scores)`` out: an exportable signature.
 
-    def __init__(self, model: torch.nn.Module):
-        super().__init__()
-        self.model = model
+    Built on demand: :class:`OnnxDetector` runs without torch.
+    """
+    import torch
 
-    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.model([image[0]])[0]
-        return out["boxes"], out["scores"]
+    class _Flat(torch.nn.Module):
+        def __init__(self, model: torch.nn.Module):
+            super().__init__()
+            self.model = model
+
+        def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            out = self.model([image[0]])[0]
+            return out["boxes"], out["scores"]
+
+    return _Flat(model)
 
 
 def export_onnx(
@@ -50,12 +56,14 @@ def export_onnx(
     raises ``ValueError`` if the scores differ by more than 1e-4 or the boxes by more than
     0.01 px. Raises ``RuntimeError`` if the exporter fails.
     """
+    import torch
+
     path = Path(path)
     if path.is_dir() or path.suffix != ".onnx":
         path = path / ONNX_NAME
     cfg = detector.config
     h, w = cfg.image_size
-    flat = _Flat(detector.model).eval()
+    flat = _flat(detector.model).eval()
     g = torch.Generator().manual_seed(seed)
     example = torch.rand(1, cfg.in_chans, h, w, generator=g)
     tmp = path.with_name(path.name + ".tmp")
@@ -127,6 +135,6 @@ class OnnxDetector:
                 f"the ONNX detector was exported for {self.config.image_size} frames, "
                 f"got {rgb.shape[:2]}"
             )
-        x = frame_tensor(rgb, depth, self.config).numpy()[None]
+        x = frame_array(rgb, depth, self.config)[None]
         boxes, scores = self.session.run(None, {"image": x})
         return to_detections(boxes, scores, self.min_score, rgb.shape[:2])

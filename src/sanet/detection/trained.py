@@ -35,16 +35,16 @@ import os
 from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file
-from torch import nn
 
 from sanet.detection.base import Detection, Frame
-from sanet.model.io import write_checkpoint_folder
+
+if TYPE_CHECKING:  # torch is imported where it is used: ONNX Runtime detection runs without it
+    import torch
+    from torch import nn
 
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
@@ -115,6 +115,7 @@ class TrainedDetectorConfig:
 
 def _mobilenet(width_mult: float) -> nn.Module:
     """MobileNetV3-Large from scratch with the reduced tail (as torchvision does without weights)."""
+    from torch import nn
     from torchvision.models import mobilenet_v3_large
 
     norm = partial(nn.BatchNorm2d, eps=0.001, momentum=0.03)
@@ -125,6 +126,9 @@ def _mobilenet(width_mult: float) -> nn.Module:
 
 def _widen_input(model: nn.Module, in_chans: int) -> nn.Module:
     """Give the first convolution ``in_chans`` inputs; the extra ones start as the RGB mean."""
+    import torch
+    from torch import nn
+
     if in_chans == 3:
         return model
     for name, conv in model.named_modules():
@@ -145,6 +149,7 @@ def _widen_input(model: nn.Module, in_chans: int) -> nn.Module:
 
 
 def build_ssdlite(cfg: TrainedDetectorConfig) -> nn.Module:
+    from torch import nn
     from torchvision.models.detection import _utils as det_utils
     from torchvision.models.detection.anchor_utils import DefaultBoxGenerator
     from torchvision.models.detection.ssd import SSD
@@ -174,6 +179,8 @@ def build_ssdlite(cfg: TrainedDetectorConfig) -> nn.Module:
 
 def _last_block_per_stride(features: nn.Sequential, strides: tuple[int, ...]) -> list[int]:
     """Index of the last block of ``features`` at each output stride (found by a dry run)."""
+    import torch
+
     x = torch.zeros(1, 3, 64, 64)
     last: dict[int, int] = {}
     with torch.no_grad():
@@ -220,17 +227,26 @@ def build_model(cfg: TrainedDetectorConfig) -> nn.Module:
     return BUILDERS[cfg.arch](cfg)
 
 
-def frame_tensor(
+def frame_array(
     rgb: np.ndarray, depth: np.ndarray | None, cfg: TrainedDetectorConfig
-) -> torch.Tensor:
-    """The network input ``(C, H, W)`` float in [0, 1] of one frame (depth in mm)."""
-    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
+) -> np.ndarray:
+    """The network input ``(C, H, W)`` float32 in [0, 1] of one frame (depth in mm)."""
+    x = np.moveaxis(np.ascontiguousarray(rgb).astype(np.float32) / np.float32(255.0), -1, 0)
     if cfg.in_chans == 4:
         if depth is None:
             raise ValueError("this detector takes RGB-D input; depth is missing")
-        d = torch.from_numpy(depth.astype(np.float32)).div_(cfg.max_depth * 1000.0).clamp_(0, 1)
-        x = torch.cat([x, d[None]], dim=0)
-    return x
+        d = np.clip(depth.astype(np.float32) / np.float32(cfg.max_depth * 1000.0), 0, 1)
+        x = np.concatenate([x, d[None]], axis=0)
+    return np.ascontiguousarray(x)
+
+
+def frame_tensor(
+    rgb: np.ndarray, depth: np.ndarray | None, cfg: TrainedDetectorConfig
+) -> torch.Tensor:
+    """:func:`frame_array` as a tensor, for the PyTorch network."""
+    import torch
+
+    return torch.from_numpy(frame_array(rgb, depth, cfg))
 
 
 def to_detections(
@@ -264,9 +280,11 @@ class TrainedDetector:
     def reset(self, background: Frame | None = None) -> None:
         """Stateless: nothing to reset."""
 
-    @torch.no_grad()
     def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
-        out = self.model([frame_tensor(rgb, depth, self.config)])[0]
+        import torch
+
+        with torch.no_grad():
+            out = self.model([frame_tensor(rgb, depth, self.config)])[0]
         return to_detections(
             out["boxes"].numpy(), out["scores"].numpy(), self.min_score, rgb.shape[:2]
         )
@@ -285,6 +303,8 @@ def save_detector(
     path = Path(path_dir)
     meta = {"format_version": FORMAT_VERSION, "kind": "sanet-detector",
             "detector": config.to_dict(), "extra": extra or {}}  # fmt: skip
+    from sanet.model.io import write_checkpoint_folder
+
     return write_checkpoint_folder(path, model, meta)
 
 
@@ -317,6 +337,8 @@ def load_detector(path_dir: str | os.PathLike, **overrides: Any) -> TrainedDetec
         config = replace(config, **overrides)
     except (TypeError, ValueError) as e:
         raise ValueError(f"invalid detector config override {overrides}: {e}") from e
+    from safetensors.torch import load_file
+
     try:
         state = load_file(str(wfile))
     except (SafetensorError, OSError) as e:

@@ -50,6 +50,9 @@ def ort_session(path: str | os.PathLike, threads: int):
     if threads > 0:
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+    # no busy-waiting between runs: the cores are shared with the camera driver, the ROS
+    # executor and (on the project's machines) other jobs
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
 
 
