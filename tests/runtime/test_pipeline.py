@@ -96,3 +96,14 @@ def test_bad_sources_and_models_are_clear_errors(tiny_model, frames, tmp_path, c
     argv = ["stream", str(tiny_model), str(frames), "--out", out, "--calibration", str(cal)]
     assert main(argv) == 2
     assert "has T_world_camera but no intrinsics" in capsys.readouterr().err
+
+
+def test_realtime_paces_a_folder_at_its_frame_rate(tiny_model, frames, tmp_path, capsys):
+    import time
+
+    out = tmp_path / "r.jsonl"
+    t0 = time.perf_counter()
+    argv = ["stream", str(tiny_model), str(frames), "--out", str(out), "--realtime", "--fps", "20"]
+    assert main(argv) == 0
+    assert time.perf_counter() - t0 >= 13 / 20  # 14 frames at 20 Hz take 0.65 s at least
+    assert "paced at the recorded rate" in capsys.readouterr().out

@@ -193,6 +193,19 @@ def test_wrong_encodings_are_named_and_good_frames_go_on(ros, tiny_model, episod
     assert len(got) == 14 and sum(m["found"] for m in got) == 12
 
 
+def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, episode):
+    start_node(ros, tiny_model, episode, "--frame-stride", "3")
+    summary = ros.replay(str(episode), "--rate", "30", "--loops", "2")
+    assert summary["published"] == 28 and summary["rate"] > 25
+    time.sleep(0.5)
+    ros.stop()
+    got = [r["msg"] for r in ros.results()]
+    # every third pair, none dropped (best-effort transport may lose the odd pair itself)
+    assert [m["frame"] for m in got] == list(range(0, 3 * len(got), 3)) and len(got) >= 9
+    assert got[-1]["dropped"] == 0 and got[-1]["pairs"] >= 26
+    assert max(m["age_ms"] for m in got) < 500
+
+
 def rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
