@@ -52,7 +52,10 @@ def cache_path(checkpoint: str | os.PathLike, prefix: str, digest: str) -> Path:
     return root / "onnx" / name
 
 
-def _remove_stale(path: Path, prefix: str) -> None:
+def _remove_stale(path: Path, prefix: str, checkpoint: str | os.PathLike) -> None:
+    """Delete the folder's exports of earlier weights (not in the shared user cache)."""
+    if path.parent != Path(checkpoint):
+        return
     for old in path.parent.glob(f"{prefix}-*.onnx*"):
         if old.name not in (path.name, path.name + ".json"):
             old.unlink(missing_ok=True)
@@ -149,7 +152,7 @@ def sanet_onnx(model_dir: str | os.PathLike, log=print) -> Path:
         export_sanet(model_dir, path)
     else:
         _export_in_child(["sanet", str(model_dir), str(path)])
-    _remove_stale(path, "sanet")
+    _remove_stale(path, "sanet", model_dir)
     return path
 
 
@@ -178,7 +181,7 @@ def detector_onnx(det_dir: str | os.PathLike, log=print) -> Path:
         export_detector(det_dir, path)
     else:
         _export_in_child(["detector", str(det_dir), str(path)])
-    _remove_stale(path, "detector")
+    _remove_stale(path, "detector", det_dir)
     return path
 
 
