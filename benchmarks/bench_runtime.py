@@ -8,12 +8,12 @@ detects (MOG2 or a trained SSDlite), tracks, cuts crops and masks, runs SA-Net o
 experts of the frame in one call, and the node's JSON message is made and written
 ("publish"). Per case it reports the per-frame latency (median, p95, p99) over the frames
 where an expert was recognised, ONNX Runtime and eager PyTorch measured in the same run
-on the same frames (their ratio, end to end and SA-Net alone), the PNG decoding a
+on the same frames, taking turns frame by frame (their ratio, end to end and SA-Net alone), the PNG decoding a
 recorded folder adds instead, and the peak RSS of a ``sanet stream`` process.
 
 SA-Net is randomly initialised (seeded) at each size: its cost does not depend on its
-weights. The trained detector *is* trained (a few epochs on the generated frames), since
-its box decoding and NMS depend on what it outputs. "1 expert" is the runtime with
+weights. The trained detector *is* trained (``--detector-epochs`` on the generated frames,
+operating point 0.1), since its box decoding and NMS depend on what it outputs. "1 expert" is the runtime with
 ``max_experts=1`` (the observed-robot count) on the same two-patroller frames.
 
 ``--quick`` (under 3 minutes) measures the headline case (1 expert, 320x240, MOG2, the
@@ -44,6 +44,7 @@ from sanet.runtime.stream import RuntimeConfig, StreamRuntime
 
 SIZES = {"paper": ((240, 320), (100, 150)), "quick": ((120, 160), (50, 75))}
 RESOLUTIONS = {"320x240": (320, 240), "640x480": (640, 480)}
+SSD_THRESHOLD = 0.1
 
 
 def sanet(*args: str) -> None:
@@ -105,18 +106,22 @@ def make_detector(work: Path, data: Path, res: str, epochs: int) -> Path:
 
     out = work / f"ssdlite-{res}"
     if not (out / "config.json").exists():
-        cfg = DetectorTrainConfig(epochs=epochs, max_images=120, val_fraction=0.0, seed=0)
-        _, m = train_detector(data, TrainedDetectorConfig(), cfg, out, log=lambda *_: None)
+        cfg = DetectorTrainConfig(epochs=epochs, max_images=80, val_fraction=0.0, seed=0)
+        # a briefly trained net scores lower than a converged one: its operating point is
+        # lowered so that it reports boxes as the converged detector would
+        det_cfg = TrainedDetectorConfig(score_threshold=SSD_THRESHOLD)
+        _, m = train_detector(data, det_cfg, cfg, out, log=lambda *_: None)
         print(f"  trained ssdlite {res}: {epochs} epochs in {m['train_seconds']:.0f} s")
     return out
 
 
-def measure(cfg: RuntimeConfig, data: Path, loops: int, out: Path) -> dict:
-    """Per-frame latencies (ms) of the live path over ``loops`` passes of episode 0.
+def measure(cfgs: dict[str, RuntimeConfig], data: Path, loops: int, out: Path) -> dict:
+    """Per-frame latencies (ms) of the live path, for each config, over ``loops`` passes.
 
     Frames arrive as a camera driver publishes them (bgr8 colour, 16UC1 depth buffers) and
     are decoded with the node's own conversion; the result is published as the node's
-    JSON message, written to a file.
+    JSON message, written to a file. The configs' runtimes take turns frame by frame (in
+    alternating order), so on a shared machine both see the same load.
     """
     rec = open_source(data, episodes=["ep_00000"])[0]
     frames, png_ms = [], []
@@ -124,35 +129,44 @@ def measure(cfg: RuntimeConfig, data: Path, loops: int, out: Path) -> dict:
         c, d = encode_color(f.rgb, "bgr8"), encode_depth(f.depth, "16UC1")
         frames.append((SimpleNamespace(**c), SimpleNamespace(**d), f.stamp, f.index))
         png_ms.append(f.decode_ms)
-    rt = StreamRuntime(cfg, log=lambda *_: None)
-    total, model, experts, seen = [], [], [], 0
+    rts = {k: StreamRuntime(c, log=lambda *_: None) for k, c in cfgs.items()}
+    stats = {k: {"total": [], "model": [], "experts": []} for k in cfgs}
+    seen = 0
     with open(out, "w") as sink:
         for _ in range(loops):
-            rt.start(rec.name, rec.camera, rec.background)
+            for rt in rts.values():
+                rt.start(rec.name, rec.camera, rec.background)
             for color, depth, stamp, index in frames:
-                t0 = time.perf_counter()
-                rgb, dep = image_to_rgb(color), image_to_depth(depth)
-                decode_ms = (time.perf_counter() - t0) * 1e3
-                r = rt.process(rgb, dep, stamp, index)
-                t0 = time.perf_counter()
-                sink.write(json.dumps(frame_message(rt.task, r)) + "\n")
-                publish_ms = (time.perf_counter() - t0) * 1e3
                 seen += 1
-                if r.found and seen > 3:  # past the first frames' one-off allocations
-                    total.append(decode_ms + r.latency_ms + publish_ms)
-                    model.append(r.timings_ms["model"])
-                    experts.append(len(r.experts))
-    if not total:
-        raise RuntimeError(f"{cfg}: no frame with a recognised expert")
-    return {
-        "median": statistics.median(total),
-        "p95": float(np.percentile(total, 95)),
-        "p99": float(np.percentile(total, 99)),
-        "model": statistics.median(model),
-        "n": len(total),
-        "experts": float(np.mean(experts)),
-        "png_ms": statistics.median(png_ms),
-    }
+                order = list(rts) if seen % 2 else list(rts)[::-1]
+                for k in order:
+                    rt, st = rts[k], stats[k]
+                    t0 = time.perf_counter()
+                    rgb, dep = image_to_rgb(color), image_to_depth(depth)
+                    decode_ms = (time.perf_counter() - t0) * 1e3
+                    r = rt.process(rgb, dep, stamp, index)
+                    t0 = time.perf_counter()
+                    sink.write(json.dumps(frame_message(rt.task, r)) + "\n")
+                    publish_ms = (time.perf_counter() - t0) * 1e3
+                    if r.found and seen > 3:  # past the first frames' one-off allocations
+                        st["total"].append(decode_ms + r.latency_ms + publish_ms)
+                        st["model"].append(r.timings_ms["model"])
+                        st["experts"].append(len(r.experts))
+    out_stats = {}
+    for k, st in stats.items():
+        if not st["total"]:
+            raise RuntimeError(f"{cfgs[k]}: no frame with a recognised expert")
+        t = st["total"]
+        out_stats[k] = {
+            "median": statistics.median(t),
+            "p95": float(np.percentile(t, 95)),
+            "p99": float(np.percentile(t, 99)),
+            "model": statistics.median(st["model"]),
+            "n": len(t),
+            "experts": float(np.mean(st["experts"])),
+            "png_ms": statistics.median(png_ms),
+        }
+    return out_stats
 
 
 # A small launcher measures the child: the benchmark process holds torch, and a child forked
@@ -189,6 +203,11 @@ def main() -> None:
     ap.add_argument("--detector-epochs", type=int, default=6)
     ap.add_argument("--work", help="keep generated data and models here (reused next time)")
     a = ap.parse_args()
+    import torch
+
+    # detector training and eager inference at the same thread count as ONNX Runtime (two
+    # torch threads on a loaded 2-core machine spin-wait on each other: 10x slower)
+    torch.set_num_threads(max(1, a.threads))
     load0 = os.getloadavg()
     work = Path(a.work) if a.work else Path(tempfile.mkdtemp(prefix="bench-runtime-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -211,8 +230,9 @@ def main() -> None:
             model = make_model(work, size)
             cfg = dict(model=str(model), detector=det, threads=a.threads, max_experts=n)
             sink = work / "r.jsonl"
-            onnx = measure(RuntimeConfig(**cfg, backend="onnx"), data, a.loops, sink)
-            eager = measure(RuntimeConfig(**cfg, backend="eager"), data, a.loops, sink)
+            both = {b: RuntimeConfig(**cfg, backend=b) for b in ("onnx", "eager")}
+            m = measure(both, data, a.loops, sink)
+            onnx, eager = m["onnx"], m["eager"]
             rows.append((size, res, det_name, n, onnx, eager))
             print(
                 f"  {size} {res} {det_name} {n} expert(s): onnx {onnx['median']:.1f} ms, "

@@ -162,8 +162,9 @@ def test_node_publishes_the_labels_of_sanet_predict(ros, tiny_model, episode, fr
 
 
 def test_a_silent_depth_topic_is_reported_and_recognition_recovers(ros, tiny_model, episode):
-    start_node(ros, tiny_model, episode, "--silence", "0.8", "--max-gap", "0.5")
-    summary = ros.replay(str(episode), "--rate", "8", "--loops", "2", "--no-depth", "3:13")
+    # at 6 Hz, frames 3-12 without depth are a 1.8 s gap: over --silence and --max-gap
+    start_node(ros, tiny_model, episode, "--silence", "0.8", "--max-gap", "1.0")
+    summary = ros.replay(str(episode), "--rate", "6", "--loops", "2", "--no-depth", "3:13")
     assert summary["published"] == 28
     time.sleep(0.5)
     ros.stop()
