@@ -236,13 +236,14 @@ def test_a_flood_drops_frames_with_bounded_latency_and_flat_memory(ros, episode,
     )
     rss, t0 = [], time.monotonic()
     while replay.poll() is None and time.monotonic() - t0 < 60:
-        rss.append((time.monotonic() - t0, rss_mb(node.pid)))
+        rss.append((time.time(), rss_mb(node.pid)))  # wall clock, like the listener's
         time.sleep(0.2)
     assert replay.wait(60) == 0, ros.log("replay")
     flood = json.loads(ros.log("replay").strip().splitlines()[-1])
     time.sleep(0.5)
     ros.stop()
-    got = [r["msg"] for r in ros.results()]
+    results = ros.results()
+    got = [r["msg"] for r in results]
     assert len(got) >= 10, ros.log("node")
     speed = 1000 / statistics.median(m["latency_ms"] for m in got)  # frames/s it can do
     assert flood["rate"] >= 10 * speed, (flood, speed)
@@ -251,8 +252,8 @@ def test_a_flood_drops_frames_with_bounded_latency_and_flat_memory(ros, episode,
     q = max(1, len(ages) // 4)
     assert max(ages) < 2000 and np.percentile(ages, 95) < 1000, ages
     assert statistics.median(ages[-q:]) < statistics.median(ages[:q]) + 200  # no backlog
-    # the last two thirds of the flood (past start-up and the first frames' allocations)
-    settled = [mb for t, mb in rss if t > rss[-1][0] / 3]
+    # from 1 s after the first result (past the first frames' one-off allocations) to the end
+    settled = [mb for t, mb in rss if t > results[0]["t"] + 1.0]
     assert len(settled) > 10 and max(settled) - min(settled) < 20, rss
     print(
         f"flood: {flood['rate']:.0f} Hz published, node {speed:.1f} frames/s, "
