@@ -194,9 +194,10 @@ def test_wrong_encodings_are_named_and_good_frames_go_on(ros, tiny_model, episod
     assert len(got) == 14 and sum(m["found"] for m in got) == 12
 
 
-def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, episode):
-    start_node(ros, tiny_model, episode, "--frame-stride", "3")
-    summary = ros.replay(str(episode), "--rate", "30", "--loops", "2")
+def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, episode, frames):
+    start_node(ros, tiny_model, episode, "--frame-stride", "3", "--silence", "1.0")
+    # a frame folder without camera.json: no camera_info is published at all
+    summary = ros.replay(str(frames), "--rate", "30", "--loops", "2")
     assert summary["published"] == 28 and summary["rate"] > 25
     time.sleep(0.5)
     ros.stop()
@@ -205,6 +206,8 @@ def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, ep
     assert [m["frame"] for m in got] == list(range(0, 3 * len(got), 3)) and len(got) >= 9
     assert got[-1]["dropped"] == 0 and got[-1]["pairs"] >= 26
     assert max(m["age_ms"] for m in got) < 500
+    info = "/camera/color/camera_info: no message yet: running without calibration"
+    assert info in ros.log("node") and sum(m["found"] for m in got) >= 7  # and it ran on
 
 
 def rss_mb(pid: int) -> float:
