@@ -193,7 +193,7 @@ def test_append_adds_episodes_and_records_the_recordings(tmp_path):
 
 
 def test_without_poses_frames_are_written_unlabelled(synthetic_dataset, tmp_path):
-    from sanet.runtime.pipeline import folder_background, frame_pairs
+    from sanet.runtime.sources import folder_background, frame_pairs
 
     ep = Episode(synthetic_dataset / "episodes" / "ep_00000")
     lay = BagLayout(pose_kinds=("pose",))

@@ -42,6 +42,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "detector": ("sanet.cli.detector", "train and evaluate expert detectors"),
     "import": ("sanet.cli.importer", "import a ROS 1/ROS 2 bag or MCAP recording as a data set"),
     "export": ("sanet.cli.export", "state-action trajectories as JSONL, LeRobot parquet or NumPy"),
+    "stream": ("sanet.cli.stream", "the streaming runtime on a recorded source, to JSONL/video"),
+    "ros2": ("sanet.cli.ros2", "the ROS 2 recognition node and an episode replayer"),
 }
 
 # expected failures: the message is for the user, the traceback would only hide it

@@ -33,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--every", type=int_at_least(1), default=1,
                    help="for frame folders: use every N-th frame, to match the rate the model was "
                         "trained at (simulated sets: 3 Hz, so 10 for a 30 Hz recording)")  # fmt: skip
+    p.add_argument(
+        "--eager", action="store_true", help="for frame folders: eager PyTorch, not ONNX Runtime"
+    )
 
 
 def run(a: argparse.Namespace) -> int:
@@ -48,11 +51,13 @@ def run(a: argparse.Namespace) -> int:
         print(f"wrote {len(idx)} predictions to {a.out}")
         return 0
     from sanet.data.format import check_frame_sizes
-    from sanet.runtime.pipeline import frame_pairs, predict_folder
+    from sanet.runtime.pipeline import predict_folder
+    from sanet.runtime.sources import frame_pairs
 
     pairs = frame_pairs(a.data)  # one resolution for all frames, or an error naming the file
     check_frame_sizes([p for pair in pairs for p in pair], "frames")
-    rows = predict_folder(a.model, a.data, a.detector, every=a.every)
+    backend = "eager" if a.eager else "onnx"
+    rows = predict_folder(a.model, a.data, a.detector, every=a.every, backend=backend)
     if fmt == "jsonl":
         atomic_write_text(a.out, "".join(json.dumps(r) + "\n" for r in rows))
     else:

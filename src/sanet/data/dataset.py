@@ -34,7 +34,7 @@ from tqdm import tqdm
 from sanet.data.fingerprint import data_fingerprint
 from sanet.data.format import Episode, RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.data.samples import SampleConfig, build_sample, to_tensors
-from sanet.model.geometry import NUM_GEOMETRY
+from sanet.layout import NUM_GEOMETRY
 from sanet.tasks.spec import TaskSpec
 
 # A box source gives, for one episode, each expert's box per frame: {expert: (F, 4) int64},

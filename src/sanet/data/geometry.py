@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from sanet.data.format import CameraInfo
-from sanet.model.geometry import GEOMETRY_FEATURES, NUM_GEOMETRY
+from sanet.layout import GEOMETRY_FEATURES, NUM_GEOMETRY
 from sanet.tasks.spec import TaskSpec
 
 

@@ -28,16 +28,19 @@ import json
 from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from sanet.data.dataset import BoxSource, gt_boxes
 from sanet.data.samples import SampleConfig, build_sample
 from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou, valid_box
 from sanet.detection.crop import Box, median_background
 from sanet.detection.metrics import run_detector
 from sanet.detection.tracking import IoUTracker, TrackerConfig, track_episode
+
+if TYPE_CHECKING:  # sanet.data.dataset loads torch; the live path (ExpertStream) must not
+    from sanet.data.dataset import BoxSource
 
 TRACK_BONUS = 0.5  # added to the IoU of a (detection, expert) pair that agrees with the track
 
@@ -115,6 +118,8 @@ def detector_box_source(
     :func:`expert_boxes` statistics are appended to it.
     """
 
+    from sanet.data.dataset import gt_boxes
+
     def source(episode) -> dict[int, np.ndarray]:
         dets, _ = run_detector(detector, episode, use_background)
         boxes, s = expert_boxes(
@@ -167,6 +172,8 @@ def make_detector(
 def box_source(spec: str, **kwargs) -> tuple[BoxSource, str]:
     """A box source for ``build_cache`` and its cache name, from ``"gt"``, ``"mog2"`` or a
     detector checkpoint folder (``kwargs`` go to :func:`detector_box_source`)."""
+    from sanet.data.dataset import gt_boxes
+
     if spec == "gt":
         return gt_boxes, "gt"
     det, name = make_detector(spec)
@@ -201,12 +208,15 @@ def expert_inputs(
     detections: list[list[Detection]],
     background: Frame | None,
     cfg: SampleConfig,
+    camera=None,
+    task=None,
 ) -> list[ExpertInput]:
     """One SA-Net input per expert detected in the last of ``frames`` (oldest first).
 
     ``detections[k]`` are frame ``k``'s (tracked) detections. Each expert's crops use
     its box in the last frame; in every frame the *other* experts' boxes are masked
-    with ``background``. An empty list means no expert was found.
+    with ``background``. An empty list means no expert was found. ``camera`` (a
+    ``CameraInfo``) and ``task`` are needed for calibrated (sanet+) inputs.
     """
     if len(frames) != cfg.num_frames or len(detections) != len(frames):
         raise ValueError(f"need {cfg.num_frames} frames and as many detection lists")
@@ -218,7 +228,10 @@ def expert_inputs(
             others.append([x.box for j, x in enumerate(dets) if j != me])
         out.append(
             ExpertInput(
-                d.track_id, d.box, d.score, build_sample(frames, d.box, others, background, cfg)
+                d.track_id,
+                d.box,
+                d.score,
+                build_sample(frames, d.box, others, background, cfg, camera, task),
             )
         )
     return out
@@ -244,6 +257,8 @@ class ExpertStream:
     inputs (``found`` is False). Masking needs the scene's background: without a stored
     one (and with ``cfg.mask_others``), the first ``warmup_frames`` frames are collected
     and their per-pixel median becomes the background; until then no inputs are made.
+    ``camera`` (the stream's ``CameraInfo``) and ``task`` are what calibrated (sanet+)
+    inputs are computed from; set them per stream.
     """
 
     def __init__(
@@ -253,7 +268,10 @@ class ExpertStream:
         background: Frame | None = None,
         tracker: TrackerConfig | None = None,
         warmup_frames: int = 30,
+        camera=None,
+        task=None,
     ):
+        self.camera, self.task = camera, task
         if warmup_frames < 1:
             raise ValueError(f"warmup_frames must be >= 1, got {warmup_frames}")
         self.detector, self.cfg, self.background = detector, cfg, background
@@ -286,5 +304,13 @@ class ExpertStream:
             return FrameResult(dets)
         frames = [f for f, _ in self.history]
         return FrameResult(
-            dets, expert_inputs(frames, [d for _, d in self.history], self.background, self.cfg)
+            dets,
+            expert_inputs(
+                frames,
+                [d for _, d in self.history],
+                self.background,
+                self.cfg,
+                self.camera,
+                self.task,
+            ),
         )

@@ -20,21 +20,10 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from sanet.layout import GEOMETRY_FEATURES, NUM_GEOMETRY  # noqa: F401 (re-exported)
 from sanet.tasks.spec import TaskSpec
 
-# The per-frame box-geometry features, in order: the contract between the data layer,
-# which computes them (sanet.data.geometry.box_geometry), and this encoder.
-GEOMETRY_FEATURES = (
-    "px", "py", "pz",  # median foreground world point, pushed by surface_offset (m)
-    "rx", "ry", "rz",  # the same point before the push (m)
-    "fx", "fy",  # floor contact of the box's bottom centre (m; 0 if none)
-    "p_valid", "f_valid",  # 1 where the two estimates exist
-    "fg_frac", "depth_frac",  # foreground share of the box; valid-depth share of the foreground
-    "range",  # camera distance of the median point (metres / 8)
-    "bu", "bv", "bw", "bh",  # box centre and size (fractions of the image)
-    "cx", "cy", "cz",  # camera position (m)
-)  # fmt: skip
-NUM_GEOMETRY = len(GEOMETRY_FEATURES)
+# indices into the box-geometry features (sanet.layout.GEOMETRY_FEATURES)
 POINT, RAW, FLOOR = slice(0, 3), slice(3, 6), slice(6, 8)
 P_VALID, F_VALID, CAMERA = 8, 9, slice(17, 20)
 
