@@ -15,5 +15,10 @@ GEOMETRY_FEATURES = (
     "range",  # camera distance of the median point (metres / 8)
     "bu", "bv", "bw", "bh",  # box centre and size (fractions of the image)
     "cx", "cy", "cz",  # camera position (m)
+    # optical flow of the foreground from the previous crop (0 for the first frame): mean
+    # horizontal and vertical flow and mean magnitude (crop pixels / 2). A robot turning on
+    # the spot moves no point of its track, but its near side flows right in the image
+    # when it turns left (counter-clockwise seen from above) and left when it turns right.
+    "flow_u", "flow_v", "flow_mag",
 )  # fmt: skip
 NUM_GEOMETRY = len(GEOMETRY_FEATURES)

@@ -137,3 +137,21 @@ def test_decode_samples_groups_tracks_in_any_order_and_round_trips():
     assert len(seqs) == 2 and all(np.all(np.diff(s["frame"]) > 0) for s in seqs)
     with pytest.raises(ValueError, match="decode mode"):
         decode_samples(m, probs, tracks, frames, "beam")
+
+
+def test_heading_changes_are_at_least_the_training_dwell_apart():
+    m = fitted()
+    assert m.min_dwell == 4  # one flip per synthetic track: the cap
+    m.min_dwell = 3
+    dec = HMMDecoder(m)
+    track = patrol_track(n=20, seed=0)
+    probs = noisy_probs(track, flip=0.0, seed=0)
+    theta = np.zeros_like(probs["theta"])
+    theta[:, E] = 0.5  # the heading evidence flickers between E and N every frame
+    theta[::2, E], theta[1::2, PATROL.orientations.index("N")] = 0.4, 0.6
+    probs["theta"] = theta / theta.sum(1, keepdims=True)
+    path = dec.viterbi(probs, track["frame"])
+    flips = np.flatnonzero(np.diff(path["theta"]) != 0)
+    assert np.all(np.diff(flips) >= 3)
+    marg = dec.marginals(probs, track["frame"])
+    assert np.allclose(marg["theta"].sum(1), 1.0)

@@ -43,7 +43,7 @@ BoxSource = Callable[[Episode], dict[int, np.ndarray]]
 
 ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
 CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
-CACHE_VERSION = 2  # 2: positions.npy (continuous poses) and the calibrated arrays
+CACHE_VERSION = 3  # 2: positions.npy and the calibrated arrays; 3: foreground flow
 
 
 def gt_boxes(episode: Episode) -> dict[int, np.ndarray]:

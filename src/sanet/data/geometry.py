@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 from sanet.data.format import CameraInfo
@@ -165,6 +166,21 @@ def box_geometry(
         row[feat["bu"]], row[feat["bv"]] = (x1 + x2) / (2.0 * w), (y1 + y2) / (2.0 * h)
         row[feat["bw"]], row[feat["bh"]] = (x2 - x1) / w, (y2 - y1) / h
         row[feat["cx"] : feat["cz"] + 1] = cam_pos
+    return out
+
+
+def crop_flow(crops_rgb: np.ndarray, crops_fg: np.ndarray) -> np.ndarray:
+    """``(T, 3)`` float32: the foreground's mean optical flow (u, v) and mean magnitude from
+    each resized crop to the next (Farneback; crop pixels / 2; 0 for the first crop)."""
+    out = np.zeros((len(crops_rgb), 3), np.float32)
+    grey = [cv2.cvtColor(np.ascontiguousarray(c), cv2.COLOR_RGB2GRAY) for c in crops_rgb]
+    for t in range(1, len(grey)):
+        mask = crops_fg[t] > 0
+        if mask.sum() < 4:
+            continue
+        flow = cv2.calcOpticalFlowFarneback(grey[t - 1], grey[t], None, 0.5, 2, 7, 3, 5, 1.1, 0)
+        u, v = flow[..., 0][mask], flow[..., 1][mask]
+        out[t] = (u.mean() / 2, v.mean() / 2, np.hypot(u, v).mean() / 2)
     return out
 
 

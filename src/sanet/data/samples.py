@@ -29,6 +29,7 @@ from sanet.data.geometry import (
     GeometryConfig,
     box_geometry,
     camera_pose,
+    crop_flow,
     foreground,
     resized_intrinsics,
 )
@@ -163,7 +164,7 @@ def build_sample(
         "crop_depth": np.rint(crop_depth).astype(np.uint16),
     }
     if cfg.calibrated:
-        out.update(calibrated_arrays(frames, box, background, cfg, camera, task))
+        out.update(calibrated_arrays(frames, box, background, cfg, camera, task, crop_rgb))
     return out
 
 
@@ -174,8 +175,10 @@ def calibrated_arrays(
     cfg: SampleConfig,
     camera: CameraInfo | None,
     task: TaskSpec | None,
+    crop_rgb: np.ndarray,
 ) -> dict[str, np.ndarray]:
-    """The calibrated part of a sample (see :func:`build_sample`)."""
+    """The calibrated part of a sample (see :func:`build_sample`); ``crop_rgb`` are the
+    sample's resized crops (the foreground's optical flow is measured on them)."""
     if camera is None or task is None:
         raise ValueError(
             "a calibrated (sanet+) sample needs the camera calibration (camera.json: intrinsics "
@@ -194,10 +197,13 @@ def calibrated_arrays(
     def shrink(m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
         return cv2.resize(m.astype(np.float32), size[::-1], interpolation=cv2.INTER_AREA) >= 0.5
 
+    crop_fg = np.stack([shrink(m[y1:y2, x1:x2], (ch, cw)) for m in masks]).astype(np.uint8)
+    geometry = box_geometry(frames, masks, crop, camera, geo)
+    geometry[:, -3:] = crop_flow(crop_rgb, crop_fg)
     return {
         "frame_fg": shrink(masks[-1], (h, w)).astype(np.uint8),
-        "crop_fg": np.stack([shrink(m[y1:y2, x1:x2], (ch, cw)) for m in masks]).astype(np.uint8),
-        "geometry": box_geometry(frames, masks, crop, camera, geo),
+        "crop_fg": crop_fg,
+        "geometry": geometry,
         "frame_K": resized_intrinsics(camera, (0, 0, full[1], full[0]), (h, w)),
         "crop_K": resized_intrinsics(camera, crop, (ch, cw)),
         "pose": camera_pose(camera),

@@ -53,6 +53,8 @@ class DecoderConfig:
             network's posteriors (1: scaled likelihoods, 0: posteriors as they are).
         floor: smallest probability any head's posterior is taken to be (no log 0).
         max_gap: longest run of missing frames bridged by the chain.
+        max_dwell: the most frames between heading changes the decoder enforces (see
+            :class:`HMMDecoder`); the training labels' own minimum is used when smaller.
     """
 
     smoothing: float = 0.5
@@ -60,14 +62,17 @@ class DecoderConfig:
     prior_weight: float = 0.5
     floor: float = 1e-4
     max_gap: int = 6
+    max_dwell: int = 4
 
     def __post_init__(self) -> None:
         if self.smoothing <= 0 or self.backoff <= 0:
             raise ValueError("smoothing and backoff must be positive")
         if not 0 <= self.prior_weight <= 1 or not 0 < self.floor < 0.1:
             raise ValueError("prior_weight in [0, 1] and floor in (0, 0.1) needed")
-        if self.max_gap < 1:
-            raise ValueError(f"max_gap must be >= 1, got {self.max_gap}")
+        if self.max_gap < 1 or self.max_dwell < 1:
+            raise ValueError(
+                f"max_gap and max_dwell must be >= 1, got {self.max_gap}, {self.max_dwell}"
+            )
 
 
 @dataclass
@@ -88,6 +93,7 @@ class TransitionModel:
     log_prior: dict[str, np.ndarray]
     config: DecoderConfig = field(default_factory=DecoderConfig)
     transitions_counted: int = 0
+    min_dwell: int = 1  # fewest frames between two heading changes in the training labels
 
     @property
     def spec(self) -> TaskSpec:
@@ -115,10 +121,14 @@ class TransitionModel:
         sizes = task.head_sizes()
         c_prior = {h: np.full(sizes[h], s) for h in (*coords, "theta", "action")}
         n = 0
+        dwell = config.max_dwell
         for seq in sequences:
             frames = np.asarray(seq["frame"])
             for h in c_prior:
                 np.add.at(c_prior[h], np.asarray(seq[h]), 1)
+            flips = frames[1:][np.diff(np.asarray(seq["theta"])) != 0]
+            if len(flips) > 1:
+                dwell = min(dwell, int(np.diff(flips).min()))
             for i in np.flatnonzero(np.diff(frames) == 1):
                 a0, a1 = int(seq["action"][i]), int(seq["action"][i + 1])
                 t0, t1 = int(seq["theta"][i]), int(seq["theta"][i + 1])
@@ -132,12 +142,24 @@ class TransitionModel:
         def norm(c: np.ndarray) -> np.ndarray:
             return c / c.sum(-1, keepdims=True)
 
-        # back-off tables pooled over the previous heading
-        eye = np.eye(nt, dtype=bool)
-        stay = (c_heading[:, :, :][np.broadcast_to(eye[:, None, :], c_heading.shape)]
-                .reshape(nt, na).sum(0) + s) / (c_heading.sum((0, 2)) + 2 * s)  # fmt: skip
-        other = (1 - stay) / max(1, nt - 1)
-        back_heading = np.where(eye[:, None, :], stay[None, :, None], other[None, :, None])
+        # back-off tables pooled over the previous heading. A planar task's headings form a
+        # circle: the back-off is the pooled distribution of the change in class steps
+        # (a 90-degree turn is one step, so a jump to the opposite heading stays unlikely);
+        # other tasks' orientation classes have no order: stay versus any other.
+        if task.motion == "planar":
+            rel = np.zeros((na, nt))  # (a', steps counter-clockwise)
+            for t0 in range(nt):
+                for t1 in range(nt):
+                    rel[:, (t1 - t0) % nt] += c_heading[t0, :, t1]
+            rel = norm(rel + s)
+            steps = (np.arange(nt)[None, :] - np.arange(nt)[:, None]) % nt  # (theta, theta')
+            back_heading = np.transpose(rel[:, steps], (1, 0, 2))  # (theta, a', theta')
+        else:
+            eye = np.eye(nt, dtype=bool)
+            stay = (c_heading[np.broadcast_to(eye[:, None, :], c_heading.shape)]
+                    .reshape(nt, na).sum(0) + s) / (c_heading.sum((0, 2)) + 2 * s)  # fmt: skip
+            other = (1 - stay) / max(1, nt - 1)
+            back_heading = np.where(eye[:, None, :], stay[None, :, None], other[None, :, None])
         back_move = norm(c_move.sum(0) + s)[None]  # (1, na, moves)
         k = config.backoff
         heading = (c_heading + k * back_heading) / (c_heading.sum(-1, keepdims=True) + k)
@@ -147,7 +169,7 @@ class TransitionModel:
                    log_action=np.log(norm(c_action)), log_heading=np.log(heading),
                    log_move=np.log(move),
                    log_prior={h: np.log(norm(v)) for h, v in c_prior.items()}, config=config,
-                   transitions_counted=n)  # fmt: skip
+                   transitions_counted=n, min_dwell=max(1, dwell))  # fmt: skip
 
     # -- (de)serialisation --------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -161,6 +183,7 @@ class TransitionModel:
             "log_prior": {h: v.tolist() for h, v in self.log_prior.items()},
             "config": asdict(self.config),
             "transitions_counted": self.transitions_counted,
+            "min_dwell": self.min_dwell,
         }
 
     @classmethod
@@ -173,44 +196,64 @@ class TransitionModel:
                 log_prior={h: np.asarray(v) for h, v in d["log_prior"].items()},
                 config=DecoderConfig(**d.get("config", {})),
                 transitions_counted=int(d.get("transitions_counted", 0)),
+                min_dwell=int(d.get("min_dwell", 1)),
             )  # fmt: skip
         except (KeyError, TypeError) as e:
             raise ValueError(f"invalid decoder file: {e}") from None
 
 
 class HMMDecoder:
-    """Decodes one track at a time with a :class:`TransitionModel` (see module docstring)."""
+    """Decodes one track at a time with a :class:`TransitionModel` (see module docstring).
+
+    The hidden state is ``(cell, dwell, heading, action)``, an array of shape
+    ``(*grid, D, n_theta, n_action)``. ``dwell`` counts the frames since the heading last
+    changed, saturating at ``D - 1`` with ``D = min_dwell`` of the training labels: the
+    heading may change only from a saturated dwell. A robot turning 90 degrees in 1-2 s
+    at 3 Hz changes its heading class once in 3-6 frames, so a path that flips the heading
+    in consecutive frames (three left turns instead of one right turn, say) is impossible.
+    """
 
     def __init__(self, model: TransitionModel) -> None:
         self.model = model
         task = model.spec
         self.task = task
         self.coords = [a.upper() for a in task.axes]
-        self.shape = (*task.grid_shape, len(task.orientations), len(task.actions))
         self.nd = task.ndim
+        self.dwell = max(1, model.min_dwell)
+        self.nt, self.na = len(task.orientations), len(task.actions)
+        self.shape = (*task.grid_shape, self.dwell, self.nt, self.na)
+        # axis of each head in ``shape`` (the dwell axis, nd, is no head)
+        self.axes = {**{h: i for i, h in enumerate(self.coords)}, "theta": self.nd + 1,
+                     "action": self.nd + 2}  # fmt: skip
+        self.off_diag = ~np.eye(self.nt, dtype=bool)  # (theta, theta')
 
     # -- pieces -------------------------------------------------------------------------
     def emissions(self, probs: dict[str, np.ndarray]) -> np.ndarray:
-        """``(T, *shape)`` emission scores from per-head probabilities ``head -> (T, n)``."""
+        """``(T, *shape)`` emission scores from per-head probabilities ``head -> (T, n)``
+        (size 1 on the dwell axis: the evidence says nothing about it)."""
         cfg = self.model.config
-        heads = [*self.coords, "theta", "action"]
-        t_len = len(probs[heads[0]])
-        out = np.zeros((t_len, *self.shape))
-        for axis, h in enumerate(heads):
+        t_len = len(probs[self.coords[0]])
+        shape = list(self.shape)
+        shape[self.nd] = 1
+        out = np.zeros((t_len, *shape))
+        for h, axis in self.axes.items():
             lp = np.log(np.clip(np.asarray(probs[h], np.float64), cfg.floor, 1.0))
             lp = lp - cfg.prior_weight * self.model.log_prior[h]
-            view = [t_len] + [1] * len(self.shape)
+            view = [t_len] + [1] * len(shape)
             view[axis + 1] = lp.shape[1]
             out += lp.reshape(view)
         return out
 
     def _prior(self) -> np.ndarray:
-        heads = [*self.coords, "theta", "action"]
-        out = np.zeros(self.shape)
-        for axis, h in enumerate(heads):
-            view = [1] * len(self.shape)
-            view[axis] = len(self.model.log_prior[h])
-            out = out + self.model.log_prior[h].reshape(view)
+        """Start: the training class priors, the dwell saturated (a change may come at once)."""
+        out = np.full(self.shape, NEG)
+        sat = np.zeros((*self.task.grid_shape, self.nt, self.na))
+        for h, axis in self.axes.items():
+            ax = axis if axis < self.nd else axis - 1
+            view = [1] * sat.ndim
+            view[ax] = len(self.model.log_prior[h])
+            sat = sat + self.model.log_prior[h].reshape(view)
+        out[(slice(None),) * self.nd + (self.dwell - 1,)] = sat
         return out
 
     def _shift(self, x: np.ndarray, d: list[int], forward: bool) -> np.ndarray:
@@ -229,42 +272,85 @@ class HMMDecoder:
         y[tuple(dst)] = x[tuple(src)]
         return y
 
+    def _k(self, x: np.ndarray, k: int) -> np.ndarray:
+        return x[(slice(None),) * self.nd + (k,)]
+
     def step(self, prev: np.ndarray, reduce: str) -> tuple[np.ndarray, tuple | None]:
         """One transition of scores ``prev`` (max-product or sum-product).
 
         Returns the new scores and, for ``max``, the back-pointers (action, move, heading).
         """
         m = self.model
-        red = np.max if reduce == "max" else logsumexp
-        nd = self.nd
+        is_max = reduce == "max"
+        red = np.max if is_max else logsumexp
+        nd, D = self.nd, self.dwell
         # 1. a -> a': (..., theta, a, 1) + (a, a')
         s1 = prev[..., :, None] + m.log_action
-        ptr_a = np.argmax(s1, axis=-2) if reduce == "max" else None
-        s1 = red(s1, axis=-2)  # (cells, theta, a')
-        # 2. cell move, given theta (previous) and a'
+        ptr_a = np.argmax(s1, axis=-2) if is_max else None
+        s1 = red(s1, axis=-2)  # (cells, D, theta, a')
+        # 2. cell move, given the previous heading and a'
         cands = np.stack(
             [self._shift(s1, d, True) + m.log_move[:, :, k] for k, d in enumerate(m.moves)]
         )
-        ptr_m = np.argmax(cands, axis=0) if reduce == "max" else None
-        s2 = red(cands, axis=0)  # (cells', theta, a')
-        # 3. theta -> theta' given a': (cells', theta, a', theta')
-        s3 = s2[..., None] + m.log_heading
-        ptr_t = np.argmax(s3, axis=nd) if reduce == "max" else None
-        s3 = red(s3, axis=nd)  # (cells', a', theta')
-        new = np.swapaxes(s3, -1, -2)  # (cells', theta', a')
-        return new, (ptr_a, ptr_m, ptr_t) if reduce == "max" else None
+        ptr_m = np.argmax(cands, axis=0) if is_max else None
+        s2 = red(cands, axis=0)  # (cells', D, theta, a')
+        # 3. heading and dwell: flips only from a saturated dwell, to dwell 0
+        H = m.log_heading  # (theta, a', theta')
+        sat = self._k(s2, D - 1)[..., None] + H  # (cells', theta, a', theta')
+        stay_h = np.swapaxes(np.diagonal(H, axis1=0, axis2=2), 0, 1)  # (theta, a')
+        new = np.full_like(s2, NEG)
+        ptr_t = np.zeros(s2.shape, np.int64) if is_max else None  # prev (dwell * nt + theta)
+        theta = np.arange(self.nt)[:, None]  # (theta, 1): the heading kept by a stay
+        if D == 1:  # no dwell constraint: every heading change allowed
+            flip = np.moveaxis(sat, nd, -1)  # (cells', a', theta', theta)
+            new[..., 0, :, :] = np.swapaxes(red(flip, axis=-1), -1, -2)
+            if is_max:
+                ptr_t[..., 0, :, :] = np.swapaxes(np.argmax(flip, axis=-1), -1, -2)
+            return new, (ptr_a, ptr_m, ptr_t) if is_max else None
+        flip = np.where(self.off_diag[:, None, :], sat, NEG)  # no stay among the flips
+        flip = np.moveaxis(flip, nd, -1)  # (cells', a', theta', theta_prev)
+        new[(slice(None),) * nd + (0,)] = np.swapaxes(red(flip, axis=-1), -1, -2)
+        if is_max:
+            ptr_t[(slice(None),) * nd + (0,)] = (D - 1) * self.nt + np.swapaxes(
+                np.argmax(flip, axis=-1), -1, -2
+            )
+        for j in range(1, D - 1):  # forced stays while the dwell grows
+            new[(slice(None),) * nd + (j,)] = self._k(s2, j - 1)
+            if is_max:
+                ptr_t[(slice(None),) * nd + (j,)] = (j - 1) * self.nt + theta
+        grow = self._k(s2, D - 2)  # reaching saturation (a forced stay)
+        keep = self._k(s2, D - 1) + stay_h  # staying saturated (a stay the table allows)
+        new[(slice(None),) * nd + (D - 1,)] = red(np.stack([grow, keep]), axis=0)
+        if is_max:
+            ptr_t[(slice(None),) * nd + (D - 1,)] = np.where(
+                keep > grow, (D - 1) * self.nt + theta, (D - 2) * self.nt + theta
+            )
+        return new, (ptr_a, ptr_m, ptr_t) if is_max else None
 
     def back_step(self, nxt: np.ndarray) -> np.ndarray:
         """Backward message: ``nxt`` = emission + beta at t -> beta at t-1 (sum-product)."""
         m = self.model
-        nd = self.nd
-        b1 = np.swapaxes(nxt, -1, -2)  # (cells', a', theta')
-        b2 = logsumexp(np.expand_dims(b1, nd) + m.log_heading, axis=-1)  # (cells', theta, a')
+        nd, D = self.nd, self.dwell
+        H = m.log_heading  # (theta, a', theta')
+        # 3'. heading/dwell: b2[c', k, theta, a'] from nxt[c', k', theta', a']
+        b2 = np.full_like(nxt, NEG)
+        t0 = np.swapaxes(self._k(nxt, 0), -1, -2)  # (cells', a', theta')
+        if D == 1:
+            b2[..., 0, :, :] = logsumexp(np.expand_dims(t0, nd) + H, axis=-1)
+        else:
+            flips = np.where(self.off_diag[:, None, :], H, NEG)
+            to_flip = logsumexp(np.expand_dims(t0, nd) + flips, axis=-1)  # (cells', theta, a')
+            stay_h = np.swapaxes(np.diagonal(H, axis1=0, axis2=2), 0, 1)  # (theta, a')
+            keep = self._k(nxt, D - 1) + stay_h
+            b2[(slice(None),) * nd + (D - 1,)] = np.logaddexp(to_flip, keep)
+            for k in range(D - 1):  # forced stays: dwell k -> k + 1, same heading
+                b2[(slice(None),) * nd + (k,)] = self._k(nxt, k + 1)
+        # 2'. cell moves, 1'. actions
         cands = np.stack(
             [self._shift(b2, d, False) + m.log_move[:, :, k] for k, d in enumerate(m.moves)]
         )
-        b3 = logsumexp(cands, axis=0)  # (cells, theta, a')
-        return logsumexp(b3[..., None, :] + m.log_action, axis=-1)  # (cells, theta, a)
+        b3 = logsumexp(cands, axis=0)  # (cells, D, theta, a')
+        return logsumexp(b3[..., None, :] + m.log_action, axis=-1)  # (cells, D, theta, a)
 
     def _advance(self, prev: np.ndarray, gap: int, reduce: str):
         ptrs = []
@@ -279,6 +365,10 @@ class HMMDecoder:
         cut = np.flatnonzero(np.diff(frames) > self.model.config.max_gap) + 1
         return np.split(np.arange(len(frames)), cut)
 
+    def labels_of(self, state: tuple[int, ...]) -> tuple[int, ...]:
+        """(cell..., theta, action) of a full state (the dwell dropped)."""
+        return (*state[: self.nd], state[self.nd + 1], state[self.nd + 2])
+
     # -- decoders -----------------------------------------------------------------------
     def viterbi(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
         """MAP trajectory: head -> ``(T,)`` classes for the frames of one track."""
@@ -288,7 +378,7 @@ class HMMDecoder:
                                  np.asarray(frames)[seg])  # fmt: skip
             for i, state in zip(seg, path, strict=True):
                 for j, h in enumerate(out):
-                    out[h][i] = state[j]
+                    out[h][i] = self.labels_of(state)[j]
         return out
 
     def _viterbi(self, em: np.ndarray, frames: np.ndarray) -> list[tuple[int, ...]]:
@@ -298,8 +388,8 @@ class HMMDecoder:
             score, ptrs = self._advance(score, int(frames[t] - frames[t - 1]), "max")
             score = score + em[t]
             history.append(ptrs)
-        state = np.unravel_index(int(np.argmax(score)), self.shape)
-        path = [tuple(int(v) for v in state)]
+        state = tuple(int(v) for v in np.unravel_index(int(np.argmax(score)), self.shape))
+        path = [state]
         for ptrs in reversed(history):
             for ptr_a, ptr_m, ptr_t in reversed(ptrs):
                 state = self._back(state, ptr_a, ptr_m, ptr_t)
@@ -307,18 +397,24 @@ class HMMDecoder:
         return path[::-1]
 
     def _back(self, state, ptr_a, ptr_m, ptr_t) -> tuple[int, ...]:
-        *cell, th1, a1 = state
-        th0 = int(ptr_t[(*cell, a1, th1)])
-        k = int(ptr_m[(*cell, th0, a1)])
-        prev_cell = [c - d for c, d in zip(cell, self.model.moves[k], strict=True)]
-        a0 = int(ptr_a[(*prev_cell, th0, a1)])
-        return (*prev_cell, th0, a0)
+        cell, (k1, th1, a1) = state[: self.nd], state[self.nd :]
+        k0, th0 = divmod(int(ptr_t[(*cell, k1, th1, a1)]), self.nt)
+        move = int(ptr_m[(*cell, k0, th0, a1)])
+        prev_cell = tuple(c - d for c, d in zip(cell, self.model.moves[move], strict=True))
+        a0 = int(ptr_a[(*prev_cell, k0, th0, a1)])
+        return (*prev_cell, k0, th0, a0)
+
+    def head_marginals(self, log_post: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-head marginals of one frame's log posterior over the full state."""
+        p = np.exp(log_post - logsumexp(log_post))
+        out = {}
+        for h, axis in self.axes.items():
+            out[h] = p.sum(axis=tuple(a for a in range(p.ndim) if a != axis))
+        return out
 
     def marginals(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
         """Forward-backward posteriors: head -> ``(T, n)`` for the frames of one track."""
-        heads = (*self.coords, "theta", "action")
-        sizes = self.shape
-        out = {h: np.zeros((len(frames), sizes[j])) for j, h in enumerate(heads)}
+        out = {h: np.zeros((len(frames), self.shape[a])) for h, a in self.axes.items()}
         frames = np.asarray(frames)
         for seg in self.segments(frames):
             em = self.emissions({h: v[seg] for h, v in probs.items()})
@@ -328,19 +424,14 @@ class HMMDecoder:
                 a, _ = self._advance(alpha[-1], int(f[t] - f[t - 1]), "sum")
                 alpha.append(a + em[t])
             beta = np.zeros(self.shape)
-            post = [None] * len(em)
             for t in range(len(em) - 1, -1, -1):
-                post[t] = alpha[t] + beta
+                for h, v in self.head_marginals(alpha[t] + beta).items():
+                    out[h][seg[t]] = v
                 if t > 0:
                     nxt = em[t] + beta
                     for _ in range(int(f[t] - f[t - 1])):
                         nxt = self.back_step(nxt)
                     beta = nxt
-            for i, p in zip(seg, post, strict=True):
-                p = np.exp(p - logsumexp(p))
-                for j, h in enumerate(heads):
-                    axes = tuple(a for a in range(len(sizes)) if a != j)
-                    out[h][i] = p.sum(axis=axes)
         return out
 
 
@@ -396,14 +487,8 @@ class OnlineDecoder:
             for _ in range(self.window[j][0] - self.window[j - 1][0]):
                 nxt = self.dec.back_step(nxt)
             beta = nxt
-        post = self.window[i][1] + beta
-        p = np.exp(post - logsumexp(post))
-        heads = (*self.dec.coords, "theta", "action")
-        labels = {}
-        for j, h in enumerate(heads):
-            axes = tuple(a for a in range(p.ndim) if a != j)
-            labels[h] = int(np.argmax(p.sum(axis=axes)))
-        return self.window[i][0], labels
+        marg = self.dec.head_marginals(self.window[i][1] + beta)
+        return self.window[i][0], {h: int(np.argmax(v)) for h, v in marg.items()}
 
 
 DECODE_MODES = ("none", "viterbi", "online")

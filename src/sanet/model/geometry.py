@@ -25,7 +25,7 @@ from sanet.tasks.spec import TaskSpec
 
 # indices into the box-geometry features (sanet.layout.GEOMETRY_FEATURES)
 POINT, RAW, FLOOR = slice(0, 3), slice(3, 6), slice(6, 8)
-P_VALID, F_VALID, CAMERA = 8, 9, slice(17, 20)
+P_VALID, F_VALID, CAMERA, FLOW = 8, 9, slice(17, 20), slice(20, 23)
 
 
 class GridFrame(nn.Module):
@@ -87,10 +87,11 @@ class GeometryEncoder(nn.Module):
     for cartesian tasks the signed component along each action's axis, both gated by the
     motion's size (``g = |d| / sqrt(|d|^2 + motion_scale^2)``) so that a still expert gives
     no evidence. At 3 Hz a patroller moves about 7 cm between frames, the median point's
-    noise is about 3 cm, so the evidence over ``t-2 -> t`` is strong.
+    noise is about 3 cm, and a robot turning on the spot shifts it by 2-4 cm; the evidence
+    over ``t-2 -> t`` (about 15 cm when driving) is strong.
     """
 
-    MOTION_SCALE = 0.03  # metres: motions much smaller than this give little evidence
+    MOTION_SCALE = 0.05  # metres: motions much smaller than this give little evidence
 
     def __init__(
         self, task: TaskSpec, num_features: int, seq_len: int, dim: int, change: int = 0
@@ -114,7 +115,7 @@ class GeometryEncoder(nn.Module):
         self.register_buffer("axis_mask", mask, persistent=False)
         self.num_directions = len(dirs)
         pairs = seq_len * (seq_len - 1) // 2
-        width = seq_len * 20 + pairs * (4 + self.num_directions) + change
+        width = seq_len * 23 + pairs * (4 + self.num_directions) + change
         self.mlp = nn.Sequential(
             nn.Linear(width, 2 * dim), nn.ReLU(inplace=True), nn.Linear(2 * dim, dim),
             nn.ReLU(inplace=True),
@@ -138,6 +139,11 @@ class GeometryEncoder(nn.Module):
     def speeds(self, geo: Tensor) -> Tensor:
         """``(B, pairs)`` distance (dm) the median point moved between each pair of frames."""
         return torch.cat([f[:, -1:] for f in self._pairs(geo.float())[0]], dim=1)
+
+    @staticmethod
+    def flow(geo: Tensor) -> Tensor:
+        """``(B, 3 (T-1))`` the foreground's optical flow from each crop to the next."""
+        return geo[:, 1:, FLOW].float().flatten(1)
 
     def _pairs(self, geo: Tensor) -> tuple[list[Tensor], list[Tensor]]:
         """Per frame pair (i < j): [dx, dy, dz (dm), speed] and the direction evidence."""
@@ -165,7 +171,7 @@ class GeometryEncoder(nn.Module):
         floor3 = torch.cat([geo[..., FLOOR], torch.zeros_like(pv)], -1)
         floor = (self.grid(floor3) / self.size)[..., :2] * fv
         cam = self.grid(geo[..., CAMERA]) / self.size
-        steps = torch.cat([point, raw, floor, geo[..., 8:17], cam], dim=-1)  # (B, T, 20)
+        steps = torch.cat([point, raw, floor, geo[..., 8:17], cam, geo[..., FLOW]], -1)  # (B,T,23)
         feats, evidence = self._pairs(geo)
         parts = [steps.flatten(1), *feats, *evidence]
         if change is not None:

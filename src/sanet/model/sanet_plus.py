@@ -92,11 +92,14 @@ class SANetPlus(SANet):
             self.rbf_scale = nn.Parameter(torch.full((len(coord),), 4.0))
         if plus.box_geometry:  # motion evidence straight into the head it names
             self.motion_head = "theta" if task.motion == "planar" else "action"
+            self.forward_class = task.actions.index("forward") if task.motion == "planar" else -1
             self.motion_scale = nn.Parameter(torch.tensor(4.0))
-            # and a linear read of "how far did it move, how much did its look change" into
-            # the action logits: a turn on the spot changes the look but not the position
+            # and a linear read of "how far did it move, how did its pixels flow, how much did
+            # its look change" into the action logits: a turn on the spot changes the look and
+            # makes the near side flow (right for a left turn) but moves no point
             t = config.time_steps
-            n_in = t * (t - 1) // 2 + (2 * (t - 1) if plus.motion and plus.foreground else 0)
+            n_in = t * (t - 1) // 2 + 3 * (t - 1)  # speeds, foreground flow
+            n_in += 2 * (t - 1) if plus.motion and plus.foreground else 0  # appearance change
             self.activity = nn.Linear(n_in, sizes["action"])
             nn.init.zeros_(self.activity.weight)
             nn.init.zeros_(self.activity.bias)
@@ -144,7 +147,8 @@ class SANetPlus(SANet):
                 change = appearance_change(crops, self.plus.max_depth)  # (B, 2 (T-1))
             feats["geometry"] = self.geometry(geometry, change)  # (B, geo_dim)
             speeds = self.geometry.speeds(geometry)  # (B, pairs)
-            feats["activity"] = speeds if change is None else torch.cat([speeds, change], 1)
+            activity = [speeds, self.geometry.flow(geometry)]  # (B, pairs), (B, 3 (T-1))
+            feats["activity"] = torch.cat(activity if change is None else [*activity, change], 1)
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
         return feats
@@ -181,9 +185,14 @@ class SANetPlus(SANet):
         state = torch.cat([f_coord, *geo], 1)
         logits["action"] = self.action.forward_head(feats["motion"], state, f_orient)
         if "motion_evidence" in feats:  # heading (planar) or action (cartesian) from the motion
-            k = self.motion_head
-            logits[k] = logits[k] + self.motion_scale * feats["motion_evidence"]
             logits["action"] = logits["action"] + self.activity(feats["activity"])
+            evidence = self.motion_scale * feats["motion_evidence"]
+            if self.motion_head == "theta":  # a heading only from a translation: a robot
+                # turning on the spot also shifts its median point a little, in no heading
+                k = self.forward_class
+                p_fwd = torch.softmax(logits["action"].float(), 1)[:, k : k + 1]
+                evidence = evidence * p_fwd.to(evidence.dtype)
+            logits[self.motion_head] = logits[self.motion_head] + evidence
         out.update({k: logits[k] for k in self.heads})
         return out
 
