@@ -7,18 +7,17 @@
   and invalid (0) values are never blended: a valid-weighted area average, and pixels
   whose source region was mostly invalid stay invalid.
 * Masking: to make one input per expert, the boxes of all other experts are replaced
-  by the stored background image (RGB and depth).
+  by the stored background image (RGB and depth). Where no view of the empty scene
+  exists (a live stream, an imported recording), :func:`median_background` makes one.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
-# moved to the data layer (imported recordings store it as their background); re-exported here
-from sanet.data.background import median_background as median_background
 
 Box = tuple[int, int, int, int]  # x1, y1 inclusive; x2, y2 exclusive (pixels)
 
@@ -123,3 +122,21 @@ def mask_others(
             rgb[y1:y2, x1:x2] = bg_rgb[y1:y2, x1:x2]
             depth[y1:y2, x1:x2] = bg_depth[y1:y2, x1:x2]
     return rgb, depth
+
+
+def median_background(frames: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """A background from frames of a static camera: the per-pixel temporal median.
+
+    Depth takes the median of the valid values only, so dropouts do not erase it. Used
+    where no view of the empty scene exists: MOG2 and the live stream seed themselves with
+    it, and imported recordings store it as their ``background/``
+    (:mod:`sanet.data.recordings.writing`).
+    """
+    rgbs = np.stack([f[0] for f in frames])
+    depths = np.stack([f[1] for f in frames]).astype(np.float32)
+    rgb = np.median(rgbs, axis=0).astype(np.uint8)
+    d = np.where(depths > 0, depths, np.nan)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        dm = np.nanmedian(d, axis=0)
+    return rgb, np.nan_to_num(dm, nan=0.0).astype(depths.dtype)

@@ -19,12 +19,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from tqdm import tqdm
 
-from sanet.data.background import median_background
 from sanet.data.format import CameraInfo, DataFormatError, EpisodeWriter, episode_name
 from sanet.data.recordings.bagio import Bag, colour_image, depth_image
 from sanet.data.recordings.geometry import extent_for, measure, parse_extent
 from sanet.data.recordings.labels import Track, label_rows
 from sanet.data.recordings.sync import NS, FramePlan
+from sanet.detection.crop import median_background
 from sanet.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
