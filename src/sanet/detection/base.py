@@ -9,7 +9,7 @@ scene's stored background so they need no warm-up.
 Boxes follow :data:`sanet.detection.crop.Box`: ``x1, y1`` inclusive, ``x2, y2``
 exclusive, in pixels, so a box's area is ``(x2 - x1) * (y2 - y1)``. A box array of an
 expert over an episode is ``(F, 4)`` int64 with rows of ``-1`` where the expert was not
-found (see :data:`sanet.data.dataset.BoxSource`).
+found (see :func:`label_boxes` and :data:`sanet.data.dataset.BoxSource`).
 
 The ground-truth "detector" replays the label boxes of one episode: it is the upper
 bound of every detection metric and the box source for ablations that isolate SA-Net
@@ -114,11 +114,26 @@ def valid_box(b: np.ndarray | Box) -> bool:
 
 
 # -- ground truth ----------------------------------------------------------------------
+def label_boxes(episode) -> dict[int, np.ndarray]:
+    """Each expert's label box per frame ``{expert: (F, 4) int64}`` (-1 rows: no label).
+
+    ``episode`` is a :class:`~sanet.data.format.Episode` (anything with ``num_frames``,
+    ``num_experts`` and ``rows(expert)``); it is not imported here, detection sits below
+    the data layer.
+    """
+    out = {}
+    for e in range(episode.num_experts):
+        r = episode.rows(e)
+        boxes = np.full((episode.num_frames, 4), -1, dtype=np.int64)
+        boxes[r["frame"]] = np.stack([r["x1"], r["y1"], r["x2"], r["y2"]], axis=1)
+        out[e] = boxes
+    return out
+
+
 class GroundTruthDetector:
     """Replays one episode's label boxes frame by frame (the upper bound of detection).
 
-    Built from a box dict ``{expert: (F, 4)}`` such as :func:`sanet.data.dataset.gt_boxes`
-    gives; each :meth:`detect` call returns the boxes of the next frame with the expert
+    Built from a box dict ``{expert: (F, 4)}`` such as :func:`label_boxes` gives; each :meth:`detect` call returns the boxes of the next frame with the expert
     index as track id, and the frame is ignored. :meth:`reset` rewinds to frame 0.
     Experts whose ``visible`` fraction is below ``min_visible`` (if ``visible`` is given)
     are left out, as a real detector would miss them.
@@ -139,15 +154,13 @@ class GroundTruthDetector:
     @classmethod
     def for_episode(cls, episode, min_visible: float = 0.0) -> GroundTruthDetector:
         """The replay of an :class:`~sanet.data.format.Episode`'s labels."""
-        from sanet.data.dataset import gt_boxes
-
         visible = {}
         for e in range(episode.num_experts):
             r = episode.rows(e)
             v = np.zeros(episode.num_frames)
             v[r["frame"]] = r["visible"]
             visible[e] = v
-        return cls(gt_boxes(episode), visible, min_visible)
+        return cls(label_boxes(episode), visible, min_visible)
 
     def reset(self, background: Frame | None = None) -> None:
         self.frame = 0
