@@ -12,6 +12,7 @@ from sanet.data.format import (
     depth_to_mm,
     open_for_writing,
 )
+from sanet.detection.base import GroundTruthDetector
 from sanet.labeling import label_track
 from sanet.tasks import PATROL
 
@@ -78,3 +79,24 @@ def write_synthetic_dataset(root, episodes=6, frames=14, seed=0):
 @pytest.fixture(scope="session")
 def synthetic_dataset(tmp_path_factory):
     return write_synthetic_dataset(tmp_path_factory.mktemp("synthetic") / "ds")
+
+
+class DroppingDetector:
+    """The ground-truth replay of an episode with chosen frames missing (every box, or
+    expert 0's) and no track ids, for box sources and streams that must cope with misses."""
+
+    def __init__(self, episode, drop_all=(), drop_expert0=()):
+        self.gt = GroundTruthDetector.for_episode(episode)
+        self.drop_all, self.drop0 = set(drop_all), set(drop_expert0)
+
+    def reset(self, background=None):
+        self.gt.reset()
+
+    def detect(self, rgb, depth):
+        t = self.gt.frame
+        dets = [d.with_track(None) for d in self.gt.detect(rgb, depth)]  # no cheating on ids
+        if t in self.drop_all:
+            return []
+        if t in self.drop0:
+            return dets[1:]
+        return dets

@@ -9,14 +9,16 @@ Modules (import what you need; nothing heavy is imported here):
   trained from scratch on label boxes; checkpoints as safetensors + config.json.
 * :mod:`~sanet.detection.export` — ONNX export and an ONNX Runtime detector.
 * :mod:`~sanet.detection.tracking` — Hungarian IoU tracking with constant velocity.
-* :mod:`~sanet.detection.source` — box sources for the sample cache, and per-expert
+* :mod:`~sanet.detection.source` — which expert a detected box is (for the sample
+  cache's box sources, :mod:`sanet.data.boxes`), detectors by name, and per-expert
   SA-Net inputs for inference (:func:`expert_inputs`, :class:`ExpertStream`).
 * :mod:`~sanet.detection.metrics` — AP50, mean IoU, ms/frame on recordings.
 * :mod:`~sanet.detection.crop` — the buffered crop and masking (paper 3.4, 3.5).
 
-Typical use::
+Detection sits below the data layer and imports nothing of it: functions that take an
+episode read it through its methods. Typical use, from the data layer::
 
-    from sanet.detection.source import box_source
+    from sanet.data.boxes import box_source
     src, name = box_source("mog2")              # or "gt", or a checkpoint folder
     build_cache(root, sample_config, src, name)
 """

@@ -1,14 +1,13 @@
-"""From detections to SA-Net inputs: box sources for the data set cache, and per-expert inputs.
+"""From detections to SA-Net inputs: which expert a detected box is, and per-expert inputs.
 
 Two consumers need the same thing, boxes per expert:
 
-* **Training** (:func:`sanet.data.dataset.build_cache`) cuts its crops with a *box
-  source* ``Episode -> {expert: (F, 4)}``. :func:`detector_box_source` makes one from
-  any detector: it runs the detector on every frame, tracks the detections, and
-  decides which labelled expert each detected box is. Labels are used *only* for
-  that decision (whose state labels go with the box); the box itself is the
-  detector's, so training sees the boxes inference will see. A frame where an
-  expert was not found is a ``-1`` row, and the cache makes no sample from it.
+* **Training** cuts its crops with a *box source* ``Episode -> {expert: (F, 4)}``
+  (:mod:`sanet.data.boxes`, the data side): a detector's boxes, tracked, with each box
+  given to the labelled expert it is by :func:`expert_boxes`. Labels are used *only* for
+  that decision (whose state labels go with the box); the box itself is the detector's,
+  so training sees the boxes inference will see. A frame where an expert was not found
+  is a ``-1`` row, and the cache makes no sample from it.
 * **Inference** has no labels: :func:`expert_inputs` (and the streaming
   :class:`ExpertStream`) turn one frame's tracked detections into one SA-Net input per
   detected expert, the other experts painted over with the background
@@ -19,6 +18,8 @@ Which expert a box is: per frame, detections and the experts' label boxes are ma
 by the Hungarian method on IoU (a pair needs IoU >= ``match_iou``), with a bonus for
 the expert that the detection's whole track matched most often, so a track's identity
 settles ambiguous frames (crossings) without forcing a wrong box on an expert.
+
+:func:`make_detector` builds a detector from its name (``gt``, ``mog2`` or a checkpoint).
 """
 
 from __future__ import annotations
@@ -32,12 +33,10 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from sanet.data.dataset import BoxSource, gt_boxes
 from sanet.data.samples import SampleConfig, build_sample
 from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou, valid_box
 from sanet.detection.crop import Box, median_background
-from sanet.detection.metrics import run_detector
-from sanet.detection.tracking import IoUTracker, TrackerConfig, track_episode
+from sanet.detection.tracking import IoUTracker, TrackerConfig
 
 TRACK_BONUS = 0.5  # added to the IoU of a (detection, expert) pair that agrees with the track
 
@@ -101,32 +100,6 @@ def expert_boxes(
     return out, stats
 
 
-def detector_box_source(
-    detector: Detector,
-    tracker: TrackerConfig | None = None,
-    match_iou: float = 0.3,
-    use_background: bool = True,
-    stats: list[dict[str, float]] | None = None,
-) -> BoxSource:
-    """A :data:`~sanet.data.dataset.BoxSource` that detects and tracks, for ``build_cache``.
-
-    ``use_background`` hands the episode's stored background to the detector's
-    ``reset`` (MOG2 needs no warm-up then). If ``stats`` is a list, each episode's
-    :func:`expert_boxes` statistics are appended to it.
-    """
-
-    def source(episode) -> dict[int, np.ndarray]:
-        dets, _ = run_detector(detector, episode, use_background)
-        boxes, s = expert_boxes(
-            track_episode(dets, tracker), gt_boxes(episode), episode.num_frames, match_iou
-        )
-        if stats is not None:
-            stats.append({"episode": episode.name, **s})
-        return boxes
-
-    return source
-
-
 def make_detector(
     spec: str, onnx: bool = False, episode=None, threads: int | None = None
 ) -> tuple[Detector, str]:
@@ -164,13 +137,12 @@ def make_detector(
     return det, f"detector-{det.config.arch}-{digest}"
 
 
-def box_source(spec: str, **kwargs) -> tuple[BoxSource, str]:
-    """A box source for ``build_cache`` and its cache name, from ``"gt"``, ``"mog2"`` or a
-    detector checkpoint folder (``kwargs`` go to :func:`detector_box_source`)."""
-    if spec == "gt":
-        return gt_boxes, "gt"
-    det, name = make_detector(spec)
-    return detector_box_source(det, **kwargs), name
+def box_source(spec: str, **kwargs):
+    """Moved to :func:`sanet.data.boxes.box_source` (box sources are the data side); this
+    forwarder stays only while ``data/dataset.py`` imports it from here."""
+    from sanet.data.boxes import box_source as moved
+
+    return moved(spec, **kwargs)
 
 
 def _digest(data: bytes) -> str:

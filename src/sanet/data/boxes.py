@@ -1,0 +1,58 @@
+"""Box sources for the sample cache: which boxes cut each expert's crops.
+
+A *box source* (:data:`sanet.data.dataset.BoxSource`) gives, for one episode, each
+expert's box per frame ``{expert: (F, 4) int64}`` with ``-1`` rows where the expert was
+not found; :func:`sanet.data.dataset.build_cache` cuts the crops with it. Ground truth
+(:func:`~sanet.data.dataset.gt_boxes`) is the upper bound and the default; a detector's
+boxes (:func:`detector_box_source`) are what inference will see: the detector runs on
+every frame, its detections are tracked and each box is given to the labelled expert it
+is (:func:`sanet.detection.source.expert_boxes`), so that the expert's labels go with it.
+
+This is the data side of detection: it reads episodes and their labels, which the
+detection layer below does not import.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sanet.data.dataset import BoxSource, gt_boxes
+from sanet.detection.base import Detector
+from sanet.detection.metrics import run_detector
+from sanet.detection.source import expert_boxes, make_detector
+from sanet.detection.tracking import TrackerConfig, track_episode
+
+
+def detector_box_source(
+    detector: Detector,
+    tracker: TrackerConfig | None = None,
+    match_iou: float = 0.3,
+    use_background: bool = True,
+    stats: list[dict[str, float]] | None = None,
+) -> BoxSource:
+    """A :data:`~sanet.data.dataset.BoxSource` that detects and tracks, for ``build_cache``.
+
+    ``use_background`` hands the episode's stored background to the detector's
+    ``reset`` (MOG2 needs no warm-up then). If ``stats`` is a list, each episode's
+    :func:`~sanet.detection.source.expert_boxes` statistics are appended to it.
+    """
+
+    def source(episode) -> dict[int, np.ndarray]:
+        dets, _ = run_detector(detector, episode, use_background)
+        boxes, s = expert_boxes(
+            track_episode(dets, tracker), gt_boxes(episode), episode.num_frames, match_iou
+        )
+        if stats is not None:
+            stats.append({"episode": episode.name, **s})
+        return boxes
+
+    return source
+
+
+def box_source(spec: str, **kwargs) -> tuple[BoxSource, str]:
+    """A box source for ``build_cache`` and its cache name, from ``"gt"``, ``"mog2"`` or a
+    detector checkpoint folder (``kwargs`` go to :func:`detector_box_source`)."""
+    if spec == "gt":
+        return gt_boxes, "gt"
+    det, name = make_detector(spec)
+    return detector_box_source(det, **kwargs), name
