@@ -22,8 +22,8 @@ from sanet.data.samples import SampleConfig
 from sanet.detection.crop import CropConfig
 from sanet.experiments.baselines.centroid import (
     CentroidConfig,
-    back_project,
     detect_blobs,
+    marker_points,
     predict_episode,
     rgb_to_lab,
 )
@@ -133,9 +133,9 @@ def test_back_projection_recovers_a_world_point():
     pts = np.array([2.0, 1.0, 0.4]) + rng.uniform(-0.5, 0.5, (5, 3))
     uv, z = cam.project(pts)
     assert np.all(z > 0)
-    np.testing.assert_allclose(back_project(uv, z, cam), pts, atol=1e-9)
+    np.testing.assert_allclose(marker_points(uv, z, cam), pts, atol=1e-9)
     # the surface offset pushes the point away from the camera, horizontally
-    off = back_project(uv, z, cam, surface_offset=0.06)
+    off = marker_points(uv, z, cam, surface_offset=0.06)
     np.testing.assert_allclose(np.linalg.norm(off[:, :2] - pts[:, :2], axis=1), 0.06, atol=1e-9)
     assert np.all(
         np.linalg.norm(off[:, :2] - T[:2, 3], axis=1)

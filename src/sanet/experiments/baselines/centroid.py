@@ -11,7 +11,7 @@ states and actions. This module is that pipeline, with no learning:
    opening and a closing with a ``morph_kernel`` square clean the mask; connected
    components of at least ``min_area`` pixels are blobs. Lightness gets its own,
    wider tolerance because shading and dim light move ``L`` far more than ``a, b``.
-2. **Back-projection** (:func:`back_project`): the blob's centroid pixel and the
+2. **Back-projection** (:func:`marker_points`): the blob's centroid pixel and the
    median of its valid depth (z-depth, 0 = invalid) give a camera point through the
    intrinsics, and ``T_world_camera`` (camera -> world, OpenCV axes) a world point.
    The depth camera sees the marker's near face, so the point is pushed
@@ -46,6 +46,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from sanet.data.format import Episode
+from sanet.data.geometry import back_project
 from sanet.labeling import action_labels, cell_of, orientation_class
 from sanet.tasks.spec import TaskSpec
 
@@ -144,24 +145,20 @@ def detect_blobs(lab: np.ndarray, depth_mm: np.ndarray, cfg: CentroidConfig) -> 
     return np.asarray(rows, dtype=np.float64).reshape(-1, len(BLOB_COLUMNS))
 
 
-def back_project(
+def marker_points(
     uv: np.ndarray, depth: np.ndarray, camera: Any, surface_offset: float = 0.0
 ) -> np.ndarray:
-    """World points ``(N, 3)`` of pixels ``(N, 2)`` at z-depths ``(N,)`` metres.
+    """World points ``(N, 3)`` of marker pixels ``(N, 2)`` at z-depths ``(N,)`` metres.
 
-    ``camera`` is a :class:`~sanet.data.format.CameraInfo` (intrinsics and the 4x4
-    camera -> world transform in OpenCV axes). ``surface_offset`` moves each point that
-    far along its horizontal viewing direction, away from the camera.
+    ``camera`` is a :class:`~sanet.data.format.CameraInfo`; the pixels are back-projected
+    through it (:func:`sanet.data.geometry.back_project`), then ``surface_offset`` moves
+    each point that far along its horizontal viewing direction, away from the camera.
     """
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     z = np.asarray(depth, dtype=np.float64).reshape(-1)
-    pc = np.stack(
-        [(uv[:, 0] - camera.cx) / camera.fx * z, (uv[:, 1] - camera.cy) / camera.fy * z, z], 1
-    )
-    T = np.asarray(camera.T_world_camera, dtype=np.float64)
-    pw = pc @ T[:3, :3].T + T[:3, 3]
+    pw = back_project(camera, uv[:, 0], uv[:, 1], z)
     if surface_offset:
-        ray = pw[:, :2] - T[:2, 3]
+        ray = pw[:, :2] - np.asarray(camera.T_world_camera, dtype=np.float64)[:2, 3]
         norm = np.linalg.norm(ray, axis=1, keepdims=True)
         pw[:, :2] += surface_offset * ray / np.maximum(norm, 1e-9)
     return pw
@@ -286,7 +283,7 @@ def predict_from_blobs(
     """:func:`predict_episode` from already detected blobs (one ``(n, 4)`` array per frame)."""
     F, K = episode.num_frames, episode.num_experts
     blobs = [b[b[:, 2] >= cfg.min_area] for b in blobs]
-    points = [back_project(b[:, :2], b[:, 3], episode.camera, cfg.surface_offset) for b in blobs]
+    points = [marker_points(b[:, :2], b[:, 3], episode.camera, cfg.surface_offset) for b in blobs]
     ids = track_blobs(points, cfg)
     times = frame_times(episode)
     # per track: frames, points, labels
