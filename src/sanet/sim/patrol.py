@@ -39,7 +39,8 @@ from sanet.sim.scenarios import ScenarioConfig
 from sanet.sim.scene import STATIC_GROUP, SceneBuilder, el, expert_group, jitter, rgba, yaw_quat
 from sanet.sim.sensor import SensorConfig, camera_pose
 from sanet.sim.world import Animation, EpisodePlan, ObserverView, camera_xml
-from sanet.tasks.spec import PATROL, TaskSpec
+from sanet.tasks.patrol import PATROL
+from sanet.tasks.spec import TaskSpec
 
 CAMERA = "observer"
 

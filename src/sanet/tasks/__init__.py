@@ -1,7 +1,8 @@
 """Task specifications: grids, orientations and actions of each LfO task."""
 
 from sanet.tasks.manipulation import MANIPULATION
-from sanet.tasks.spec import PATROL, TaskSpec
+from sanet.tasks.patrol import PATROL
+from sanet.tasks.spec import TaskSpec
 
 # One explicit table of the built-in tasks; add a task by adding its spec here.
 TASKS: dict[str, TaskSpec] = {"patrol": PATROL, "manipulation": MANIPULATION}
