@@ -14,7 +14,6 @@ import os
 import tempfile
 from pathlib import Path
 
-import sanet.sim  # noqa: F401  (sets MUJOCO_GL before MuJoCo is imported)
 from sanet.sim.generator import GeneratorConfig, RunOptions, generate
 from sanet.sim.sensor import SensorConfig
 

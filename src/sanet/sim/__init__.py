@@ -2,14 +2,10 @@
 
 One generator core (:mod:`sanet.sim.generator`) runs any world that implements the
 small :class:`sanet.sim.world.World` protocol; the patrol hallway
-(:mod:`sanet.sim.patrol`) is the first such world.
+(:mod:`sanet.sim.patrol`) and the manipulation workcell (:mod:`sanet.sim.manipulation`)
+are the two such worlds.
 
-Headless rendering needs ``MUJOCO_GL`` set before MuJoCo is imported, so this package
-sets it to ``egl`` unless the caller chose another backend.
+Importing this package changes nothing in the process: the OpenGL backend is chosen
+where rendering starts (:func:`sanet.sim.render.gl_context_class`: ``MUJOCO_GL``, set to
+``egl`` there if unset).
 """
-
-from __future__ import annotations
-
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")

@@ -41,9 +41,13 @@ def preload_llvm_clients() -> None:
 
 
 def gl_context_class() -> type:
-    """The offscreen GL context class of the backend ``MUJOCO_GL`` names (default ``egl``)."""
+    """The offscreen GL context class of the backend ``MUJOCO_GL`` names.
+
+    Rendering starts here, so this is where an unset ``MUJOCO_GL`` becomes ``egl`` (for this
+    process and the workers it starts); importing :mod:`sanet.sim` sets nothing.
+    """
     preload_llvm_clients()
-    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    backend = os.environ.setdefault("MUJOCO_GL", "egl").lower()
     if backend not in ("egl", "osmesa", "glfw"):
         raise ValueError(f"MUJOCO_GL={backend!r} is not a backend MuJoCo offers: egl, osmesa, glfw")
     return importlib.import_module(f"mujoco.{backend}").GLContext
