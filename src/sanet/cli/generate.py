@@ -4,7 +4,8 @@ Defaults (320 x 240, 300 frames at 10 Hz per episode, 8 episodes) make a patrol 
 2,400 frames (about 450 MB: sensor noise makes PNGs large) in about two minutes with
 ``--workers 2`` on two cores (109 s measured on busy shared cores). The same seed gives the same
 bytes whatever the number of workers or shards; run shards into separate folders and
-merge their ``episodes/``, or into one folder with ``--resume``.
+merge their ``episodes/``, or into one folder with ``--resume``. ``--preset NAME`` names a
+world config (:mod:`sanet.sim.presets`, e.g. ``lab_hallway``); ``--set`` changes it further.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from sanet.sim.generator import (
     make_world,
     parse_shard,
 )
+from sanet.sim.presets import PRESETS, preset_overrides
 from sanet.sim.scenarios import SCENARIOS
 from sanet.sim.sensor import SensorConfig
 
@@ -75,6 +77,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        help="a named world config (applied before --set): "
+        + "; ".join(f"{k}: {p.world}, {p.description}" for k, p in sorted(PRESETS.items())),
+    )
+    parser.add_argument(
         "--set",
         action="append",
         default=[],
@@ -107,7 +115,8 @@ def _json_or_text(text: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    overrides = parse_overrides(args.set)
+    overrides = preset_overrides(args.preset, args.world) if args.preset else {}
+    overrides.update(parse_overrides(args.set))
     try:
         make_world(args.world, overrides)
     except ValueError as e:
