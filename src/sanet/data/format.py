@@ -1,6 +1,6 @@
 """The on-disk data set format, readable without sanet (PNG, CSV, JSON).
 
-Layout (``FORMAT_VERSION = 1``)::
+Layout (``DATASET_FORMAT_VERSION = 1``)::
 
     DIR/
       meta.json                 task spec, generator config, seed, versions, format version
@@ -49,7 +49,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-FORMAT_VERSION = 1
+DATASET_FORMAT_VERSION = 1
 
 LABEL_COLUMNS = (
     "frame", "time", "expert",
@@ -360,7 +360,7 @@ def open_for_writing(root: str | os.PathLike, meta: dict[str, Any], resume: bool
     config, seed), so that a resumed run cannot mix two different data sets.
     """
     root = Path(root)
-    meta = {**meta, "format_version": FORMAT_VERSION}
+    meta = {**meta, "format_version": DATASET_FORMAT_VERSION}
     meta_path = root / "meta.json"
     if root.exists() and any(root.iterdir()):
         if not resume:
@@ -468,9 +468,9 @@ class RecordingSet:
             raise DataFormatError(f"{self.root}: no such data set directory")
         self.meta = read_json(self.root / "meta.json")
         version = self.meta.get("format_version")
-        if version != FORMAT_VERSION:
+        if version != DATASET_FORMAT_VERSION:
             raise DataFormatError(
-                f"{self.root / 'meta.json'}: format_version {version}, expected {FORMAT_VERSION}"
+                f"{self.root / 'meta.json'}: format_version {version}, expected {DATASET_FORMAT_VERSION}"
             )
         eps = self.root / "episodes"
         self.episode_paths = sorted(

@@ -269,7 +269,7 @@ def _meta(cfg: ImportConfig, task, bag_path: Path, old: dict | None) -> dict[str
     import cv2
 
     import sanet
-    from sanet.data.format import FORMAT_VERSION
+    from sanet.data.format import DATASET_FORMAT_VERSION
 
     entry = {"path": str(bag_path), "importer": cfg.to_dict()}
     if old is not None:
@@ -280,7 +280,7 @@ def _meta(cfg: ImportConfig, task, bag_path: Path, old: dict | None) -> dict[str
         "seed": None,
         "world": "recording",
         "recordings": [entry],
-        "format_version": FORMAT_VERSION,
+        "format_version": DATASET_FORMAT_VERSION,
         "versions": {
             "sanet": sanet.__version__,
             "rosbags": version("rosbags"),
