@@ -108,8 +108,10 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{a.data}: {len(episodes)} episodes, {frames} frames ({', '.join(ep.name for ep in episodes)})"
     )
-    print(f"{'detector':<22} {'AP50':>6} {'prec':>6} {'recall':>6} {'IoU':>6} {'ms/frame':>8} "
-          f"{'found':>6} {'agree':>6}")  # fmt: skip
+    print(
+        f"{'detector':<22} {'AP50':>6} {'prec':>6} {'recall':>6} {'IoU':>6} {'ms/frame':>8} "
+        f"{'found':>6} {'agree':>6}"
+    )
     print(row("ground truth", *measure(GroundTruthDetector.for_episode, episodes, 0.0)))
     for name, cfg, bg in (
         ("mog2 (stored bg)", MOG2Config(), True),
@@ -131,8 +133,10 @@ def main(argv: list[str] | None = None) -> int:
             print(row(f"{name} {trained.config.arch}", *measure(lambda ep, d=det: d, episodes, op)))
         tm = trained.extra.get("metrics", {})
         if "train_seconds" in tm:
-            print(f"training: {tm['train_seconds']:.0f} s on {tm.get('train_images')} images "
-                  f"({trained.extra.get('train', {}).get('epochs')} epochs)")  # fmt: skip
+            print(
+                f"training: {tm['train_seconds']:.0f} s on {tm.get('train_images')} images "
+                f"({trained.extra.get('train', {}).get('epochs')} epochs)"
+            )
     return 0
 
 

@@ -66,12 +66,33 @@ def write_synthetic_dataset(root, episodes=6, frames=14, seed=0):
             for t in range(frames):
                 cx, cy = int(poses[t, 0] * 10), 12 + 20 * k
                 r = dict.fromkeys(LABEL_COLUMNS, -1)
-                r.update(frame=t, time=times[t], expert=k, x=poses[t, 0], y=poses[t, 1], z=0.0, yaw=poses[t, 3],
-                         x1=cx, y1=cy - 5, x2=cx + 8, y2=cy + 5, visible=1.0)  # fmt: skip
+                r.update(
+                    frame=t,
+                    time=times[t],
+                    expert=k,
+                    x=poses[t, 0],
+                    y=poses[t, 1],
+                    z=0.0,
+                    yaw=poses[t, 3],
+                    x1=cx,
+                    y1=cy - 5,
+                    x2=cx + 8,
+                    y2=cy + 5,
+                    visible=1.0,
+                )
                 r.update({h: int(v[t]) for h, v in lab.items()})
                 rows.append(r)
-        cam = CameraInfo(width=W, height=H, fx=50.0, fy=50.0, cx=W / 2, cy=H / 2, T_world_camera=np.eye(4).tolist(),
-                         observer_cell=[0, 2], vantage=f"v{ei % 2}")  # fmt: skip
+        cam = CameraInfo(
+            width=W,
+            height=H,
+            fx=50.0,
+            fy=50.0,
+            cx=W / 2,
+            cy=H / 2,
+            T_world_camera=np.eye(4).tolist(),
+            observer_cell=[0, 2],
+            vantage=f"v{ei % 2}",
+        )
         w.finish(cam, rows, {"frames": frames, "scenario": "typical", "seed": seed + ei})
     return root
 

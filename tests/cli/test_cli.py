@@ -26,8 +26,8 @@ def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch
 
     monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
     run = tmp_path / "run"
-    assert main(["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
-                 "--no-progress"]) == 0  # fmt: skip
+    train = ["train", str(synthetic_dataset), "--out", str(run)]
+    assert main([*train, "--size", "quick", "--epochs", "1", "--no-progress"]) == 0
     assert "trained 1 epochs" in capsys.readouterr().out
     assert (
         main(
@@ -61,8 +61,8 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
 
     monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
     run = tmp_path / "run"
-    assert main(["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
-                 "--no-progress"]) == 0  # fmt: skip
+    train = ["train", str(synthetic_dataset), "--out", str(run)]
+    assert main([*train, "--size", "quick", "--epochs", "1", "--no-progress"]) == 0
     ep = synthetic_dataset / "episodes" / "ep_00000"
     folder = tmp_path / "frames"
     for sub in ("rgb", "depth", "background"):  # the empty scene, as a lab would record it
@@ -91,8 +91,9 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
 def test_generate_overrides_parse_and_reject_unknown_keys(tmp_path, capsys):
     from sanet.cli.generate import parse_overrides
 
-    assert parse_overrides(["vantages=west_end,east_end", "camera_jitter=0.1", 'marker_rgb=[1, 0, 0]']) == {
-        "vantages": ["west_end", "east_end"], "camera_jitter": 0.1, "marker_rgb": [1, 0, 0]}  # fmt: skip
+    assert parse_overrides(
+        ["vantages=west_end,east_end", "camera_jitter=0.1", "marker_rgb=[1, 0, 0]"]
+    ) == {"vantages": ["west_end", "east_end"], "camera_jitter": 0.1, "marker_rgb": [1, 0, 0]}
     assert main(["generate", "patrol", "--out", str(tmp_path / "g"), "--set", "bogus=1"]) == 2
     assert "unknown option(s) ['bogus']" in capsys.readouterr().err
     assert not (tmp_path / "g").exists()

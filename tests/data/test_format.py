@@ -34,8 +34,16 @@ def _row(frame, expert, **kw):
 
 
 def _camera():
-    return CameraInfo(width=8, height=6, fx=5.0, fy=5.0, cx=4.0, cy=3.0,
-                      T_world_camera=np.eye(4).tolist(), observer_cell=[0, 2])  # fmt: skip
+    return CameraInfo(
+        width=8,
+        height=6,
+        fx=5.0,
+        fy=5.0,
+        cx=4.0,
+        cy=3.0,
+        T_world_camera=np.eye(4).tolist(),
+        observer_cell=[0, 2],
+    )
 
 
 def write_tiny(root, n_frames=3):
@@ -45,8 +53,12 @@ def write_tiny(root, n_frames=3):
     w = EpisodeWriter(root, 0)
     rng = np.random.default_rng(0)
     for i in range(n_frames):
-        w.write_frame(i, rng.integers(0, 255, (6, 8, 3), dtype=np.uint8),
-                      rng.integers(0, 8000, (6, 8)).astype(np.uint16), np.zeros((6, 8), np.uint8))  # fmt: skip
+        w.write_frame(
+            i,
+            rng.integers(0, 255, (6, 8, 3), dtype=np.uint8),
+            rng.integers(0, 8000, (6, 8)).astype(np.uint16),
+            np.zeros((6, 8), np.uint8),
+        )
     w.write_background(np.zeros((6, 8, 3), np.uint8), np.zeros((6, 8), np.uint16))
     rows = [_row(i, e) for i in range(n_frames) for e in range(2)]
     return w.finish(_camera(), rows, {"frames": n_frames})

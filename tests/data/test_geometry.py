@@ -24,8 +24,16 @@ def looking_along_x(height: float = 1.0, w: int = 64, h: int = 48) -> CameraInfo
     R = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # camera -> world
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, (0.0, 0.0, height)
-    return CameraInfo(width=w, height=h, fx=40.0, fy=40.0, cx=(w - 1) / 2, cy=(h - 1) / 2,
-                      T_world_camera=T.tolist(), observer_cell=[0, 0])  # fmt: skip
+    return CameraInfo(
+        width=w,
+        height=h,
+        fx=40.0,
+        fy=40.0,
+        cx=(w - 1) / 2,
+        cy=(h - 1) / 2,
+        T_world_camera=T.tolist(),
+        observer_cell=[0, 0],
+    )
 
 
 def test_back_projection_and_floor_contact_are_exact():

@@ -16,8 +16,8 @@ def test_detector_evaluate_gt_and_mog2(synthetic_dataset, capsys):
 
 def test_detector_train_then_evaluate_on_held_out_episodes(synthetic_dataset, tmp_path, capsys):
     out = tmp_path / "det"
-    args = ["detector", "train", str(synthetic_dataset), "--out", str(out), "--epochs", "1",
-            "--max-images", "4", "--batch-size", "2", "--threads", "1"]  # fmt: skip
+    args = ["detector", "train", str(synthetic_dataset), "--out", str(out)]
+    args += ["--epochs", "1", "--max-images", "4", "--batch-size", "2", "--threads", "1"]
     assert main(args) == 0
     assert "ap50" in capsys.readouterr().out and (out / "model.safetensors").is_file()
     assert (

@@ -48,8 +48,13 @@ def test_resize_depth_does_not_blend_with_invalid():
 
 def test_crop_sequence_same_box_all_frames():
     rng = np.random.default_rng(0)
-    frames = [(rng.integers(0, 255, (60, 80, 3), dtype=np.uint8), np.full((60, 80), 1000 * (i + 1), np.uint16))
-              for i in range(3)]  # fmt: skip
+    frames = [
+        (
+            rng.integers(0, 255, (60, 80, 3), dtype=np.uint8),
+            np.full((60, 80), 1000 * (i + 1), np.uint16),
+        )
+        for i in range(3)
+    ]
     rgb, depth = crop_sequence(frames, (10, 10, 30, 40), CropConfig(out_size=(20, 30)))
     assert rgb.shape == (3, 20, 30, 3) and depth.shape == (3, 20, 30)
     assert [float(d.mean()) for d in depth] == [1000.0, 2000.0, 3000.0]

@@ -54,8 +54,17 @@ CAM_XY, CAM_Z, MARKER_Z = (4.5, 1.5), 4.0, 0.5
 def overhead_camera() -> CameraInfo:
     """A camera 4 m above the hallway looking straight down (x right = world +x)."""
     T = [[1, 0, 0, CAM_XY[0]], [0, -1, 0, CAM_XY[1]], [0, 0, -1, CAM_Z], [0, 0, 0, 1]]
-    return CameraInfo(width=W, height=H, fx=FX, fy=FX, cx=(W - 1) / 2, cy=(H - 1) / 2,
-                      T_world_camera=T, observer_cell=[0, 0], vantage="top")  # fmt: skip
+    return CameraInfo(
+        width=W,
+        height=H,
+        fx=FX,
+        fy=FX,
+        cx=(W - 1) / 2,
+        cy=(H - 1) / 2,
+        T_world_camera=T,
+        observer_cell=[0, 0],
+        vantage="top",
+    )
 
 
 def write_overhead_dataset(root, episodes=4, seed=0):
@@ -66,8 +75,15 @@ def write_overhead_dataset(root, episodes=4, seed=0):
     centroid method must recover every cell exactly. A green square is a distractor.
     """
     rng = np.random.default_rng(seed)
-    open_for_writing(root, {"task": PATROL.to_dict(), "seed": seed,
-                            "generator": {"marker_rgb": [c / 255 for c in MARKER]}}, resume=False)  # fmt: skip
+    open_for_writing(
+        root,
+        {
+            "task": PATROL.to_dict(),
+            "seed": seed,
+            "generator": {"marker_rgb": [c / 255 for c in MARKER]},
+        },
+        resume=False,
+    )
     cam = overhead_camera()
     times = np.arange(F) * 0.1
     for ei in range(episodes):
@@ -100,8 +116,20 @@ def write_overhead_dataset(root, episodes=4, seed=0):
             for t in range(F):
                 x1, y1 = int(round(uv[t, 0])) - 7, int(round(uv[t, 1])) - 7
                 r = dict.fromkeys(LABEL_COLUMNS, -1)
-                r.update(frame=t, time=times[t], expert=k, x=p[t, 0], y=p[t, 1], z=0.0, yaw=p[t, 3],
-                         x1=x1, y1=y1, x2=x1 + 14, y2=y1 + 14, visible=1.0)  # fmt: skip
+                r.update(
+                    frame=t,
+                    time=times[t],
+                    expert=k,
+                    x=p[t, 0],
+                    y=p[t, 1],
+                    z=0.0,
+                    yaw=p[t, 3],
+                    x1=x1,
+                    y1=y1,
+                    x2=x1 + 14,
+                    y2=y1 + 14,
+                    visible=1.0,
+                )
                 r.update({h: int(v[t]) for h, v in lab.items()})
                 rows.append(r)
         w.finish(cam, rows, {"frames": F, "scenario": "typical", "seed": seed + ei})
@@ -113,8 +141,14 @@ def overhead(tmp_path_factory):
     return write_overhead_dataset(tmp_path_factory.mktemp("overhead") / "ds")
 
 
-TINY_GRID = CalibrationGrid(tol_l=(60.0,), tol_ab=(6.0, 14.0), min_area=(4,), window=(3,),
-                            surface_offset=(0.0, 0.06), move_factor=(1.0,))  # fmt: skip
+TINY_GRID = CalibrationGrid(
+    tol_l=(60.0,),
+    tol_ab=(6.0, 14.0),
+    min_area=(4,),
+    window=(3,),
+    surface_offset=(0.0, 0.06),
+    move_factor=(1.0,),
+)
 
 
 # -- centroid method --------------------------------------------------------------------
@@ -128,8 +162,16 @@ def test_back_projection_recovers_a_world_point():
     T = np.eye(4)
     T[:3, :3] = (tilt @ cam_axes).T  # columns: camera axes in world
     T[:3, 3] = (0.3, -0.2, 1.1)
-    cam = CameraInfo(width=320, height=240, fx=290.0, fy=291.0, cx=159.5, cy=119.5,
-                     T_world_camera=T.tolist(), observer_cell=[0, 0])  # fmt: skip
+    cam = CameraInfo(
+        width=320,
+        height=240,
+        fx=290.0,
+        fy=291.0,
+        cx=159.5,
+        cy=119.5,
+        T_world_camera=T.tolist(),
+        observer_cell=[0, 0],
+    )
     pts = np.array([2.0, 1.0, 0.4]) + rng.uniform(-0.5, 0.5, (5, 3))
     uv, z = cam.project(pts)
     assert np.all(z > 0)
@@ -153,8 +195,12 @@ def test_lab_threshold_finds_the_marker_and_rejects_other_colours():
     depth = np.full((60, 80), 3000, np.uint16)
     depth[10:20, 10:20] = 2000
     depth[10, 10:20] = 0  # invalid pixels are left out of the median
-    cfg = CentroidConfig(lab_centers=(tuple(rgb_to_lab(np.array(MARKER, np.uint8)).tolist()),),
-                         tol_l=60, tol_ab=14, min_area=20)  # fmt: skip
+    cfg = CentroidConfig(
+        lab_centers=(tuple(rgb_to_lab(np.array(MARKER, np.uint8)).tolist()),),
+        tol_l=60,
+        tol_ab=14,
+        min_area=20,
+    )
     blobs = detect_blobs(rgb_to_lab(rgb), depth, cfg)
     assert blobs.shape == (1, 4)
     u, v, area, d = blobs[0]
@@ -171,7 +217,9 @@ def test_marker_colours_are_read_from_meta():
         (255.0, 0.0, 127.5)
     ]
     assert marker_colors({"generator": {"marker_colors": [[10, 20, 30], [40, 50, 60]]}}) == [
-        (10.0, 20.0, 30.0), (40.0, 50.0, 60.0)]  # fmt: skip
+        (10.0, 20.0, 30.0),
+        (40.0, 50.0, 60.0),
+    ]
     assert marker_colors({"generator": {"synthetic": True}}) == []
 
 
@@ -251,8 +299,14 @@ def one_torch_thread():
 
 
 def tiny_two_stream(**kw) -> TwoStreamConfig:
-    base = {"input_size": (32, 48), "flow": FlowConfig(size=(32, 48)), "fc_dim": 16, "epochs": 1,
-            "batch_size": 16, "width_div": 16}  # fmt: skip
+    base = {
+        "input_size": (32, 48),
+        "flow": FlowConfig(size=(32, 48)),
+        "fc_dim": 16,
+        "epochs": 1,
+        "batch_size": 16,
+        "width_div": 16,
+    }
     return TwoStreamConfig(**{**base, **kw})
 
 

@@ -13,9 +13,14 @@ from sanet.labeling import (
 from sanet.tasks import PATROL, TaskSpec
 
 CART = TaskSpec(
-    name="cart", grid_shape=(5, 5, 4), cell_size=(0.04, 0.04, 0.04), origin=(0.0, 0.0, 0.0),
-    orientations=tuple("abcdef"), actions=("+x", "-x", "+y", "-y", "+z", "-z"), motion="cartesian",
-)  # fmt: skip
+    name="cart",
+    grid_shape=(5, 5, 4),
+    cell_size=(0.04, 0.04, 0.04),
+    origin=(0.0, 0.0, 0.0),
+    orientations=tuple("abcdef"),
+    actions=("+x", "-x", "+y", "-y", "+z", "-z"),
+    motion="cartesian",
+)
 
 
 def test_cell_boundaries_and_off_grid():
@@ -61,9 +66,15 @@ def _track(v=0.0, w=0.0, n=6, dt=0.1, yaw0=0.0):
 
 @pytest.mark.parametrize(
     ("v", "w", "name"),
-    [(0.25, 0.0, "forward"), (0.0, 0.0, "stop"), (0.0, 1.0, "turn_left"), (0.0, -1.0, "turn_right"),
-     (0.01, 0.05, "stop"), (0.2, 1.0, "turn_left")],
-)  # fmt: skip
+    [
+        (0.25, 0.0, "forward"),
+        (0.0, 0.0, "stop"),
+        (0.0, 1.0, "turn_left"),
+        (0.0, -1.0, "turn_right"),
+        (0.01, 0.05, "stop"),
+        (0.2, 1.0, "turn_left"),
+    ],
+)
 def test_each_planar_action(v, w, name):
     t, poses = _track(v, w)
     acts = action_labels(PATROL, t, poses)

@@ -20,7 +20,14 @@ def test_invalid_specs_raise():
     with pytest.raises(ValueError, match="stop_action"):
         TaskSpec.from_dict({**d, "stop_action": "halt"})
     with pytest.raises(ValueError, match="cartesian tasks need actions"):
-        TaskSpec(name="c", grid_shape=(2, 2, 2), cell_size=(1, 1, 1), origin=(0, 0, 0),
-                 orientations=("a",), actions=("+x", "-x"), motion="cartesian")  # fmt: skip
+        TaskSpec(
+            name="c",
+            grid_shape=(2, 2, 2),
+            cell_size=(1, 1, 1),
+            origin=(0, 0, 0),
+            orientations=("a",),
+            actions=("+x", "-x"),
+            motion="cartesian",
+        )
     with pytest.raises(ValueError, match="unknown task"):
         get_task("nope")

@@ -38,9 +38,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     e.add_argument("data", help="data set directory")
     e.add_argument("--detector", required=True, help="a checkpoint folder, 'mog2' or 'gt'")
     e.add_argument(
-        "--episodes", choices=["auto", "all", "heldout"], default="auto",
+        "--episodes",
+        choices=["auto", "all", "heldout"],
+        default="auto",
         help="auto: the checkpoint's held-out episodes if it was trained on DATA, else all",
-    )  # fmt: skip
+    )
     e.add_argument("--onnx", action="store_true", help="run the checkpoint's model.onnx")
     e.add_argument("--min-visible", type=number_in(0.0, 1.0), default=0.25)
     e.add_argument("--threads", type=int_at_least(0), default=0)
@@ -61,9 +63,13 @@ def _train(a: argparse.Namespace) -> int:
 
     det_cfg = TrainedDetectorConfig(arch=a.model, in_chans=a.in_chans)
     cfg = DetectorTrainConfig(
-        epochs=a.epochs, batch_size=a.batch_size, lr=a.lr, max_images=a.max_images,
-        val_fraction=a.val_fraction, seed=a.seed,
-    )  # fmt: skip
+        epochs=a.epochs,
+        batch_size=a.batch_size,
+        lr=a.lr,
+        max_images=a.max_images,
+        val_fraction=a.val_fraction,
+        seed=a.seed,
+    )
     detector, metrics = train_detector(a.data, det_cfg, cfg, a.out)
     if a.onnx:
         from sanet.detection.export import export_onnx

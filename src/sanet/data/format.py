@@ -52,11 +52,11 @@ import numpy as np
 DATASET_FORMAT_VERSION = 1
 
 LABEL_COLUMNS = (
-    "frame", "time", "expert",
-    "x", "y", "z", "yaw",
-    "X", "Y", "Z", "theta", "action", "dX", "dY", "dZ",
-    "x1", "y1", "x2", "y2", "visible",
-)  # fmt: skip
+    ("frame", "time", "expert")
+    + ("x", "y", "z", "yaw")  # continuous pose (m, rad)
+    + ("X", "Y", "Z", "theta", "action", "dX", "dY", "dZ")  # classes, -1 = undefined
+    + ("x1", "y1", "x2", "y2", "visible")  # box (px) and visible fraction
+)
 FLOAT_COLUMNS = ("time", "x", "y", "z", "yaw", "visible")
 DEPTH_SCALE = 0.001  # metres per depth unit
 

@@ -41,11 +41,18 @@ def summarize(root: str | os.PathLike) -> dict[str, Any]:
                     key = int(v) - (task.head_sizes()[h] + 1) // 2 + 1
                 hist[h][key] += 1
     return {
-        "task": task.name, "episodes": len(rs), "frames": frames, "label_rows": rows, "visible_rows": visible,
-        "vantages": dict(vantages), "scenarios": dict(scenarios),
-        "histograms": {h: dict(sorted(c.items(), key=_class_order(task, h))) for h, c in hist.items()},
+        "task": task.name,
+        "episodes": len(rs),
+        "frames": frames,
+        "label_rows": rows,
+        "visible_rows": visible,
+        "vantages": dict(vantages),
+        "scenarios": dict(scenarios),
+        "histograms": {
+            h: dict(sorted(c.items(), key=_class_order(task, h))) for h, c in hist.items()
+        },
         "seed": rs.meta.get("seed"),
-    }  # fmt: skip
+    }
 
 
 def _class_order(task, head: str):
@@ -103,16 +110,17 @@ def contact_sheet(
             )
             cell = ",".join(str(int(r[a.upper()][j])) for a in task.axes)
             text = f"{cell} {task.orientations[r['theta'][j]]} {task.actions[r['action'][j]]}"
-            cv2.putText(rgb, text, (int(r["x1"][j]), max(10, int(r["y1"][j]) - 3)), cv2.FONT_HERSHEY_SIMPLEX,
-                        0.35, c, 1, cv2.LINE_AA)  # fmt: skip
+            org = (int(r["x1"][j]), max(10, int(r["y1"][j]) - 3))
+            cv2.putText(rgb, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.35, c, 1, cv2.LINE_AA)
         d = np.clip(
             depth.astype(np.float32) / (ep.camera.depth_range[1] * 1000) * 255, 0, 255
         ).astype(np.uint8)
         dcol = cv2.applyColorMap(d, cv2.COLORMAP_VIRIDIS)[..., ::-1].copy()
         dcol[depth == 0] = 0
         tile = np.concatenate([rgb, dcol], axis=0)
-        cv2.putText(tile, f"{ep.name} f{f} {ep.camera.vantage}", (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
-                    (255, 255, 255), 1, cv2.LINE_AA)  # fmt: skip
+        label = f"{ep.name} f{f} {ep.camera.vantage}"
+        white = (255, 255, 255)
+        cv2.putText(tile, label, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.35, white, 1, cv2.LINE_AA)
         scale = tile_width / tile.shape[1]
         tiles.append(
             cv2.resize(

@@ -64,9 +64,14 @@ def export_onnx(
             # the tracer warns about values that are constant here (the fixed input size)
             warnings.simplefilter("ignore")
             torch.onnx.export(
-                flat, (example,), str(tmp), dynamo=False, opset_version=17,
-                input_names=["image"], output_names=["boxes", "scores"],
-            )  # fmt: skip
+                flat,
+                (example,),
+                str(tmp),
+                dynamo=False,
+                opset_version=17,
+                input_names=["image"],
+                output_names=["boxes", "scores"],
+            )
     except Exception as e:  # the exporter raises many types; report them as one
         tmp.unlink(missing_ok=True)
         raise RuntimeError(f"ONNX export of the {cfg.arch} detector failed: {e}") from e

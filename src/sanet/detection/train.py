@@ -179,8 +179,11 @@ def fit(
             if step >= total:
                 break
         last = {k: v / (s + 1) for k, v in sums.items()}
-        log(f"epoch {epoch + 1}/{cfg.epochs}: " + ", ".join(f"{k} {v:.3f}" for k, v in last.items())
-            + f" ({time.perf_counter() - t0:.1f} s)")  # fmt: skip
+        log(
+            f"epoch {epoch + 1}/{cfg.epochs}: "
+            + ", ".join(f"{k} {v:.3f}" for k, v in last.items())
+            + f" ({time.perf_counter() - t0:.1f} s)"
+        )
         if step >= total:
             break
     model.eval()
@@ -210,8 +213,10 @@ def train_detector(
         det_cfg = replace(det_cfg, image_size=(h, w))
     t0 = time.perf_counter()
     frames = load_frames([episodes[i] for i in train_idx], cfg, det_cfg)
-    log(f"{len(frames)} training frames from {len(train_idx)} episodes, "
-        f"{len(val_idx)} held out ({time.perf_counter() - t0:.1f} s to load)")  # fmt: skip
+    log(
+        f"{len(frames)} training frames from {len(train_idx)} episodes, "
+        f"{len(val_idx)} held out ({time.perf_counter() - t0:.1f} s to load)"
+    )
     torch.manual_seed(cfg.seed)
     model = build_model(det_cfg)
     t0 = time.perf_counter()
@@ -228,10 +233,13 @@ def train_detector(
         )
         detector.min_score = det_cfg.score_threshold
     extra = {
-        "seed": cfg.seed, "train": cfg.to_dict(), "metrics": metrics, "data": str(Path(root).resolve()),
+        "seed": cfg.seed,
+        "train": cfg.to_dict(),
+        "metrics": metrics,
+        "data": str(Path(root).resolve()),
         "train_episodes": [episodes[i].name for i in train_idx],
         "heldout_episodes": [episodes[i].name for i in val_idx],
-    }  # fmt: skip
+    }
     detector.extra = extra
     if out is not None:
         save_detector(out, model, det_cfg, extra)

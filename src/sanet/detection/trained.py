@@ -130,9 +130,13 @@ def _widen_input(model: nn.Module, in_chans: int) -> nn.Module:
     for name, conv in model.named_modules():
         if isinstance(conv, nn.Conv2d) and conv.in_channels == 3:
             new = nn.Conv2d(
-                in_chans, conv.out_channels, conv.kernel_size, conv.stride, conv.padding,
+                in_chans,
+                conv.out_channels,
+                conv.kernel_size,
+                conv.stride,
+                conv.padding,
                 bias=conv.bias is not None,
-            )  # fmt: skip
+            )
             with torch.no_grad():
                 new.weight[:, :3] = conv.weight
                 new.weight[:, 3:] = conv.weight.mean(dim=1, keepdim=True)
@@ -165,10 +169,18 @@ def build_ssdlite(cfg: TrainedDetectorConfig) -> nn.Module:
     head = SSDLiteHead(out_channels, anchors.num_anchors_per_location(), 2, norm)
     mean, std = [0.5] * cfg.in_chans, [0.5] * cfg.in_chans
     model = SSD(
-        backbone, anchors, size, 2, head=head, image_mean=mean, image_std=std,
-        score_thresh=0.01, nms_thresh=cfg.nms_threshold,
-        detections_per_img=cfg.max_detections, topk_candidates=100,
-    )  # fmt: skip
+        backbone,
+        anchors,
+        size,
+        2,
+        head=head,
+        image_mean=mean,
+        image_std=std,
+        score_thresh=0.01,
+        nms_thresh=cfg.nms_threshold,
+        detections_per_img=cfg.max_detections,
+        topk_candidates=100,
+    )
     return _widen_input(model, cfg.in_chans)
 
 
@@ -197,18 +209,30 @@ def build_fcos(cfg: TrainedDetectorConfig) -> nn.Module:
     body = _mobilenet(cfg.width_mult).features
     picks = _last_block_per_stride(body, (8, 16, 32))
     backbone = BackboneWithFPN(
-        body, {str(k): str(v) for v, k in enumerate(picks)},
-        [body[k].out_channels for k in picks], cfg.fpn_channels, extra_blocks=LastLevelMaxPool(),
-    )  # fmt: skip
+        body,
+        {str(k): str(v) for v, k in enumerate(picks)},
+        [body[k].out_channels for k in picks],
+        cfg.fpn_channels,
+        extra_blocks=LastLevelMaxPool(),
+    )
     # one anchor point per location; its size sets the level's scale range in FCOS's matcher
     anchors = AnchorGenerator(sizes=((8,), (16,), (32,), (64,)), aspect_ratios=((1.0,),) * 4)
     head = FCOSHead(backbone.out_channels, 1, 2, num_convs=2)
     h, w = cfg.image_size
     model = FCOS(
-        backbone, 2, min_size=min(h, w), max_size=max(h, w), anchor_generator=anchors, head=head,
-        image_mean=[0.5] * cfg.in_chans, image_std=[0.5] * cfg.in_chans, score_thresh=0.01,
-        nms_thresh=cfg.nms_threshold, detections_per_img=cfg.max_detections, topk_candidates=100,
-    )  # fmt: skip
+        backbone,
+        2,
+        min_size=min(h, w),
+        max_size=max(h, w),
+        anchor_generator=anchors,
+        head=head,
+        image_mean=[0.5] * cfg.in_chans,
+        image_std=[0.5] * cfg.in_chans,
+        score_thresh=0.01,
+        nms_thresh=cfg.nms_threshold,
+        detections_per_img=cfg.max_detections,
+        topk_candidates=100,
+    )
     return _widen_input(model, cfg.in_chans)
 
 
@@ -283,8 +307,12 @@ def save_detector(
 ) -> Path:
     """Write a detector checkpoint folder (weights, then config.json last)."""
     path = Path(path_dir)
-    meta = {"format_version": FORMAT_VERSION, "kind": "sanet-detector",
-            "detector": config.to_dict(), "extra": extra or {}}  # fmt: skip
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "kind": "sanet-detector",
+        "detector": config.to_dict(),
+        "extra": extra or {},
+    }
     return write_checkpoint_folder(path, model, meta)
 
 
