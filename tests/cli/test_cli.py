@@ -21,6 +21,7 @@ def test_inspect_missing_dir_is_a_clear_error(tmp_path, capsys):
     assert "no such data set directory" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch):
     import sanet.cli.common as common
 
@@ -54,6 +55,7 @@ def test_bad_arguments_exit_nonzero(argv):
     assert main(argv) == 2  # argparse's usage error, returned rather than raised
 
 
+@pytest.mark.slow
 def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, monkeypatch):
     import shutil
 

@@ -271,6 +271,7 @@ def test_train_refuses_its_earlier_run_without_resume_or_force(run, base, capsys
     assert digest(run) == before
 
 
+@pytest.mark.slow
 def test_train_refuses_a_foreign_folder_and_force_keeps_foreign_files(base, tmp_path, capsys, tiny):
     out = tmp_path / "mine"
     out.mkdir()
@@ -316,6 +317,7 @@ def test_resume_on_changed_data_is_refused(run, ds, capsys, tiny):
     assert digest(run) == before
 
 
+@pytest.mark.slow
 def test_resume_runtime_settings_may_change(run, base, capsys, tiny):
     argv = ["train", base[0], "--out", run, "--resume", *TRAIN, "--accelerator", "cpu"]
     rc, out, err = cli(capsys, *argv)
@@ -335,6 +337,7 @@ def cv_run(base):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "extra, words",
     [
@@ -352,6 +355,7 @@ def test_cv_never_replaces_finished_results(extra, words, cv_run, base, tmp_path
     assert digest(out) == before
 
 
+@pytest.mark.slow
 def test_cv_refuses_a_train_run_and_resume_runs_only_missing_folds(
     cv_run, run, base, tmp_path, capsys, tiny
 ):

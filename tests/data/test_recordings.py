@@ -47,6 +47,7 @@ FORMATS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage,kinds,camera_tf", FORMATS, ids=[f[0] for f in FORMATS])
 def test_simulated_episode_round_trips_through_every_format(
     sim_episode, tmp_path, storage, kinds, camera_tf
@@ -93,6 +94,7 @@ def test_simulated_episode_round_trips_through_every_format(
     )
 
 
+@pytest.mark.slow
 def test_imported_set_is_read_by_the_existing_commands(sim_episode, tmp_path):
     from sanet.data.dataset import SampleCache, build_cache
     from sanet.data.inspect import summarize
@@ -245,6 +247,7 @@ def test_manipulation_orientation_and_actions_from_end_effector_poses(tmp_path):
         np.testing.assert_array_equal(r[h], want[h])
 
 
+@pytest.mark.slow
 def test_cli_lists_topics_and_imports(sim_episode, tmp_path, capsys):
     from sanet.cli.main import main
 

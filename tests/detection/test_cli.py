@@ -1,5 +1,7 @@
 import json
 
+import pytest
+
 from sanet.cli.main import main
 
 
@@ -14,6 +16,7 @@ def test_detector_evaluate_gt_and_mog2(synthetic_dataset, capsys):
     assert 0.0 <= m["ap50"] <= 1.0 and m["ms_per_frame"] > 0
 
 
+@pytest.mark.slow
 def test_detector_train_then_evaluate_on_held_out_episodes(synthetic_dataset, tmp_path, capsys):
     out = tmp_path / "det"
     args = ["detector", "train", str(synthetic_dataset), "--out", str(out)]

@@ -31,6 +31,7 @@ def raw(det, rgb, depth):
     return [(d.box, round(d.score, 6)) for d in det.detect(rgb, depth)]
 
 
+@pytest.mark.slow
 def test_checkpoint_round_trip_gives_identical_outputs(trained, synthetic_dataset):
     det, metrics, out = trained
     assert (out / "model.safetensors").is_file() and (out / "config.json").is_file()
@@ -46,6 +47,7 @@ def test_checkpoint_round_trip_gives_identical_outputs(trained, synthetic_datase
     assert len(raw(det, rgb, depth)) > 0  # the comparison compared something
 
 
+@pytest.mark.slow
 def test_training_changes_the_weights_and_is_seeded(synthetic_dataset, tmp_path):
     torch.manual_seed(0)
     untrained = build_model(TrainedDetectorConfig(image_size=(48, 64))).state_dict()
@@ -61,6 +63,7 @@ def test_training_changes_the_weights_and_is_seeded(synthetic_dataset, tmp_path)
         torch.testing.assert_close(v, trained_state[k])
 
 
+@pytest.mark.slow
 def test_load_rejects_mismatched_or_foreign_checkpoints(trained, tmp_path):
     _, _, out = trained
     bad = tmp_path / "bad"
@@ -116,6 +119,7 @@ def test_config_validation():
         DetectorTrainConfig(val_fraction=1.0)
 
 
+@pytest.mark.slow
 def test_onnx_export_matches_eager(trained, synthetic_dataset, tmp_path):
     from sanet.detection.export import OnnxDetector, export_onnx
 

@@ -378,6 +378,7 @@ def test_two_stream_shapes_and_gradients():
         TwoStreamConfig(input_size=(32, 48))
 
 
+@pytest.mark.slow
 def test_training_steps_reduce_the_loss_on_a_tiny_batch():
     torch.manual_seed(0)
     net = TwoStreamNet(4, tiny_two_stream(dropout=0.0))
@@ -393,6 +394,7 @@ def test_training_steps_reduce_the_loss_on_a_tiny_batch():
     assert losses[-1] < losses[0]
 
 
+@pytest.mark.slow
 def test_two_stream_cv_runs_on_sanet_folds(synthetic_cache, tmp_path):
     root, cache = synthetic_cache
     res = two_stream_cv(root, cache, tmp_path, folds=2, seed=0, cfg=tiny_two_stream())
@@ -408,6 +410,7 @@ def test_two_stream_cv_runs_on_sanet_folds(synthetic_cache, tmp_path):
     assert (tmp_path / "fold0" / "two_stream.safetensors").exists()
 
 
+@pytest.mark.slow
 def test_two_stream_training_is_seeded():
     rgb, flow, y = torch.randn(20, 3, 32, 48), torch.randn(20, 4, 32, 48), torch.arange(20) % 4
     cfg = tiny_two_stream(epochs=2, batch_size=8)

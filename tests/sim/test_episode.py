@@ -47,6 +47,7 @@ def measure(x: float, y: float) -> dict:
         return meter.measure(r, data, meter.mask(ids))[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "x, y, share",
     [
@@ -62,6 +63,7 @@ def test_visible_counts_what_lies_beyond_the_border(x, y, share):
     assert m["x2"] - m["x1"] > 0  # the box is that of the visible part
 
 
+@pytest.mark.slow
 def test_wholly_out_of_view_is_not_visible():
     assert measure(HALF_X + 1.0, 0.0)["visible"] == 0.0
 

@@ -7,6 +7,7 @@ from sanet.cli.main import main
 SMALL = ["--width", "64", "--height", "48", "--frames", "3", "--no-progress"]
 
 
+@pytest.mark.slow
 def test_generate_writes_a_data_set(tmp_path, capsys):
     out = tmp_path / "ds"
     assert main(["generate", "patrol", "--out", str(out), "--episodes", "1", *SMALL]) == 0

@@ -52,6 +52,7 @@ def episodes(root):
     return sorted(p for p in (root / "episodes").iterdir())
 
 
+@pytest.mark.slow
 def test_format_reads_back_with_plain_tools(dataset):
     meta = json.loads((dataset / "meta.json").read_text())
     assert meta["task"]["name"] == "patrol" and meta["seed"] == 0
@@ -78,6 +79,7 @@ def test_format_reads_back_with_plain_tools(dataset):
         assert cam["observer_cell"] and cam["vantage"] == info["vantage"]
 
 
+@pytest.mark.slow
 def test_labels_match_masks_and_geometry(dataset):
     checked = 0
     for ep in episodes(dataset):
@@ -110,6 +112,7 @@ def test_labels_match_masks_and_geometry(dataset):
     assert checked >= 3, "too few visible experts to check the geometry"
 
 
+@pytest.mark.slow
 def test_background_is_the_scene_without_experts(dataset):
     ep = episodes(dataset)[0]
     bg = np.asarray(Image.open(ep / "background" / "rgb.png")).astype(float)
@@ -121,6 +124,7 @@ def test_background_is_the_scene_without_experts(dataset):
         assert np.abs(rgb - bg).mean(-1)[far & (mask == 0)].mean() < 8
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes_with_workers_and_shards(dataset, tmp_path):
     two = tmp_path / "two"
     make(two, workers=2)
@@ -137,6 +141,7 @@ def test_same_seed_same_bytes_with_workers_and_shards(dataset, tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_resume_completes_an_interrupted_set_identically(dataset, tmp_path):
     out = tmp_path / "ds"
     shutil.copytree(dataset, out)
@@ -153,6 +158,7 @@ def test_resume_completes_an_interrupted_set_identically(dataset, tmp_path):
     assert digest(out) == before
 
 
+@pytest.mark.slow
 def test_existing_output_without_resume_is_left_intact(dataset, tmp_path):
     out = tmp_path / "ds"
     shutil.copytree(dataset, out)
@@ -190,6 +196,7 @@ def test_bad_run_options():
     assert parse_shard("1/4") == (1, 4)
 
 
+@pytest.mark.slow
 def test_occlusion_hides_about_half_and_dim_is_darker(tmp_path):
     occ, dim, typ = tmp_path / "occ", tmp_path / "dim", tmp_path / "typ"
     make(occ, config(scenario="occlusion", episodes=2, frames=10, fps=1.0, seed=4))

@@ -277,6 +277,7 @@ def dataset(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_end_effector_projects_into_its_box_with_matching_depth(dataset):
     cfg = small_config()
     world = ManipulationWorld()
@@ -320,6 +321,7 @@ def test_end_effector_projects_into_its_box_with_matching_depth(dataset):
     assert checked >= 15
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes(dataset, tmp_path):
     again = tmp_path / "again"
     generate(again, small_config(), RunOptions(progress=False))
@@ -332,6 +334,7 @@ def test_same_seed_same_bytes(dataset, tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_generate_command(tmp_path, capsys):
     out = tmp_path / "ds"
     args = [
