@@ -9,6 +9,7 @@ from sanet.data.format import (
     EpisodeWriter,
     RecordingSet,
     depth_to_mm,
+    instance_box,
     open_for_writing,
     read_labels,
 )
@@ -159,3 +160,12 @@ def test_frame_sizes_are_read_from_png_headers(tmp_path):
     (tmp_path / "bad.png").write_bytes(b"GIF89a" + bytes(30))
     with pytest.raises(DataFormatError, match="not a PNG"):
         png_size(tmp_path / "bad.png")
+
+
+def test_instance_box_is_the_exclusive_box_of_an_experts_pixels():
+    mask = np.zeros((6, 8), np.uint8)
+    mask[1:3, 2:5] = 1  # expert 0: rows 1-2, columns 2-4
+    mask[5, 7] = 2  # expert 1: one pixel in the corner
+    assert instance_box(mask, 0) == ((2, 1, 5, 3), 6)
+    assert instance_box(mask, 1) == ((7, 5, 8, 6), 1)
+    assert instance_box(mask, 2) == ((-1, -1, -1, -1), 0)  # not in the image

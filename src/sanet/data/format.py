@@ -229,6 +229,20 @@ def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
     return mm.astype(np.uint16).reshape(d.shape)
 
 
+def instance_box(mask: np.ndarray, expert: int) -> tuple[tuple[int, int, int, int], int]:
+    """The box ``(x1, y1, x2, y2)`` (x2, y2 exclusive) of expert ``expert``'s pixels in an
+    instance mask (id ``expert + 1``) and their count; ``(-1, -1, -1, -1), 0`` if it has none.
+
+    The box of a labels.csv row, shared by the simulator and the recording importer.
+    """
+    own = (mask == expert + 1).view(np.uint8)
+    n = cv2.countNonZero(own)
+    if n == 0:
+        return (-1, -1, -1, -1), 0
+    x, y, w, h = cv2.boundingRect(own)
+    return (x, y, x + w, y + h), n
+
+
 # -- camera ----------------------------------------------------------------------------
 @dataclass
 class CameraInfo:

@@ -22,7 +22,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from sanet.data.format import CameraInfo, EpisodeWriter, depth_to_mm
+from sanet.data.format import CameraInfo, EpisodeWriter, depth_to_mm, instance_box
 from sanet.labeling import label_track
 from sanet.sim.render import RGBDRenderer
 from sanet.sim.scenarios import get_scenario
@@ -171,21 +171,9 @@ class ExpertMeter:
                     share[k] = in_frame_share(self.mask(wide) == k + 1, scale)
         out = []
         for k in range(self.k):
-            own = (mask == k + 1).view(np.uint8)
-            n = cv2.countNonZero(own)
-            if n == 0:
-                out.append({"x1": -1, "y1": -1, "x2": -1, "y2": -1, "visible": 0.0})
-                continue
-            x, y, w, h = cv2.boundingRect(own)
-            out.append(
-                {
-                    "x1": x,
-                    "y1": y,
-                    "x2": x + w,
-                    "y2": y + h,
-                    "visible": min(1.0, n / max(full[k], 1)) * float(share[k]),
-                }
-            )
+            (x1, y1, x2, y2), n = instance_box(mask, k)
+            visible = min(1.0, n / max(full[k], 1)) * float(share[k]) if n else 0.0
+            out.append({"x1": x1, "y1": y1, "x2": x2, "y2": y2, "visible": visible})
         return out
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sanet.data.format import CameraInfo
+from sanet.data.format import CameraInfo, instance_box
 from sanet.tasks.spec import TaskSpec
 
 NEAR = 0.05  # m: extents reaching nearer than this to the camera plane are not measured
@@ -178,13 +178,9 @@ def measure(
         region[take] = k + 1
     rows = []
     for k in range(len(poses)):
-        own = (mask == k + 1).view(np.uint8)
-        n = cv2.countNonZero(own)
-        if n == 0:
-            rows.append({"x1": -1, "y1": -1, "x2": -1, "y2": -1, "visible": 0.0})
-            continue
-        x, y, bw, bh = cv2.boundingRect(own)
-        rows.append({"x1": x, "y1": y, "x2": x + bw, "y2": y + bh, "visible": n / sil_px[k]})
+        (x1, y1, x2, y2), n = instance_box(mask, k)
+        visible = n / sil_px[k] if n else 0.0
+        rows.append({"x1": x1, "y1": y1, "x2": x2, "y2": y2, "visible": visible})
     return mask, rows
 
 
