@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     episodes = RecordingSet(a.data).episodes()
     trained = None
     if a.detector:
-        from sanet.detection.trained import load_detector
+        from sanet.detection.models import load_detector
 
         trained = load_detector(a.detector)
         extra = trained.extra

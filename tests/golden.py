@@ -36,9 +36,9 @@ from sanet.data.format import (
     read_labels,
 )
 from sanet.data.samples import SampleConfig
-from sanet.detection import trained
+from sanet.detection import models
 from sanet.detection.crop import CropConfig
-from sanet.detection.trained import TrainedDetectorConfig, build_model, load_detector, save_detector
+from sanet.detection.models import TrainedDetectorConfig, build_model, load_detector, save_detector
 from sanet.labeling import label_track
 from sanet.model import io
 from sanet.model.config import ModelConfig
@@ -163,7 +163,7 @@ def expected_values(root: Path) -> dict[str, Any]:
     return {
         "dataset_format_version": DATASET_FORMAT_VERSION,
         "checkpoint_format_version": io.FORMAT_VERSION,
-        "detector_format_version": trained.FORMAT_VERSION,
+        "detector_format_version": models.FORMAT_VERSION,
         "sanet_logits": sanet_logits(model),
         "detector_head": detector_head_outputs(detector.model, detector.config),
         "data_fingerprint": fingerprint,

@@ -37,8 +37,8 @@ from golden import (
 from sanet.data.dataset import cache_key
 from sanet.data.fingerprint import data_fingerprint
 from sanet.data.format import DATASET_FORMAT_VERSION, RecordingSet, labels_to_csv, read_labels
-from sanet.detection import trained
-from sanet.detection.trained import load_detector
+from sanet.detection import models
+from sanet.detection.models import load_detector
 from sanet.model import io
 from sanet.model.io import load_checkpoint, save_checkpoint
 from sanet.tasks import PATROL
@@ -66,9 +66,9 @@ def test_format_versions_are_the_golden_ones(expected):
     assert json.loads((SANET_DIR / "config.json").read_text())["format_version"] == (
         io.FORMAT_VERSION
     )
-    assert expected["detector_format_version"] == trained.FORMAT_VERSION
+    assert expected["detector_format_version"] == models.FORMAT_VERSION
     assert json.loads((DETECTOR_DIR / "config.json").read_text())["format_version"] == (
-        trained.FORMAT_VERSION
+        models.FORMAT_VERSION
     )
 
 

@@ -58,8 +58,8 @@ def run(a: argparse.Namespace) -> int:
 
 
 def _train(a: argparse.Namespace) -> int:
-    from sanet.detection.train import DetectorTrainConfig, train_detector
-    from sanet.detection.trained import TrainedDetectorConfig
+    from sanet.detection.fit import DetectorTrainConfig, train_detector
+    from sanet.detection.models import TrainedDetectorConfig
 
     det_cfg = TrainedDetectorConfig(arch=a.model, in_chans=a.in_chans)
     cfg = DetectorTrainConfig(
@@ -104,7 +104,7 @@ def _evaluate(a: argparse.Namespace) -> int:
 
 def _pick(episodes: list, a: argparse.Namespace) -> list:
     """The episodes to evaluate a trained detector on (see ``--episodes``)."""
-    from sanet.detection.trained import read_detector_config
+    from sanet.detection.models import read_detector_config
 
     extra = read_detector_config(a.detector)[1]
     heldout = set(extra.get("heldout_episodes", []))

@@ -5,7 +5,7 @@ Modules (import what you need; nothing heavy is imported here):
 * :mod:`~sanet.detection.base` — :class:`Detection`, the :class:`Detector` protocol
   (``detect(rgb, depth)``, ``reset(background)``), box IoU, the ground-truth replay.
 * :mod:`~sanet.detection.mog2` — background subtraction for the static observer.
-* :mod:`~sanet.detection.trained` / :mod:`~sanet.detection.train` — SSDlite (or FCOS)
+* :mod:`~sanet.detection.models` / :mod:`~sanet.detection.fit` — SSDlite (or FCOS)
   trained from scratch on label boxes; checkpoints as safetensors + config.json.
 * :mod:`~sanet.detection.export` — ONNX export and an ONNX Runtime detector.
 * :mod:`~sanet.detection.tracking` — Hungarian IoU tracking with constant velocity.

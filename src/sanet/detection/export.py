@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from sanet.detection.base import Detection, Frame
-from sanet.detection.trained import (
+from sanet.detection.models import (
     TrainedDetector,
     TrainedDetectorConfig,
     frame_tensor,

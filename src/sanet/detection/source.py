@@ -122,7 +122,7 @@ def make_detector(
         det = BackgroundSubtractionDetector()
         key = json.dumps(det.config.to_dict(), sort_keys=True)
         return det, "mog2-" + _digest(key.encode())
-    from sanet.detection.trained import CONFIG_NAME, WEIGHTS_NAME, load_detector
+    from sanet.detection.models import CONFIG_NAME, WEIGHTS_NAME, load_detector
 
     path = Path(spec)
     if not path.is_dir():

@@ -32,7 +32,7 @@ import torch
 from sanet.data.format import Episode, RecordingSet
 from sanet.detection.base import valid_box
 from sanet.detection.metrics import evaluate_detector
-from sanet.detection.trained import (
+from sanet.detection.models import (
     TrainedDetector,
     TrainedDetectorConfig,
     build_model,

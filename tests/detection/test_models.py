@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from sanet.data.format import RecordingSet
-from sanet.detection.train import DetectorTrainConfig, split_episodes, train_detector
-from sanet.detection.trained import (
+from sanet.detection.fit import DetectorTrainConfig, split_episodes, train_detector
+from sanet.detection.models import (
     TrainedDetectorConfig,
     build_model,
     frame_tensor,
