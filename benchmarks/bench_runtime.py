@@ -101,8 +101,8 @@ def make_model(work: Path, size: str) -> Path:
 
 
 def make_detector(work: Path, data: Path, res: str, epochs: int) -> Path:
-    from sanet.detection.train import DetectorTrainConfig, train_detector
-    from sanet.detection.trained import TrainedDetectorConfig
+    from sanet.detection.fit import DetectorTrainConfig, train_detector
+    from sanet.detection.models import TrainedDetectorConfig
 
     out = work / f"ssdlite-{res}"
     if not (out / "config.json").exists():

@@ -12,6 +12,7 @@ from sanet.data.format import (
     depth_to_mm,
     open_for_writing,
 )
+from sanet.detection.base import GroundTruthDetector
 from sanet.labeling import label_track
 from sanet.tasks import PATROL
 
@@ -65,12 +66,33 @@ def write_synthetic_dataset(root, episodes=6, frames=14, seed=0):
             for t in range(frames):
                 cx, cy = int(poses[t, 0] * 10), 12 + 20 * k
                 r = dict.fromkeys(LABEL_COLUMNS, -1)
-                r.update(frame=t, time=times[t], expert=k, x=poses[t, 0], y=poses[t, 1], z=0.0, yaw=poses[t, 3],
-                         x1=cx, y1=cy - 5, x2=cx + 8, y2=cy + 5, visible=1.0)  # fmt: skip
+                r.update(
+                    frame=t,
+                    time=times[t],
+                    expert=k,
+                    x=poses[t, 0],
+                    y=poses[t, 1],
+                    z=0.0,
+                    yaw=poses[t, 3],
+                    x1=cx,
+                    y1=cy - 5,
+                    x2=cx + 8,
+                    y2=cy + 5,
+                    visible=1.0,
+                )
                 r.update({h: int(v[t]) for h, v in lab.items()})
                 rows.append(r)
-        cam = CameraInfo(width=W, height=H, fx=50.0, fy=50.0, cx=W / 2, cy=H / 2, T_world_camera=np.eye(4).tolist(),
-                         observer_cell=[0, 2], vantage=f"v{ei % 2}")  # fmt: skip
+        cam = CameraInfo(
+            width=W,
+            height=H,
+            fx=50.0,
+            fy=50.0,
+            cx=W / 2,
+            cy=H / 2,
+            T_world_camera=np.eye(4).tolist(),
+            observer_cell=[0, 2],
+            vantage=f"v{ei % 2}",
+        )
         w.finish(cam, rows, {"frames": frames, "scenario": "typical", "seed": seed + ei})
     return root
 
@@ -78,3 +100,24 @@ def write_synthetic_dataset(root, episodes=6, frames=14, seed=0):
 @pytest.fixture(scope="session")
 def synthetic_dataset(tmp_path_factory):
     return write_synthetic_dataset(tmp_path_factory.mktemp("synthetic") / "ds")
+
+
+class DroppingDetector:
+    """The ground-truth replay of an episode with chosen frames missing (every box, or
+    expert 0's) and no track ids, for box sources and streams that must cope with misses."""
+
+    def __init__(self, episode, drop_all=(), drop_expert0=()):
+        self.gt = GroundTruthDetector.for_episode(episode)
+        self.drop_all, self.drop0 = set(drop_all), set(drop_expert0)
+
+    def reset(self, background=None):
+        self.gt.reset()
+
+    def detect(self, rgb, depth):
+        t = self.gt.frame
+        dets = [d.with_track(None) for d in self.gt.detect(rgb, depth)]  # no cheating on ids
+        if t in self.drop_all:
+            return []
+        if t in self.drop0:
+            return dets[1:]
+        return dets

@@ -22,13 +22,14 @@ def test_inspect_missing_dir_is_a_clear_error(tmp_path, capsys):
     assert "no such data set directory" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch):
     import sanet.cli.common as common
 
     monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
     run = tmp_path / "run"
-    assert main(["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
-                 "--no-progress"]) == 0  # fmt: skip
+    train = ["train", str(synthetic_dataset), "--out", str(run)]
+    assert main([*train, "--size", "quick", "--epochs", "1", "--no-progress"]) == 0
     assert "trained 1 epochs" in capsys.readouterr().out
     assert (
         main(
@@ -76,6 +77,7 @@ def test_bad_arguments_exit_nonzero(argv):
     assert main(argv) == 2  # argparse's usage error, returned rather than raised
 
 
+@pytest.mark.slow
 def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, monkeypatch):
     import shutil
 
@@ -83,8 +85,8 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
 
     monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
     run = tmp_path / "run"
-    assert main(["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
-                 "--no-progress"]) == 0  # fmt: skip
+    train = ["train", str(synthetic_dataset), "--out", str(run)]
+    assert main([*train, "--size", "quick", "--epochs", "1", "--no-progress"]) == 0
     ep = synthetic_dataset / "episodes" / "ep_00000"
     folder = tmp_path / "frames"
     for sub in ("rgb", "depth", "background"):  # the empty scene, as a lab would record it
@@ -113,8 +115,9 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
 def test_generate_overrides_parse_and_reject_unknown_keys(tmp_path, capsys):
     from sanet.cli.generate import parse_overrides
 
-    assert parse_overrides(["vantages=west_end,east_end", "camera_jitter=0.1", 'marker_rgb=[1, 0, 0]']) == {
-        "vantages": ["west_end", "east_end"], "camera_jitter": 0.1, "marker_rgb": [1, 0, 0]}  # fmt: skip
+    assert parse_overrides(
+        ["vantages=west_end,east_end", "camera_jitter=0.1", "marker_rgb=[1, 0, 0]"]
+    ) == {"vantages": ["west_end", "east_end"], "camera_jitter": 0.1, "marker_rgb": [1, 0, 0]}
     assert main(["generate", "patrol", "--out", str(tmp_path / "g"), "--set", "bogus=1"]) == 2
     assert "unknown option(s) ['bogus']" in capsys.readouterr().err
     assert not (tmp_path / "g").exists()

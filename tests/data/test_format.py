@@ -9,6 +9,7 @@ from sanet.data.format import (
     EpisodeWriter,
     RecordingSet,
     depth_to_mm,
+    instance_box,
     open_for_writing,
     read_labels,
 )
@@ -34,8 +35,16 @@ def _row(frame, expert, **kw):
 
 
 def _camera():
-    return CameraInfo(width=8, height=6, fx=5.0, fy=5.0, cx=4.0, cy=3.0,
-                      T_world_camera=np.eye(4).tolist(), observer_cell=[0, 2])  # fmt: skip
+    return CameraInfo(
+        width=8,
+        height=6,
+        fx=5.0,
+        fy=5.0,
+        cx=4.0,
+        cy=3.0,
+        T_world_camera=np.eye(4).tolist(),
+        observer_cell=[0, 2],
+    )
 
 
 def write_tiny(root, n_frames=3):
@@ -45,8 +54,12 @@ def write_tiny(root, n_frames=3):
     w = EpisodeWriter(root, 0)
     rng = np.random.default_rng(0)
     for i in range(n_frames):
-        w.write_frame(i, rng.integers(0, 255, (6, 8, 3), dtype=np.uint8),
-                      rng.integers(0, 8000, (6, 8)).astype(np.uint16), np.zeros((6, 8), np.uint8))  # fmt: skip
+        w.write_frame(
+            i,
+            rng.integers(0, 255, (6, 8, 3), dtype=np.uint8),
+            rng.integers(0, 8000, (6, 8)).astype(np.uint16),
+            np.zeros((6, 8), np.uint8),
+        )
     w.write_background(np.zeros((6, 8, 3), np.uint8), np.zeros((6, 8), np.uint16))
     rows = [_row(i, e) for i in range(n_frames) for e in range(2)]
     return w.finish(_camera(), rows, {"frames": n_frames})
@@ -147,3 +160,12 @@ def test_frame_sizes_are_read_from_png_headers(tmp_path):
     (tmp_path / "bad.png").write_bytes(b"GIF89a" + bytes(30))
     with pytest.raises(DataFormatError, match="not a PNG"):
         png_size(tmp_path / "bad.png")
+
+
+def test_instance_box_is_the_exclusive_box_of_an_experts_pixels():
+    mask = np.zeros((6, 8), np.uint8)
+    mask[1:3, 2:5] = 1  # expert 0: rows 1-2, columns 2-4
+    mask[5, 7] = 2  # expert 1: one pixel in the corner
+    assert instance_box(mask, 0) == ((2, 1, 5, 3), 6)
+    assert instance_box(mask, 1) == ((7, 5, 8, 6), 1)
+    assert instance_box(mask, 2) == ((-1, -1, -1, -1), 0)  # not in the image

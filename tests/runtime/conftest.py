@@ -38,7 +38,7 @@ def tiny_detector(tmp_path_factory):
     import torch
 
     from sanet.detection.export import export_onnx
-    from sanet.detection.trained import (
+    from sanet.detection.models import (
         TrainedDetectorConfig,
         build_model,
         load_detector,

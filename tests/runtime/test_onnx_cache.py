@@ -89,7 +89,7 @@ def test_a_read_only_checkpoint_caches_in_the_user_cache(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_a_trained_detector_runs_from_its_cached_export(tiny_detector, tiny_model, episode):
     from sanet.data.format import Episode
-    from sanet.detection.trained import load_detector
+    from sanet.detection.models import load_detector
     from sanet.runtime import RuntimeConfig, StreamRuntime
     from sanet.runtime.checkpoint import detector_digest
     from sanet.runtime.onnx_cache import detector_onnx

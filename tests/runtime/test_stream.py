@@ -116,7 +116,7 @@ def test_max_experts_keeps_the_best_detections_and_gaps_restart_tracks(tiny_mode
 def test_camera_and_detector_must_agree(tiny_model, episode, tmp_path):
     from dataclasses import replace
 
-    from sanet.detection.trained import TrainedDetectorConfig, build_model, save_detector
+    from sanet.detection.models import TrainedDetectorConfig, build_model, save_detector
 
     ep = Episode(episode)
     det_cfg = TrainedDetectorConfig(image_size=(96, 128), width_mult=0.25)

@@ -34,6 +34,7 @@ from tqdm import tqdm
 from sanet.data.fingerprint import data_fingerprint
 from sanet.data.format import Episode, RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.data.samples import SampleConfig, build_sample, to_tensors
+from sanet.detection.base import label_boxes
 from sanet.layout import NUM_GEOMETRY
 from sanet.tasks.spec import TaskSpec
 
@@ -46,15 +47,9 @@ CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "po
 CACHE_VERSION = 3  # 2: positions.npy and the calibrated arrays; 3: foreground flow
 
 
-def gt_boxes(episode: Episode) -> dict[int, np.ndarray]:
-    """Ground-truth boxes from the labels (-1 rows where the expert is not visible)."""
-    out = {}
-    for e in range(episode.num_experts):
-        r = episode.rows(e)
-        boxes = np.full((episode.num_frames, 4), -1, dtype=np.int64)
-        boxes[r["frame"]] = np.stack([r["x1"], r["y1"], r["x2"], r["y2"]], axis=1)
-        out[e] = boxes
-    return out
+# Ground-truth boxes from the labels (-1 rows where the expert is not visible): the box
+# source of the upper bounds and the default.
+gt_boxes: BoxSource = label_boxes
 
 
 def _valid(b: np.ndarray) -> bool:
@@ -152,8 +147,8 @@ def build_cache(
     if box_source is None:
         if cfg.boxes == "gt":
             box_source, source_name = gt_boxes, "gt"
-        else:  # a detector: imported here, the detection layer builds on this module
-            from sanet.detection.source import box_source as make_source
+        else:  # a detector's boxes (detect, track, assign to the labelled experts)
+            from sanet.data.boxes import box_source as make_source
 
             box_source, source_name = make_source(cfg.boxes)
     source_name = source_name or "custom"

@@ -1,6 +1,6 @@
 """The on-disk data set format, readable without sanet (PNG, CSV, JSON).
 
-Layout (``FORMAT_VERSION = 1``)::
+Layout (``DATASET_FORMAT_VERSION = 1``)::
 
     DIR/
       meta.json                 task spec, generator config, seed, versions, format version
@@ -49,14 +49,14 @@ from typing import Any
 import cv2
 import numpy as np
 
-FORMAT_VERSION = 1
+DATASET_FORMAT_VERSION = 1
 
 LABEL_COLUMNS = (
-    "frame", "time", "expert",
-    "x", "y", "z", "yaw",
-    "X", "Y", "Z", "theta", "action", "dX", "dY", "dZ",
-    "x1", "y1", "x2", "y2", "visible",
-)  # fmt: skip
+    ("frame", "time", "expert")
+    + ("x", "y", "z", "yaw")  # continuous pose (m, rad)
+    + ("X", "Y", "Z", "theta", "action", "dX", "dY", "dZ")  # classes, -1 = undefined
+    + ("x1", "y1", "x2", "y2", "visible")  # box (px) and visible fraction
+)
 FLOAT_COLUMNS = ("time", "x", "y", "z", "yaw", "visible")
 DEPTH_SCALE = 0.001  # metres per depth unit
 
@@ -229,6 +229,20 @@ def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
     return mm.astype(np.uint16).reshape(d.shape)
 
 
+def instance_box(mask: np.ndarray, expert: int) -> tuple[tuple[int, int, int, int], int]:
+    """The box ``(x1, y1, x2, y2)`` (x2, y2 exclusive) of expert ``expert``'s pixels in an
+    instance mask (id ``expert + 1``) and their count; ``(-1, -1, -1, -1), 0`` if it has none.
+
+    The box of a labels.csv row, shared by the simulator and the recording importer.
+    """
+    own = (mask == expert + 1).view(np.uint8)
+    n = cv2.countNonZero(own)
+    if n == 0:
+        return (-1, -1, -1, -1), 0
+    x, y, w, h = cv2.boundingRect(own)
+    return (x, y, x + w, y + h), n
+
+
 # -- camera ----------------------------------------------------------------------------
 @dataclass
 class CameraInfo:
@@ -360,7 +374,7 @@ def open_for_writing(root: str | os.PathLike, meta: dict[str, Any], resume: bool
     config, seed), so that a resumed run cannot mix two different data sets.
     """
     root = Path(root)
-    meta = {**meta, "format_version": FORMAT_VERSION}
+    meta = {**meta, "format_version": DATASET_FORMAT_VERSION}
     meta_path = root / "meta.json"
     if root.exists() and any(root.iterdir()):
         if not resume:
@@ -468,9 +482,9 @@ class RecordingSet:
             raise DataFormatError(f"{self.root}: no such data set directory")
         self.meta = read_json(self.root / "meta.json")
         version = self.meta.get("format_version")
-        if version != FORMAT_VERSION:
+        if version != DATASET_FORMAT_VERSION:
             raise DataFormatError(
-                f"{self.root / 'meta.json'}: format_version {version}, expected {FORMAT_VERSION}"
+                f"{self.root / 'meta.json'}: format_version {version}, expected {DATASET_FORMAT_VERSION}"
             )
         eps = self.root / "episodes"
         self.episode_paths = sorted(

@@ -128,11 +128,11 @@ def make_detector(spec: str, backend: str = "onnx", threads: int = 1, log=print)
             "sanet detector train, or 'mog2'"
         )
     if backend == "eager":
-        from sanet.detection.trained import load_detector
+        from sanet.detection.models import load_detector
 
         return load_detector(path)
     from sanet.detection.export import OnnxDetector
-    from sanet.detection.trained import read_detector_config
+    from sanet.detection.models import read_detector_config
     from sanet.runtime.onnx_cache import detector_onnx
 
     return OnnxDetector(detector_onnx(path, log=log), read_detector_config(path)[0], threads)

@@ -171,7 +171,7 @@ def sanet_onnx(model_dir: str | os.PathLike, log=print) -> Path:
 def export_detector(det_dir: str | os.PathLike, path: str | os.PathLike) -> None:
     """Export a trained detector checkpoint to ``path`` (checked against eager by the exporter)."""
     from sanet.detection.export import export_onnx
-    from sanet.detection.trained import load_detector
+    from sanet.detection.models import load_detector
 
     path = Path(path)
     tmp = _tmp_name(path)

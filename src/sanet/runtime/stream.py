@@ -35,9 +35,9 @@ import numpy as np
 from sanet.data.format import CameraInfo, depth_to_mm
 from sanet.data.samples import to_arrays
 from sanet.detection.base import Detection, Detector, Frame
-from sanet.detection.source import ExpertInput, ExpertStream
 from sanet.runtime.checkpoint import read_model_info
 from sanet.runtime.engines import BACKENDS, detector_frame_size, make_detector, make_engine
+from sanet.runtime.front import ExpertInput, ExpertStream
 from sanet.runtime.schema import Decoded, ExpertResult, FrameResult
 
 
