@@ -94,7 +94,7 @@ def make_model(work: Path, size: str) -> Path:
     out = work / f"sanet-{size}"
     if not (out / "config.json").exists():
         frame, crop = SIZES[size]
-        run = RunConfig.make(frame_size=frame, crop_size=crop, seed=0)
+        run = RunConfig.make(frame_size=frame, crop_size=crop, seed=0, arch="paper")
         torch.manual_seed(0)
         save_checkpoint(out, SANet(PATROL, run.model).eval(), extra={"run": run.to_dict()})
     return out

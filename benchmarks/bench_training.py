@@ -149,7 +149,7 @@ def main() -> None:
         a.epochs, a.max_train = 2, 512
     threads = default_threads()
     torch.set_num_threads(threads)
-    run = RunConfig.make(size=a.size, seed=a.seed)
+    run = RunConfig.make(size=a.size, seed=a.seed, arch="paper")  # the paper's network
     cache = SampleCache(build_cache(a.data, run.sample, progress=False))
     names, strata, sizes = cache_episodes(a.data, cache)
     test_eps = stratified_episode_folds(names, strata, sizes, 5, a.seed)[0]

@@ -40,7 +40,9 @@ def test_run_config_validation_and_round_trip():
         RunConfig.make(ablation="no_wheels")
     with pytest.raises(ValueError, match="class_weights"):
         TrainConfig(class_weights="sqrt")
-    assert RunConfig.make(ablation="no_detection").sample.use_detection is False
+    assert RunConfig.make(ablation="no_detection", arch="paper").sample.use_detection is False
+    with pytest.raises(ValueError, match="no_detection ablations are of the paper"):
+        RunConfig.make(ablation="no_detection")
 
 
 def test_folds_split_by_episode_and_stratified():

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from sanet.model.config import ARCHS, PlusConfig
-from sanet.training.config import ABLATIONS, SIZES, RunConfig, TrainConfig
+from sanet.training.config import ABLATIONS, DEFAULT_ARCH, SIZES, RunConfig, TrainConfig
 
 
 def int_at_least(lo: int) -> Callable[[str], int]:
@@ -87,9 +87,9 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--arch",
         choices=ARCHS,
-        default="paper",
-        help="paper: the paper's network; sanet+: the same streams with calibrated geometry, "
-        "foreground and motion inputs (default paper)",
+        default=DEFAULT_ARCH,
+        help="sanet+ (default): the paper's streams with calibrated geometry, foreground and "
+        "motion inputs; paper: the network exactly as the paper describes it",
     )
     g.add_argument(
         "--plus",

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
+from sanet.sim.presets import preset_overrides
 from sanet.training.config import ABLATIONS, RunConfig
 
 ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
@@ -52,17 +53,10 @@ PLUS_ABLATIONS = {
     "no_stream_dropout": {"stream_dropout": 0.0},
 }
 
-# The lab-like hallway of the main job: one building (appearance seed), four vantage
-# points looking along the corridor, an observer parked at marked spots (little jitter).
-LAB_HALLWAY: dict[str, Any] = {
-    "vantages": ["west_end", "east_end", "west_corner", "east_corner"],
-    "appearance_seed": 0,
-    "camera_height": [0.7, 0.8],
-    "yaw_jitter_deg": 2.0,
-    "tilt_jitter_deg": 1.0,
-    "camera_jitter": 0.02,
-    "vantage_order": "cycle",  # each vantage gets its share of episodes (and of every fold)
-}
+# The lab-like hallway of the main job (the ``lab_hallway`` preset): one building, four
+# vantage points looking along the corridor dealt out in turn, an observer parked at marked
+# spots (little jitter).
+LAB_HALLWAY: dict[str, Any] = preset_overrides("lab_hallway", "patrol")
 NEW_HALLWAY_SEED = 7  # the held-out appearance: a building no training episode shows
 
 
@@ -85,7 +79,7 @@ class ReproduceConfig:
     size: str = "quick"
     epochs: int = 40  # at most; patience and the budget end a training sooner
     patience: int = 6
-    budget_min: float | None = 4.0  # wall-clock minutes per training
+    budget_min: float | None = 3.5  # wall-clock minutes per training
     class_weights: str = "inverse"
     # the ablations run on the first ``ablation_folds`` folds of the same split (the paper ran
     # them "on a smaller data set") and are compared with the full model on those same folds
@@ -93,7 +87,12 @@ class ReproduceConfig:
     two_stream_epochs: int = 6
     workers: int = 2
     ablations: tuple[str, ...] = tuple(ABLATIONS)
-    plus_ablations: tuple[str, ...] = tuple(PLUS_ABLATIONS)
+    plus_ablations: tuple[str, ...] = (
+        "no_world_coords",
+        "no_motion",
+        "no_box_geometry",
+        "no_stream_dropout",
+    )
     vantage_split: bool = True
     penetration_runs: int = 30
     penetration_sets: int = 3

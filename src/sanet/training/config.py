@@ -19,6 +19,12 @@ SIZES: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
 }
 
 
+# The recogniser sanet users run: the paper's streams given the calibration, foreground and
+# motion cues (measured above the paper's network and the centroid method on every head,
+# docs/results.md). The reproduction asks for arch="paper" where it measures the paper's.
+DEFAULT_ARCH = "sanet+"
+
+
 @functools.cache
 def cpu_has_bf16() -> bool:
     """True when the CPU computes bfloat16 natively (AVX512-BF16 or AMX-BF16): there, bf16
@@ -136,6 +142,12 @@ class RunConfig:
             raise ValueError(f"model seq_len {m.seq_len} != sample num_frames {s.num_frames}")
         if m.use_detection != s.use_detection:
             raise ValueError("model.use_detection and sample.use_detection must agree")
+        if m.plus is not None and not (m.use_depth and m.use_detection):
+            raise ValueError(
+                "sanet+ needs depth and detection (its geometry is back-projected from the depth "
+                "of the detected expert): the no_depth and no_detection ablations are of the "
+                "paper's network (--arch paper)"
+            )
         if (m.plus is not None) != s.calibrated:
             raise ValueError(
                 "a sanet+ model needs calibrated samples and the paper's model plain ones"
@@ -165,7 +177,7 @@ class RunConfig:
         ablation: str | None = None,
         boxes: str = "gt",
         size: str = "paper",
-        arch: str = "paper",
+        arch: str = DEFAULT_ARCH,
         plus: dict[str, Any] | None = None,
         **train: Any,
     ) -> RunConfig:

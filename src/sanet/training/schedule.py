@@ -2,7 +2,7 @@
 
 One cycle: a linear warm-up over the first epoch (from ``lr / 10`` to ``lr``), then a
 cosine decay to ``lr / 50`` at the last planned step. Without a budget the plan is
-``epochs`` epochs. With ``TrainConfig.budget_min`` the first epoch is timed
+``epochs`` epochs. With ``TrainConfig.budget_min`` the first two epochs are timed
 (validation included) and the plan becomes as many epochs as fit the budget (at most
 ``epochs``); the plan is fixed from then on and recorded, so the run can be repeated
 exactly with ``--epochs`` set to it. Early stopping may still end a run sooner.
@@ -39,11 +39,14 @@ class OneCycle:
 
 
 class TimeBudget(Callback):
-    """Plans the number of epochs from the first epoch's duration and a budget in minutes.
+    """Plans the number of epochs from the epochs' durations and a budget in minutes.
 
-    After epoch 1 the plan is ``floor(budget / seconds_per_epoch)`` epochs (at least 1, at
-    most the trainer's ``max_epochs``); the schedule's end moves there and the trainer
-    stops after the planned epochs. ``summary()`` says what was planned and why it ended.
+    After epoch 1 the plan is the epochs that fit the budget at that epoch's pace (at least
+    1, at most the trainer's ``max_epochs``); the first epoch carries the start-up (the
+    cache loaded into memory, oneDNN's kernels chosen, the first validation), so after
+    epoch 2 the plan is made once more from the time left at epoch 2's pace, and then
+    fixed. The schedule's end moves with the plan; the trainer stops after the planned
+    epochs.
     """
 
     def __init__(self, budget_min: float, schedule: OneCycle, steps_per_epoch: int) -> None:
@@ -51,7 +54,8 @@ class TimeBudget(Callback):
         self.schedule, self.steps_per_epoch = schedule, steps_per_epoch
         self.planned: int | None = None
         self.epoch_seconds: float | None = None
-        self._t0 = 0.0
+        self._t0 = self._last = 0.0
+        self._final = False
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         self._t0 = time.perf_counter()
@@ -59,18 +63,28 @@ class TimeBudget(Callback):
 
     def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         done = trainer.current_epoch + 1
-        if self.planned is None:
-            self.epoch_seconds = (time.perf_counter() - self._t0) / (done - self._start_epoch)
-            fit = int(self.budget_s // max(self.epoch_seconds, 1e-6))
-            self.planned = max(1, min(trainer.max_epochs, fit))
+        now = time.perf_counter()
+        ran = done - self._start_epoch
+        if self.planned is None or (ran == 2 and not self._final):
+            if self.planned is None:
+                self.epoch_seconds = (now - self._t0) / ran
+                fit = int(self.budget_s // max(self.epoch_seconds, 1e-6))
+            else:  # epoch 2's pace, for the time left
+                self.epoch_seconds = now - self._last
+                left = self.budget_s - (now - self._t0)
+                fit = done + int(max(0.0, left) // max(self.epoch_seconds, 1e-6))
+                self._final = True
+            self.planned = max(done, 1, min(trainer.max_epochs, fit))
             self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)
+        self._last = now
         if done >= self.planned:
             trainer.should_stop = True
 
     def state_dict(self) -> dict:
-        return {"planned": self.planned, "epoch_seconds": self.epoch_seconds}
+        return {"planned": self.planned, "epoch_seconds": self.epoch_seconds, "final": True}
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict) -> None:  # a resumed run keeps the plan it had
         self.planned, self.epoch_seconds = state.get("planned"), state.get("epoch_seconds")
+        self._final = True
         if self.planned is not None:
             self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)
