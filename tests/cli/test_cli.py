@@ -60,8 +60,21 @@ def test_sanet_plus_trains_and_predicts(synthetic_dataset, tmp_path, monkeypatch
 
     monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
     run = tmp_path / "plus"
-    argv = ["train", str(synthetic_dataset), "--out", str(run), "--size", "quick", "--epochs", "1",
-            "--arch", "sanet+", "--plus", "geo_dim=8", "--no-progress"]  # fmt: skip
+    argv = [
+        "train",
+        str(synthetic_dataset),
+        "--out",
+        str(run),
+        "--size",
+        "quick",
+        "--epochs",
+        "1",
+        "--arch",
+        "sanet+",
+        "--plus",
+        "geo_dim=8",
+        "--no-progress",
+    ]
     assert main(argv) == 0
     cfg = json.loads((run / "model" / "config.json").read_text())
     assert cfg["model"]["plus"]["geo_dim"] == 8 and cfg["extra"]["run"]["sample"]["calibrated"]

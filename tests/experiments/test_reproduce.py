@@ -4,26 +4,56 @@ import pytest
 
 from sanet.experiments.reproduce import ReproduceConfig, Reproduction
 
-TINY = ReproduceConfig(patrol_episodes=4, frames=24, width=96, height=72, robust_episodes=1,
-                       appearance_episodes=1, manipulation_episodes=0, folds=2, epochs=1,
-                       budget_min=None, ablation_folds=1, two_stream_epochs=1,
-                       ablations=("no_temporal",), plus_ablations=("no_motion",),
-                       penetration_runs=1, penetration_sets=1)  # fmt: skip
+TINY = ReproduceConfig(
+    patrol_episodes=4,
+    frames=24,
+    width=96,
+    height=72,
+    robust_episodes=1,
+    appearance_episodes=1,
+    manipulation_episodes=0,
+    folds=2,
+    epochs=1,
+    budget_min=None,
+    ablation_folds=1,
+    two_stream_epochs=1,
+    ablations=("no_temporal",),
+    plus_ablations=("no_motion",),
+    penetration_runs=1,
+    penetration_sets=1,
+)
 
 
 @pytest.mark.slow
 def test_reproduce_end_to_end_and_resume(tmp_path):
     out = tmp_path / "rep"
     report = Reproduction(out, TINY).run_all(jobs=2).read_text()  # two steps at a time
-    for title in ("Table 2", "Table 3", "Table 4", "Table 5", "orderings", "leave one vantage",
-                  "Two-stream CNN (paper)", "87.53", "frame split", "sanet+, episode split",
-                  "decoded (viterbi)", "Frame split vs episode split", "where its validation"):  # fmt: skip
+    for title in (
+        "Table 2",
+        "Table 3",
+        "Table 4",
+        "Table 5",
+        "orderings",
+        "leave one vantage",
+        "Two-stream CNN (paper)",
+        "87.53",
+        "frame split",
+        "sanet+, episode split",
+        "decoded (viterbi)",
+        "Frame split vs episode split",
+        "where its validation",
+    ):
         assert title in report, title
     results = json.loads((out / "results.json").read_text())
     steps = results["steps"]
     rob = steps["robustness"]
-    assert set(rob["sanet"]) == {"patrol_boxes", "patrol_human", "patrol_dim", "patrol_occlusion",
-                                 "patrol_new_hallway"}  # fmt: skip
+    assert set(rob["sanet"]) == {
+        "patrol_boxes",
+        "patrol_human",
+        "patrol_dim",
+        "patrol_occlusion",
+        "patrol_new_hallway",
+    }
     assert set(rob["sanet_plus_decoded"]) == set(rob["sanet"])
     assert steps["cv_patrol_paper_episode"]["num_episodes"] == 4
     assert steps["cv_patrol_paper_frame"]["split"] == "frame"

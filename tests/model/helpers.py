@@ -62,5 +62,11 @@ def make_plus_inputs(cfg: ModelConfig, task, batch: int = 2, seed: int = 0) -> d
     pose = torch.tensor([[[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 1.0]]])
     geo = torch.rand(batch, cfg.seq_len, NUM_GEOMETRY, generator=g)
     geo[..., 0] += 3.0
-    return {"frame": frame, "crops": crops, "geometry": geo, "frame_K": K, "crop_K": K * 0.9,
-            "pose": pose.repeat(batch, 1, 1)}  # fmt: skip
+    return {
+        "frame": frame,
+        "crops": crops,
+        "geometry": geo,
+        "frame_K": K,
+        "crop_K": K * 0.9,
+        "pose": pose.repeat(batch, 1, 1),
+    }

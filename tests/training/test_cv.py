@@ -22,8 +22,9 @@ from sanet.training.report import write_cv_outputs
 
 
 def tiny_run(**train):
-    run = RunConfig.make(frame_size=(48, 64), crop_size=(30, 45), epochs=1, batch_size=16,
-                         patience=0, **train)  # fmt: skip
+    run = RunConfig.make(
+        frame_size=(48, 64), crop_size=(30, 45), epochs=1, batch_size=16, patience=0, **train
+    )
     run.model.fc_dim, run.model.filters = 32, 8
     return run
 

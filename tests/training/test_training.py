@@ -23,8 +23,13 @@ def tiny_run(**train):
 
 
 def test_checkpoint_tree_round_trip_keeps_types(tmp_path):
-    tree = {"a": torch.arange(3), "opt": [{"state": {0: {"m": torch.ones(2)}}, "groups": ({"lr": 0.1},)}],
-            "n": None, "s": "x", "f": 1.5}  # fmt: skip
+    tree = {
+        "a": torch.arange(3),
+        "opt": [{"state": {0: {"m": torch.ones(2)}}, "groups": ({"lr": 0.1},)}],
+        "n": None,
+        "s": "x",
+        "f": 1.5,
+    }
     save_tree(tree, tmp_path / "c.ckpt")
     back = load_tree(tmp_path / "c.ckpt")
     assert torch.equal(back["a"], tree["a"]) and torch.equal(

@@ -83,8 +83,16 @@ def run(a: argparse.Namespace) -> int:
         if a.resume and done:
             todo = [f for f in range(a.folds) if f not in done]
             print(f"resuming: folds {', '.join(map(str, done))} finished, running {todo or 'none'}")
-        res = cross_validate(a.data, run_cfg, a.out, a.folds, progress=not a.no_progress,
-                             only_folds=only, split=a.split, decode=decode)  # fmt: skip
+        res = cross_validate(
+            a.data,
+            run_cfg,
+            a.out,
+            a.folds,
+            progress=not a.no_progress,
+            only_folds=only,
+            split=a.split,
+            decode=decode,
+        )
     cv = json.loads(res.path.read_text())
     report = write_cv_outputs(cv, RecordingSet(a.data).task, a.out)
     print(report.read_text())

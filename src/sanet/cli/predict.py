@@ -30,9 +30,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="viterbi",
         help="for data sets: add sequence-decoded labels per track (default viterbi)",
     )
-    p.add_argument("--every", type=int_at_least(1), default=1,
-                   help="for frame folders: use every N-th frame, to match the rate the model was "
-                        "trained at (simulated sets: 3 Hz, so 10 for a 30 Hz recording)")  # fmt: skip
+    p.add_argument(
+        "--every",
+        type=int_at_least(1),
+        default=1,
+        help="for frame folders: use every N-th frame, to match the rate the model was "
+        "trained at (simulated sets: 3 Hz, so 10 for a 30 Hz recording)",
+    )
     p.add_argument(
         "--eager", action="store_true", help="for frame folders: eager PyTorch, not ONNX Runtime"
     )
@@ -68,6 +72,8 @@ def run(a: argparse.Namespace) -> int:
         w.writerows({**r, "box": " ".join(map(str, r["box"]))} if "box" in r else r for r in rows)
         atomic_write_text(a.out, buf.getvalue())
     found = sum(r["found"] for r in rows)
-    print(f"wrote {len(rows)} rows to {a.out}: {found} expert predictions, "
-          f"{len(rows) - found} frames with no expert found")  # fmt: skip
+    print(
+        f"wrote {len(rows)} rows to {a.out}: {found} expert predictions, "
+        f"{len(rows) - found} frames with no expert found"
+    )
     return 0

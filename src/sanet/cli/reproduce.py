@@ -23,8 +23,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, help="frames per episode (default 50; quick 40)")
     p.add_argument("--fps", type=float, help="frame rate of the generated sets (default 3 Hz)")
     p.add_argument("--folds", type=int, help="cross-validation folds (default 5; quick 3)")
-    p.add_argument("--ablation-folds", type=int,
-                   help="run the ablations on the first N folds only (default 2; quick 2)")  # fmt: skip
+    p.add_argument(
+        "--ablation-folds",
+        type=int,
+        help="run the ablations on the first N folds only (default 2; quick 2)",
+    )
     p.add_argument("--epochs", type=int, help="most epochs per training (default 40; quick 1)")
     p.add_argument(
         "--budget-min",
@@ -33,8 +36,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--manipulation-episodes", type=int, help="0 skips the manipulation task")
     p.add_argument("--workers", type=int_at_least(1), default=2, help="generator worker processes")
-    p.add_argument("--jobs", type=int_at_least(1), default=1,
-                   help="steps run at once in separate processes, one thread each (e.g. 2 on 2 cores)")  # fmt: skip
+    p.add_argument(
+        "--jobs",
+        type=int_at_least(1),
+        default=1,
+        help="steps run at once in separate processes, one thread each (e.g. 2 on 2 cores)",
+    )
     p.add_argument("--progress", action="store_true", help="show progress bars")
 
 

@@ -88,8 +88,12 @@ def gt_sample_counts(root: str | os.PathLike, cfg: SampleConfig) -> dict[str, in
 def cache_key(cfg: SampleConfig, source_name: str, fingerprint: str = "") -> str:
     """The cache folder name: a hash of the sample settings, the box source, the data and
     the cache layout version."""
-    key = {"sample": cfg.to_dict(), "boxes": source_name, "data": fingerprint,
-           "version": CACHE_VERSION}  # fmt: skip
+    key = {
+        "sample": cfg.to_dict(),
+        "boxes": source_name,
+        "data": fingerprint,
+        "version": CACHE_VERSION,
+    }
     return hashlib.sha256(dumps_json(key).encode()).hexdigest()[:12]
 
 

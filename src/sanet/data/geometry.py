@@ -192,10 +192,14 @@ def resized_intrinsics(
     x1, y1, x2, y2 = box
     sx, sy = out_size[1] / (x2 - x1), out_size[0] / (y2 - y1)
     return np.array(
-        [camera.fx * sx, camera.fy * sy, (camera.cx + 0.5 - x1) * sx - 0.5,
-         (camera.cy + 0.5 - y1) * sy - 0.5],
+        [
+            camera.fx * sx,
+            camera.fy * sy,
+            (camera.cx + 0.5 - x1) * sx - 0.5,
+            (camera.cy + 0.5 - y1) * sy - 0.5,
+        ],
         np.float32,
-    )  # fmt: skip
+    )
 
 
 def camera_pose(camera: CameraInfo) -> np.ndarray:

@@ -156,8 +156,10 @@ class TransitionModel:
             back_heading = np.transpose(rel[:, steps], (1, 0, 2))  # (theta, a', theta')
         else:
             eye = np.eye(nt, dtype=bool)
-            stay = (c_heading[np.broadcast_to(eye[:, None, :], c_heading.shape)]
-                    .reshape(nt, na).sum(0) + s) / (c_heading.sum((0, 2)) + 2 * s)  # fmt: skip
+            stay = (
+                c_heading[np.broadcast_to(eye[:, None, :], c_heading.shape)].reshape(nt, na).sum(0)
+                + s
+            ) / (c_heading.sum((0, 2)) + 2 * s)
             other = (1 - stay) / max(1, nt - 1)
             back_heading = np.where(eye[:, None, :], stay[None, :, None], other[None, :, None])
         back_move = norm(c_move.sum(0) + s)[None]  # (1, na, moves)
@@ -165,11 +167,18 @@ class TransitionModel:
         heading = (c_heading + k * back_heading) / (c_heading.sum(-1, keepdims=True) + k)
         move = (c_move + k * back_move) / (c_move.sum(-1, keepdims=True) + k)
 
-        return cls(task=task.to_dict(), fps=float(fps), moves=moves,
-                   log_action=np.log(norm(c_action)), log_heading=np.log(heading),
-                   log_move=np.log(move),
-                   log_prior={h: np.log(norm(v)) for h, v in c_prior.items()}, config=config,
-                   transitions_counted=n, min_dwell=max(1, dwell))  # fmt: skip
+        return cls(
+            task=task.to_dict(),
+            fps=float(fps),
+            moves=moves,
+            log_action=np.log(norm(c_action)),
+            log_heading=np.log(heading),
+            log_move=np.log(move),
+            log_prior={h: np.log(norm(v)) for h, v in c_prior.items()},
+            config=config,
+            transitions_counted=n,
+            min_dwell=max(1, dwell),
+        )
 
     # -- (de)serialisation --------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -190,14 +199,17 @@ class TransitionModel:
     def from_dict(cls, d: dict[str, Any]) -> TransitionModel:
         try:
             return cls(
-                task=d["task"], fps=float(d["fps"]), moves=[list(m) for m in d["moves"]],
-                log_action=np.asarray(d["log_action"]), log_heading=np.asarray(d["log_heading"]),
+                task=d["task"],
+                fps=float(d["fps"]),
+                moves=[list(m) for m in d["moves"]],
+                log_action=np.asarray(d["log_action"]),
+                log_heading=np.asarray(d["log_heading"]),
                 log_move=np.asarray(d["log_move"]),
                 log_prior={h: np.asarray(v) for h, v in d["log_prior"].items()},
                 config=DecoderConfig(**d.get("config", {})),
                 transitions_counted=int(d.get("transitions_counted", 0)),
                 min_dwell=int(d.get("min_dwell", 1)),
-            )  # fmt: skip
+            )
         except (KeyError, TypeError) as e:
             raise ValueError(f"invalid decoder file: {e}") from None
 
@@ -223,8 +235,11 @@ class HMMDecoder:
         self.nt, self.na = len(task.orientations), len(task.actions)
         self.shape = (*task.grid_shape, self.dwell, self.nt, self.na)
         # axis of each head in ``shape`` (the dwell axis, nd, is no head)
-        self.axes = {**{h: i for i, h in enumerate(self.coords)}, "theta": self.nd + 1,
-                     "action": self.nd + 2}  # fmt: skip
+        self.axes = {
+            **{h: i for i, h in enumerate(self.coords)},
+            "theta": self.nd + 1,
+            "action": self.nd + 2,
+        }
         self.off_diag = ~np.eye(self.nt, dtype=bool)  # (theta, theta')
 
     # -- pieces -------------------------------------------------------------------------
@@ -374,8 +389,9 @@ class HMMDecoder:
         """MAP trajectory: head -> ``(T,)`` classes for the frames of one track."""
         out = {h: np.zeros(len(frames), np.int64) for h in (*self.coords, "theta", "action")}
         for seg in self.segments(frames):
-            path = self._viterbi(self.emissions({h: v[seg] for h, v in probs.items()}),
-                                 np.asarray(frames)[seg])  # fmt: skip
+            path = self._viterbi(
+                self.emissions({h: v[seg] for h, v in probs.items()}), np.asarray(frames)[seg]
+            )
             for i, state in zip(seg, path, strict=True):
                 for j, h in enumerate(out):
                     out[h][i] = self.labels_of(state)[j]

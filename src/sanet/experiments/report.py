@@ -61,8 +61,11 @@ def robust_summaries(rob: dict[str, Any], key: str) -> dict[str, dict[str, dict[
     """Per test (noise, occlusion, new hallway): mean ± std over its held-out episodes."""
     if key not in rob:
         return {}
-    tests = {"noise": [f"patrol_{s}" for s in NOISE], "occlusion": ["patrol_occlusion"],
-             "new hallway": ["patrol_new_hallway"]}  # fmt: skip
+    tests = {
+        "noise": [f"patrol_{s}" for s in NOISE],
+        "occlusion": ["patrol_occlusion"],
+        "new hallway": ["patrol_new_hallway"],
+    }
     out = {}
     for test, sets in tests.items():
         eps = {f"{s}/{e}": a for s in sets if s in rob[key] for e, a in rob[key][s].items()}
@@ -100,8 +103,11 @@ def write_report_plots(r: dict[str, Any], out: Path) -> None:
     rob = _step(r, "robustness")
     if rob:
         rg = {}
-        for key, name in (("sanet", "SA-Net"), ("sanet_plus_decoded", "sanet+ decoded"),
-                          ("centroid", "centroid")):  # fmt: skip
+        for key, name in (
+            ("sanet", "SA-Net"),
+            ("sanet_plus_decoded", "sanet+ decoded"),
+            ("centroid", "centroid"),
+        ):
             for test, s in robust_summaries(rob, key).items():
                 rg[f"{name}, {test}"] = s
         if rg:
@@ -137,14 +143,17 @@ def _cv_rows(r: dict[str, Any], task: str, label: str) -> list[tuple]:
             dec = (s.get("summary_decoded") or {}).get(mode)
             if dec and "plus" in step:
                 rows.append((label, f"... decoded ({mode})", dec))
-                rows.append((label, f"... decoded ({mode}), balanced",
-                             s["summary_decoded_balanced"][mode]))  # fmt: skip
+                rows.append(
+                    (label, f"... decoded ({mode}), balanced", s["summary_decoded_balanced"][mode])
+                )
     return rows
 
 
 def _training_lines(r: dict[str, Any]) -> list[str]:
-    lines = ["| CV | fold | epochs run (planned) | best epoch | stopped by | train min |",
-             "|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| CV | fold | epochs run (planned) | best epoch | stopped by | train min |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, s in r["steps"].items():
         if not name.startswith("cv_") or not s or "training" not in s:
             continue
@@ -209,20 +218,36 @@ def render_report(r: dict[str, Any], out: Path) -> str:
                 f"| {name} | {g['written'] + g['skipped']} | {g['frames']} | {g['seconds']:.0f} |"
             )
     s = _step(r, "cv_patrol_paper_episode") or {}
-    lines.append(f"\nPatrol CV samples: {s.get('num_samples')} ({s.get('num_episodes')} episodes, "
-                 f"{cfg['frames']} frames each at {cfg['width']}x{cfg['height']}, {cfg['fps']:g} Hz).\n")  # fmt: skip
+    lines.append(
+        f"\nPatrol CV samples: {s.get('num_samples')} ({s.get('num_episodes')} episodes, "
+        f"{cfg['frames']} frames each at {cfg['width']}x{cfg['height']}, {cfg['fps']:g} Hz).\n"
+    )
 
     lines.append("## Table 2: k-fold cross-validation\n")
     rows = _cv_rows(r, "patrol", "Patrolling")
-    rows += [("Patrolling", "Two-stream CNN (ours), episode split", _summ(r, "two_stream_patrol")),
-             ("Patrolling", "SA-Net (paper, physical, frame split)", paper_summary(TABLE2_SANET["patrol"])),
-             ("Patrolling", "Two-stream CNN (paper)", paper_summary(TABLE2_TWO_STREAM["patrol"]))]  # fmt: skip
+    rows += [
+        ("Patrolling", "Two-stream CNN (ours), episode split", _summ(r, "two_stream_patrol")),
+        (
+            "Patrolling",
+            "SA-Net (paper, physical, frame split)",
+            paper_summary(TABLE2_SANET["patrol"]),
+        ),
+        ("Patrolling", "Two-stream CNN (paper)", paper_summary(TABLE2_TWO_STREAM["patrol"])),
+    ]
     if cfg["manipulation_episodes"]:
         rows += _cv_rows(r, "manipulation", "Manipulation")
-        rows += [("Manipulation", "SA-Net (paper, physical, frame split)",
-                  paper_summary(TABLE2_SANET["manipulation"])),
-                 ("Manipulation", "Two-stream CNN (paper)",
-                  paper_summary(TABLE2_TWO_STREAM["manipulation"]))]  # fmt: skip
+        rows += [
+            (
+                "Manipulation",
+                "SA-Net (paper, physical, frame split)",
+                paper_summary(TABLE2_SANET["manipulation"]),
+            ),
+            (
+                "Manipulation",
+                "Two-stream CNN (paper)",
+                paper_summary(TABLE2_TWO_STREAM["manipulation"]),
+            ),
+        ]
     lines.append(markdown_table(rows, HEADS5))
     lines.append(
         "**Frame split vs episode split.** Under the paper's protocol (frame split) the test "
@@ -236,8 +261,9 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     for step in ("cv_patrol_plus_episode", "cv_patrol_paper_frame", "cv_patrol_paper_episode"):
         st = _step(r, step)
         if st and st.get("report"):
-            lines.append(f"- {step[3:]}: [report with learning curves and per-class recall]"
-                         f"({st['report']})")  # fmt: skip
+            lines.append(
+                f"- {step[3:]}: [report with learning curves and per-class recall]({st['report']})"
+            )
     lines.append(
         "\n### Training: how long each fold trained and where its validation curve peaked\n"
     )
@@ -248,8 +274,10 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         lines.append("## Generalisation: leave one vantage point out\n")
         lines.append("Trained on three vantage points, tested on the fourth (one fold each).\n")
         rows = []
-        for step, method in (("cv_patrol_paper_vantage", "SA-Net (paper's network)"),
-                             ("cv_patrol_plus_vantage", "sanet+")):  # fmt: skip
+        for step, method in (
+            ("cv_patrol_paper_vantage", "SA-Net (paper's network)"),
+            ("cv_patrol_plus_vantage", "sanet+"),
+        ):
             st = _step(r, step)
             if st:
                 rows.append(("Patrolling", f"{method}: accuracy", st["summary"]))
@@ -261,14 +289,18 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         lines.append(markdown_table(rows, HEADS4))
 
     lines.append("## Table 3: ablations (patrolling)\n")
-    lines.append("Each is the full model with one part off, trained and tested on the same "
-                 f"episodes (the first {cfg['ablation_folds']} folds); change = ablated minus full, "
-                 "paired by fold, mean ± std (points); the paper's claim holds when the mean drop "
-                 f"exceeds {MARGIN:.0f} point.\n")  # fmt: skip
+    lines.append(
+        "Each is the full model with one part off, trained and tested on the same "
+        f"episodes (the first {cfg['ablation_folds']} folds); change = ablated minus full, "
+        "paired by fold, mean ± std (points); the paper's claim holds when the mean drop "
+        f"exceeds {MARGIN:.0f} point.\n"
+    )
     lines.append("**The paper's network:**\n")
     lines += _ablation_table(r, "cv_patrol_paper_episode", list(cfg["ablations"]), paper=True)
-    rows = [("Patrolling", f"w/o {a[3:]} (paper)", paper_summary(TABLE3_ABLATIONS[a]))
-            for a in cfg["ablations"]]  # fmt: skip
+    rows = [
+        ("Patrolling", f"w/o {a[3:]} (paper)", paper_summary(TABLE3_ABLATIONS[a]))
+        for a in cfg["ablations"]
+    ]
     lines.append("\nThe paper's own ablation rows:\n")
     lines.append(markdown_table(rows, HEADS4))
     lines.append("**sanet+ (raw, before decoding): what each addition buys**\n")
@@ -277,12 +309,18 @@ def render_report(r: dict[str, Any], out: Path) -> str:
 
     cen = _summ(r, "centroid_patrol")
     lines.append("## Table 4: against the centroid method, typical conditions\n")
-    rows = [("Patrolling", "SA-Net (paper's network, ours)", _summ(r, "cv_patrol_paper_episode")),
-            ("Patrolling", "sanet+ decoded (ours)", _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi")),
-            ("Patrolling", "sanet+ raw (ours)", _summ(r, "cv_patrol_plus_episode")),
-            ("Patrolling", "Centroid (ours)", cen),
-            ("Patrolling", "SA-Net (paper, physical)", paper_summary(TABLE4_SANET["patrol"])),
-            ("Patrolling", "Centroid (paper, physical)", paper_summary(TABLE4_CENTROID))]  # fmt: skip
+    rows = [
+        ("Patrolling", "SA-Net (paper's network, ours)", _summ(r, "cv_patrol_paper_episode")),
+        (
+            "Patrolling",
+            "sanet+ decoded (ours)",
+            _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi"),
+        ),
+        ("Patrolling", "sanet+ raw (ours)", _summ(r, "cv_patrol_plus_episode")),
+        ("Patrolling", "Centroid (ours)", cen),
+        ("Patrolling", "SA-Net (paper, physical)", paper_summary(TABLE4_SANET["patrol"])),
+        ("Patrolling", "Centroid (paper, physical)", paper_summary(TABLE4_CENTROID)),
+    ]
     lines.append(markdown_table(rows, HEADS4))
     det = (_step(r, "centroid_patrol") or {}).get("detection")
     if det and "detection" in det:
@@ -296,8 +334,12 @@ def render_report(r: dict[str, Any], out: Path) -> str:
             "## Table 5: robustness (trained on the typical episodes, tested on held-out ones)\n"
         )
         rows = []
-        for key, name in (("sanet", "SA-Net (paper's network)"), ("sanet_plus", "sanet+ raw"),
-                          ("sanet_plus_decoded", "sanet+ decoded"), ("centroid", "Centroid")):  # fmt: skip
+        for key, name in (
+            ("sanet", "SA-Net (paper's network)"),
+            ("sanet_plus", "sanet+ raw"),
+            ("sanet_plus_decoded", "sanet+ decoded"),
+            ("centroid", "Centroid"),
+        ):
             for test, summ in robust_summaries(rob, key).items():
                 rows.append((test, f"{name} (ours)", summ))
         for k, v in TABLE5.items():
@@ -313,8 +355,10 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         lines.append("| recogniser | success % (ours) | paper |\n|---|---|---|")
         for k, v in pen.get("success", {}).items():
             paper = PENETRATION.get(k)
-            lines.append(f"| {k} | {v['mean']:.1f} ± {v['std']:.1f} | "
-                         f"{'' if paper is None else f'{paper[0]:.1f} ± {paper[1]:.1f}'} |")  # fmt: skip
+            lines.append(
+                f"| {k} | {v['mean']:.1f} ± {v['std']:.1f} | "
+                f"{'' if paper is None else f'{paper[0]:.1f} ± {paper[1]:.1f}'} |"
+            )
         if pen.get("report"):
             lines.append(f"\nFull report: [{pen['report']}]({pen['report']})\n")
 
@@ -327,17 +371,26 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     paper_fr = _summ(r, "cv_patrol_paper_frame")
     for h in HEADS4:
         v = _mean(paper_fr, h)
-        lines.append(f"| paper's network, frame split, {h} >= 95 | {v or 0:.2f} | "
-                     f"{_claim(None if v is None else v >= 95)} |")  # fmt: skip
+        lines.append(
+            f"| paper's network, frame split, {h} >= 95 | {v or 0:.2f} | "
+            f"{_claim(None if v is None else v >= 95)} |"
+        )
     for h in HEADS4:
         v = _mean(plus_dec, h)
-        lines.append(f"| sanet+ decoded {h} >= {TARGETS[h]:.0f} | {v or 0:.2f} | "
-                     f"{_claim(None if v is None else v >= TARGETS[h])} |")  # fmt: skip
+        lines.append(
+            f"| sanet+ decoded {h} >= {TARGETS[h]:.0f} | {v or 0:.2f} | "
+            f"{_claim(None if v is None else v >= TARGETS[h])} |"
+        )
         b = _mean(plus_bal, h)
-        lines.append(f"| sanet+ decoded balanced {h} >= 90 | {b or 0:.2f} | "
-                     f"{_claim(None if b is None else b >= 90)} |")  # fmt: skip
-    for name, summ in (("sanet+ decoded", plus_dec), ("sanet+ raw", plus_raw),
-                       ("SA-Net (paper's network)", paper_ep)):  # fmt: skip
+        lines.append(
+            f"| sanet+ decoded balanced {h} >= 90 | {b or 0:.2f} | "
+            f"{_claim(None if b is None else b >= 90)} |"
+        )
+    for name, summ in (
+        ("sanet+ decoded", plus_dec),
+        ("sanet+ raw", plus_raw),
+        ("SA-Net (paper's network)", paper_ep),
+    ):
         for h in HEADS4:
             s, c = _mean(summ, h), _mean(cen, h)
             ok = None if s is None or c is None else s > c
@@ -345,8 +398,10 @@ def render_report(r: dict[str, Any], out: Path) -> str:
                 f"| {name} above centroid on {h} | {s or 0:.2f} vs {c or 0:.2f} | {_claim(ok)} |"
             )
     ts, sa = _mean(_summ(r, "two_stream_patrol"), "action"), _mean(paper_ep, "action")
-    lines.append(f"| SA-Net above the two-stream CNN on action | {sa or 0:.2f} vs {ts or 0:.2f} | "
-                 f"{_claim(None if ts is None or sa is None else sa > ts)} |")  # fmt: skip
+    lines.append(
+        f"| SA-Net above the two-stream CNN on action | {sa or 0:.2f} vs {ts or 0:.2f} | "
+        f"{_claim(None if ts is None or sa is None else sa > ts)} |"
+    )
     if rob:
         for test in ("noise", "occlusion"):
             a = robust_summaries(rob, "sanet_plus_decoded").get(test)
@@ -354,13 +409,17 @@ def render_report(r: dict[str, Any], out: Path) -> str:
             for h in HEADS4:
                 s_, c_ = _mean(a, h), _mean(c, h)
                 ok = None if s_ is None or c_ is None else s_ > c_
-                lines.append(f"| sanet+ decoded above centroid on {h} under {test} | "
-                             f"{s_ or 0:.2f} vs {c_ or 0:.2f} | {_claim(ok)} |")  # fmt: skip
+                lines.append(
+                    f"| sanet+ decoded above centroid on {h} under {test} | "
+                    f"{s_ or 0:.2f} vs {c_ or 0:.2f} | {_claim(ok)} |"
+                )
 
     lines.append("\n## Wall times\n")
     for k, v in r.get("step_seconds", {}).items():
         if v is not None:
             lines.append(f"- {k}: {v / 60:.1f} min")
-    lines.append(f"\nMachine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs, "
-                 f"{r['machine']['jobs']} jobs.\n")  # fmt: skip
+    lines.append(
+        f"\nMachine: {r['machine']['platform']}, {r['machine']['cpus']} CPUs, "
+        f"{r['machine']['jobs']} jobs.\n"
+    )
     return "\n".join(lines) + "\n"

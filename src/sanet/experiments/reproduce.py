@@ -180,10 +180,18 @@ class Reproduction:
         self, arch: str = "paper", ablation: str | None = None, plus: dict | None = None
     ) -> RunConfig:
         c = self.cfg
-        return RunConfig.make(size=c.size, arch=arch, ablation=ablation, plus=plus, epochs=c.epochs,
-                              patience=c.patience, budget_min=c.budget_min,
-                              class_weights=c.class_weights, seed=c.seed,
-                              threads=self.threads)  # fmt: skip
+        return RunConfig.make(
+            size=c.size,
+            arch=arch,
+            ablation=ablation,
+            plus=plus,
+            epochs=c.epochs,
+            patience=c.patience,
+            budget_min=c.budget_min,
+            class_weights=c.class_weights,
+            seed=c.seed,
+            threads=self.threads,
+        )
 
     def data(self, name: str) -> Path:
         return self.out / "data" / name
@@ -202,18 +210,32 @@ class Reproduction:
         ]
         if c.appearance_episodes:
             new = {**hallway, "appearance_seed": NEW_HALLWAY_SEED}
-            sets.append(("patrol_new_hallway", "patrol", "typical", c.appearance_episodes,
-                         c.seed + 9000, new))  # fmt: skip
+            sets.append(
+                (
+                    "patrol_new_hallway",
+                    "patrol",
+                    "typical",
+                    c.appearance_episodes,
+                    c.seed + 9000,
+                    new,
+                )
+            )
         if c.manipulation_episodes:
             sets.append(
                 ("manipulation", "manipulation", "typical", c.manipulation_episodes, c.seed, {})
             )
         out = {}
         for name, world, scenario, episodes, seed, world_cfg in sets:
-            g = GeneratorConfig(world=world, episodes=episodes, frames=c.frames, fps=c.fps,
-                                seed=seed, scenario=scenario,
-                                sensor=SensorConfig(width=c.width, height=c.height),
-                                world_config=world_cfg)  # fmt: skip
+            g = GeneratorConfig(
+                world=world,
+                episodes=episodes,
+                frames=c.frames,
+                fps=c.fps,
+                seed=seed,
+                scenario=scenario,
+                sensor=SensorConfig(width=c.width, height=c.height),
+                world_config=world_cfg,
+            )
             out[name] = generate(
                 self.data(name),
                 g,
@@ -242,13 +264,29 @@ class Reproduction:
         label = ("SA-Net" if arch == "paper" else "sanet+") + (f" {variant}" if variant else "")
 
         def go():
-            res = cross_validate(self.data(dataset), run, out, folds=self.cfg.folds,
-                                 progress=self.progress, label=label, only_folds=only,
-                                 split=split)  # fmt: skip
+            res = cross_validate(
+                self.data(dataset),
+                run,
+                out,
+                folds=self.cfg.folds,
+                progress=self.progress,
+                label=label,
+                only_folds=only,
+                split=split,
+            )
             cv = json.loads(res.path.read_text())
             write_cv_outputs(cv, RecordingSet(self.data(dataset)).task, out)
-            keys = ("summary", "summary_balanced", "summary_decoded", "summary_decoded_balanced",
-                    "num_samples", "num_episodes", "split", "split_text", "label")  # fmt: skip
+            keys = (
+                "summary",
+                "summary_balanced",
+                "summary_decoded",
+                "summary_decoded_balanced",
+                "num_samples",
+                "num_episodes",
+                "split",
+                "split_text",
+                "label",
+            )
             r = {k: cv.get(k) for k in keys}
             r["per_fold"] = {str(f["fold"]): f["accuracy"] for f in cv["folds"]}
             r["training"] = {str(f["fold"]): f.get("info", {}) for f in cv["folds"]}
@@ -265,11 +303,18 @@ class Reproduction:
         from sanet.experiments.baselines.two_stream import TwoStreamConfig
 
         def run():
-            cache = SampleCache(build_cache(self.data("patrol"), self.run_config().sample,
-                                            progress=self.progress))  # fmt: skip
+            cache = SampleCache(
+                build_cache(self.data("patrol"), self.run_config().sample, progress=self.progress)
+            )
             cfg = TwoStreamConfig(epochs=self.cfg.two_stream_epochs, seed=self.cfg.seed)
-            r = two_stream_cv(self.data("patrol"), cache, self.out / "two_stream", self.cfg.folds,
-                              self.cfg.seed, cfg)  # fmt: skip
+            r = two_stream_cv(
+                self.data("patrol"),
+                cache,
+                self.out / "two_stream",
+                self.cfg.folds,
+                self.cfg.seed,
+                cfg,
+            )
             return {"summary": r.summary, "summary_balanced": r.summary_balanced}
 
         return self._step("two_stream_patrol", run)
@@ -279,15 +324,24 @@ class Reproduction:
         from sanet.experiments.baselines.methods import centroid_cv
 
         def run():
-            cache = SampleCache(build_cache(self.data("patrol"), self.run_config().sample,
-                                            progress=self.progress))  # fmt: skip
-            r = centroid_cv(self.data("patrol"), cache, self.out / "centroid", self.cfg.folds,
-                            self.cfg.seed)  # fmt: skip
+            cache = SampleCache(
+                build_cache(self.data("patrol"), self.run_config().sample, progress=self.progress)
+            )
+            r = centroid_cv(
+                self.data("patrol"), cache, self.out / "centroid", self.cfg.folds, self.cfg.seed
+            )
             rates = [f["info"]["detection_rate"] for f in r.folds]
-            return {"summary": r.summary, "summary_balanced": r.summary_balanced,
-                    "per_fold": {str(f["fold"]): f["accuracy"] for f in r.folds},
-                    "detection": {"detection": {"mean": 100 * float(np.mean(rates)),
-                                                "std": 100 * float(np.std(rates))}}}  # fmt: skip
+            return {
+                "summary": r.summary,
+                "summary_balanced": r.summary_balanced,
+                "per_fold": {str(f["fold"]): f["accuracy"] for f in r.folds},
+                "detection": {
+                    "detection": {
+                        "mean": 100 * float(np.mean(rates)),
+                        "std": 100 * float(np.std(rates)),
+                    }
+                },
+            }
 
         return self._step("centroid_patrol", run)
 
@@ -298,15 +352,23 @@ class Reproduction:
 
             names = [p.name for p in RecordingSet(self.data("patrol")).episode_paths]
             sample = self.run_config().sample
-            centroid_cfg = calibrate(self.data("patrol"), names, None,
-                                     scoring_samples(self.data("patrol"), sample=sample))  # fmt: skip
+            centroid_cfg = calibrate(
+                self.data("patrol"),
+                names,
+                None,
+                scoring_samples(self.data("patrol"), sample=sample),
+            )
             sets = [f"patrol_{s}" for s in ROBUSTNESS]
             if self.cfg.appearance_episodes:
                 sets.append("patrol_new_hallway")
             out: dict[str, Any] = {"sets": sets, "centroid": {}}
             for arch, key in (("paper", "sanet"), ("sanet+", "sanet_plus")):
-                model = train_dataset(self.data("patrol"), self.run_config(arch),
-                                      self.out / f"robust_model_{key}", progress=self.progress)  # fmt: skip
+                model = train_dataset(
+                    self.data("patrol"),
+                    self.run_config(arch),
+                    self.out / f"robust_model_{key}",
+                    progress=self.progress,
+                )
                 out[key], out[f"{key}_decoded"] = {}, {}
                 for s in sets:
                     cache, idx, probs = predict_dataset(
@@ -320,8 +382,10 @@ class Reproduction:
             for s in sets:
                 root = self.data(s)
                 samples = scoring_samples(root, sample=sample)
-                out["centroid"][s] = {ep: evaluate_centroid(root, centroid_cfg, [ep], samples)["accuracy"]
-                                      for ep in sorted(samples)}  # fmt: skip
+                out["centroid"][s] = {
+                    ep: evaluate_centroid(root, centroid_cfg, [ep], samples)["accuracy"]
+                    for ep in sorted(samples)
+                }
             return out
 
         return self._step("robustness", run)
@@ -334,9 +398,14 @@ class Reproduction:
 
         def run():
             model = self.out / "robust_model_sanet_plus" / "model"
-            return run_penetration(self.out / "penetration", model=model, data=self.data("patrol"),
-                                   runs=self.cfg.penetration_runs, sets=self.cfg.penetration_sets,
-                                   seed=self.cfg.seed)  # fmt: skip
+            return run_penetration(
+                self.out / "penetration",
+                model=model,
+                data=self.data("patrol"),
+                runs=self.cfg.penetration_runs,
+                sets=self.cfg.penetration_sets,
+                seed=self.cfg.seed,
+            )
 
         return self._step("penetration", run)
 
@@ -347,8 +416,11 @@ class Reproduction:
         if c.vantage_split:
             names += ["cv_patrol_plus_vantage", "cv_patrol_paper_vantage"]
         if c.manipulation_episodes:
-            names += ["cv_manipulation_plus_episode", "cv_manipulation_paper_episode",
-                      "cv_manipulation_paper_frame"]  # fmt: skip
+            names += [
+                "cv_manipulation_plus_episode",
+                "cv_manipulation_paper_episode",
+                "cv_manipulation_paper_frame",
+            ]
         names += ["robustness"]
         names += [f"cv_patrol_paper_episode_{a}" for a in c.ablations]
         names += [f"cv_patrol_plus_episode_{a}" for a in c.plus_ablations]
@@ -362,8 +434,12 @@ class Reproduction:
             if dataset not in ("patrol", "manipulation") or arch not in ("paper", "sanet+"):
                 raise ValueError(f"unknown reproduction step {name!r}")
             return self.cv_step(dataset, arch, split, variant[0] if variant else None)
-        steps = {"robustness": self.robustness, "two_stream_patrol": self.two_stream,
-                 "centroid_patrol": self.centroid_cv, "penetration": self.penetration}  # fmt: skip
+        steps = {
+            "robustness": self.robustness,
+            "two_stream_patrol": self.two_stream,
+            "centroid_patrol": self.centroid_cv,
+            "penetration": self.penetration,
+        }
         if name not in steps:
             raise ValueError(f"unknown reproduction step {name!r}; known: {self.step_names()}")
         return steps[name]()

@@ -69,8 +69,14 @@ class PlusConfig:
     max_depth: float = 8.0
 
     def __post_init__(self) -> None:
-        for name in ("world_coords", "coordconv", "foreground", "motion", "box_geometry",
-                     "position_head"):  # fmt: skip
+        for name in (
+            "world_coords",
+            "coordconv",
+            "foreground",
+            "motion",
+            "box_geometry",
+            "position_head",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"plus.{name} must be a bool, got {getattr(self, name)!r}")
         if self.position_head and not self.box_geometry:

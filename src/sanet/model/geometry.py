@@ -117,9 +117,11 @@ class GeometryEncoder(nn.Module):
         pairs = seq_len * (seq_len - 1) // 2
         width = seq_len * 23 + pairs * (4 + self.num_directions) + change
         self.mlp = nn.Sequential(
-            nn.Linear(width, 2 * dim), nn.ReLU(inplace=True), nn.Linear(2 * dim, dim),
+            nn.Linear(width, 2 * dim),
             nn.ReLU(inplace=True),
-        )  # fmt: skip
+            nn.Linear(2 * dim, dim),
+            nn.ReLU(inplace=True),
+        )
         self.num_features = dim
 
     def base_position(self, geo: Tensor, ndim: int) -> Tensor:

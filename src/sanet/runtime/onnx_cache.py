@@ -82,8 +82,16 @@ def example_inputs(
     rng = np.random.default_rng(seed)
     h, w = cfg.frame_size[0] * 2, cfg.frame_size[1] * 2
     pose = [[0, 0, 1, 0], [-1, 0, 0, 1.5], [0, -1, 0, 1.0], [0, 0, 0, 1]]
-    camera = CameraInfo(width=w, height=h, fx=0.9 * w, fy=0.9 * w, cx=(w - 1) / 2,
-                        cy=(h - 1) / 2, T_world_camera=pose, observer_cell=[0, 0])  # fmt: skip
+    camera = CameraInfo(
+        width=w,
+        height=h,
+        fx=0.9 * w,
+        fy=0.9 * w,
+        cx=(w - 1) / 2,
+        cy=(h - 1) / 2,
+        T_world_camera=pose,
+        observer_cell=[0, 0],
+    )
     background = (
         rng.integers(0, 256, (h, w, 3), dtype=np.uint8),
         rng.integers(0, 8000, (h, w), dtype=np.uint16),

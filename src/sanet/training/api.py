@@ -37,8 +37,16 @@ def train_dataset(
         k = min(len(names), max(2, round(1 / run.train.val_fraction)))
         val = stratified_episode_folds(names, strata, sizes, k, run.train.seed)[0]
     train = [n for n in names if n not in val]
-    return fit(cache, episode_indices(cache, train), episode_indices(cache, val), run, out_dir, resume=resume,
-               progress=progress, extra={"data": str(root), "val_episodes": val})  # fmt: skip
+    return fit(
+        cache,
+        episode_indices(cache, train),
+        episode_indices(cache, val),
+        run,
+        out_dir,
+        resume=resume,
+        progress=progress,
+        extra={"data": str(root), "val_episodes": val},
+    )
 
 
 def run_config_of(model_dir: str | os.PathLike) -> RunConfig:
@@ -122,8 +130,11 @@ def evaluate_model(
         atomic_write_json(out / "evaluation.json", result)
         task = cache.task
         heads = [h for h in (*task.state_heads, "action") if h in result["confusion"]]
-        plot_confusions({h: np.asarray(result["confusion"][h]) for h in heads},
-                        {"theta": list(task.orientations), "action": list(task.actions)}, out / "confusion.png")  # fmt: skip
+        plot_confusions(
+            {h: np.asarray(result["confusion"][h]) for h in heads},
+            {"theta": list(task.orientations), "action": list(task.actions)},
+            out / "confusion.png",
+        )
     return result
 
 
@@ -143,8 +154,12 @@ def write_predictions(
     rows = []
     for k, i in enumerate(idx):
         ep, frame, expert = (int(v) for v in cache.meta[i])
-        r: dict[str, Any] = {"episode": cache.episode_names[ep], "frame": frame, "expert": expert,
-                             "box": [int(v) for v in cache.boxes[i]]}  # fmt: skip
+        r: dict[str, Any] = {
+            "episode": cache.episode_names[ep],
+            "frame": frame,
+            "expert": expert,
+            "box": [int(v) for v in cache.boxes[i]],
+        }
         for h in heads:
             c = int(probs[h][k].argmax())
             r[h] = names[h][c] if h in names else c

@@ -166,8 +166,11 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunConfig:
-        return cls(model=ModelConfig.from_dict(d["model"]), sample=SampleConfig.from_dict(d["sample"]),
-                   train=TrainConfig(**d["train"]))  # fmt: skip
+        return cls(
+            model=ModelConfig.from_dict(d["model"]),
+            sample=SampleConfig.from_dict(d["sample"]),
+            train=TrainConfig(**d["train"]),
+        )
 
     @classmethod
     def make(

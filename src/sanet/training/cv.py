@@ -207,8 +207,10 @@ def plan_folds(
                 f"{root}: split {split!r} needs episodes of 2 or more {split}s, got {values}"
             )
         split_eps = [[n for n in names if groups[n] == v] for v in values]
-        plans = [_with_val(f, split_eps, names, strata, sizes, seed, val_fraction)
-                 for f in range(len(values))]  # fmt: skip
+        plans = [
+            _with_val(f, split_eps, names, strata, sizes, seed, val_fraction)
+            for f in range(len(values))
+        ]
         labels = [f"{split} {v}" for v in values]
     return [
         Fold(f, labels[f], *(episode_indices(cache, e) for e in plan), *plan)
@@ -280,14 +282,37 @@ class SANetMethod:
     def run_fold(self, cache: SampleCache, fold: Fold, out_dir: Path) -> FoldOutput:
         from sanet.training.fit import fit, predict
 
-        fr = fit(cache, fold.train, fold.val, self.run, out_dir, progress=self.progress,
-                 extra={"fold": fold.index, "test_episodes": fold.test_episodes,
-                        "val_episodes": fold.val_episodes})  # fmt: skip
+        fr = fit(
+            cache,
+            fold.train,
+            fold.val,
+            self.run,
+            out_dir,
+            progress=self.progress,
+            extra={
+                "fold": fold.index,
+                "test_episodes": fold.test_episodes,
+                "val_episodes": fold.val_episodes,
+            },
+        )
         probs = predict(fr.model, cache, fold.test)
-        np.savez_compressed(out_dir / "test_predictions.npz", indices=fold.test,
-                            **{f"prob_{h}": p for h, p in probs.items()})  # fmt: skip
-        info = {k: fr.info[k] for k in ("epochs_run", "planned_epochs", "best_epoch", "stopped_by",
-                                        "train_seconds", "seconds_per_epoch", "precision")}  # fmt: skip
+        np.savez_compressed(
+            out_dir / "test_predictions.npz",
+            indices=fold.test,
+            **{f"prob_{h}": p for h, p in probs.items()},
+        )
+        info = {
+            k: fr.info[k]
+            for k in (
+                "epochs_run",
+                "planned_epochs",
+                "best_epoch",
+                "stopped_by",
+                "train_seconds",
+                "seconds_per_epoch",
+                "precision",
+            )
+        }
         info["curves"] = learning_curves(fr.history)
         return FoldOutput(probs=probs, decoder=fr.decoder, info=info)
 
@@ -332,12 +357,16 @@ def score_fold(
     y = {h: cache.targets(h)[fold.test] for h in heads}
     pred = output.predicted()
     result: dict[str, Any] = {
-        "fold": fold.index, "name": fold.name, "test_episodes": fold.test_episodes,
-        "val_episodes": fold.val_episodes, "train_samples": len(fold.train),
-        "val_samples": len(fold.val), "test_samples": len(fold.test),
+        "fold": fold.index,
+        "name": fold.name,
+        "test_episodes": fold.test_episodes,
+        "val_episodes": fold.val_episodes,
+        "train_samples": len(fold.train),
+        "val_samples": len(fold.val),
+        "test_samples": len(fold.test),
         "scores": {h: asdict(s) for h, s in score(task, y, pred, heads).items()},
         "info": output.info,
-    }  # fmt: skip
+    }
     result["accuracy"] = {h: s["accuracy"] for h, s in result["scores"].items()}
     if output.probs is not None and output.decoder is not None and decode:
         tracks = cache.meta[fold.test][:, [0, 2]]
@@ -384,8 +413,15 @@ def run_cv(
         bad = sorted(set(only_folds) - set(known))
         if bad:
             raise ValueError(f"--only-folds {bad}: this split has folds {known}")
-    pinned = {"config": method.config(), "label": method.label, "split": split, "seed": seed,
-              "fold_indices": known, "data": str(Path(root).resolve()), "cache": cache.path.name}  # fmt: skip
+    pinned = {
+        "config": method.config(),
+        "label": method.label,
+        "split": split,
+        "seed": seed,
+        "fold_indices": known,
+        "data": str(Path(root).resolve()),
+        "cache": cache.path.name,
+    }
     _pin(out, pinned)
     for fold in folds:
         if only_folds is not None and fold.index not in only_folds:

@@ -110,8 +110,14 @@ def _quiet_lightning() -> None:
     """Silence Lightning's start-up banners and tips; real warnings still show."""
     for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
         logging.getLogger(name).setLevel(logging.WARNING)
-    for pattern in (".*LeafSpec.*", ".*log_every_n_steps.*", ".*val_dataloader.*", ".*litlogger.*",
-                    ".*exists and is not empty.*", ".*does not have many workers.*"):  # fmt: skip
+    for pattern in (
+        ".*LeafSpec.*",
+        ".*log_every_n_steps.*",
+        ".*val_dataloader.*",
+        ".*litlogger.*",
+        ".*exists and is not empty.*",
+        ".*does not have many workers.*",
+    ):
         warnings.filterwarnings("ignore", message=pattern)
 
 

@@ -29,8 +29,10 @@ def markdown_table(
     columns: tuple[str, ...] = COLUMNS,
 ) -> str:
     """A Markdown table with one row per (task, method, summary)."""
-    lines = ["| Task | Method | " + " | ".join("θ" if c == "theta" else c for c in columns) + " |",
-             "|---|---|" + "---|" * len(columns)]  # fmt: skip
+    lines = [
+        "| Task | Method | " + " | ".join("θ" if c == "theta" else c for c in columns) + " |",
+        "|---|---|" + "---|" * len(columns),
+    ]
     for task, method, summ in rows:
         summ = summ or {}
         lines.append(
@@ -68,8 +70,13 @@ def cv_report(cv: dict[str, Any], task) -> str:
             (task_name, "... end to end (missed detections count wrong)", cv["summary_end_to_end"])
         )
     if task_name in TABLE2_SANET:
-        rows.append((task_name, "SA-Net (paper, physical, frame split)",
-                     paper_summary(TABLE2_SANET[task_name])))  # fmt: skip
+        rows.append(
+            (
+                task_name,
+                "SA-Net (paper, physical, frame split)",
+                paper_summary(TABLE2_SANET[task_name]),
+            )
+        )
     folds = cv["folds"]
     text = [f"# Cross-validation: {label} on {task_name}\n\n", markdown_table(rows, cols)]
     text.append(
@@ -78,16 +85,25 @@ def cv_report(cv: dict[str, Any], task) -> str:
         f"seed {cv.get('seed', '?')}; {cv.get('seconds', 0):.0f} s of training and testing.\n"
     )
     if cv.get("missing_folds"):
-        text.append(f"\n**Missing folds** (not run yet): {cv['missing_folds']}; the summary "
-                    "covers the folds present only.\n")  # fmt: skip
+        text.append(
+            f"\n**Missing folds** (not run yet): {cv['missing_folds']}; the summary "
+            "covers the folds present only.\n"
+        )
     text.append("\n" + recall_table(folds, task))
     rel = {h: v for h, v in cv["summary"].items() if h.startswith("d")}
     if rel:
-        text.append("\nRelative-offset heads (training aid): " +
-                    ", ".join(f"{h} {fmt_cell(v)}" for h, v in sorted(rel.items())) + "\n")  # fmt: skip
-    text.append("\n| fold | test samples | epochs (best) | stopped by | train s | "
-                + " | ".join(NAMES.get(c, c) for c in cols) + " |\n|---|---|---|---|---|"
-                + "---|" * len(cols) + "\n")  # fmt: skip
+        text.append(
+            "\nRelative-offset heads (training aid): "
+            + ", ".join(f"{h} {fmt_cell(v)}" for h, v in sorted(rel.items()))
+            + "\n"
+        )
+    text.append(
+        "\n| fold | test samples | epochs (best) | stopped by | train s | "
+        + " | ".join(NAMES.get(c, c) for c in cols)
+        + " |\n|---|---|---|---|---|"
+        + "---|" * len(cols)
+        + "\n"
+    )
     for f in folds:
         info = f.get("info", {})
         accs = " | ".join(
@@ -108,8 +124,11 @@ def recall_table(folds: list[dict[str, Any]], task) -> str:
     modes = [None] + sorted({m for f in folds for m in f.get("decoded", {})})
     for h in (*task.state_heads, "action"):
         for mode in modes:
-            rec = [f["scores"][h]["recall"] if mode is None else f["decoded"][mode][h]["recall"]
-                   for f in folds if h in f["scores"] and (mode is None or mode in f.get("decoded", {}))]  # fmt: skip
+            rec = [
+                f["scores"][h]["recall"] if mode is None else f["decoded"][mode][h]["recall"]
+                for f in folds
+                if h in f["scores"] and (mode is None or mode in f.get("decoded", {}))
+            ]
             if not rec:
                 continue
             with np.errstate(all="ignore"):
@@ -119,8 +138,9 @@ def recall_table(folds: list[dict[str, Any]], task) -> str:
                     warnings.simplefilter("ignore", RuntimeWarning)
                     mean = np.nanmean(np.asarray(rec, dtype=float), axis=0)
             labels = names.get(h, [str(i) for i in range(len(mean))])
-            cells = ", ".join(f"{n} {100 * v:.0f}" for n, v in zip(labels, mean, strict=True)
-                              if np.isfinite(v))  # fmt: skip
+            cells = ", ".join(
+                f"{n} {100 * v:.0f}" for n, v in zip(labels, mean, strict=True) if np.isfinite(v)
+            )
             lines.append(f"| {NAMES.get(h, h)} | {mode or 'raw'} | {cells} |\n")
     return "".join(lines)
 
@@ -144,8 +164,13 @@ def plot_learning_curves(folds: list[dict[str, Any]], heads: tuple[str, ...], pa
                         (e, 100 * y) for e, y in zip(c["epoch"], ys, strict=True) if y is not None
                     ]
                     if pts:
-                        ax.plot(*zip(*pts, strict=True), style, color=colour, lw=1,
-                                label=f"{name} {split}" if h == heads[0] else None)  # fmt: skip
+                        ax.plot(
+                            *zip(*pts, strict=True),
+                            style,
+                            color=colour,
+                            lw=1,
+                            label=f"{name} {split}" if h == heads[0] else None,
+                        )
         ax.set_title(NAMES.get(h, h))
         ax.set_xlabel("epoch", fontsize=8)
         ax.set_ylim(0, 100)
@@ -220,8 +245,14 @@ def plot_accuracy_bars(
     for i, (method, summary) in enumerate(groups.items()):
         shift = (i - (len(groups) - 1) / 2) * width
         hs = [h for h in heads if h in summary]
-        ax.bar([heads.index(h) + shift for h in hs], [summary[h]["mean"] for h in hs], width,
-               yerr=[summary[h].get("std", 0) for h in hs], label=method, capsize=2)  # fmt: skip
+        ax.bar(
+            [heads.index(h) + shift for h in hs],
+            [summary[h]["mean"] for h in hs],
+            width,
+            yerr=[summary[h].get("std", 0) for h in hs],
+            label=method,
+            capsize=2,
+        )
     ax.set_xticks(range(len(heads)), heads)
     ax.set_ylim(0, 100)
     ax.set_ylabel("accuracy (%)")
@@ -238,8 +269,10 @@ def write_cv_outputs(cv: dict[str, Any], task, out_dir: str | os.PathLike) -> Pa
     heads = tuple(h for h in (*task.state_heads, "action") if folds and h in folds[0]["scores"])
     report = cv_report(cv, task)
     if heads:
-        conf = {h: np.sum([np.asarray(f["scores"][h]["confusion"]) for f in folds], axis=0)
-                for h in heads}  # fmt: skip
+        conf = {
+            h: np.sum([np.asarray(f["scores"][h]["confusion"]) for f in folds], axis=0)
+            for h in heads
+        }
         names = {"theta": list(task.orientations), "action": list(task.actions)}
         plot_confusions(
             conf, names, out / "confusion.png", title=f"{cv.get('label', '')} — {task.name}"

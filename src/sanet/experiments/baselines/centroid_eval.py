@@ -134,9 +134,11 @@ def _episode(root: str | os.PathLike, name: str) -> Episode:
 
 
 def score(
-    task: TaskSpec, preds: dict[str, dict[str, np.ndarray]], episodes: dict[str, Episode],
+    task: TaskSpec,
+    preds: dict[str, dict[str, np.ndarray]],
+    episodes: dict[str, Episode],
     samples: Samples,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """Accuracy per head and detection rate of predictions on the samples of ``preds``' episodes."""
     heads = (*task.state_heads, "action")
     hits = dict.fromkeys(heads, 0)
@@ -163,16 +165,20 @@ def _objective(result: dict[str, Any]) -> float:
 
 
 def refine_centers(
-    episodes: Iterable[Episode], nominal: list[tuple[float, float, float]], shades: int,
-    stride: int, hue_tol_deg: float = 12.0, min_chroma: float = 0.3,
-) -> tuple[tuple[float, float, float], ...]:  # fmt: skip
+    episodes: Iterable[Episode],
+    nominal: list[tuple[float, float, float]],
+    shades: int,
+    stride: int,
+    hue_tol_deg: float = 12.0,
+    min_chroma: float = 0.3,
+) -> tuple[tuple[float, float, float], ...]:
     """Lab centres of the rendered marker, ``shades`` per nominal colour (0..255 RGB).
 
     Marker pixels are those inside the experts' ground-truth boxes whose hue (angle in the
     ``a, b`` plane) is within ``hue_tol_deg`` of the nominal colour's and whose chroma is at
     least ``min_chroma`` of its: shading changes lightness and chroma, hardly the hue.
-    Their ``shades`` k-means centres in Lab (lit top, shaded sides) are the centres. A colour with fewer than 20 such pixels keeps
-    its nominal Lab.
+    Their ``shades`` k-means centres in Lab (lit top, shaded sides) are the centres. A colour
+    with fewer than 20 such pixels keeps its nominal Lab.
     """
     nom = [rgb_to_lab(np.array(c, dtype=np.uint8)).astype(np.float64) for c in nominal]
     picked: list[list[np.ndarray]] = [[] for _ in nom]
@@ -245,8 +251,11 @@ def calibrate(
     else:
         centres = tuple(tuple(float(v) for v in rgb_to_lab(np.array(c, np.uint8))) for c in nominal)
     theta = np.concatenate([eps[n].labels["theta"][eps[n].labels["theta"] >= 0] for n in eps])
-    base = base.with_(lab_centers=centres, min_area=1,
-                      fallback_theta=int(np.bincount(theta).argmax()) if len(theta) else 0)  # fmt: skip
+    base = base.with_(
+        lab_centers=centres,
+        min_area=1,
+        fallback_theta=int(np.bincount(theta).argmax()) if len(theta) else 0,
+    )
     det = [base.with_(tol_l=a, tol_ab=b) for a, b in itertools.product(grid.tol_l, grid.tol_ab)]
     blobs = {n: episode_blobs(ep, det) for n, ep in eps.items()}  # [config][frame]
 
@@ -269,10 +278,15 @@ def calibrate(
         if _objective(r) > best[0]:
             best = (_objective(r), i, cfg, r)
     _, _, cfg, r = best
-    info = {"train_episodes": sorted(train_episodes), "train_accuracy": r["accuracy"],
-            "train_detection_rate": r["detection_rate"], "train_samples": r["num_samples"],
-            "nominal_rgb": [list(c) for c in nominal], "grid": asdict(grid),
-            "seconds": time.time() - t0}  # fmt: skip
+    info = {
+        "train_episodes": sorted(train_episodes),
+        "train_accuracy": r["accuracy"],
+        "train_detection_rate": r["detection_rate"],
+        "train_samples": r["num_samples"],
+        "nominal_rgb": [list(c) for c in nominal],
+        "grid": asdict(grid),
+        "seconds": time.time() - t0,
+    }
     return cfg.with_(info=info)
 
 

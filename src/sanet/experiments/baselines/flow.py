@@ -62,8 +62,18 @@ def farneback(prev_rgb: np.ndarray, next_rgb: np.ndarray, cfg: FlowConfig) -> np
     """Dense flow ``(h, w, 2)`` float32 (pixels) from one RGB image to the next."""
     a = cv2.cvtColor(np.ascontiguousarray(prev_rgb), cv2.COLOR_RGB2GRAY)
     b = cv2.cvtColor(np.ascontiguousarray(next_rgb), cv2.COLOR_RGB2GRAY)
-    return cv2.calcOpticalFlowFarneback(a, b, None, cfg.pyr_scale, cfg.levels, cfg.winsize,
-                                        cfg.iterations, cfg.poly_n, cfg.poly_sigma, 0)  # fmt: skip
+    return cv2.calcOpticalFlowFarneback(
+        a,
+        b,
+        None,
+        cfg.pyr_scale,
+        cfg.levels,
+        cfg.winsize,
+        cfg.iterations,
+        cfg.poly_n,
+        cfg.poly_sigma,
+        0,
+    )
 
 
 def sequence_flow(crops_rgb: np.ndarray, cfg: FlowConfig) -> np.ndarray:
@@ -103,15 +113,18 @@ def flow_cache(cache: SampleCache, cfg: FlowConfig, progress: bool = False) -> n
     if T < 2:
         raise ValueError(f"{cache.path}: optical flow needs at least 2 frames per sample, got {T}")
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    arr = np.lib.format.open_memmap(tmp, mode="w+", dtype=np.float16,
-                                    shape=(n, 2 * (T - 1), *cfg.size))  # fmt: skip
+    arr = np.lib.format.open_memmap(
+        tmp, mode="w+", dtype=np.float16, shape=(n, 2 * (T - 1), *cfg.size)
+    )
     try:
         for i in tqdm(range(n), desc="optical flow", disable=not progress, unit="sample"):
             arr[i] = sequence_flow(crops[i], cfg)
         arr.flush()
         del arr
-        atomic_write_json(path.with_suffix(".json"), {"flow": cfg.to_dict(), "samples": n,
-                                                      "cache": str(cache.path)})  # fmt: skip
+        atomic_write_json(
+            path.with_suffix(".json"),
+            {"flow": cfg.to_dict(), "samples": n, "cache": str(cache.path)},
+        )
         os.replace(tmp, path)
     finally:
         if tmp.exists():

@@ -75,8 +75,12 @@ class CentroidMethod:
                 labels[h][rows] = pred[h][f, e]
             detected += int(pred["detected"][f, e].sum())
         atomic_write_json(out_dir / "centroid_config.json", cfg.to_dict())
-        info = {"detection_rate": detected / max(1, len(fold.test)), "calibrate_s": t1 - t0,
-                "test_s": time.time() - t1, "train_accuracy": cfg.info["train_accuracy"]}  # fmt: skip
+        info = {
+            "detection_rate": detected / max(1, len(fold.test)),
+            "calibrate_s": t1 - t0,
+            "test_s": time.time() - t1,
+            "train_accuracy": cfg.info["train_accuracy"],
+        }
         return FoldOutput(labels=labels, info=info)
 
 
@@ -100,20 +104,32 @@ class TwoStreamMethod:
         flow = self._flow[1]
         y = torch.from_numpy(cache.targets("action").astype(np.int64))
         ncls = cache.task.head_sizes()["action"]
-        xs = {k: load_inputs(cache, idx, self.cfg, flow)
-              for k, idx in (("tr", fold.train), ("va", fold.val), ("te", fold.test))}  # fmt: skip
-        model, hist = train_two_stream(*xs["tr"], y[fold.train], ncls, self.cfg,
-                                       (*xs["va"], y[fold.val]))  # fmt: skip
+        xs = {
+            k: load_inputs(cache, idx, self.cfg, flow)
+            for k, idx in (("tr", fold.train), ("va", fold.val), ("te", fold.test))
+        }
+        model, hist = train_two_stream(
+            *xs["tr"], y[fold.train], ncls, self.cfg, (*xs["va"], y[fold.val])
+        )
         p = predict_proba(model, *xs["te"])
-        save_file({k: v.contiguous() for k, v in model.state_dict().items()},
-                  str(out_dir / "two_stream.safetensors"))  # fmt: skip
-        atomic_write_json(out_dir / "config.json", {"two_stream": self.cfg.to_dict(),
-                                                    "fold": fold.index, "num_classes": ncls,
-                                                    "actions": list(cache.task.actions)})  # fmt: skip
+        save_file(
+            {k: v.contiguous() for k, v in model.state_dict().items()},
+            str(out_dir / "two_stream.safetensors"),
+        )
+        atomic_write_json(
+            out_dir / "config.json",
+            {
+                "two_stream": self.cfg.to_dict(),
+                "fold": fold.index,
+                "num_classes": ncls,
+                "actions": list(cache.task.actions),
+            },
+        )
         streams = {k: float(np.mean(v.argmax(1) == y[fold.test].numpy())) for k, v in p.items()}
-        return FoldOutput(probs={"action": p["fused"]},
-                          info={"history": hist, "stream_accuracy": streams,
-                                "train_seconds": time.time() - t0})  # fmt: skip
+        return FoldOutput(
+            probs={"action": p["fused"]},
+            info={"history": hist, "stream_accuracy": streams, "train_seconds": time.time() - t0},
+        )
 
 
 def centroid_cv(

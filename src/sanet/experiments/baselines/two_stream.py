@@ -113,10 +113,14 @@ class VGGStream(nn.Module):
         self.pool = nn.AdaptiveAvgPool2d(pool)  # the map left by 5 pools (VGG: 7 x 7)
         width = 512 // cfg.width_div
         self.classifier = nn.Sequential(
-            nn.Linear(width * pool[0] * pool[1], cfg.fc_dim), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout),
-            nn.Linear(cfg.fc_dim, cfg.fc_dim), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout),
+            nn.Linear(width * pool[0] * pool[1], cfg.fc_dim),
+            nn.ReLU(inplace=True),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(cfg.fc_dim, cfg.fc_dim),
+            nn.ReLU(inplace=True),
+            nn.Dropout(cfg.dropout),
             nn.Linear(cfg.fc_dim, num_classes),
-        )  # fmt: skip
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, C, H, W) -> (B, classes)
         return self.classifier(torch.flatten(self.pool(self.features(x)), 1))
@@ -144,8 +148,10 @@ class TwoStreamNet(nn.Module):
     def loss(
         self, out: dict[str, torch.Tensor], y: torch.Tensor
     ) -> tuple[torch.Tensor, dict[str, float]]:
-        parts = {"spatial": F.cross_entropy(out["spatial"], y),
-                 "temporal": F.cross_entropy(out["temporal"], y)}  # fmt: skip
+        parts = {
+            "spatial": F.cross_entropy(out["spatial"], y),
+            "temporal": F.cross_entropy(out["temporal"], y),
+        }
         if self.fuse is not None:
             parts["fused"] = F.cross_entropy(out["fused"], y)
         total = sum(parts.values())
@@ -158,8 +164,16 @@ def load_inputs(
     """Normalised network inputs of cached samples: rgb ``(N, 3, H, W)``, flow ``(N, 4, H, W)``."""
     H, W = cfg.input_size
     crops = cache.arrays["crop_rgb"]
-    rgb = np.stack([cv2.resize(np.asarray(crops[i, -1]), (W, H), interpolation=cv2.INTER_AREA)
-                    for i in indices]) if len(indices) else np.zeros((0, H, W, 3), np.uint8)  # fmt: skip
+    rgb = (
+        np.stack(
+            [
+                cv2.resize(np.asarray(crops[i, -1]), (W, H), interpolation=cv2.INTER_AREA)
+                for i in indices
+            ]
+        )
+        if len(indices)
+        else np.zeros((0, H, W, 3), np.uint8)
+    )
     x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float().div_(255.0).sub_(0.5).div_(0.25)
     fl = torch.from_numpy(np.asarray(flow[np.sort(indices)] if len(indices) else flow[:0]))
     order = np.argsort(np.argsort(indices))  # flow rows were read in sorted order
@@ -180,9 +194,13 @@ def predict_proba(
 
 
 def train_two_stream(
-    rgb: torch.Tensor, flow: torch.Tensor, y: torch.Tensor, num_classes: int, cfg: TwoStreamConfig,
+    rgb: torch.Tensor,
+    flow: torch.Tensor,
+    y: torch.Tensor,
+    num_classes: int,
+    cfg: TwoStreamConfig,
     val: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
-) -> tuple[TwoStreamNet, list[dict[str, float]]]:  # fmt: skip
+) -> tuple[TwoStreamNet, list[dict[str, float]]]:
     """Train a seeded two-stream net; keeps the epoch with the best fused validation accuracy."""
     threads = torch.get_num_threads()
     if cfg.threads:
@@ -194,9 +212,13 @@ def train_two_stream(
 
 
 def _train(
-    rgb: torch.Tensor, flow: torch.Tensor, y: torch.Tensor, num_classes: int, cfg: TwoStreamConfig,
+    rgb: torch.Tensor,
+    flow: torch.Tensor,
+    y: torch.Tensor,
+    num_classes: int,
+    cfg: TwoStreamConfig,
     val: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None,
-) -> tuple[TwoStreamNet, list[dict[str, float]]]:  # fmt: skip
+) -> tuple[TwoStreamNet, list[dict[str, float]]]:
     torch.manual_seed(cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
     model = TwoStreamNet(num_classes, cfg, flow_chans=flow.shape[1])
