@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "predict": ("sanet.cli.predict", "per-frame predictions with class probabilities"),
     "reproduce": ("sanet.cli.reproduce", "the paper's evaluation (Tables 2-5) on simulated data"),
     "detector": ("sanet.cli.detector", "train and evaluate expert detectors"),
+    "lfo": ("sanet.cli.lfo", "inverse RL on recognised trajectories; penetrating the patrol"),
 }
 
 

@@ -1,0 +1,191 @@
+"""The penetration experiment's report: ``report.md`` and ``penetration.png`` from ``results.json``.
+
+The table gives, per recogniser, the success rate (mean +- std over the sets, percent)
+with the paper's number beside it, the learnt policies' agreement with the patrol
+world's true controller, the recognition accuracy on the frames where a patroller was in
+view, and how many trajectories the observer got; the random-start attacker is the lower
+bound and "some start time is safe" the ceiling of any choice of start time. The plot
+shows the success bars beside the paper's, and per run how recognition accuracy relates
+to policy agreement and to success.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sanet.data.format import atomic_write_text
+from sanet.training.report import _pyplot, save_figure
+
+LABELS = {
+    "gt": "ground truth (upper bound)",
+    "sanet": "SA-Net",
+    "centroid": "centroid method",
+    "random": "random start (lower bound)",
+    "feasible": "some start time is safe (ceiling)",
+}
+
+
+def _pm(s: dict[str, float] | None, digits: int = 1) -> str:
+    if not s or s.get("mean") is None or not np.isfinite(s["mean"]):
+        return "---"
+    return f"{s['mean']:.{digits}f} ± {s['std']:.{digits}f}"
+
+
+def render_markdown(results: dict[str, Any]) -> str:
+    cfg, rec = results["config"], results["recognizers"]
+    paper = results["paper"]
+    g = cfg["game"]
+    lines = [
+        "# Penetrating the patrol: IRL from recognised state-action pairs (paper Section 4.6)",
+        "",
+        f"{cfg['runs']} runs in {cfg['sets']} sets, seed {cfg['seed']}; the attacker watches from "
+        f"`{cfg['vantage']}` for {cfg['observe_seconds']:.0f} s at {cfg['fps']:g} Hz, learns each "
+        f"patroller from {cfg['observe']['count']} trajectories of {cfg['observe']['length']} "
+        f"primitives by {'online' if cfg['online'] else 'batch'} MCE IRL (`{cfg['features']}` "
+        f"features), then may start within {g['max_wait']:.0f} s and drives "
+        f"{results['game']['run_seconds']:.1f} s from {tuple(g['start'])} to {tuple(g['goal'])} at "
+        f"{g['speed']} m/s; a patroller sees {g['fov_range']} m within ±{g['fov_half_angle_deg']}°.",
+        "",
+        "| Method | Success % (ours) | Success % (paper) | Policy agreement % | "
+        "State-action acc. % | Recognised % | Trajectories / patroller |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in ("gt", "sanet", "centroid"):
+        if name not in rec:
+            continue
+        r = rec[name]
+        lines.append(
+            f"| {LABELS[name]} | {_pm(r['success'])} | {_pm(paper.get(name))} | "
+            f"{_pm(r['policy_agreement'])} | {_pm(r['accuracy']['state_action'])} | "
+            f"{_pm(r['accuracy']['recognised'])} | {_pm(r['trajectories_per_patroller'])} |"
+        )
+    for name in ("random", "feasible"):
+        lines.append(
+            f"| {LABELS[name]} | {_pm(results[name]['success'])} | --- | --- | --- | --- | --- |"
+        )
+    lines += [
+        "",
+        "Recognition on the observed frames (%, mean ± std over runs): accuracy per head, and "
+        "the recall of each action (the share of its frames recognised as it):",
+        "",
+        "| Method | X | Y | θ | action | recall forward | stop | turn_left | turn_right |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    heads = ("X", "Y", "theta", "action", *(f"recall_{a}" for a in ACTIONS))
+    for name in ("gt", "sanet", "centroid"):
+        if name in rec:
+            a = rec[name]["accuracy"]
+            lines.append(f"| {LABELS[name]} | " + " | ".join(_pm(a.get(h)) for h in heads) + " |")
+    lines += ["", *accuracy_vs_success(rec)]
+    lines += ["", "![success and recognition](penetration.png)", "", "Per set (success %):", ""]
+    for name in ("gt", "sanet", "centroid"):
+        if name in rec:
+            sets = ", ".join(f"{v:.0f}" for v in rec[name]["success"]["per_set"])
+            lines.append(f"- {LABELS[name]}: {sets}")
+    t = results.get("timings", {})
+    lines += [
+        "",
+        "Wall time (s): "
+        + ", ".join(f"{k} {v:.0f}" for k, v in sorted(t.items()))
+        + "; "
+        + ", ".join(
+            f"{n} recognition {r['recognition_s']:.0f}, play {r['play_s']:.0f}"
+            for n, r in rec.items()
+        )
+        + ".",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+BINS = (0, 40, 60, 80, 101)
+ACTIONS = ("forward", "stop", "turn_left", "turn_right")
+
+
+def accuracy_vs_success(rec: dict[str, Any]) -> list[str]:
+    """Success of the runs of every recogniser pooled by their state-action accuracy."""
+    runs = [
+        (100 * r["accuracy"].get("state_action", np.nan), r["success"], r["policy_agreement"])
+        for v in rec.values()
+        for r in v["runs"]
+    ]
+    if not runs:
+        return []
+    acc = np.array([a for a, _, _ in runs])
+    ok = np.array([s for _, s, _ in runs], dtype=float)
+    agr = np.array([g for _, _, g in runs]) * 100
+    lines = [
+        "Recognition accuracy and success, every recogniser's runs pooled by their "
+        "state-action accuracy on the observed frames:",
+        "",
+        "| state-action accuracy % | runs | success % | policy agreement % |",
+        "|---|---|---|---|",
+    ]
+    for lo, hi in zip(BINS, BINS[1:], strict=False):
+        sel = (acc >= lo) & (acc < hi)
+        if sel.any():
+            lines.append(
+                f"| {lo}-{min(hi, 100)} | {int(sel.sum())} | {100 * ok[sel].mean():.1f} | "
+                f"{agr[sel].mean():.1f} |"
+            )
+    return lines
+
+
+def plot(results: dict[str, Any], path: str | Path) -> None:
+    plt = _pyplot()
+    rec = results["recognizers"]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    names = [n for n in ("gt", "sanet", "centroid") if n in rec] + ["random", "feasible"]
+    ours = [rec[n]["success"] if n in rec else results[n]["success"] for n in names]
+    x = np.arange(len(names))
+    ax.bar(
+        x - 0.2,
+        [s["mean"] for s in ours],
+        0.4,
+        yerr=[s["std"] for s in ours],
+        capsize=3,
+        label="ours",
+    )
+    paper = [results["paper"].get(n) for n in names]
+    ax.bar(
+        x + 0.2,
+        [p["mean"] if p else 0 for p in paper],
+        0.4,
+        yerr=[p["std"] if p else 0 for p in paper],
+        capsize=3,
+        hatch="//",
+        label="paper",
+    )
+    ax.set_xticks(x, [LABELS[n].split(" (")[0] for n in names], rotation=20, ha="right")
+    ax.set_ylabel("success % (mean ± std over sets)")
+    ax.set_ylim(0, 105)
+    ax.legend(loc="upper right")
+    for n in names:
+        if n not in rec:
+            continue
+        runs = rec[n]["runs"]
+        acc = [100 * r["accuracy"].get("state_action", np.nan) for r in runs]
+        agr = [100 * r["policy_agreement"] for r in runs]
+        ok = np.array([r["success"] for r in runs])
+        sc = bx.scatter(np.array(acc)[ok], np.array(agr)[ok], marker="o", label=f"{n}: success")
+        bx.scatter(
+            np.array(acc)[~ok],
+            np.array(agr)[~ok],
+            marker="x",
+            color=sc.get_facecolor()[0],
+            label=f"{n}: seen",
+        )
+    bx.set_xlabel("state-action recognition accuracy on observed frames (%)")
+    bx.set_ylabel("policy agreement with the true patrol (%)")
+    bx.legend(fontsize=7, loc="lower right")
+    save_figure(fig, path)
+
+
+def write_report(results: dict[str, Any], out: str | Path) -> Path:
+    out = Path(out)
+    plot(results, out / "penetration.png")
+    path = out / "report.md"
+    atomic_write_text(path, render_markdown(results))
+    return path
