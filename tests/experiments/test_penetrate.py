@@ -29,7 +29,13 @@ def gt_run(tmp_path_factory):
 def test_cli_gt_end_to_end(gt_run):
     res = json.loads((gt_run / "results.json").read_text())
     gt = res["recognizers"]["gt"]
-    assert set(gt["success"]) == {"mean", "std", "per_set"} and len(gt["success"]["per_set"]) == 2
+    assert {"mean", "std", "per_set", "ci95"} <= set(gt["success"]) and len(
+        gt["success"]["per_set"]
+    ) == 2
+    assert (
+        gt["success"]["runs"] == 2
+        and 0 <= gt["success"]["ci95"][0] <= gt["success"]["ci95"][1] <= 100
+    )
     assert all(v in (0.0, 100.0) for v in gt["success"]["per_set"])  # one run per set
     assert res["paper"] == {
         "sanet": {"mean": 63.3, "std": 8.2},

@@ -21,7 +21,6 @@ so far.
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import time
@@ -32,6 +31,12 @@ from typing import Any
 import numpy as np
 
 from sanet.data.format import Episode, RecordingSet, atomic_write_json, read_json
+from sanet.experiments.penetrate_report import (
+    aggregate_runs,
+    load_results,
+    summarize_sets,
+    write_report,
+)
 from sanet.lfo.features import FEATURE_SETS, patrol_features
 from sanet.lfo.game import (
     Durations,
@@ -48,8 +53,6 @@ from sanet.lfo.irl import IRLConfig, OnlineIRL, fit_irl, pair_counts, policy_agr
 from sanet.lfo.mdp import MDPConfig, PatrolMDP, route_policy
 from sanet.lfo.trajectories import ObserveConfig, observe
 
-# Paper, Section 4.6: success rate (%) over 3 sets of 10 runs, mean and std.
-PAPER_SUCCESS = {"sanet": (63.3, 8.2), "centroid": (43.9, 7.2)}
 RECOGNIZERS = ("gt", "centroid", "sanet")
 
 # The lab-like hallway of the main job and the reproduction (one building, an observer
@@ -200,18 +203,31 @@ def play_run(
     }
 
 
-def _summary(values: list[float], sets: int) -> dict[str, float]:
-    """Mean and (population) std in percent over the sets of consecutive runs."""
-    per_set = [100.0 * float(np.mean(v)) for v in np.array_split(np.asarray(values, float), sets)]
-    return {"mean": float(np.mean(per_set)), "std": float(np.std(per_set)), "per_set": per_set}
+def _play_runs(out: str, cfg: PenetrationConfig, name: str, runs: list[tuple[int, str]]) -> list:
+    """Play runs ``[(index, episode name)]`` with recogniser ``name``'s stored labels (in a
+    worker process); each result carries the recognition accuracy on the observed frames."""
+    from sanet.experiments.penetrate_data import (
+        cached_recognition,
+        load_truth,
+        recognition_accuracy,
+    )
+    from sanet.tasks import PATROL
 
-
-def _mean_std(values: list[float]) -> dict[str, float]:
-    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
-    return {
-        "mean": float(v.mean()) if len(v) else float("nan"),
-        "std": float(v.std()) if len(v) else float("nan"),
-    }
+    root = Path(out) / "data" / "observe"
+    exp = Experiment(cfg, PATROL)
+    at = exp.game_times()
+    results = []
+    for i, n in runs:
+        ep, truth = Episode(root / "episodes" / n), load_truth(root, n)
+        rec, _ = cached_recognition(Path(out) / "recognitions" / name / f"{n}.json", None, None)
+        poses = interpolate_poses(truth["times"], truth["poses"], at)
+        safe = true_safety(PATROL, poses, exp.track, cfg.game)
+        obs_times = np.arange(ep.num_frames) / cfg.fps
+        r = play_run(exp, rec, obs_times, truth, safe, (cfg.seed, i))
+        acc = recognition_accuracy(rec, ep, cfg.min_visible, PATROL.actions)
+        r.update(run=i, episode=n, accuracy=acc)
+        results.append(r)
+    return results
 
 
 def _check_recognizers(recognizers: list[tuple[str, str | None]]) -> None:
@@ -262,12 +278,13 @@ def run_penetration(
     """
     from sanet.experiments.penetrate_data import (
         cached_recognition,
+        calibrate_centroid,
+        in_processes,
         load_truth,
-        make_recognizer,
-        recognition_accuracy,
+        recognise_episodes,
+        recognizer_tag,
         render_observations,
     )
-    from sanet.experiments.penetrate_report import write_report
     from sanet.tasks import PATROL
 
     cfg = cfg or PenetrationConfig()
@@ -281,7 +298,7 @@ def run_penetration(
         )
     atomic_write_json(cfg_path, cfg.to_dict())
     t_start = time.time()
-    results = _load_results(out, cfg)
+    results = load_results(out, cfg.to_dict())
     timings = results["timings"]
 
     exp = Experiment(cfg, PATROL)
@@ -290,7 +307,6 @@ def run_penetration(
     root = render_observations(out / "data" / "observe", gen, exp.total_frames(), cfg.runs, workers)
     timings["render_s"] = timings.get("render_s", 0.0) + time.time() - t0
     names = [p.name for p in RecordingSet(root).episode_paths][: cfg.runs]
-    episodes = {n: Episode(root / "episodes" / n) for n in names}
     truths = {n: load_truth(root, n) for n in names}
     at = exp.game_times()
     safe = {
@@ -305,30 +321,36 @@ def run_penetration(
 
     calibration = _generator(cfg, cfg.calibration_episodes, cfg.calibration_frames, cfg.seed + 7919)
     for name, model in recognizers:
-        tag, make, setup_s = make_recognizer(name, model, out, calibration, cfg, workers, progress)
-        if setup_s is not None:
-            timings[f"{name}_calibration_s"] = setup_s
-        recs, seconds = {}, 0.0
-        for n in names:
-            path = out / "recognitions" / name / f"{n}.json"
-            recs[n], s = cached_recognition(path, tag, functools.partial(make, episodes[n]))
-            seconds += s
         t0 = time.time()
-        per_run = []
-        for i, n in enumerate(names):
-            ep = episodes[n]
-            r = play_run(
-                exp, recs[n], np.arange(ep.num_frames) / cfg.fps, truths[n], safe[n], (cfg.seed, i)
-            )
-            r.update(
-                run=i,
-                episode=n,
-                accuracy=recognition_accuracy(recs[n], ep, cfg.min_visible, PATROL.actions),
-            )
-            per_run.append(r)
-        results["recognizers"][name] = _aggregate(per_run, cfg, tag, seconds, time.time() - t0)
-    results["random"] = {"success": _summary([float(np.mean(safe[n])) for n in names], cfg.sets)}
-    results["feasible"] = {"success": _summary([float(np.any(safe[n])) for n in names], cfg.sets)}
+        if name == "centroid":
+            setup = calibrate_centroid(out, calibration, workers, progress)
+            if setup is not None:
+                timings["centroid_calibration_s"] = setup
+        tag = recognizer_tag(name, model, cfg.detector)
+        paths = {n: out / "recognitions" / name / f"{n}.json" for n in names}
+        for n in names:  # stored ones must be this recogniser's (another model: another --out)
+            if paths[n].exists():
+                cached_recognition(paths[n], tag, None)
+        todo = [n for n in names if not paths[n].exists()]
+        jobs = 1 if name == "gt" else workers  # the labels need no second process
+        shares = [todo[i::jobs] for i in range(jobs) if todo[i::jobs]]
+        in_processes(recognise_episodes, [(name, model, str(out), cfg, sh) for sh in shares], jobs)
+        seconds = sum(cached_recognition(paths[n], tag, None)[1] for n in names)
+        rec_wall = time.time() - t0
+        t0 = time.time()
+        runs = list(enumerate(names))
+        shares = [runs[i::workers] for i in range(workers) if runs[i::workers]]
+        parts = in_processes(_play_runs, [(str(out), cfg, name, sh) for sh in shares], workers)
+        per_run = sorted((r for part in parts for r in part), key=lambda r: r["run"])
+        agg = aggregate_runs(per_run, cfg.sets, tag, seconds, time.time() - t0)
+        agg["recognition_wall_s"] = rec_wall
+        results["recognizers"][name] = agg
+    results["random"] = {
+        "success": summarize_sets([float(np.mean(safe[n])) for n in names], cfg.sets)
+    }
+    results["feasible"] = {
+        "success": summarize_sets([float(np.any(safe[n])) for n in names], cfg.sets)
+    }
     timings["last_invocation_s"] = time.time() - t_start
     results["game"] = {
         "path": [list(c) for c in exp.path],
@@ -338,36 +360,3 @@ def run_penetration(
     atomic_write_json(out / "results.json", results)
     write_report(results, out)
     return results
-
-
-def _load_results(out: Path, cfg: PenetrationConfig) -> dict[str, Any]:
-    path = out / "results.json"
-    old = read_json(path) if path.exists() else {}
-    return {
-        "config": cfg.to_dict(),
-        "paper": {k: {"mean": m, "std": s} for k, (m, s) in PAPER_SUCCESS.items()},
-        "recognizers": old.get("recognizers", {}),
-        "timings": old.get("timings", {}),
-    }
-
-
-def _aggregate(
-    per_run: list[dict], cfg: PenetrationConfig, tag: dict, rec_s: float, play_s: float
-) -> dict[str, Any]:
-    acc_keys = ("X", "Y", "theta", "action", "state_action", "recognised")
-    acc_keys += tuple(k for k in per_run[0]["accuracy"] if k.startswith("recall_"))
-    return {
-        "tag": tag,
-        "success": _summary([float(r["success"]) for r in per_run], cfg.sets),
-        "policy_agreement": _mean_std([100 * r["policy_agreement"] for r in per_run]),
-        "accuracy": {
-            k: _mean_std([100 * r["accuracy"].get(k, float("nan")) for r in per_run])
-            for k in acc_keys
-        },
-        "trajectories_per_patroller": _mean_std(
-            [float(np.mean(r["trajectories"])) for r in per_run]
-        ),
-        "recognition_s": rec_s,
-        "play_s": play_s,
-        "runs": per_run,
-    }

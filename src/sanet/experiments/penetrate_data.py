@@ -217,13 +217,13 @@ def recognise_sanet(episode: Episode, pipe: Any) -> dict[str, np.ndarray]:
 
 
 def cached_recognition(
-    path: Path, tag: dict[str, Any], make
+    path: Path, tag: dict[str, Any] | None, make
 ) -> tuple[dict[str, np.ndarray], float]:
-    """A recognition stored at ``path`` for the recogniser described by ``tag``, else made
-    and stored; with the seconds it took to make (when it was made)."""
+    """A recognition stored at ``path`` for the recogniser described by ``tag`` (``None``:
+    any), else made by ``make()`` and stored; with the seconds it took to make."""
     if path.exists():
         stored = read_json(path)
-        if stored.get("tag") != json.loads(json.dumps(tag)):
+        if tag is not None and stored.get("tag") != json.loads(json.dumps(tag)):
             raise ValueError(
                 f"{path}: recognised by {stored.get('tag')}, not {tag}; use another --out"
             )
@@ -258,46 +258,69 @@ def recognition_accuracy(
     return out
 
 
-def make_recognizer(
-    name: str,
-    model: str | None,
-    out: Path,
-    calibration: Any,
-    cfg: Any,
-    workers: int,
-    progress: bool,
-) -> tuple[dict[str, Any], Any, float | None]:
-    """``(tag, recognise(episode), setup seconds)`` of recogniser ``name`` (``None``: no set-up
-    was needed, a stored calibration was reused).
-
-    The tag identifies it in the stored recognitions. The centroid method is calibrated
-    once, on the training episodes ``calibration`` (a GeneratorConfig) generated into
-    ``out/data/calibration``; its thresholds are kept in ``out/centroid_config.json``.
-    """
-    from sanet.tasks import PATROL
-
+def recognizer_tag(name: str, model: str | None, detector: str) -> dict[str, Any]:
+    """What identifies a recogniser in the stored recognitions."""
     tag: dict[str, Any] = {"recognizer": name}
-    if name == "gt":
-        return tag, lambda ep: recognise_gt(ep, cfg.min_visible), None
     if name == "sanet":
-        from sanet.runtime.pipeline import Pipeline
+        tag.update(model=str(Path(model).resolve()), detector=detector)
+    return tag
 
-        tag.update(model=str(Path(model).resolve()), detector=cfg.detector)
-        pipe = Pipeline(model, cfg.detector)
-        return tag, lambda ep: recognise_sanet(ep, pipe), None
-    from sanet.experiments.baselines.centroid import CentroidConfig
+
+def calibrate_centroid(out: Path, calibration: Any, workers: int, progress: bool) -> float | None:
+    """Calibrate the centroid method once, on the training episodes ``calibration`` (a
+    GeneratorConfig) generated into ``out/data/calibration``, into
+    ``out/centroid_config.json``; the seconds it took, ``None`` if it was there already."""
     from sanet.experiments.baselines.centroid_eval import calibrate
     from sanet.sim.generator import RunOptions, generate
 
-    t0 = time.time()
     path = out / "centroid_config.json"
-    seconds = None
     if path.exists():
-        ccfg = CentroidConfig.from_dict(read_json(path))
-    else:
-        root = out / "data" / "calibration"
-        generate(root, calibration, RunOptions(workers=workers, resume=True, progress=progress))
-        ccfg = calibrate(root, [p.name for p in RecordingSet(root).episode_paths])
-        atomic_write_json(path, ccfg.to_dict())
-        seconds = time.time() - t0
-    return tag, lambda ep: recognise_centroid(ep, PATROL, ccfg), seconds
+        return None
+    t0 = time.time()
+    root = out / "data" / "calibration"
+    generate(root, calibration, RunOptions(workers=workers, resume=True, progress=progress))
+    ccfg = calibrate(root, [p.name for p in RecordingSet(root).episode_paths])
+    atomic_write_json(path, ccfg.to_dict())
+    return time.time() - t0
+
+
+def make_recognizer(name: str, model: str | None, out: Path, cfg: Any):
+    """``recognise(episode) -> {head: (F, K) classes}`` for recogniser ``name`` (the centroid
+    method reads its calibration from ``out``: :func:`calibrate_centroid` first)."""
+    from sanet.tasks import PATROL
+
+    if name == "gt":
+        return lambda ep: recognise_gt(ep, cfg.min_visible)
+    if name == "sanet":
+        from sanet.runtime.pipeline import Pipeline
+
+        pipe = Pipeline(model, cfg.detector)
+        return lambda ep: recognise_sanet(ep, pipe)
+    from sanet.experiments.baselines.centroid import CentroidConfig
+
+    ccfg = CentroidConfig.from_dict(read_json(out / "centroid_config.json"))
+    return lambda ep: recognise_centroid(ep, PATROL, ccfg)
+
+
+def recognise_episodes(name: str, model: str | None, out: str, cfg: Any, names: list[str]) -> None:
+    """Recognise and store episodes ``names`` of ``out``'s observation set (in a worker
+    process: one torch and one OpenCV thread)."""
+    import cv2
+    import torch
+
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    out_p = Path(out)
+    make = make_recognizer(name, model, out_p, cfg)
+    tag = recognizer_tag(name, model, cfg.detector)
+    for n in names:
+        ep = Episode(out_p / "data" / "observe" / "episodes" / n)
+        cached_recognition(out_p / "recognitions" / name / f"{n}.json", tag, lambda ep=ep: make(ep))
+
+
+def in_processes(fn: Any, jobs: list[tuple], workers: int) -> list[Any]:
+    """``[fn(*job) for job in jobs]``, in ``workers`` spawned processes when that helps."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [fn(*job) for job in jobs]
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as pool:
+        return list(pool.map(fn, *zip(*jobs, strict=True)))

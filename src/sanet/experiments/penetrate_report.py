@@ -1,6 +1,9 @@
-"""The penetration experiment's report: ``report.md`` and ``penetration.png`` from ``results.json``.
+"""The penetration experiment's results: ``results.json``'s summaries, ``report.md`` and
+``penetration.png``.
 
-The table gives, per recogniser, the success rate (mean +- std over the sets, percent)
+Success rates are summarised like the paper's: the mean and (population) std of the
+per-set success over ``sets`` sets of consecutive runs; the count of successes over all
+runs and its 95% Wilson interval show how little 30 binary runs resolve. The table gives, per recogniser, the success rate (mean +- std over the sets, percent)
 with the paper's number beside it, the learnt policies' agreement with the patrol
 world's true controller, the recognition accuracy on the frames where a patroller was in
 view, and how many trajectories the observer got; the random-start attacker is the lower
@@ -11,14 +14,17 @@ to policy agreement and to success.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sanet.data.format import atomic_write_text
+from sanet.data.format import atomic_write_text, read_json
 from sanet.training.report import _pyplot, save_figure
 
+# Paper, Section 4.6: success rate (%) over 3 sets of 10 runs, mean and std.
+PAPER_SUCCESS = {"sanet": (63.3, 8.2), "centroid": (43.9, 7.2)}
 LABELS = {
     "gt": "ground truth (upper bound)",
     "sanet": "SA-Net",
@@ -26,6 +32,73 @@ LABELS = {
     "random": "random start (lower bound)",
     "feasible": "some start time is safe (ceiling)",
 }
+
+
+# -- summaries ------------------------------------------------------------------------------
+def summarize_sets(values: list[float], sets: int) -> dict[str, Any]:
+    """Mean and (population) std in percent over the sets of consecutive runs."""
+    per_set = [100.0 * float(np.mean(v)) for v in np.array_split(np.asarray(values, float), sets)]
+    return {"mean": float(np.mean(per_set)), "std": float(np.std(per_set)), "per_set": per_set}
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval (percent) of a success rate from ``n`` binary runs."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (100 * max(0.0, centre - half), 100 * min(1.0, centre + half))
+
+
+def mean_std(values: list[float]) -> dict[str, float]:
+    """Mean and (population) std of the finite values (NaN when there are none)."""
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
+    return {
+        "mean": float(v.mean()) if len(v) else float("nan"),
+        "std": float(v.std()) if len(v) else float("nan"),
+    }
+
+
+def load_results(out: Path, config: dict[str, Any]) -> dict[str, Any]:
+    """The results of earlier calls in ``out`` (same configuration), to add recognisers to."""
+    path = out / "results.json"
+    old = read_json(path) if path.exists() else {}
+    return {
+        "config": config,
+        "paper": {k: {"mean": m, "std": s} for k, (m, s) in PAPER_SUCCESS.items()},
+        "recognizers": old.get("recognizers", {}),
+        "timings": old.get("timings", {}),
+    }
+
+
+def aggregate_runs(
+    per_run: list[dict], sets: int, tag: dict, rec_s: float, play_s: float
+) -> dict[str, Any]:
+    """One recogniser's entry of ``results.json``: success over the sets (with the count of
+    successes and its 95% interval), policy agreement, recognition accuracy, the runs."""
+    acc_keys = ("X", "Y", "theta", "action", "state_action", "recognised")
+    acc_keys += tuple(k for k in per_run[0]["accuracy"] if k.startswith("recall_"))
+    return {
+        "tag": tag,
+        "success": {
+            **summarize_sets([float(r["success"]) for r in per_run], sets),
+            "successes": int(sum(r["success"] for r in per_run)),
+            "runs": len(per_run),
+            "ci95": wilson_interval(int(sum(r["success"] for r in per_run)), len(per_run)),
+        },
+        "policy_agreement": mean_std([100 * r["policy_agreement"] for r in per_run]),
+        "accuracy": {
+            k: mean_std([100 * r["accuracy"].get(k, float("nan")) for r in per_run])
+            for k in acc_keys
+        },
+        "trajectories_per_patroller": mean_std(
+            [float(np.mean(r["trajectories"])) for r in per_run]
+        ),
+        "recognition_s": rec_s,
+        "play_s": play_s,
+        "runs": per_run,
+    }
 
 
 def _pm(s: dict[str, float] | None, digits: int = 1) -> str:
@@ -49,23 +122,28 @@ def render_markdown(results: dict[str, Any]) -> str:
         f"{results['game']['run_seconds']:.1f} s from {tuple(g['start'])} to {tuple(g['goal'])} at "
         f"{g['speed']} m/s; a patroller sees {g['fov_range']} m within ±{g['fov_half_angle_deg']}°.",
         "",
-        "| Method | Success % (ours) | Success % (paper) | Policy agreement % | "
+        "| Method | Success % (ours) | runs (95% CI %) | Success % (paper) | Policy agreement % | "
         "State-action acc. % | Recognised % | Trajectories / patroller |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name in ("gt", "sanet", "centroid"):
         if name not in rec:
             continue
         r = rec[name]
+        s = r["success"]
+        ci = f"{s['successes']}/{s['runs']} ({s['ci95'][0]:.0f}-{s['ci95'][1]:.0f})"
         lines.append(
-            f"| {LABELS[name]} | {_pm(r['success'])} | {_pm(paper.get(name))} | "
+            f"| {LABELS[name]} | {_pm(s)} | {ci} | {_pm(paper.get(name))} | "
             f"{_pm(r['policy_agreement'])} | {_pm(r['accuracy']['state_action'])} | "
             f"{_pm(r['accuracy']['recognised'])} | {_pm(r['trajectories_per_patroller'])} |"
         )
     for name in ("random", "feasible"):
         lines.append(
-            f"| {LABELS[name]} | {_pm(results[name]['success'])} | --- | --- | --- | --- | --- |"
+            f"| {LABELS[name]} | {_pm(results[name]['success'])} | --- | --- | --- | --- | --- | --- |"
         )
+    if "sanet" in rec:
+        tag = rec["sanet"]["tag"]
+        lines += ["", f"SA-Net: model `{tag['model']}`, detector `{tag['detector']}`."]
     lines += [
         "",
         "Recognition on the observed frames (%, mean ± std over runs): accuracy per head, and "

@@ -15,11 +15,13 @@ start states would assume), and a wrong pair costs one term, not a broken trajec
 For complete trajectories from the start distribution it equals the classic MCE objective.
 Its gradient is exact: ``dQ(s, a)/dtheta`` are the discounted successor features
 ``psi(s, a)`` under ``pi``, so ``grad = sum n(s, a) (psi(s, a) - E_pi psi(s, .)) - l2 theta``,
-computed with one adjoint linear solve per evaluation; L-BFGS does the rest.
+computed with one adjoint linear solve per evaluation; BFGS does the rest (SciPy's
+L-BFGS-B calls the multi-threaded BLAS on every step, which on a shared 2-core machine
+cost more than the objective itself; BFGS's 96 x 96 updates do not).
 
 **Online** (:class:`OnlineIRL`): the learner of the paper (Arora & Doshi 2019, incremental
 IRL) updates its reward as trajectories arrive. It keeps only the sufficient statistics
-(the counts) and, after each new batch of pairs, runs a bounded number of L-BFGS
+(the counts) and, after each new batch of pairs, runs a bounded number of BFGS
 iterations warm-started at the previous weights; after the last batch it has the batch
 solution (up to the iteration budget).
 
@@ -47,7 +49,7 @@ class IRLConfig:
     """Discount, prior and solver budget of MCE IRL.
 
     ``l2`` is the precision of a Gaussian prior on the weights (MAP estimate); with few
-    pairs it keeps unobserved lanes near zero reward. ``max_iter`` bounds the L-BFGS
+    pairs it keeps unobserved lanes near zero reward. ``max_iter`` bounds the BFGS
     iterations of a batch fit; ``online_iter`` those of each online update.
     """
 
@@ -56,7 +58,7 @@ class IRLConfig:
     max_iter: int = 200
     online_iter: int = 25
     gtol: float = 1e-5
-    vi_tol: float = 1e-8
+    vi_tol: float = 1e-6
     vi_max_iter: int = 5000
 
     def __post_init__(self) -> None:
@@ -191,7 +193,7 @@ def fit_irl(
             obj,
             theta0,
             jac=True,
-            method="L-BFGS-B",
+            method="BFGS",
             options={"maxiter": max_iter or cfg.max_iter, "gtol": cfg.gtol},
         )
         theta, iterations = res.x, int(res.nit)
