@@ -87,7 +87,7 @@ def main() -> None:
         scale = FULL_RUNS / a.runs
         print(
             f"== penetration, {a.runs} runs x {cfg.observe_frames} frames "
-            f"({cfg.width}x{cfg.height}, {cfg.fps:g} Hz), {a.workers} render workers, 1 torch thread"
+            f"({cfg.width}x{cfg.height}, {cfg.fps:g} Hz), {a.workers} processes, 1 torch thread each"
         )
         print(
             f"render                {t['render_s'] / frames * 1e3:8.1f} ms/frame "
@@ -98,12 +98,12 @@ def main() -> None:
             print(f"centroid calibration  {t['centroid_calibration_s']:7.1f} s (once)")
             full += t["centroid_calibration_s"]
         for name, r in res["recognizers"].items():
-            per = (r["recognition_s"] + r["play_s"]) / a.runs
+            rec = r["recognition_wall_s"]
             print(
-                f"{name:<8} recognition {r['recognition_s'] / frames * 1e3:8.1f} ms/frame "
-                f"{r['recognition_s'] / a.runs:7.1f} s/run; IRL + plan {r['play_s'] / a.runs:5.1f} s/run"
+                f"{name:<8} recognition {r['recognition_s'] / frames * 1e3:8.1f} ms/frame in one "
+                f"process, {rec / a.runs:6.1f} s/run wall; IRL + plan {r['play_s'] / a.runs:5.1f} s/run"
             )
-            full += per * FULL_RUNS
+            full += (rec + r["play_s"]) * scale
         print(
             f"this run: {wall:.0f} s wall; projected {FULL_RUNS} runs with "
             f"{', '.join(res['recognizers'])}: {full / 60:.1f} min (target 30 min)"
