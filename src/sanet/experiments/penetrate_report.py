@@ -239,7 +239,7 @@ def plot(results: dict[str, Any], path: str | Path) -> None:
     ax.set_xticks(x, [LABELS[n].split(" (")[0] for n in names], rotation=20, ha="right")
     ax.set_ylabel("success % (mean ± std over sets)")
     ax.set_ylim(0, 105)
-    ax.legend(loc="upper right")
+    ax.legend(loc="upper center")
     for n in names:
         if n not in rec:
             continue
