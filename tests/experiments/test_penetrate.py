@@ -44,6 +44,8 @@ def test_cli_gt_end_to_end(gt_run):
     assert 0.0 <= res["random"]["success"]["mean"] <= res["feasible"]["success"]["mean"] <= 100.0
     assert gt["accuracy"]["state_action"]["mean"] == 100.0  # ground truth recognises itself
     assert 0.0 <= gt["policy_agreement"]["mean"] <= 100.0
+    assert all(len(r["replays"]) == 3 for r in gt["runs"])  # the decision with 3 other seeds
+    assert 0.0 <= gt["success_replayed"]["mean"] <= 100.0
     assert len(gt["runs"]) == 2 and {"start_s", "predicted_success", "trajectories"} <= set(
         gt["runs"][0]
     )

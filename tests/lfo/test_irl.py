@@ -147,7 +147,6 @@ def test_pairs_with_missing_states_or_actions_are_skipped(mdp):
     assert empty.iterations == 0 and np.allclose(empty.theta, 0)
 
 
-@pytest.mark.slow
 def test_online_updates_reach_the_batch_solution(mdp, lanes):
     expert = soft_policy(mdp, lanes, patrol_reward(lanes, *CASES[0][1:3]), 0.9)
     route = CASES[0][3]

@@ -70,7 +70,8 @@ GAME_HALLWAY: dict[str, Any] = {
 class PenetrationConfig:
     """Everything that fixes a penetration experiment's results (saved in ``config.json``).
 
-    ``world`` holds patrol-world options (the hallway's look and camera); ``vantage`` is
+    ``planner_replays``: extra rollout seeds each run's decision is also made with (scored,
+    not played: the run's result is its first decision). ``world`` holds patrol-world options (the hallway's look and camera); ``vantage`` is
     the attacker's start and viewpoint (a :data:`sanet.sim.patrol.VANTAGES` name: a
     model must have been trained on it), and ``route_families`` exclude the side-corridor
     loop, which would drive through the attacker's goal corridor.
@@ -91,6 +92,7 @@ class PenetrationConfig:
     min_visible: float = 0.25
     features: str = "lanes"
     online: bool = True
+    planner_replays: int = 3
     detector: str = "mog2"
     mdp: MDPConfig = field(default_factory=MDPConfig)
     observe: ObserveConfig = field(default_factory=ObserveConfig)
@@ -115,6 +117,8 @@ class PenetrationConfig:
             raise ValueError("observe_seconds x fps must give at least 10 frames")
         if self.features not in FEATURE_SETS:
             raise ValueError(f"features must be one of {FEATURE_SETS}, got {self.features!r}")
+        if self.planner_replays < 0:
+            raise ValueError(f"planner_replays must be >= 0, got {self.planner_replays}")
         if self.calibration_episodes < 1 or self.calibration_frames < 10:
             raise ValueError("the centroid calibration needs >= 1 episode of >= 10 frames")
 
@@ -169,21 +173,20 @@ def play_run(
     safe: np.ndarray,
     seed: tuple[int, ...],
 ) -> dict[str, Any]:
-    """Observe, learn and go for one run with one recogniser's labels ``rec`` (``(F, K)``)."""
+    """Observe, learn and go for one run with one recogniser's labels ``rec`` (``(F, K)``).
+
+    The learnt model is deterministic; the plan depends on the rollouts' seed. Besides the
+    run's own decision (``success``), ``replays`` holds the outcomes of the decisions made
+    with ``cfg.planner_replays`` other rollout seeds: the same learner, less luck.
+    """
     cfg, mdp = exp.cfg, exp.mdp
     at = exp.game_times()
-    preds, agree, n_traj, pairs = [], [], [], []
+    learnt, agree, n_traj, pairs = [], [], [], []
     for k in range(rec["X"].shape[1]):
         cells = np.stack([rec["X"][:, k], rec["Y"][:, k]], 1)
         obs = observe(mdp, obs_times, cells, rec["theta"][:, k], rec["action"][:, k], cfg.observe)
         policy = exp.learn(obs)
-        rng = np.random.default_rng(np.random.SeedSequence([*seed, k]))
-        dur = Durations.from_observed(mdp, obs.durations)
-        preds.append(
-            predict_states(
-                mdp, policy, dur, obs.last_state, obs.last_time, at, cfg.game.rollouts, rng
-            )
-        )
+        learnt.append((policy, Durations.from_observed(mdp, obs.durations), obs))
         route = truth["routes"][k]
         expert = route_policy(
             mdp, [tuple(c) for c in route["cells"]], 1 if route["turn"] == "left" else -1
@@ -191,12 +194,26 @@ def play_run(
         agree.append(policy_agreement(policy, expert))
         n_traj.append(len(obs.trajectories))
         pairs.append(int(sum(len(t[0]) for t in obs.trajectories)))
-    p = plan_success(exp.vis, preds, cfg.game)
-    best = int(np.argmax(p))
+
+    def decide(seeds: tuple[int, ...]) -> tuple[int, float]:
+        preds = []
+        for k, (policy, dur, obs) in enumerate(learnt):
+            rng = np.random.default_rng(np.random.SeedSequence([*seeds, k]))
+            preds.append(
+                predict_states(
+                    mdp, policy, dur, obs.last_state, obs.last_time, at, cfg.game.rollouts, rng
+                )
+            )
+        p = plan_success(exp.vis, preds, cfg.game)
+        return int(np.argmax(p)), float(p.max())
+
+    best, p_best = decide(seed)
+    replays = [bool(safe[decide((*seed, 1000 + j))[0]]) for j in range(cfg.planner_replays)]
     return {
         "success": bool(safe[best]),
         "start_s": best * cfg.game.dt,
-        "predicted_success": float(p[best]),
+        "predicted_success": p_best,
+        "replays": replays,
         "policy_agreement": float(np.mean(agree)),
         "trajectories": n_traj,
         "pairs": pairs,

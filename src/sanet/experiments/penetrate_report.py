@@ -87,6 +87,9 @@ def aggregate_runs(
             "runs": len(per_run),
             "ci95": wilson_interval(int(sum(r["success"] for r in per_run)), len(per_run)),
         },
+        "success_replayed": summarize_sets(
+            [float(np.mean([r["success"], *r.get("replays", [])])) for r in per_run], sets
+        ),
         "policy_agreement": mean_std([100 * r["policy_agreement"] for r in per_run]),
         "accuracy": {
             k: mean_std([100 * r["accuracy"].get(k, float("nan")) for r in per_run])
@@ -122,9 +125,9 @@ def render_markdown(results: dict[str, Any]) -> str:
         f"{results['game']['run_seconds']:.1f} s from {tuple(g['start'])} to {tuple(g['goal'])} at "
         f"{g['speed']} m/s; a patroller sees {g['fov_range']} m within ±{g['fov_half_angle_deg']}°.",
         "",
-        "| Method | Success % (ours) | runs (95% CI %) | Success % (paper) | Policy agreement % | "
-        "State-action acc. % | Recognised % | Trajectories / patroller |",
-        "|---|---|---|---|---|---|---|---|",
+        "| Method | Success % (ours) | runs (95% CI %) | over planner seeds % | Success % (paper) "
+        "| Policy agreement % | State-action acc. % | Recognised % | Trajectories / patroller |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in ("gt", "sanet", "centroid"):
         if name not in rec:
@@ -133,13 +136,15 @@ def render_markdown(results: dict[str, Any]) -> str:
         s = r["success"]
         ci = f"{s['successes']}/{s['runs']} ({s['ci95'][0]:.0f}-{s['ci95'][1]:.0f})"
         lines.append(
-            f"| {LABELS[name]} | {_pm(s)} | {ci} | {_pm(paper.get(name))} | "
+            f"| {LABELS[name]} | {_pm(s)} | {ci} | {_pm(r.get('success_replayed'))} | "
+            f"{_pm(paper.get(name))} | "
             f"{_pm(r['policy_agreement'])} | {_pm(r['accuracy']['state_action'])} | "
             f"{_pm(r['accuracy']['recognised'])} | {_pm(r['trajectories_per_patroller'])} |"
         )
     for name in ("random", "feasible"):
         lines.append(
-            f"| {LABELS[name]} | {_pm(results[name]['success'])} | --- | --- | --- | --- | --- | --- |"
+            f"| {LABELS[name]} | {_pm(results[name]['success'])} | --- | --- | --- | --- | --- | --- "
+            "| --- |"
         )
     if "sanet" in rec:
         tag = rec["sanet"]["tag"]
