@@ -70,11 +70,12 @@ GAME_HALLWAY: dict[str, Any] = {
 class PenetrationConfig:
     """Everything that fixes a penetration experiment's results (saved in ``config.json``).
 
-    ``planner_replays``: extra rollout seeds each run's decision is also made with (scored,
-    not played: the run's result is its first decision). ``world`` holds patrol-world options (the hallway's look and camera); ``vantage`` is
-    the attacker's start and viewpoint (a :data:`sanet.sim.patrol.VANTAGES` name: a
-    model must have been trained on it), and ``route_families`` exclude the side-corridor
-    loop, which would drive through the attacker's goal corridor.
+    ``world`` holds patrol-world options (the hallway's look and camera); ``vantage`` is the
+    attacker's start and viewpoint (a :data:`sanet.sim.patrol.VANTAGES` name: a model must
+    have been trained on it), and ``route_families`` exclude the side-corridor loop, which
+    would drive through the attacker's goal corridor. ``planner_replays``: extra rollout
+    seeds each run's decision is also made with (scored, not played: the run's result is
+    its first decision).
     """
 
     runs: int = 30

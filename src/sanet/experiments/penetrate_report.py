@@ -3,13 +3,14 @@
 
 Success rates are summarised like the paper's: the mean and (population) std of the
 per-set success over ``sets`` sets of consecutive runs; the count of successes over all
-runs and its 95% Wilson interval show how little 30 binary runs resolve. The table gives, per recogniser, the success rate (mean +- std over the sets, percent)
-with the paper's number beside it, the learnt policies' agreement with the patrol
-world's true controller, the recognition accuracy on the frames where a patroller was in
-view, and how many trajectories the observer got; the random-start attacker is the lower
-bound and "some start time is safe" the ceiling of any choice of start time. The plot
-shows the success bars beside the paper's, and per run how recognition accuracy relates
-to policy agreement and to success.
+runs and its 95% Wilson interval show how little 30 binary runs resolve, and the success
+over the planner's replayed decisions (other rollout seeds) how much of it was luck. The
+table gives, per recogniser, the success rate with the paper's number beside it, the
+learnt policies' agreement with the patrol world's true controller, the recognition
+accuracy on the frames where a patroller was in view, and how many trajectories the
+observer got; the random-start attacker is the lower bound and "some start time is safe"
+the ceiling of any choice of start time. The plot shows the success bars beside the
+paper's, and per run how recognition accuracy relates to policy agreement and to success.
 """
 
 from __future__ import annotations

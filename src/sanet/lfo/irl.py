@@ -107,7 +107,8 @@ def soft_policy(
 
 
 def pair_counts(mdp: PatrolMDP, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """``(S, A)`` counts of state-action pairs; pairs with an invalid state or action are skipped."""
+    """``(S, A)`` counts of state-action pairs (pairs with an invalid state or action are
+    skipped: missing frames)."""
     s = np.asarray(states, dtype=np.int64).reshape(-1)
     a = np.asarray(actions, dtype=np.int64).reshape(-1)
     if s.shape != a.shape:

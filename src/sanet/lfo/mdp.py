@@ -214,6 +214,7 @@ def _heading_towards(mdp: PatrolMDP, a: tuple[int, int], b: tuple[int, int]) -> 
 
 
 def _quarter_turns(mdp: PatrolMDP, h: int, target: int) -> int:
-    """Signed number of 90-degree turns (+ = left) from heading ``h`` to ``target``, in -2..2 (+-2: a reversal)."""
+    """Signed number of 90-degree turns (+ = left) from heading ``h`` to ``target``, in
+    -2..2 (+-2: a reversal)."""
     yaws = mdp.task.orientation_yaws
     return round(math.remainder(yaws[target] - yaws[h], 2 * math.pi) / (math.pi / 2))
