@@ -3,9 +3,10 @@
 Run: ``python benchmarks/bench_penetrate.py [--runs 3] [--model RUN/model] [--out DIR]``
 (a few minutes). It runs :func:`sanet.experiments.penetrate.run_penetration` for ``--runs``
 runs in one set with ``gt``, ``centroid`` and, given a model, ``sanet``, with one torch
-thread, and prints the measured wall time of every phase per run and per frame, and the
+thread, and prints the measured time of every phase per run and per frame, and the
 time the full experiment (``sanet lfo penetrate ... --runs 30 --sets 3``) would take:
-rendering, recognition and play scale with the runs, the centroid calibration does not.
+rendering, recognition and play scale with the runs (recognition and play are spread over
+``--workers`` processes), the centroid calibration does not.
 It also times online IRL (one update per trajectory, the default) against one batch fit
 on the same pairs, as a ratio. Every number comes from this one run; the target is the
 issue's 30 minutes on the 2 cores.
@@ -98,12 +99,15 @@ def main() -> None:
             print(f"centroid calibration  {t['centroid_calibration_s']:7.1f} s (once)")
             full += t["centroid_calibration_s"]
         for name, r in res["recognizers"].items():
-            rec = r["recognition_wall_s"]
+            # per-run process time, spread over the worker processes (their start-up and the
+            # model's loading are paid once per call, which 3 runs would overweight)
+            play = sum(run["seconds"] for run in r["runs"])
             print(
-                f"{name:<8} recognition {r['recognition_s'] / frames * 1e3:8.1f} ms/frame in one "
-                f"process, {rec / a.runs:6.1f} s/run wall; IRL + plan {r['play_s'] / a.runs:5.1f} s/run"
+                f"{name:<8} recognition {r['recognition_s'] / frames * 1e3:8.1f} ms/frame, "
+                f"{r['recognition_s'] / a.runs:6.1f} s/run; IRL + plan {play / a.runs:5.1f} s/run "
+                f"(process time; wall with start-up {r['recognition_wall_s'] + r['play_s']:.0f} s)"
             )
-            full += (rec + r["play_s"]) * scale
+            full += (r["recognition_s"] + play) * scale / max(a.workers, 1)
         print(
             f"this run: {wall:.0f} s wall; projected {FULL_RUNS} runs with "
             f"{', '.join(res['recognizers'])}: {full / 60:.1f} min (target 30 min)"

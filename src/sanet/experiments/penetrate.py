@@ -241,9 +241,10 @@ def _play_runs(out: str, cfg: PenetrationConfig, name: str, runs: list[tuple[int
         poses = interpolate_poses(truth["times"], truth["poses"], at)
         safe = true_safety(PATROL, poses, exp.track, cfg.game)
         obs_times = np.arange(ep.num_frames) / cfg.fps
+        t0 = time.time()
         r = play_run(exp, rec, obs_times, truth, safe, (cfg.seed, i))
         acc = recognition_accuracy(rec, ep, cfg.min_visible, PATROL.actions)
-        r.update(run=i, episode=n, accuracy=acc)
+        r.update(run=i, episode=n, accuracy=acc, seconds=time.time() - t0)
         results.append(r)
     return results
 
