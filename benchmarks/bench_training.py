@@ -60,6 +60,7 @@ VARIANTS = (
     Variant("+bf16+cl, batch 128, lr 4e-3", channels_last=True, bf16=True, batch_size=128, lr=4e-3),
 )
 DEFAULT = 5  # index of the configuration TrainConfig's defaults correspond to
+QUANTILE = 25  # percentile of the per-sample step time reported (see train_variant)
 
 
 class PerSample(torch.utils.data.Dataset):
@@ -80,9 +81,11 @@ def train_variant(
 ) -> tuple[float, SANetModule]:
     """Train ``epochs`` epochs; returns (samples/s, module).
 
-    The rate is the batch size over the median time of a step (data fetch, conversion and
-    augmentation included; the first step, which sets up oneDNN, excluded): on a shared
-    machine the median is far less moved by other processes than the total time.
+    The rate is the batch size over the lower-quartile time of a step (data fetch,
+    conversion and augmentation included; the first step, which sets up oneDNN, excluded):
+    on a machine whose cores other processes take now and then, the quartile is the step
+    time when this process has the cores, and it is measured the same way for every
+    configuration of the run. ``--statistic median`` for the median instead.
     """
     torch.manual_seed(seed)
     run = replace(
@@ -122,7 +125,7 @@ def train_variant(
             t1 = time.perf_counter()
             per_sample.append((t1 - t0) / len(batch["index"]))
             t0 = time.perf_counter()  # the next fetch is part of the next step
-    return 1.0 / float(np.median(per_sample[1:])), module
+    return 1.0 / float(np.percentile(per_sample[1:], QUANTILE)), module
 
 
 def scores(module: SANetModule, cache: SampleCache, idx: np.ndarray) -> dict[str, tuple]:
@@ -144,7 +147,10 @@ def main() -> None:
     ap.add_argument("--max-train", type=int, default=1600, help="training samples used")
     ap.add_argument("--quick", action="store_true", help="fewer samples and epochs (< 5 min)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--statistic", choices=("quartile", "median"), default="quartile")
     a = ap.parse_args()
+    global QUANTILE
+    QUANTILE = 25 if a.statistic == "quartile" else 50
     if a.quick:
         a.epochs, a.max_train = 2, 512
     threads = default_threads()

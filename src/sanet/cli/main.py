@@ -44,6 +44,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "export": ("sanet.cli.export", "state-action trajectories as JSONL, LeRobot parquet or NumPy"),
     "stream": ("sanet.cli.stream", "the streaming runtime on a recorded source, to JSONL/video"),
     "ros2": ("sanet.cli.ros2", "the ROS 2 recognition node and an episode replayer"),
+    "lfo": ("sanet.cli.lfo", "inverse RL on recognised trajectories; penetrating the patrol"),
 }
 
 # expected failures: the message is for the user, the traceback would only hide it

@@ -391,21 +391,35 @@ class Reproduction:
         return self._step("robustness", run)
 
     def penetration(self) -> dict[str, Any]:
-        try:
-            from sanet.experiments.penetrate import run_penetration
-        except ImportError:
-            return {"skipped": "the penetration experiment (sanet lfo penetrate) is not installed"}
+        """Section 4.6 with the sanet+ model trained on every typical episode (robustness)."""
+        from sanet.experiments.penetrate import PenetrationConfig, run_penetration
 
         def run():
+            c = self.cfg
             model = self.out / "robust_model_sanet_plus" / "model"
-            return run_penetration(
-                self.out / "penetration",
-                model=model,
-                data=self.data("patrol"),
-                runs=self.cfg.penetration_runs,
-                sets=self.cfg.penetration_sets,
-                seed=self.cfg.seed,
+            cfg = PenetrationConfig(
+                runs=c.penetration_runs,
+                sets=c.penetration_sets,
+                seed=c.seed,
+                width=c.width,
+                height=c.height,
             )
+            recognizers = [("gt", None), ("centroid", None), ("sanet", str(model))]
+            res = run_penetration(
+                self.out / "penetration",
+                recognizers,
+                cfg,
+                workers=c.workers,
+                progress=self.progress,
+            )
+            out = {
+                "success": {n: r["success"] for n, r in res["recognizers"].items()},
+                "random": res.get("random"),
+                "report": "penetration/report.md",
+            }
+            for n, r in res["recognizers"].items():
+                out.setdefault("accuracy", {})[n] = r.get("accuracy")
+            return out
 
         return self._step("penetration", run)
 
