@@ -148,12 +148,15 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer samples and epochs (< 5 min)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--statistic", choices=("quartile", "median"), default="quartile")
+    ap.add_argument(
+        "--threads", type=int, default=0, help="torch threads (0: one per core it may use)"
+    )
     a = ap.parse_args()
     global QUANTILE
     QUANTILE = 25 if a.statistic == "quartile" else 50
     if a.quick:
         a.epochs, a.max_train = 2, 512
-    threads = default_threads()
+    threads = a.threads or default_threads()
     torch.set_num_threads(threads)
     run = RunConfig.make(size=a.size, seed=a.seed, arch="paper")  # the paper's network
     cache = SampleCache(build_cache(a.data, run.sample, progress=False))
@@ -190,7 +193,9 @@ def main() -> None:
 
     # the default end to end: Lightning, validation on the held-out samples, checkpoints
     default = TrainConfig()
-    run = replace(run, train=replace(default, epochs=a.epochs, patience=0, seed=a.seed))
+    run = replace(
+        run, train=replace(default, epochs=a.epochs, patience=0, seed=a.seed, threads=threads)
+    )
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         res = fit(cache, train, test, run, tmp, progress=False)

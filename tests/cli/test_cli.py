@@ -105,6 +105,10 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
     for sub in ("rgb", "depth", "background"):  # the empty scene, as a lab would record it
         shutil.copytree(ep / sub, folder / sub)
     out = tmp_path / "p.jsonl"
+    # the default (sanet+) model is calibrated: without the camera it refuses, naming the fix
+    assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 2
+    assert "camera.json or --calibration" in capsys.readouterr().err and not out.exists()
+    shutil.copy(ep / "camera.json", folder / "camera.json")
     assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 0
     rows = [json.loads(x) for x in out.read_text().splitlines()]
     assert {r["frame"] for r in rows} == set(range(14))  # every frame has a row

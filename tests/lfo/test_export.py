@@ -300,6 +300,7 @@ def test_real_predict_outputs_export(synthetic_dataset, tmp_path, capsys, monkey
     folder = tmp_path / "frames"
     for sub in ("rgb", "depth", "background"):
         shutil.copytree(ep / sub, folder / sub)
+    shutil.copy(ep / "camera.json", folder / "camera.json")  # the default model is calibrated
     out = tmp_path / "f.jsonl"
     argv = ["predict", str(run / "model"), str(folder), "--out", str(out), "--every", "2"]
     assert main(argv) == 0
