@@ -117,17 +117,19 @@ def test_config_validation():
 
 
 def test_onnx_export_matches_eager(trained, synthetic_dataset, tmp_path):
-    from sanet.detection.export import OnnxDetector, export_onnx
+    from sanet.detection.export import OnnxDetector, compare_outputs, export_onnx
 
     det, _, _ = trained
     path = export_onnx(det, tmp_path / "det.onnx")  # checks ORT against eager itself
     ort = OnnxDetector(path, det.config, threads=1)
     ep = RecordingSet(synthetic_dataset).episodes()[1]
     rgb, depth = ep.rgb(5), ep.depth_mm(5)  # a real frame, not the export's random one
-    det.min_score = ort.min_score = 0.0
-    a, b = det.detect(rgb, depth), ort.detect(rgb, depth)
-    assert len(a) == len(b) > 0
-    assert [d.box for d in a] == [d.box for d in b]
-    np.testing.assert_allclose([d.score for d in a], [d.score for d in b], atol=1e-4)
+    x = frame_tensor(rgb, depth, det.config)
+    with torch.no_grad():
+        out = det.model([x])[0]
+    eager = (out["boxes"].numpy(), out["scores"].numpy())
+    onnx_out = tuple(ort.session.run(None, {"image": x.numpy()[None]}))
+    compared, unmatched = compare_outputs(eager, onnx_out, det.config.max_detections, 0.0)
+    assert compared > 0 and unmatched == 0  # a 2-step SSD scores many near-ties: sets, not ranks
     with pytest.raises(ValueError, match="exported for"):
         ort.detect(np.zeros((40, 64, 3), np.uint8), np.zeros((40, 64), np.uint16))

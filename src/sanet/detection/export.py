@@ -47,8 +47,8 @@ def export_onnx(
     """Write ``detector`` as ONNX to ``path`` (a file, or a checkpoint folder -> ``model.onnx``).
 
     With ``check``, runs ONNX Runtime and eager PyTorch on a fresh random frame and
-    raises ``ValueError`` if the scores differ by more than 1e-4 or the boxes by more than
-    0.01 px. Raises ``RuntimeError`` if the exporter fails.
+    raises ``ValueError`` unless their detections agree (:func:`compare_outputs`: scores
+    within 1e-4, boxes within 0.01 px). Raises ``RuntimeError`` if the exporter fails.
     """
     path = Path(path)
     if path.is_dir() or path.suffix != ".onnx":
@@ -76,15 +76,41 @@ def export_onnx(
         with torch.no_grad():
             eb, es = flat(x)
         ob, os_ = _session(path).run(None, {"image": x.numpy()})
-        n = min(len(es), len(os_), 10)
-        if n == 0 and len(es) != len(os_):
-            raise ValueError(f"{path}: ONNX Runtime and PyTorch disagree on the detections")
-        if n and (
-            np.abs(os_[:n] - es[:n].numpy()).max() > 1e-4
-            or np.abs(ob[:n] - eb[:n].numpy()).max() > 1e-2
-        ):
+        if compare_outputs((eb.numpy(), es.numpy()), (ob, os_), cfg.max_detections)[1]:
             raise ValueError(f"{path}: ONNX Runtime outputs differ from PyTorch's")
     return path
+
+
+def compare_outputs(
+    eager: tuple[np.ndarray, np.ndarray],
+    ort: tuple[np.ndarray, np.ndarray],
+    max_detections: int,
+    min_score: float = 0.05,
+    score_tol: float = 1e-4,
+    box_tol: float = 1e-2,
+) -> tuple[int, int]:
+    """(compared, unmatched): how many detections scoring ``min_score`` or more in either of
+    the ``(boxes, scores)`` outputs were compared, and how many of them had no twin in the
+    other output (score within ``score_tol``, box corners within ``box_tol`` px).
+
+    Compared as sets, not rank by rank: an untrained network scores many boxes almost
+    alike and the runtimes may order such near-ties differently; for the same reason, when
+    an output holds ``max_detections`` boxes (cut off), only those scoring clearly above
+    the cut are compared.
+    """
+    eb, ob = eager[0].reshape(-1, 4), ort[0].reshape(-1, 4)
+    es, os_ = eager[1].reshape(-1), ort[1].reshape(-1)
+    floor = min_score
+    for sc in (es, os_):
+        if len(sc) >= max_detections:
+            floor = max(floor, float(sc.min()) + 10 * score_tol)
+    compared = unmatched = 0
+    for b1, s1, b2, s2 in ((eb, es, ob, os_), (ob, os_, eb, es)):
+        for box, score in zip(b1[s1 >= floor], s1[s1 >= floor], strict=True):
+            near = (np.abs(s2 - score) <= score_tol) & (np.abs(b2 - box).max(axis=1) <= box_tol)
+            compared += 1
+            unmatched += int(not near.any())
+    return compared, unmatched
 
 
 def _session(path: Path, threads: int | None = None):

@@ -9,20 +9,30 @@ targets of a frame are the label boxes of experts with ``visible >= min_visible`
 barely visible experts are neither taught as objects nor counted against the
 detector when it is evaluated (see :mod:`sanet.detection.metrics`).
 
-The paper trained a Faster R-CNN on 500 labelled frames and used its boxes to train
-YOLO (teacher to student). That is not offered here: in simulation every frame is
-labelled, so pseudo-labels cannot beat the labels; it was not measured.
+Where the boxes come from is a *label function* ``(episode, frame) -> (N, 4)``: the label
+boxes by default, or a teacher's pseudo-labels (:mod:`sanet.detection.pseudo`, the
+paper's teacher-student recipe: a teacher labels unlabelled recordings, the student
+trains on its boxes). Several data sets may be trained on together (e.g. typical
+patrols with recordings in which a person walks by, which teach that a person is not a
+robot).
 
 Augmentation: horizontal flips (a hallway seen mirrored is still a hallway) and a
 brightness/contrast jitter like the sensor's exposure changes.
+
+Speed: on CPUs with native bfloat16 (AVX512-BF16 / AMX) the forward pass runs under bf16
+autocast with channels-last tensors (``precision="auto"``): measured for CenterNet at
+batch 8 on one thread, 17 ms of CPU per image against 48 ms in fp32 (2.8x). Losses are
+computed in fp32.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +67,8 @@ class DetectorTrainConfig:
     jitter: float = 0.2
     seed: int = 0
     max_steps: int | None = None  # stop early after this many optimiser steps (tests)
+    precision: str = "auto"  # "auto" (bf16 where the CPU has it natively), "bf16" or "fp32"
+    channels_last: bool = True
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.max_images < 1:
@@ -71,9 +83,33 @@ class DetectorTrainConfig:
             raise ValueError("min_visible must be in [0, 1] and jitter in [0, 1)")
         if self.max_steps is not None and self.max_steps < 1:
             raise ValueError("max_steps must be >= 1 or None")
+        if self.precision not in ("auto", "bf16", "fp32"):
+            raise ValueError(f"precision must be auto, bf16 or fp32, got {self.precision!r}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+# (episode, frame index) -> the boxes (N, 4) float32 to teach in that frame
+LabelFn = Callable[[Episode, int], np.ndarray]
+
+
+@functools.cache
+def cpu_has_bf16() -> bool:
+    """True when the CPU computes bfloat16 natively (AVX512-BF16 or AMX-BF16).
+
+    The same test as ``sanet.training.config.cpu_has_bf16``, which this layer may not import.
+    """
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    line = next((x for x in text.splitlines() if x.startswith("flags")), "")
+    return bool(set(line.partition(":")[2].split()) & {"avx512_bf16", "amx_bf16"})
+
+
+def use_bf16(cfg: DetectorTrainConfig) -> bool:
+    return cfg.precision == "bf16" or (cfg.precision == "auto" and cpu_has_bf16())
 
 
 def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
@@ -94,29 +130,51 @@ def frame_boxes(episode: Episode, t: int, min_visible: float) -> np.ndarray:
     return np.array([b for b in boxes if valid_box(b)], np.float32).reshape(-1, 4)
 
 
-def load_frames(
-    episodes: list[Episode], cfg: DetectorTrainConfig, det_cfg: TrainedDetectorConfig
-) -> list[tuple[torch.Tensor, np.ndarray]]:
-    """``max_images`` (input tensor, boxes) pairs drawn at random from ``episodes``.
+def gt_labels(min_visible: float) -> LabelFn:
+    """The label function of the ground truth: :func:`frame_boxes` at ``min_visible``."""
+    return lambda ep, t: frame_boxes(ep, t, min_visible)
+
+
+def pick_frames(
+    episodes: list[Episode], cfg: DetectorTrainConfig, labels: LabelFn, n: int | None = None
+) -> list[tuple[int, int]]:
+    """``n`` (default ``max_images``) (episode index, frame) pairs drawn at random, sorted.
 
     Frames showing an expert are preferred: at most ``empty_fraction`` of the draw is
     empty frames (many recordings are mostly an empty hallway, which teaches little).
     """
+    n = cfg.max_images if n is None else n
     full, empty = [], []
     for ei, ep in enumerate(episodes):
         for t in range(ep.num_frames):
-            (full if len(frame_boxes(ep, t, cfg.min_visible)) else empty).append((ei, t))
+            (full if len(labels(ep, t)) else empty).append((ei, t))
     rng = np.random.default_rng(cfg.seed)
-    n_empty = min(len(empty), int(round(cfg.empty_fraction * cfg.max_images)))
-    n_full = min(len(full), cfg.max_images - n_empty)
-    n_empty = min(len(empty), cfg.max_images - n_full)  # top up when few frames show experts
+    n_empty = min(len(empty), int(round(cfg.empty_fraction * n)))
+    n_full = min(len(full), n - n_empty)
+    n_empty = min(len(empty), n - n_full)  # top up when few frames show experts
     pick = [full[i] for i in rng.choice(len(full), n_full, replace=False)] if n_full else []
     pick += [empty[i] for i in rng.choice(len(empty), n_empty, replace=False)] if n_empty else []
+    return sorted(pick)
+
+
+def load_frames(
+    episodes: list[Episode],
+    cfg: DetectorTrainConfig,
+    det_cfg: TrainedDetectorConfig,
+    labels: LabelFn | None = None,
+    picks: list[tuple[int, int]] | None = None,
+) -> list[tuple[torch.Tensor, np.ndarray]]:
+    """(input tensor, boxes) pairs of the ``picks`` (default :func:`pick_frames`), decoded once.
+
+    ``labels`` gives each frame's boxes (default: the label boxes, :func:`gt_labels`).
+    """
+    labels = labels or gt_labels(cfg.min_visible)
+    picks = pick_frames(episodes, cfg, labels) if picks is None else picks
     out = []
-    for ei, t in sorted(pick):
+    for ei, t in picks:
         ep = episodes[ei]
         x = frame_tensor(ep.rgb(t), ep.depth_mm(t), det_cfg)
-        out.append((x, frame_boxes(ep, t, cfg.min_visible)))
+        out.append((x, np.asarray(labels(ep, t), np.float32).reshape(-1, 4)))
     return out
 
 
@@ -153,6 +211,9 @@ def fit(
         total = min(total, cfg.max_steps)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=total)
+    bf16 = use_bf16(cfg)
+    fmt = torch.channels_last if cfg.channels_last else torch.contiguous_format
+    model.to(memory_format=fmt)
     model.train()
     step, last = 0, {}
     for epoch in range(cfg.epochs):
@@ -166,7 +227,8 @@ def fit(
                 x, b = _augment(x, boxes, cfg, g)
                 xs.append(x)
                 ts.append({"boxes": b, "labels": torch.ones(len(b), dtype=torch.int64)})
-            losses = model(xs, ts)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                losses = model(xs, ts)
             loss = sum(losses.values())
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -183,33 +245,46 @@ def fit(
             + f" ({time.perf_counter() - t0:.1f} s)")  # fmt: skip
         if step >= total:
             break
+    model.to(memory_format=torch.contiguous_format)
     model.eval()
     return last
 
 
+def _episodes(roots: Sequence[str | os.PathLike]) -> list[Episode]:
+    episodes: list[Episode] = []
+    for root in roots:
+        eps = RecordingSet(root).episodes()
+        if not eps:
+            raise ValueError(f"{root}: the data set has no complete episodes")
+        episodes += eps
+    return episodes
+
+
 def train_detector(
-    root: str | os.PathLike,
+    root: str | os.PathLike | Sequence[str | os.PathLike],
     det_cfg: TrainedDetectorConfig,
     cfg: DetectorTrainConfig,
     out: str | os.PathLike | None = None,
     log=print,
+    labels: LabelFn | None = None,
+    extra: dict[str, Any] | None = None,
 ) -> tuple[TrainedDetector, dict[str, Any]]:
-    """Train on the training episodes of ``root``, evaluate on the held-out ones, save to ``out``.
+    """Train on the training episodes of ``root`` (one data set or several), evaluate on the
+    held-out ones, save to ``out``.
 
-    Returns the detector and the metrics (AP50 etc. on held-out episodes, training time).
+    ``labels`` replaces the label boxes as what is taught (pseudo-labels); held-out
+    episodes are always scored against the label boxes. ``extra`` is recorded in the
+    checkpoint. Returns the detector and the metrics (AP50 etc. on held-out episodes,
+    training time).
     """
-    rs = RecordingSet(root)
-    episodes = rs.episodes()
-    if not episodes:
-        raise ValueError(f"{root}: the data set has no complete episodes")
+    roots = [root] if isinstance(root, str | os.PathLike) else list(root)
+    episodes = _episodes(roots)
     train_idx, val_idx = split_episodes(len(episodes), cfg.val_fraction, cfg.seed)
     h, w = episodes[0].rgb(0).shape[:2]
     if tuple(det_cfg.image_size) != (h, w):
-        from dataclasses import replace
-
         det_cfg = replace(det_cfg, image_size=(h, w))
     t0 = time.perf_counter()
-    frames = load_frames([episodes[i] for i in train_idx], cfg, det_cfg)
+    frames = load_frames([episodes[i] for i in train_idx], cfg, det_cfg, labels)
     log(f"{len(frames)} training frames from {len(train_idx)} episodes, "
         f"{len(val_idx)} held out ({time.perf_counter() - t0:.1f} s to load)")  # fmt: skip
     torch.manual_seed(cfg.seed)
@@ -219,6 +294,7 @@ def train_detector(
     train_s = time.perf_counter() - t0
     detector = TrainedDetector(model, det_cfg)
     metrics: dict[str, Any] = {"train_seconds": train_s, "train_images": len(frames), **losses}
+    metrics["train_precision"] = "bf16" if use_bf16(cfg) else "fp32"
     if val_idx:
         detector.min_score = 0.05  # rank everything for AP; the operating point is reported too
         metrics.update(
@@ -227,12 +303,16 @@ def train_detector(
             )
         )
         detector.min_score = det_cfg.score_threshold
-    extra = {
-        "seed": cfg.seed, "train": cfg.to_dict(), "metrics": metrics, "data": str(Path(root).resolve()),
+    data = [str(Path(r).resolve()) for r in roots]
+    info = {
+        "seed": cfg.seed, "train": cfg.to_dict(), "metrics": metrics,
+        "data": data[0] if len(data) == 1 else data,
         "train_episodes": [episodes[i].name for i in train_idx],
         "heldout_episodes": [episodes[i].name for i in val_idx],
+        "heldout_paths": [str(episodes[i].path.resolve()) for i in val_idx],
+        **(extra or {}),
     }  # fmt: skip
-    detector.extra = extra
+    detector.extra = info
     if out is not None:
-        save_detector(out, model, det_cfg, extra)
+        save_detector(out, model, det_cfg, info)
     return detector, metrics

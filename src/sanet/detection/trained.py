@@ -49,7 +49,7 @@ from sanet.model.io import write_checkpoint_folder
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
 FORMAT_VERSION = 1
-ARCHITECTURES = ("ssdlite", "fcos")
+ARCHITECTURES = ("ssdlite", "fcos", "centernet")
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,9 @@ class TrainedDetectorConfig:
         anchor_scales: SSD's smallest and largest default box, as fractions of the image
             (torchvision's 0.2-0.95; 0.07-0.6, sized for the patrollers far down the
             hallway, measured worse: held-out AP50 0.43 against 0.59).
+        out_stride: CenterNet's output stride (4 or 8).
+        widths: CenterNet's backbone channels (stem and the four stages).
+        head_channels: width of CenterNet's top-down path and head.
     """
 
     arch: str = "ssdlite"
@@ -81,6 +84,9 @@ class TrainedDetectorConfig:
     width_mult: float = 1.0
     anchor_scales: tuple[float, float] = (0.2, 0.95)
     fpn_channels: int = 96
+    out_stride: int = 4
+    widths: tuple[int, ...] = (16, 32, 64, 96, 128)
+    head_channels: int = 48
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -100,6 +106,13 @@ class TrainedDetectorConfig:
             raise ValueError(f"width_mult must be in [0.1, 2], got {self.width_mult}")
         if self.max_depth <= 0 or self.max_detections < 1:
             raise ValueError("max_depth must be positive and max_detections >= 1")
+        if self.out_stride not in (4, 8):
+            raise ValueError(f"out_stride must be 4 or 8, got {self.out_stride}")
+        if len(self.widths) != 5 or min(self.widths) < 4 or self.head_channels < 8:
+            raise ValueError(
+                f"widths must be 5 channel counts >= 4 and head_channels >= 8, got "
+                f"{self.widths} / {self.head_channels}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -108,8 +121,9 @@ class TrainedDetectorConfig:
     def from_dict(cls, d: dict[str, Any]) -> TrainedDetectorConfig:
         d = dict(d)
         d["image_size"] = tuple(d["image_size"])
-        if "anchor_scales" in d:
-            d["anchor_scales"] = tuple(d["anchor_scales"])
+        for k in ("anchor_scales", "widths"):
+            if k in d:
+                d[k] = tuple(d[k])
         return cls(**d)
 
 
@@ -212,7 +226,22 @@ def build_fcos(cfg: TrainedDetectorConfig) -> nn.Module:
     return _widen_input(model, cfg.in_chans)
 
 
-BUILDERS = {"ssdlite": build_ssdlite, "fcos": build_fcos}
+def build_centernet(cfg: TrainedDetectorConfig) -> nn.Module:
+    """The stride-4 (or 8) centre-heatmap detector of :mod:`sanet.detection.centernet`."""
+    from sanet.detection.centernet import CenterNet
+
+    return CenterNet(
+        cfg.in_chans,
+        cfg.widths,
+        cfg.head_channels,
+        cfg.out_stride,
+        score_thresh=0.01,
+        nms_thresh=cfg.nms_threshold,
+        detections_per_img=cfg.max_detections,
+    )
+
+
+BUILDERS = {"ssdlite": build_ssdlite, "fcos": build_fcos, "centernet": build_centernet}
 
 
 def build_model(cfg: TrainedDetectorConfig) -> nn.Module:
