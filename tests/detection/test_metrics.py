@@ -74,3 +74,60 @@ def test_detection_rejects_empty_box():
     with pytest.raises(ValueError, match="empty"):
         Detection(5, 5, 5, 9)
     assert Detection.from_box((1.2, 2.7, 3.1, 3.0)).box == (1, 2, 4, 3)
+
+
+def test_ap_per_size_bucket_on_hand_made_boxes():
+    from sanet.detection.metrics import SIZE_BUCKETS
+
+    # a far robot 20 px tall (found), a middle one 40 px (missed), a near one 80 px (found)
+    gt = truth([[0, 0, 10, 20], [50, 0, 70, 40], [100, 0, 140, 80]])
+    pred = np.array([[0, 0, 10, 20], [100, 0, 140, 80], [200, 0, 210, 18]], float)
+    scores = np.array([0.9, 0.8, 0.95])  # the best-scored box is a 18 px false positive
+    ap = {n: average_precision([(pred, scores)], [gt], 0.5, (lo, hi)) for n, lo, hi in SIZE_BUCKETS}
+    # under 30: FP (0.95) then TP (0.9): precision 1/2 at recall 1 -> AP 0.5
+    assert ap["under30"] == pytest.approx(0.5)
+    assert ap["30to60"] == 0.0  # its one robot missed; the 80 px hit is ignored there
+    assert ap["over60"] == pytest.approx(1.0)  # the small FP is outside this bucket: ignored
+    # overall: FP, TP, TP of 3: precision 1/2, 2/3 at recall 1/3, 2/3; the envelope takes
+    # 2/3 for both steps -> AP 4/9
+    assert average_precision([(pred, scores)], [gt]) == pytest.approx(4 / 9)
+    assert np.isnan(average_precision([(pred, scores)], [truth([[0, 0, 5, 5]])], 0.5, (60, 1e9)))
+
+
+def test_false_positives_per_frame_and_on_distractors():
+    from sanet.detection.metrics import false_positives
+
+    gt = [truth([[0, 0, 10, 20]]), truth([[0, 0, 10, 20], [50, 50, 60, 60]], ignore=[False, True])]
+    person = [np.array([[100, 0, 120, 60]], float), np.zeros((0, 4))]
+    # frame 1: a hit, a box on the person, a box elsewhere, one under the operating threshold;
+    # frame 2: a box on the ignored (barely visible) expert, which is no false positive
+    boxes = np.array([[0, 0, 10, 20], [102, 5, 118, 40], [200, 200, 210, 210], [300, 0, 310, 9]])
+    preds = [
+        (boxes, np.array([0.9, 0.8, 0.7, 0.2])),
+        (np.array([[50, 50, 60, 60]], float), np.array([0.9])),
+    ]
+    fp = false_positives(preds, gt, 0.5, person)
+    assert fp == {"fp_per_frame": 1.0, "fp_distractor_per_frame": 0.5}
+    assert false_positives(preds, gt, 0.75) == {"fp_per_frame": 0.5}
+
+
+def test_distractor_boxes_find_what_moves_and_is_no_expert(tmp_path):
+    from sanet.data.format import CameraInfo, EpisodeWriter, RecordingSet, open_for_writing
+    from sanet.detection.metrics import distractor_boxes
+    from sanet.tasks import PATROL
+
+    open_for_writing(tmp_path / "ds", {"task": PATROL.to_dict(), "seed": 0}, resume=False)
+    w = EpisodeWriter(tmp_path / "ds", 0)
+    bg_rgb, bg_depth = np.full((48, 64, 3), 60, np.uint8), np.full((48, 64), 5000, np.uint16)
+    w.write_background(bg_rgb, bg_depth)
+    depth, mask = bg_depth.copy(), np.zeros((48, 64), np.uint8)
+    depth[10:30, 5:15] = 2000  # an expert
+    mask[10:30, 5:15] = 1
+    depth[2:40, 40:50] = 1500  # a person: nearer than the background, in no expert's mask
+    depth[45, 30] = 1000  # one noisy pixel
+    w.write_frame(0, bg_rgb, depth, mask)
+    eye = np.eye(4).tolist()
+    cam = CameraInfo(64, 48, 50.0, 50.0, 32, 24, T_world_camera=eye, observer_cell=[0, 0])
+    w.finish(cam, [], {"frames": 1})
+    ep = RecordingSet(tmp_path / "ds").episodes()[0]
+    np.testing.assert_array_equal(distractor_boxes(ep, 0), [[40, 2, 50, 40]])

@@ -11,6 +11,14 @@
 * **Mean IoU** of matched pairs, **precision** and **recall** are taken at the
   operating point, the detections with ``score >= score_threshold`` that a box source
   would use.
+* **AP50 per size bucket** (:data:`SIZE_BUCKETS`, by box height in pixels: far robots
+  under 30 px, 30-60, over 60), COCO's way: ground truth outside the bucket is ignored,
+  and so is an unmatched detection whose own height is outside it.
+* **False positives per frame** at the operating point: detections that match no
+  expert (ignored experts included). With the recording's stored instance masks and
+  background, :func:`distractor_boxes` finds what else moves (a person walking by:
+  pixels whose depth leaves the background's and that are no expert's), and the false
+  positives lying on those are counted apart (``fp_distractor_per_frame``).
 
 Detector time covers ``detect`` only (not PNG decoding).
 """
@@ -22,9 +30,17 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 from sanet.detection.base import Detection, Detector, as_boxes, box_iou, valid_box
+
+# (name, min height, max height) in pixels, min inclusive, max exclusive
+SIZE_BUCKETS: tuple[tuple[str, float, float], ...] = (
+    ("under30", 0.0, 30.0),
+    ("30to60", 30.0, 60.0),
+    ("over60", 60.0, float("inf")),
+)
 
 
 @dataclass
@@ -61,19 +77,42 @@ def match_frame(
     return outcome, matched_iou
 
 
+def _heights(boxes: np.ndarray) -> np.ndarray:
+    return boxes[:, 3] - boxes[:, 1]
+
+
+def in_bucket(truths: list[FrameTruth], lo: float, hi: float) -> list[FrameTruth]:
+    """The ground truth with boxes whose height is outside ``[lo, hi)`` ignored."""
+    out = []
+    for t in truths:
+        h = _heights(t.boxes)
+        out.append(FrameTruth(t.boxes, t.ignore | (h < lo) | (h >= hi)))
+    return out
+
+
 def average_precision(
     predictions: list[tuple[np.ndarray, np.ndarray]],
     truths: list[FrameTruth],
     iou_threshold: float = 0.5,
+    height_range: tuple[float, float] | None = None,
 ) -> float:
     """All-point interpolated AP over frames; ``predictions[k] = (boxes (N, 4), scores (N,))``.
 
+    With ``height_range = (lo, hi)``, the AP of the experts whose box height is in
+    ``[lo, hi)``: others are ignored, as are unmatched detections outside the range.
     With no positive ground truth the AP is undefined and ``nan`` is returned.
     """
+    if height_range is not None:
+        truths = in_bucket(truths, *height_range)
     npos = int(sum((~t.ignore).sum() for t in truths))
     all_scores, all_tp = [], []
     for (boxes, scores), truth in zip(predictions, truths, strict=True):
-        outcome, _ = match_frame(as_boxes(boxes), np.asarray(scores, float), truth, iou_threshold)
+        boxes = as_boxes(boxes)
+        outcome, _ = match_frame(boxes, np.asarray(scores, float), truth, iou_threshold)
+        if height_range is not None:
+            h = _heights(boxes)
+            outside = (h < height_range[0]) | (h >= height_range[1])
+            outcome = np.where((outcome == 0) & outside, -1, outcome)
         keep = outcome >= 0
         all_scores.append(np.asarray(scores, float)[keep])
         all_tp.append(outcome[keep])
@@ -120,6 +159,89 @@ def operating_point(
     }
 
 
+def false_positives(
+    predictions: list[tuple[np.ndarray, np.ndarray]],
+    truths: list[FrameTruth],
+    score_threshold: float,
+    distractors: list[np.ndarray] | None = None,
+    iou_threshold: float = 0.5,
+    min_cover: float = 0.3,
+) -> dict[str, float]:
+    """False positives per frame at the operating point (detections matching no expert).
+
+    With ``distractors`` (per frame, boxes ``(K, 4)`` of things that are not experts),
+    also those on a distractor: at least ``min_cover`` of the detection's area lies in
+    one distractor's box.
+    """
+    fp = on = 0
+    for k, ((boxes, scores), truth) in enumerate(zip(predictions, truths, strict=True)):
+        boxes, scores = as_boxes(boxes), np.asarray(scores, float)
+        keep = scores >= score_threshold
+        boxes, scores = boxes[keep], scores[keep]
+        outcome, _ = match_frame(boxes, scores, truth, iou_threshold)
+        # a box on an ignored expert (barely visible) is not a false positive either
+        near_ignored = (box_iou(boxes, truth.boxes[truth.ignore]) >= iou_threshold).any(axis=1)
+        wrong = (outcome == 0) & ~near_ignored
+        fp += int(wrong.sum())
+        if distractors is not None and wrong.any():
+            on += int((cover(boxes[wrong], as_boxes(distractors[k])) >= min_cover).any(1).sum())
+    n = max(len(predictions), 1)
+    out = {"fp_per_frame": fp / n}
+    if distractors is not None:
+        out["fp_distractor_per_frame"] = on / n
+    return out
+
+
+def cover(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(N, M)``: the share of each box of ``a`` lying inside each box of ``b``."""
+    a, b = as_boxes(a), as_boxes(b)
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros((len(a), len(b)))
+    iw = np.clip(
+        np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None
+    )
+    ih = np.clip(
+        np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None
+    )
+    area = np.maximum((a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1]), 1e-12)
+    return iw * ih / area[:, None]
+
+
+def distractor_boxes(
+    episode,
+    t: int,
+    depth_diff_mm: float = 80.0,
+    depth_diff_rel: float = 0.05,
+    min_area: int = 80,
+    expert_margin: int = 3,
+) -> np.ndarray:
+    """Boxes ``(K, 4)`` of the things in frame ``t`` that move and are no expert (people).
+
+    Foreground is where the depth leaves the stored background's by more than
+    ``max(depth_diff_mm, depth_diff_rel * depth)``; the experts' stored instance masks
+    (grown by ``expert_margin`` px) are taken out, and what is left is grouped into
+    connected parts of at least ``min_area`` px. Empty without a stored background.
+    """
+    bg = episode.background()
+    if bg is None:
+        return np.zeros((0, 4))
+    bg_depth = bg[1].astype(np.float32)
+    depth = episode.depth_mm(t).astype(np.float32)
+    tol = np.maximum(depth_diff_mm, depth_diff_rel * bg_depth)
+    fg = (depth > 0) & (bg_depth > 0) & (np.abs(depth - bg_depth) > tol)
+    experts = (episode.mask(t) > 0).astype(np.uint8)
+    if expert_margin > 0:
+        k = 2 * expert_margin + 1
+        experts = cv2.dilate(experts, np.ones((k, k), np.uint8))
+    fg = cv2.morphologyEx(
+        (fg & (experts == 0)).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)
+    )
+    _, _, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
+    return np.array(
+        [[x, y, x + w, y + h] for x, y, w, h, a in stats[1:].tolist() if a >= min_area], float
+    ).reshape(-1, 4)
+
+
 def episode_truth(episode, min_visible: float = 0.25) -> list[FrameTruth]:
     """Per-frame ground truth of an episode from its labels (low-visibility boxes ignored)."""
     boxes: list[list[np.ndarray]] = [[] for _ in range(episode.num_frames)]
@@ -157,14 +279,18 @@ def evaluate_detector(
     score_threshold: float = 0.5,
     min_visible: float = 0.25,
     use_background: bool = True,
+    distractors: bool = False,
 ) -> dict[str, float]:
-    """AP50, mean IoU, precision, recall and ms/frame of ``detector`` on ``episodes``.
+    """AP50 (overall and per :data:`SIZE_BUCKETS`), mean IoU, precision, recall, false
+    positives per frame and ms/frame of ``detector`` on ``episodes``.
 
     ``detector`` may also be a function ``episode -> Detector`` (e.g. the ground-truth
-    replay, which is made per episode).
+    replay, which is made per episode). ``distractors`` also counts the false positives
+    on people and other movers (:func:`distractor_boxes`; needs instance masks).
     """
     preds: list[tuple[np.ndarray, np.ndarray]] = []
     truths: list[FrameTruth] = []
+    regions: list[np.ndarray] = []
     spent, frames = 0.0, 0
     for ep in episodes:
         det = detector if isinstance(detector, Detector) else detector(ep)
@@ -173,8 +299,15 @@ def evaluate_detector(
         frames += len(dets)
         preds += [(as_boxes(d), np.array([x.score for x in d], float)) for d in dets]
         truths += episode_truth(ep, min_visible)
+        if distractors:
+            regions += [distractor_boxes(ep, t) for t in range(ep.num_frames)]
     metrics = {"ap50": average_precision(preds, truths, 0.5)}
+    for name, lo, hi in SIZE_BUCKETS:
+        metrics[f"ap50_{name}"] = average_precision(preds, truths, 0.5, (lo, hi))
     metrics.update(operating_point(preds, truths, score_threshold, 0.5))
+    metrics.update(
+        false_positives(preds, truths, score_threshold, regions if distractors else None)
+    )
     metrics["ms_per_frame"] = 1000.0 * spent / max(frames, 1)
     metrics["frames"] = float(frames)
     return metrics

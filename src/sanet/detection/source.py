@@ -130,7 +130,9 @@ def detector_box_source(
 def make_detector(
     spec: str, onnx: bool = False, episode=None, threads: int | None = None
 ) -> tuple[Detector, str]:
-    """A detector and a name for its boxes from ``"gt"``, ``"mog2"`` or a checkpoint folder.
+    """A detector and a name for its boxes from ``"gt"``, ``"mog2"``, a checkpoint folder, or
+    ``"mog2+FOLDER"`` (MOG2's boxes checked by that checkpoint, :class:`~sanet.detection.
+    pseudo.VerifiedMOG2`).
 
     ``"gt"`` needs the ``episode`` whose labels it replays. ``onnx`` runs a checkpoint's
     exported ``model.onnx`` with ONNX Runtime (``threads``: its intra-op threads). The name (part of the sample cache key)
@@ -149,11 +151,20 @@ def make_detector(
         det = BackgroundSubtractionDetector()
         key = json.dumps(det.config.to_dict(), sort_keys=True)
         return det, "mog2-" + _digest(key.encode())
+    if spec.startswith("mog2+"):  # MOG2's boxes, kept where a trained detector agrees
+        from sanet.detection.pseudo import TeacherConfig, VerifiedMOG2
+
+        verifier, name = make_detector(spec[len("mog2+") :], onnx, episode, threads)
+        cfg = TeacherConfig()
+        key = json.dumps(cfg.to_dict(), sort_keys=True, default=str)
+        return VerifiedMOG2(verifier, cfg), f"mog2-{_digest(key.encode())}+{name}"
     from sanet.detection.trained import CONFIG_NAME, WEIGHTS_NAME, load_detector
 
     path = Path(spec)
     if not path.is_dir():
-        raise FileNotFoundError(f"{spec}: not 'gt', 'mog2' or a detector checkpoint folder")
+        raise FileNotFoundError(
+            f"{spec}: not 'gt', 'mog2', 'mog2+FOLDER' or a detector checkpoint folder"
+        )
     digest = _digest((path / CONFIG_NAME).read_bytes() + (path / WEIGHTS_NAME).read_bytes())
     if onnx:
         from sanet.detection.export import OnnxDetector

@@ -250,7 +250,8 @@ def fit(
     return last
 
 
-def _episodes(roots: Sequence[str | os.PathLike]) -> list[Episode]:
+def load_episodes(roots: Sequence[str | os.PathLike]) -> list[Episode]:
+    """The complete episodes of several data sets, in order (each must have some)."""
     episodes: list[Episode] = []
     for root in roots:
         eps = RecordingSet(root).episodes()
@@ -268,32 +269,42 @@ def train_detector(
     log=print,
     labels: LabelFn | None = None,
     extra: dict[str, Any] | None = None,
+    frames: list[tuple[Path, int]] | None = None,
 ) -> tuple[TrainedDetector, dict[str, Any]]:
     """Train on the training episodes of ``root`` (one data set or several), evaluate on the
     held-out ones, save to ``out``.
 
     ``labels`` replaces the label boxes as what is taught (pseudo-labels); held-out
-    episodes are always scored against the label boxes. ``extra`` is recorded in the
-    checkpoint. Returns the detector and the metrics (AP50 etc. on held-out episodes,
-    training time).
+    episodes are always scored against the label boxes. ``frames`` (episode folder, frame
+    index) fixes which frames are taught (default: ``max_images`` drawn by
+    :func:`pick_frames`); frames of held-out episodes are refused. ``extra`` is recorded
+    in the checkpoint. Returns the detector and the metrics (AP50 etc. on held-out
+    episodes, training time).
     """
     roots = [root] if isinstance(root, str | os.PathLike) else list(root)
-    episodes = _episodes(roots)
+    episodes = load_episodes(roots)
     train_idx, val_idx = split_episodes(len(episodes), cfg.val_fraction, cfg.seed)
     h, w = episodes[0].rgb(0).shape[:2]
     if tuple(det_cfg.image_size) != (h, w):
         det_cfg = replace(det_cfg, image_size=(h, w))
     t0 = time.perf_counter()
-    frames = load_frames([episodes[i] for i in train_idx], cfg, det_cfg, labels)
-    log(f"{len(frames)} training frames from {len(train_idx)} episodes, "
+    picks = None
+    if frames is not None:
+        where = {episodes[i].path.resolve(): k for k, i in enumerate(train_idx)}
+        missing = [str(p) for p, _ in frames if Path(p).resolve() not in where]
+        if missing:
+            raise ValueError(f"frames asked for outside the training episodes: {missing[:3]}")
+        picks = sorted((where[Path(p).resolve()], int(t)) for p, t in frames)
+    data = load_frames([episodes[i] for i in train_idx], cfg, det_cfg, labels, picks)
+    log(f"{len(data)} training frames from {len(train_idx)} episodes, "
         f"{len(val_idx)} held out ({time.perf_counter() - t0:.1f} s to load)")  # fmt: skip
     torch.manual_seed(cfg.seed)
     model = build_model(det_cfg)
     t0 = time.perf_counter()
-    losses = fit(model, frames, cfg, log)
+    losses = fit(model, data, cfg, log)
     train_s = time.perf_counter() - t0
     detector = TrainedDetector(model, det_cfg)
-    metrics: dict[str, Any] = {"train_seconds": train_s, "train_images": len(frames), **losses}
+    metrics: dict[str, Any] = {"train_seconds": train_s, "train_images": len(data), **losses}
     metrics["train_precision"] = "bf16" if use_bf16(cfg) else "fp32"
     if val_idx:
         detector.min_score = 0.05  # rank everything for AP; the operating point is reported too
@@ -303,10 +314,10 @@ def train_detector(
             )
         )
         detector.min_score = det_cfg.score_threshold
-    data = [str(Path(r).resolve()) for r in roots]
+    roots_used = [str(Path(r).resolve()) for r in roots]
     info = {
         "seed": cfg.seed, "train": cfg.to_dict(), "metrics": metrics,
-        "data": data[0] if len(data) == 1 else data,
+        "data": roots_used[0] if len(roots_used) == 1 else roots_used,
         "train_episodes": [episodes[i].name for i in train_idx],
         "heldout_episodes": [episodes[i].name for i in val_idx],
         "heldout_paths": [str(episodes[i].path.resolve()) for i in val_idx],
