@@ -1,138 +1,104 @@
-"""Detector accuracy and speed on a generated patrol set: GT (reference), MOG2, trained (eager, ORT).
+"""Detector accuracy, false positives on people and speed: one table (``sanet detector evaluate``'s).
 
 Usage::
 
-    python benchmarks/bench_detection.py DATA [--detector DIR] [--episodes auto|all|heldout]
+    python benchmarks/bench_detection.py TEST_DATA --detector DIR [DIR ...] \\
+        [--distractors HUMAN_DATA BOXES_DATA] [--threads 2] [--box-source]
 
-All detectors are measured on the same episodes: with ``--detector`` trained on DATA,
-its held-out episodes (``auto``), else all of them. Per detector it prints AP50, the
-operating point's precision/recall/mean IoU, ms per frame (``detect`` only, not PNG
-decoding), and what the box source made of it for the sample cache: the fraction of
-labelled boxes that got a detected box (``found``) and how often the tracker's identity
-agreed with the per-frame match (``track agreement``).
+Rows: the ground-truth replay (the upper bound), MOG2 with the stored background, each
+checkpoint (eager PyTorch and ONNX Runtime timed on the same frames with the same
+threads), and MOG2 checked by each checkpoint (``mog2+DIR``). Columns: AP50 overall and
+for robots under 30 px / 30-60 / over 60 px tall, recall and precision at the operating
+threshold, false positives per frame on each distractor data set (all, and on the
+person), median ms per frame. ``--box-source`` adds what the box source for the sample
+cache made of each detector (fraction of labelled boxes given a detected box, and how
+often the tracker's identity agreed with the per-frame match). The load average is
+printed before and after: the machine is shared, and timings are only comparable within
+one run.
 
-Measured (2 shared cores, 1 torch/ORT thread; 8-episode set ``--seed 1`` at 320 x 240,
-SSDlite trained 12 epochs on 160 frames of 6 episodes in 393 s; "held out" = its 2
-held-out episodes, "fresh" = 4 new episodes ``--seed 2``):
-
-    detector                 held out: AP50   IoU   ms     fresh: AP50   IoU   ms
-    ground truth                       1.000  1.000  0.05         1.000  1.000  0.05
-    mog2 (stored bg)                   0.988  0.932  4.1          0.953  0.949  4.1
-    mog2 (no depth)                    0.628  0.747  3.1          0.790  0.863  3.2
-    mog2 (median warm-up)              0.273  0.764  5.8          0.297  0.910  4.4
-    ssdlite eager                      0.639  0.792  41           0.431  0.795  39
-    ssdlite onnxruntime                0.639  0.792  12           0.431  0.795  13
+The figures in docs/results.md ("Detection") came from this script; the target is <= 15
+ms per 320 x 240 frame in ONNX Runtime with 2 threads.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
-import torch
 
 from sanet.data.dataset import gt_boxes
 from sanet.data.format import RecordingSet
-from sanet.detection.base import GroundTruthDetector, as_boxes
-from sanet.detection.metrics import (
-    average_precision,
-    episode_truth,
-    operating_point,
-    run_detector,
-)
-from sanet.detection.mog2 import BackgroundSubtractionDetector, MOG2Config
-from sanet.detection.source import expert_boxes
+from sanet.detection.metrics import run_detector
+from sanet.detection.report import detector_row, format_table, operating_threshold
+from sanet.detection.source import expert_boxes, make_detector
 from sanet.detection.tracking import track_episode
 
 
-def measure(
-    make, episodes, score_threshold: float, use_background: bool = True
-) -> tuple[dict, dict]:
-    """Run a detector once over ``episodes``: detection metrics and box-source statistics.
-
-    ``make(episode)`` gives the detector for an episode (the GT replay is per episode).
-    """
-    preds, truths, spent, frames = [], [], 0.0, 0
-    found = agree = 0.0
-    n_lab = n_found = 0
+def box_source_stats(spec: str, episodes: list) -> dict[str, float]:
+    """Share of labelled boxes that the detect-and-track box source finds, and track agreement."""
+    det, _ = make_detector(spec)
+    threshold = operating_threshold(det)
+    labelled = found = agree = 0.0
     for ep in episodes:
-        dets, s = run_detector(make(ep), ep, use_background)
-        spent += s
-        frames += len(dets)
-        preds += [(as_boxes(d), np.array([x.score for x in d], float)) for d in dets]
-        truths += episode_truth(ep)
+        dets, _ = run_detector(det, ep)
+        kept = [[x for x in d if x.score >= threshold] for d in dets]
         truth = gt_boxes(ep)
-        kept = [[x for x in d if x.score >= score_threshold] for d in dets]  # operating point
         _, st = expert_boxes(track_episode(kept), truth, ep.num_frames)
-        lab = sum(int((b[:, 0] >= 0).sum()) for b in truth.values())
-        got = round(st["found"] * lab) if lab else 0
-        found, n_lab = found + got, n_lab + lab
+        n = sum(int((b[:, 0] >= 0).sum()) for b in truth.values())
+        got = st["found"] * n if n else 0.0
+        labelled, found = labelled + n, found + got
         if got:
-            agree, n_found = agree + st["track_agreement"] * got, n_found + got
-    m = {"ap50": average_precision(preds, truths)}
-    m.update(operating_point(preds, truths, score_threshold))
-    m["ms_per_frame"] = 1000 * spent / max(frames, 1)
-    return m, {"found": found / max(n_lab, 1), "track_agreement": agree / max(n_found, 1)}
-
-
-def row(name: str, m: dict, s: dict) -> str:
-    return (
-        f"{name:<22} {m['ap50']:6.3f} {m['precision']:6.3f} {m['recall']:6.3f} "
-        f"{m['mean_iou']:6.3f} {m['ms_per_frame']:8.2f} {s['found']:6.3f} {s['track_agreement']:6.3f}"
-    )
+            agree += st["track_agreement"] * got
+    return {"found": found / max(labelled, 1), "track_agreement": agree / max(found, 1)}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("data")
-    p.add_argument("--detector", help="trained detector checkpoint folder")
-    p.add_argument("--episodes", choices=["auto", "all", "heldout"], default="auto")
+    p.add_argument("--detector", nargs="*", default=[], help="trained detector checkpoint folders")
+    p.add_argument("--distractors", nargs="*", default=[], help="human/boxes scenario data sets")
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--timing-frames", type=int, default=60)
+    p.add_argument("--no-verified", action="store_true", help="skip the mog2+DIR rows")
+    p.add_argument("--box-source", action="store_true", help="also the box-source statistics")
     a = p.parse_args(argv)
-    torch.set_num_threads(a.threads)
-    episodes = RecordingSet(a.data).episodes()
-    trained = None
-    if a.detector:
-        from sanet.detection.trained import load_detector
-
-        trained = load_detector(a.detector)
-        extra = trained.extra
-        same = Path(extra.get("data", "")).resolve() == Path(a.data).resolve()
-        if a.episodes == "heldout" or (a.episodes == "auto" and same):
-            held = set(extra.get("heldout_episodes", []))
-            episodes = [ep for ep in episodes if ep.name in held]
-    frames = sum(ep.num_frames for ep in episodes)
+    load0 = os.getloadavg()
+    specs = ["gt", "mog2", *a.detector]
+    if not a.no_verified:
+        specs += [f"mog2+{d}" for d in a.detector]
+    rows = []
+    for spec in specs:
+        t0 = time.perf_counter()
+        rows.append(
+            detector_row(spec, a.data, a.distractors, a.threads, timing_frames=a.timing_frames)
+        )
+        print(f"  {spec}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    eps = RecordingSet(a.data).episodes()
+    frames = sum(e.num_frames for e in eps)
+    others = ", ".join(a.distractors) or "none"
     print(
-        f"{a.data}: {len(episodes)} episodes, {frames} frames ({', '.join(ep.name for ep in episodes)})"
+        f"{a.data}: {len(eps)} episodes, {frames} frames; distractors: {others}; {a.threads} threads"
     )
-    print(f"{'detector':<22} {'AP50':>6} {'prec':>6} {'recall':>6} {'IoU':>6} {'ms/frame':>8} "
-          f"{'found':>6} {'agree':>6}")  # fmt: skip
-    print(row("ground truth", *measure(GroundTruthDetector.for_episode, episodes, 0.0)))
-    for name, cfg, bg in (
-        ("mog2 (stored bg)", MOG2Config(), True),
-        ("mog2 (no depth)", MOG2Config(use_depth=False), True),
-        ("mog2 (median warm-up)", MOG2Config(), False),
-    ):
-        det = BackgroundSubtractionDetector(cfg)
-        print(row(name, *measure(lambda ep, d=det: d, episodes, 0.0, bg)))
-    if trained is not None:
-        op = trained.config.score_threshold
-        runners = [("trained eager", trained)]
-        onnx_file = Path(a.detector) / "model.onnx"
-        if onnx_file.is_file():
-            from sanet.detection.export import OnnxDetector
-
-            runners.append(("trained ORT", OnnxDetector(onnx_file, trained.config, a.threads)))
-        for name, det in runners:
-            det.min_score = 0.05  # rank everything for AP; the operating point is `op`
-            print(row(f"{name} {trained.config.arch}", *measure(lambda ep, d=det: d, episodes, op)))
-        tm = trained.extra.get("metrics", {})
-        if "train_seconds" in tm:
-            print(f"training: {tm['train_seconds']:.0f} s on {tm.get('train_images')} images "
-                  f"({trained.extra.get('train', {}).get('epochs')} epochs)")  # fmt: skip
+    print(format_table(rows))
+    if a.box_source:
+        print("\n| detector | found | track agreement |\n|---|---|---|")
+        for spec in specs[1:]:
+            s = box_source_stats(spec, eps)
+            print(f"| {spec} | {s['found']:.3f} | {s['track_agreement']:.3f} |")
+    onnx = [r for r in rows if "ms_onnx" in r and np.isfinite(r["ms_onnx"])]
+    for r in onnx:
+        ratio = r["ms_eager"] / r["ms_onnx"]
+        print(
+            f"{r['detector']}: ONNX Runtime {r['ms_onnx']:.1f} ms vs eager {r['ms_eager']:.1f} ms"
+            f" ({ratio:.1f}x) per frame, {a.threads} threads"
+        )
+    load1 = os.getloadavg()
+    print(
+        f"load average (1 min) {load0[0]:.1f} before, {load1[0]:.1f} after, on {os.cpu_count()} cores"
+    )
     return 0
 
 

@@ -1,4 +1,5 @@
-"""``sanet detector train|evaluate``: train an expert detector, or measure one on a data set."""
+"""``sanet detector train|student|evaluate``: train an expert detector (on label boxes, or as
+the student of a teacher's boxes), or measure detectors on a data set in one table."""
 
 from __future__ import annotations
 
@@ -8,18 +9,20 @@ import json
 from sanet.cli.common import int_at_least, number_in, out_dir, positive_number
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    sub = p.add_subparsers(dest="detector_command", metavar="ACTION", required=True)
-    t = sub.add_parser("train", help="train a detector from scratch on a data set's label boxes")
+def _training_arguments(t: argparse.ArgumentParser) -> None:
     t.add_argument(
-        "data",
-        nargs="+",
-        help="data set directories (as written by sanet generate), trained on together",
+        "data", nargs="+", help="data set directories (as written by sanet generate), used together"
     )
     t.add_argument("--out", type=out_dir, required=True, help="checkpoint folder to write")
     t.add_argument("--model", choices=["centernet", "ssdlite", "fcos"], default="centernet")
     t.add_argument("--in-chans", type=int, choices=[3, 4], default=3, help="3: RGB, 4: RGB-D")
     t.add_argument("--out-stride", type=int, choices=[4, 8], default=4, help="CenterNet's stride")
+    t.add_argument(
+        "--score-threshold",
+        type=number_in(0.0, 1.0),
+        default=None,
+        help="operating threshold (default 0.3 for centernet, 0.5 for ssdlite and fcos)",
+    )
     t.add_argument(
         "--precision",
         choices=["auto", "bf16", "fp32"],
@@ -30,12 +33,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--max-images", type=int_at_least(1), default=160, help="training frames in all")
     t.add_argument("--batch-size", type=int_at_least(1), default=8)
     t.add_argument("--lr", type=positive_number, default=2e-3)
-    t.add_argument(
-        "--val-fraction",
-        type=number_in(0.0, 1.0, hi_open=True),
-        default=0.25,
-        help="episodes held out",
-    )
     t.add_argument("--seed", type=int_at_least(0), default=0)
     t.add_argument(
         "--threads",
@@ -44,6 +41,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="torch threads (0: torch default; 1 is much faster on a busy CPU)",
     )
     t.add_argument("--onnx", action="store_true", help="also export OUT/model.onnx")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="detector_command", metavar="ACTION", required=True)
+    t = sub.add_parser("train", help="train a detector from scratch on data sets' label boxes")
+    _training_arguments(t)
+    t.add_argument(
+        "--val-fraction",
+        type=number_in(0.0, 1.0, hi_open=True),
+        default=0.25,
+        help="episodes held out",
+    )
+    s = sub.add_parser(
+        "student",
+        help="label recordings with a teacher (MOG2 + tracking [+ a few true labels]), "
+        "train a detector on its boxes",
+    )
+    _training_arguments(s)
+    s.add_argument(
+        "--true-labels",
+        type=int_at_least(0),
+        default=0,
+        help="frames labelled by hand (true boxes)",
+    )
+    s.add_argument(
+        "--max-top",
+        type=positive_number,
+        default=1.0,
+        help="metres above the floor a robot's top may reach (people are taller)",
+    )
+    s.add_argument("--no-height-check", action="store_true", help="keep tall movers too")
     e = sub.add_parser(
         "evaluate",
         help="AP50 (overall, per robot size), recall, false positives on people, ms/frame",
@@ -63,9 +91,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="data sets of the human/boxes scenarios: false positives per frame on them",
     )
     e.add_argument(
-        "--episodes", choices=["auto", "all", "heldout"], default="auto",
+        "--episodes",
+        choices=["auto", "all", "heldout"],
+        default="auto",
         help="auto: the checkpoint's held-out episodes if it was trained on DATA, else all",
-    )  # fmt: skip
+    )
     e.add_argument("--min-visible", type=number_in(0.0, 1.0), default=0.25)
     e.add_argument("--threads", type=int_at_least(1), default=2, help="torch and ORT threads")
     e.add_argument("--timing-frames", type=int_at_least(1), default=60)
@@ -76,19 +106,45 @@ def run(a: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(a.threads or torch.get_num_threads())
-    return _train(a) if a.detector_command == "train" else _evaluate(a)
+    if a.detector_command == "evaluate":
+        return _evaluate(a)
+    return _train(a)
+
+
+def _configs(a: argparse.Namespace):
+    from sanet.detection.train import DetectorTrainConfig
+    from sanet.detection.trained import TrainedDetectorConfig
+
+    threshold = a.score_threshold
+    if threshold is None:
+        threshold = 0.3 if a.model == "centernet" else 0.5
+    det_cfg = TrainedDetectorConfig(
+        arch=a.model, in_chans=a.in_chans, out_stride=a.out_stride, score_threshold=threshold
+    )
+    cfg = DetectorTrainConfig(
+        epochs=a.epochs,
+        batch_size=a.batch_size,
+        lr=a.lr,
+        max_images=a.max_images,
+        val_fraction=getattr(a, "val_fraction", 0.0),
+        seed=a.seed,
+        precision=a.precision,
+    )
+    return det_cfg, cfg
 
 
 def _train(a: argparse.Namespace) -> int:
-    from sanet.detection.train import DetectorTrainConfig, train_detector
-    from sanet.detection.trained import TrainedDetectorConfig
+    det_cfg, cfg = _configs(a)
+    if a.detector_command == "student":
+        from sanet.detection.pseudo import TeacherConfig, train_student
 
-    det_cfg = TrainedDetectorConfig(arch=a.model, in_chans=a.in_chans, out_stride=a.out_stride)
-    cfg = DetectorTrainConfig(
-        epochs=a.epochs, batch_size=a.batch_size, lr=a.lr, max_images=a.max_images,
-        val_fraction=a.val_fraction, seed=a.seed, precision=a.precision,
-    )  # fmt: skip
-    detector, metrics = train_detector(a.data, det_cfg, cfg, a.out)
+        tc = TeacherConfig(max_top_m=None if a.no_height_check else a.max_top)
+        detector, metrics = train_student(a.data, det_cfg, cfg, a.true_labels, a.out, tc)
+        print("teacher: " + _format(metrics["teacher"]))
+    else:
+        from sanet.detection.train import train_detector
+
+        detector, metrics = train_detector(a.data, det_cfg, cfg, a.out)
     if a.onnx:
         from sanet.detection.export import export_onnx
 

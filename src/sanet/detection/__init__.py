@@ -5,13 +5,20 @@ Modules (import what you need; nothing heavy is imported here):
 * :mod:`~sanet.detection.base` — :class:`Detection`, the :class:`Detector` protocol
   (``detect(rgb, depth)``, ``reset(background)``), box IoU, the ground-truth replay.
 * :mod:`~sanet.detection.mog2` — background subtraction for the static observer.
-* :mod:`~sanet.detection.trained` / :mod:`~sanet.detection.train` — SSDlite (or FCOS)
-  trained from scratch on label boxes; checkpoints as safetensors + config.json.
+* :mod:`~sanet.detection.centernet` — the stride-4 centre-heatmap detector for small,
+  far robots (the default trained detector).
+* :mod:`~sanet.detection.trained` / :mod:`~sanet.detection.train` — CenterNet, SSDlite or
+  FCOS trained from scratch on label boxes (or pseudo-labels); checkpoints as
+  safetensors + config.json.
+* :mod:`~sanet.detection.pseudo` — teacher-student from few labels: MOG2 + tracking (+ a
+  few-label verifier) labels recordings, a student trains on its boxes.
 * :mod:`~sanet.detection.export` — ONNX export and an ONNX Runtime detector.
 * :mod:`~sanet.detection.tracking` — Hungarian IoU tracking with constant velocity.
 * :mod:`~sanet.detection.source` — box sources for the sample cache, and per-expert
   SA-Net inputs for inference (:func:`expert_inputs`, :class:`ExpertStream`).
-* :mod:`~sanet.detection.metrics` — AP50, mean IoU, ms/frame on recordings.
+* :mod:`~sanet.detection.metrics` — AP50 (per robot size too), mean IoU, false
+  positives per frame (on people too), ms/frame on recordings.
+* :mod:`~sanet.detection.report` — the one table of ``sanet detector evaluate``.
 * :mod:`~sanet.detection.crop` — the buffered crop and masking (paper 3.4, 3.5).
 
 Typical use::

@@ -1,24 +1,26 @@
-"""A learned expert detector: a torchvision detection network trained from scratch.
+"""A learned expert detector: a detection network trained from scratch.
 
 No pretrained weights can be downloaded here, so every network is built with
 ``weights=None, weights_backbone=None`` and trained on the data set's own label boxes
-(one class, "expert"). Two architectures are offered, chosen by measurement (see
-``benchmarks/bench_detection.py`` and the issue note):
+(one class, "expert"). Three architectures are offered, chosen by measurement (see
+``benchmarks/bench_detection.py`` and docs/results.md, "Detection"):
 
+* ``centernet`` (the default) — a centre heatmap at stride 4 on a small residual
+  backbone (:mod:`sanet.detection.centernet`), for the far patrollers a stride-16 map
+  misses.
 * ``ssdlite`` — SSDlite with a MobileNetV3-Large backbone (reduced tail), as
   torchvision's SSDlite320 but run at the frames' own size (320 x 240 is not stretched
-  to 320 x 320, which saves a quarter of the work): fast on a CPU.
+  to 320 x 320, which saves a quarter of the work).
 * ``fcos`` — FCOS (anchor-free) over a MobileNetV3-Large FPN at strides 8-64 with a
-  2-conv head, at the input's own resolution: the alternative that was compared.
+  2-conv head, at the input's own resolution.
 
-Measured on a generated patrol set (12 epochs on 160 frames of 6 episodes, held-out
-AP50 on 2 other episodes): SSDlite RGB 0.64 (IoU 0.79, 393 s to train, 41 ms/frame eager,
-12 ms ONNX Runtime); SSDlite RGB-D 0.55; SSDlite with small anchors (0.07-0.6) 0.43;
-FCOS 0.01 (its box regression had not converged in the same budget). SSDlite misses
-patrollers under ~45 px tall (its finest feature map has stride 16); MOG2 does far
-better on a static observer (0.99), so the trained detector is the choice only where
-other things move (people) or there is no stored background.
-
+Measured on the lab-hallway patrol sets of issue 17 (trained on 1,200 frames of 30
+episodes: typical, human and boxes scenarios; held-out test: 8 new episodes, 320 frames;
+the same ~4-8 min of one CPU core each): CenterNet stride 4 RGB AP50 0.995 (0.999 for
+robots under 30 px tall), stride 8 0.992 (0.994), stride 4 RGB-D 0.989 (0.964), SSDlite
+RGB 0.930 (0.880, recall 0.53 at its operating point). Earlier, on a smaller set
+(160 frames of 6 episodes), SSDlite reached 0.64 and FCOS 0.01 (its box regression had
+not converged in the same budget).
 ``in_chans = 3`` feeds RGB (the paper's YOLO detector used RGB only); ``in_chans = 4``
 adds depth as a fourth channel (metres / ``max_depth``), replacing the first
 convolution, which is free when training from scratch.
