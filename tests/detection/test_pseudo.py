@@ -34,7 +34,8 @@ class Fixed:
 
 def test_mog2_boxes_are_kept_only_where_the_detector_agrees():
     robot, person, merged = (10, 10, 30, 40), (50, 0, 70, 80), (100, 10, 160, 40)
-    mog2 = Fixed([Detection(*robot, 0.9), Detection(*person, 0.9), Detection(*merged, 0.8)])
+    touching = (300, 0, 360, 80)  # a person's blob touching a robot's
+    mog2 = Fixed([Detection(*b, 0.9) for b in (robot, person, merged, touching)])
     verifier = Fixed(
         [
             Detection(11, 10, 31, 41, 0.8),  # agrees with the robot's blob
@@ -43,6 +44,7 @@ def test_mog2_boxes_are_kept_only_where_the_detector_agrees():
             Detection(131, 10, 160, 40, 0.6),  # ... split by the verifier
             Detection(200, 50, 220, 80, 0.95),  # sure, and MOG2 missed it (stopped, camouflaged)
             Detection(250, 50, 270, 80, 0.5),  # not sure enough to add
+            Detection(300, 40, 320, 80, 0.7),  # the robot in the person's blob: its own box
         ]
     )
     det = VerifiedMOG2(verifier, TeacherConfig(), mog2)
@@ -54,6 +56,7 @@ def test_mog2_boxes_are_kept_only_where_the_detector_agrees():
         (100, 10, 128, 40),
         (131, 10, 160, 40),
         (200, 50, 220, 80),
+        (300, 40, 320, 80),
     ]
     assert got[0].score == 0.8  # MOG2's box, the verifier's confidence
 

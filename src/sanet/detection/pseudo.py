@@ -54,6 +54,9 @@ class TeacherConfig:
             overlaps it (IoU >= ``verify_iou``, or lies inside it).
         add_score: verifier detections no MOG2 box explains are added from this score.
         split_cover: a verifier box lies inside a MOG2 box when this share of it does.
+        same_iou: from this IoU on, the verifier's box and MOG2's are the same robot and
+            MOG2's box is kept; below it (MOG2's blob holds more, e.g. a person touching
+            the robot) the verifier's box is.
     """
 
     min_track_hits: int = 3
@@ -62,6 +65,7 @@ class TeacherConfig:
     verify_iou: float = 0.3
     add_score: float = 0.7
     split_cover: float = 0.7
+    same_iou: float = 0.5
     mog2: MOG2Config = field(default_factory=MOG2Config)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
@@ -70,7 +74,7 @@ class TeacherConfig:
             raise ValueError(f"min_track_hits must be >= 1, got {self.min_track_hits}")
         if self.max_top_m is not None and self.max_top_m <= 0:
             raise ValueError(f"max_top_m must be positive or None, got {self.max_top_m}")
-        for k in ("verify_score", "verify_iou", "add_score", "split_cover"):
+        for k in ("verify_score", "verify_iou", "add_score", "split_cover", "same_iou"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise ValueError(f"{k} must be in [0, 1], got {getattr(self, k)}")
 
@@ -81,9 +85,10 @@ class TeacherConfig:
 class VerifiedMOG2:
     """MOG2's boxes that a trained detector agrees are experts (people and noise dropped).
 
-    The box is MOG2's (tight on a static camera), the score the verifier's. Verifier
-    detections at ``add_score`` or more that no kept box overlaps are added; a MOG2 box
-    holding two or more verifier boxes is replaced by them.
+    The box is MOG2's (tight on a static camera) where the two agree on the extent, else
+    the verifier's; the score is the verifier's. Verifier detections at ``add_score`` or
+    more that no kept box overlaps are added; a MOG2 box holding two or more verifier
+    boxes is replaced by them.
     """
 
     def __init__(
@@ -115,7 +120,11 @@ class VerifiedMOG2:
             if len(within) >= 2:  # a merged blob: the verifier's boxes split it
                 out += [dets[j] for j in within]
             elif len(agree):
-                out.append(Detection(p.x1, p.y1, p.x2, p.y2, max(dets[j].score for j in agree)))
+                best = max(agree, key=lambda j: dets[j].score)
+                if iou[i, best] >= c.same_iou:  # they agree on the extent: MOG2's tight box
+                    out.append(Detection(p.x1, p.y1, p.x2, p.y2, dets[best].score))
+                else:  # the blob holds more than the robot (a person touching it, a shadow)
+                    out.append(dets[best])
         kept = as_boxes(out)
         for d in dets:
             if d.score >= c.add_score and not (box_iou(as_boxes([d]), kept) >= c.verify_iou).any():
