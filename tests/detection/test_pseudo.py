@@ -9,6 +9,7 @@ from sanet.detection.mog2 import MOG2Config
 from sanet.detection.pseudo import (
     TeacherConfig,
     VerifiedMOG2,
+    label_pool,
     pseudo_label,
     pseudo_label_quality,
     top_height,
@@ -100,20 +101,28 @@ def test_mog2_teacher_labels_the_synthetic_robots(synthetic_dataset):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("true_labels", [0, 4])
-def test_student_trains_on_the_teachers_boxes(synthetic_dataset, tmp_path, true_labels):
+@pytest.mark.parametrize(("true_labels", "teacher"), [(0, "mog2"), (4, "verified")])
+def test_student_trains_on_the_teachers_boxes(synthetic_dataset, tmp_path, true_labels, teacher):
     cfg = TrainedDetectorConfig(arch="centernet", widths=(8, 8, 16, 16, 16), head_channels=8)
     train = DetectorTrainConfig(epochs=2, batch_size=4, max_images=16, seed=0)
     tc = TeacherConfig(max_top_m=None, mog2=MOG2Config(min_area=20))
-    vcfg = DetectorTrainConfig(epochs=2, batch_size=2, seed=0)
     out = tmp_path / "student"
     _, metrics = train_student(
-        [synthetic_dataset], cfg, train, true_labels, out, tc, vcfg, log=lambda *_: None
+        [synthetic_dataset], cfg, train, true_labels, out, tc, teacher, lambda *_: None, 8
     )
-    assert metrics["teacher"]["ap50"] > 0.5 and metrics["train_images"] == 16
-    teacher = json.loads((out / "config.json").read_text())["extra"]["teacher"]
-    assert teacher["true_labels"] == true_labels == len(teacher["labelled_frames"])
-    assert teacher["kind"] == ("mog2+verifier" if true_labels else "mog2")
+    assert metrics["train_images"] == 16
+    if teacher == "mog2":  # a verifier from 8 image steps is untrained: it may reject all
+        assert metrics["teacher"]["ap50"] > 0.9
+    info = json.loads((out / "config.json").read_text())["extra"]["teacher"]
+    assert info["true_labels"] == true_labels == len(info["labelled_frames"])
+    assert info["kind"] == teacher and ("verifier" in info) == (teacher == "verified")
+
+
+def test_label_pool_refuses_a_verified_teacher_without_labels(synthetic_dataset):
+    with pytest.raises(ValueError, match="needs true labels"):
+        label_pool([synthetic_dataset], 0, "verified")
+    with pytest.raises(ValueError, match="teacher must be"):
+        label_pool([synthetic_dataset], 0, "oracle")
 
 
 def test_teacher_config_is_validated():

@@ -72,6 +72,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="metres above the floor a robot's top may reach (people are taller)",
     )
     s.add_argument("--no-height-check", action="store_true", help="keep tall movers too")
+    s.add_argument(
+        "--teacher",
+        choices=["mog2", "verified"],
+        default="mog2",
+        help="mog2: MOG2 + tracking + height check; verified: MOG2 boxes a detector trained "
+        "on the true labels agrees with",
+    )
     e = sub.add_parser(
         "evaluate",
         help="AP50 (overall, per robot size), recall, false positives on people, ms/frame",
@@ -139,7 +146,7 @@ def _train(a: argparse.Namespace) -> int:
         from sanet.detection.pseudo import TeacherConfig, train_student
 
         tc = TeacherConfig(max_top_m=None if a.no_height_check else a.max_top)
-        detector, metrics = train_student(a.data, det_cfg, cfg, a.true_labels, a.out, tc)
+        detector, metrics = train_student(a.data, det_cfg, cfg, a.true_labels, a.out, tc, a.teacher)
         print("teacher: " + _format(metrics["teacher"]))
     else:
         from sanet.detection.train import train_detector

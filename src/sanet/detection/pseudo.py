@@ -10,14 +10,18 @@ observer offers:
   tracking`; flicker and noise do not persist), and, with the camera's calibration
   (:class:`~sanet.data.format.CameraInfo`), the top of the box must lie below
   ``max_top_m`` metres above the floor (a TurtleBot is about 0.5 m tall, a person 1.7 m).
-* **Teacher, N labels**: the same MOG2 boxes, each kept only if a detector trained on
-  the N labelled frames agrees it is a robot (:class:`VerifiedMOG2`, which is also a
-  detector of its own: ``mog2+DIR`` as a box source). Boxes the verifier is sure of
-  and MOG2 missed are added, and a MOG2 blob holding two of the verifier's robots (two
-  patrollers whose silhouettes touch) is split into them.
 * **Student**: trained from scratch (:func:`~sanet.detection.train.train_detector`) on
-  every frame of the unlabelled recordings, taught the teacher's boxes, and the true
-  boxes on the N labelled frames.
+  every frame of the recordings, taught the teacher's boxes, and the true boxes on the
+  N hand-labelled frames.
+* **Verified teacher** (``teacher="verified"``, the paper's idea of a teacher trained on
+  the hand labels): the same MOG2 boxes, each kept only if a detector trained on the N
+  labelled frames agrees it is a robot (:class:`VerifiedMOG2`, which is also a detector
+  of its own: ``mog2+DIR`` as a box source, where DIR is a fully trained detector).
+  Boxes the verifier is sure of and MOG2 missed are added, and a MOG2 blob holding two
+  of the verifier's robots (two patrollers whose silhouettes touch) is split into them.
+  Measured, a verifier trained from scratch on 10 frames is too weak: it rejected half
+  the robots (the teacher's recall on the pool fell from 0.95 to 0.44), so the default
+  teacher needs no labels and the labels go to the student.
 
 Which frames are "labelled" is :func:`~sanet.detection.train.pick_frames`' seeded draw
 (mostly frames that show a robot, as a person labelling would choose). In simulation
@@ -181,6 +185,74 @@ def pseudo_label_quality(
     return out
 
 
+TEACHERS = ("mog2", "verified")
+
+
+@dataclass
+class PoolLabels:
+    """A teacher's boxes on a pool of recordings, and the frames labelled by hand."""
+
+    episodes: list[Episode]
+    labels: list[list[list[Detection]]]  # per episode, per frame
+    labelled: set[tuple[Path, int]]  # (episode folder, frame) with true boxes
+    quality: dict[str, float]  # the teacher's boxes against the true boxes
+    info: dict[str, Any]
+
+
+def label_pool(
+    pool: Sequence[str | os.PathLike],
+    true_labels: int,
+    teacher: str = "mog2",
+    teacher_config: TeacherConfig | None = None,
+    det_cfg=None,
+    cfg=None,
+    log=print,
+    verifier_image_steps: int = 1500,
+) -> PoolLabels:
+    """Draw ``true_labels`` frames to label by hand and let a teacher label the whole pool.
+
+    ``teacher``: ``"mog2"`` (MOG2 + tracking + the height check; the hand labels are
+    for the student only) or ``"verified"`` (the same MOG2 boxes kept only where a
+    detector trained on the hand-labelled frames agrees, :class:`VerifiedMOG2`; ``det_cfg``
+    and ``cfg``, a :class:`~sanet.detection.train.DetectorTrainConfig` whose epochs are
+    raised to ``verifier_image_steps`` frames seen, train it).
+    """
+    from sanet.detection.train import (
+        DetectorTrainConfig,
+        gt_labels,
+        load_episodes,
+        pick_frames,
+        train_detector,
+    )
+
+    if teacher not in TEACHERS:
+        raise ValueError(f"teacher must be one of {TEACHERS}, got {teacher!r}")
+    if teacher == "verified" and true_labels < 1:
+        raise ValueError("the verified teacher needs true labels to train its verifier (N >= 1)")
+    tc = teacher_config or TeacherConfig()
+    cfg = cfg or DetectorTrainConfig()
+    episodes = load_episodes(pool)
+    labelled: set[tuple[Path, int]] = set()
+    if true_labels > 0:
+        picks = pick_frames(episodes, cfg, gt_labels(cfg.min_visible), n=true_labels)
+        labelled = {(episodes[e].path.resolve(), t) for e, t in picks}
+    info: dict[str, Any] = {"kind": teacher, "true_labels": true_labels, "config": tc.to_dict()}
+    labeller: Detector = BackgroundSubtractionDetector(tc.mog2)
+    if teacher == "verified":
+        epochs = max(cfg.epochs, -(-verifier_image_steps // true_labels))
+        vcfg = replace(cfg, epochs=epochs, val_fraction=0.0, max_images=true_labels)
+        log(f"verifier: {len(labelled)} labelled frames, {epochs} epochs")
+        verifier, vm = train_detector(pool, det_cfg, vcfg, None, log, frames=sorted(labelled))
+        labeller = VerifiedMOG2(verifier, tc)
+        info["verifier"] = {"train_seconds": vm["train_seconds"], "epochs": epochs}
+    labels = [pseudo_label(ep, labeller, tc) for ep in episodes]
+    quality = pseudo_label_quality(episodes, labels, cfg.min_visible)
+    log(f"teacher {teacher} on the pool: " + ", ".join(f"{k} {v:.3f}" for k, v in quality.items()))
+    info["labelled_frames"] = [[str(p), t] for p, t in sorted(labelled)]
+    info["quality"] = quality
+    return PoolLabels(episodes, labels, labelled, quality, info)
+
+
 def train_student(
     pool: Sequence[str | os.PathLike],
     det_cfg,
@@ -188,58 +260,34 @@ def train_student(
     true_labels: int,
     out: str | os.PathLike | None = None,
     teacher_config: TeacherConfig | None = None,
-    verifier_cfg=None,
+    teacher: str = "mog2",
     log=print,
+    verifier_image_steps: int = 1500,
 ):
-    """Label the recordings of ``pool`` with a teacher and train a student on its boxes.
-
-    With ``true_labels = N > 0``, N frames of the pool are "hand-labelled" (their true
-    boxes): a verifier detector is trained on those alone (``verifier_cfg``, a
-    :class:`~sanet.detection.train.DetectorTrainConfig`; default: ``cfg`` with enough
-    epochs for ~1,500 steps of an image), the teacher is :class:`VerifiedMOG2`, and the
-    student is taught the true boxes on those frames. Returns ``(student, metrics)``;
-    the metrics include the teacher's quality on the pool against the true boxes.
+    """Label the recordings of ``pool`` with a teacher (:func:`label_pool`) and train a
+    student on every frame of them: the true boxes on the ``true_labels`` hand-labelled
+    frames, the teacher's elsewhere. ``cfg`` is a
+    :class:`~sanet.detection.train.DetectorTrainConfig` (its ``val_fraction`` is set to
+    0: the pool is all training data). Returns ``(student, metrics)``; the metrics
+    include the teacher's quality on the pool against the true boxes (``"teacher"``).
     """
-    from sanet.detection.train import gt_labels, load_episodes, pick_frames, train_detector
+    from sanet.detection.train import gt_labels, train_detector
 
-    tc = teacher_config or TeacherConfig()
     cfg = replace(cfg, val_fraction=0.0)
-    episodes = load_episodes(pool)
+    got = label_pool(
+        pool, true_labels, teacher, teacher_config, det_cfg, cfg, log, verifier_image_steps
+    )
     gt = gt_labels(cfg.min_visible)
-    labelled: set[tuple[Path, int]] = set()
-    teacher: Detector = BackgroundSubtractionDetector(tc.mog2)
-    verifier_info: dict[str, Any] = {}
-    if true_labels > 0:
-        picks = pick_frames(episodes, cfg, gt, n=true_labels)
-        labelled = {(episodes[e].path.resolve(), t) for e, t in picks}
-        vcfg = verifier_cfg or replace(cfg, epochs=max(1, -(-1500 // true_labels)))
-        log(f"verifier: {len(labelled)} labelled frames, {vcfg.epochs} epochs")
-        vcfg = replace(vcfg, val_fraction=0.0, max_images=true_labels)
-        verifier, vm = train_detector(pool, det_cfg, vcfg, None, log, frames=sorted(labelled))
-        teacher = VerifiedMOG2(verifier, tc)
-        verifier_info = {"train_seconds": vm["train_seconds"], "epochs": vcfg.epochs}
-    labels = [pseudo_label(ep, teacher, tc) for ep in episodes]
-    quality = pseudo_label_quality(episodes, labels, cfg.min_visible)
-    log("teacher on the pool: " + ", ".join(f"{k} {v:.3f}" for k, v in quality.items()))
     boxes = {
         ep.path.resolve(): [as_boxes(d).astype(np.float32) for d in per]
-        for ep, per in zip(episodes, labels, strict=True)
+        for ep, per in zip(got.episodes, got.labels, strict=True)
     }
 
     def taught(ep: Episode, t: int) -> np.ndarray:
         key = ep.path.resolve()
-        return gt(ep, t) if (key, t) in labelled else boxes[key][t]
+        return gt(ep, t) if (key, t) in got.labelled else boxes[key][t]
 
-    extra = {
-        "teacher": {
-            "kind": "mog2+verifier" if true_labels else "mog2",
-            "true_labels": true_labels,
-            "labelled_frames": [[str(p), t] for p, t in sorted(labelled)],
-            "config": tc.to_dict(),
-            "quality": quality,
-            "verifier": verifier_info,
-        }
-    }
+    extra = {"teacher": got.info}
     student, metrics = train_detector(pool, det_cfg, cfg, out, log, labels=taught, extra=extra)
-    metrics["teacher"] = quality
+    metrics["teacher"] = got.quality
     return student, metrics
