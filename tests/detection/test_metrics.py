@@ -131,3 +131,24 @@ def test_distractor_boxes_find_what_moves_and_is_no_expert(tmp_path):
     w.finish(cam, [], {"frames": 1})
     ep = RecordingSet(tmp_path / "ds").episodes()[0]
     np.testing.assert_array_equal(distractor_boxes(ep, 0), [[40, 2, 50, 40]])
+
+
+def test_static_distractor_boxes_project_the_recorded_cells():
+    from types import SimpleNamespace
+
+    from sanet.data.format import CameraInfo
+    from sanet.detection.metrics import static_distractor_boxes
+    from sanet.tasks import PATROL
+
+    cx, cy = PATROL.cell_center((6, 2))
+    # 0.75 m above the floor, 2 m before the cell's centre, looking along world +x
+    T = np.array([[0, 0, 1, cx - 2.0], [-1, 0, 0, cy], [0, -1, 0, 0.75], [0, 0, 0, 1]], float)
+    cam = CameraInfo(320, 240, 200.0, 200.0, 160, 120, T.tolist(), [0, 0])
+    boxes = [{"cell": [6, 2], "size": [0.2, 0.2, 0.3]}, {"cell": [0, 2], "size": [0.2, 0.2, 0.3]}]
+    ep = SimpleNamespace(camera=cam, info={"boxes": boxes})
+    (region,) = static_distractor_boxes(ep, PATROL)  # the second box is behind the camera
+    x1, y1, x2, y2 = region
+    assert (x1 + x2) / 2 == pytest.approx(160)  # centred: the cell is on the optical axis
+    assert y2 == pytest.approx(120 + 200 * 0.75 / (2.0 - 0.25))  # the floor at the near edge
+    assert y1 == pytest.approx(120 + 200 * (0.75 - 0.3) / (2.0 + 0.25))  # its top, far edge
+    assert static_distractor_boxes(SimpleNamespace(camera=cam, info={}), PATROL).shape == (0, 4)

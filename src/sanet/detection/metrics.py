@@ -17,7 +17,8 @@
 * **False positives per frame** at the operating point: detections that match no
   expert (ignored experts included). With the recording's stored instance masks and
   background, :func:`distractor_boxes` finds what else moves (a person walking by:
-  pixels whose depth leaves the background's and that are no expert's), and the false
+  pixels whose depth leaves the background's and that are no expert's), and
+  :func:`static_distractor_boxes` where the recorded distractor boxes stand; the false
   positives lying on those are counted apart (``fp_distractor_per_frame``).
 
 Detector time covers ``detect`` only (not PNG decoding).
@@ -207,6 +208,40 @@ def cover(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return iw * ih / area[:, None]
 
 
+def static_distractor_boxes(episode, task) -> np.ndarray:
+    """Pixel boxes ``(K, 4)`` surely holding the static distractors an episode records.
+
+    The patrol world's ``boxes`` scenario records each box's grid cell and size
+    (``episode.info["boxes"]``) but not its place inside the cell, so the region is the
+    projection of the cell's whole footprint up to the box's height, clipped to the image
+    (boxes partly behind the camera are left out).
+    """
+    cam = episode.camera
+    out = []
+    for b in episode.info.get("boxes", []) or []:
+        cell, size = b.get("cell"), b.get("size")
+        if cell is None or size is None or len(cell) != 2 or len(task.cell_size) != 2:
+            continue
+        cx, cy = task.cell_center(tuple(cell))
+        hx, hy = task.cell_size[0] / 2, task.cell_size[1] / 2
+        corners = np.array(
+            [
+                [cx + sx * hx, cy + sy * hy, z]
+                for sx in (-1, 1)
+                for sy in (-1, 1)
+                for z in (0, size[2])
+            ]
+        )
+        uv, depth = cam.project(corners)
+        if (depth <= 0.05).any():
+            continue
+        x1, y1 = np.clip(uv.min(axis=0), 0, [cam.width, cam.height])
+        x2, y2 = np.clip(uv.max(axis=0), 0, [cam.width, cam.height])
+        if x2 > x1 and y2 > y1:
+            out.append([x1, y1, x2, y2])
+    return np.array(out, float).reshape(-1, 4)
+
+
 def distractor_boxes(
     episode,
     t: int,
@@ -221,6 +256,7 @@ def distractor_boxes(
     ``max(depth_diff_mm, depth_diff_rel * depth)``; the experts' stored instance masks
     (grown by ``expert_margin`` px) are taken out, and what is left is grouped into
     connected parts of at least ``min_area`` px. Empty without a stored background.
+    Static distractors are part of the background: see :func:`static_distractor_boxes`.
     """
     bg = episode.background()
     if bg is None:
@@ -280,13 +316,16 @@ def evaluate_detector(
     min_visible: float = 0.25,
     use_background: bool = True,
     distractors: bool = False,
+    task=None,
 ) -> dict[str, float]:
     """AP50 (overall and per :data:`SIZE_BUCKETS`), mean IoU, precision, recall, false
     positives per frame and ms/frame of ``detector`` on ``episodes``.
 
     ``detector`` may also be a function ``episode -> Detector`` (e.g. the ground-truth
     replay, which is made per episode). ``distractors`` also counts the false positives
-    on people and other movers (:func:`distractor_boxes`; needs instance masks).
+    on people and other movers (:func:`distractor_boxes`; needs instance masks) and, with
+    the data set's ``task``, on the static boxes an episode records
+    (:func:`static_distractor_boxes`).
     """
     preds: list[tuple[np.ndarray, np.ndarray]] = []
     truths: list[FrameTruth] = []
@@ -300,7 +339,10 @@ def evaluate_detector(
         preds += [(as_boxes(d), np.array([x.score for x in d], float)) for d in dets]
         truths += episode_truth(ep, min_visible)
         if distractors:
-            regions += [distractor_boxes(ep, t) for t in range(ep.num_frames)]
+            static = static_distractor_boxes(ep, task) if task is not None else np.zeros((0, 4))
+            regions += [
+                np.concatenate([distractor_boxes(ep, t), static]) for t in range(ep.num_frames)
+            ]
     metrics = {"ap50": average_precision(preds, truths, 0.5)}
     for name, lo, hi in SIZE_BUCKETS:
         metrics[f"ap50_{name}"] = average_precision(preds, truths, 0.5, (lo, hi))

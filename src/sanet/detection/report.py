@@ -4,7 +4,8 @@ Per detector (a checkpoint folder, ``mog2``, ``mog2+DIR`` or ``gt``) on a test d
 AP50 overall and per size bucket (:data:`~sanet.detection.metrics.SIZE_BUCKETS`),
 precision and recall at the operating threshold, mean IoU; on each *distractor* data
 set (the ``human`` and ``boxes`` scenarios) the false positives per frame, in all and on
-the person (:func:`~sanet.detection.metrics.distractor_boxes`); and the milliseconds per
+the person or the boxes (:func:`~sanet.detection.metrics.distractor_boxes`,
+:func:`~sanet.detection.metrics.static_distractor_boxes`); and the milliseconds per
 320 x 240 frame of ``detect`` eager (PyTorch) and in ONNX Runtime, timed on the same
 decoded frames with the same number of threads (median over the frames: the machine is
 shared, and the median is what a frame usually costs).
@@ -120,8 +121,9 @@ def detector_row(
     row.update(evaluate_detector(det, eps, threshold, min_visible))
     row["episodes"] = len(eps)
     for extra_data in distractor_data:
-        d_eps = RecordingSet(extra_data).episodes()
-        m = evaluate_detector(det, d_eps, threshold, min_visible, distractors=True)
+        d_rs = RecordingSet(extra_data)
+        d_eps = d_rs.episodes()
+        m = evaluate_detector(det, d_eps, threshold, min_visible, True, True, d_rs.task)
         name = _scenario(d_eps, extra_data)
         row[f"fp_per_frame_{name}"] = m["fp_per_frame"]
         row[f"fp_distractor_per_frame_{name}"] = m["fp_distractor_per_frame"]
