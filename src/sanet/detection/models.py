@@ -1,24 +1,26 @@
-"""A learned expert detector: a torchvision detection network trained from scratch.
+"""A learned expert detector: a detection network trained from scratch.
 
 No pretrained weights can be downloaded here, so every network is built with
 ``weights=None, weights_backbone=None`` and trained on the data set's own label boxes
-(one class, "expert"). Two architectures are offered, chosen by measurement (see
-``benchmarks/bench_detection.py`` and the issue note):
+(one class, "expert"). Three architectures are offered, chosen by measurement (see
+``benchmarks/bench_detection.py`` and docs/results.md, "Detection"):
 
+* ``centernet`` (the default) — a centre heatmap at stride 4 on a small residual
+  backbone (:mod:`sanet.detection.centernet`), for the far patrollers a stride-16 map
+  misses.
 * ``ssdlite`` — SSDlite with a MobileNetV3-Large backbone (reduced tail), as
   torchvision's SSDlite320 but run at the frames' own size (320 x 240 is not stretched
-  to 320 x 320, which saves a quarter of the work): fast on a CPU.
+  to 320 x 320, which saves a quarter of the work).
 * ``fcos`` — FCOS (anchor-free) over a MobileNetV3-Large FPN at strides 8-64 with a
-  2-conv head, at the input's own resolution: the alternative that was compared.
+  2-conv head, at the input's own resolution.
 
-Measured on a generated patrol set (12 epochs on 160 frames of 6 episodes, held-out
-AP50 on 2 other episodes): SSDlite RGB 0.64 (IoU 0.79, 393 s to train, 41 ms/frame eager,
-12 ms ONNX Runtime); SSDlite RGB-D 0.55; SSDlite with small anchors (0.07-0.6) 0.43;
-FCOS 0.01 (its box regression had not converged in the same budget). SSDlite misses
-patrollers under ~45 px tall (its finest feature map has stride 16); MOG2 does far
-better on a static observer (0.99), so the trained detector is the choice only where
-other things move (people) or there is no stored background.
-
+Measured on the lab-hallway patrol sets of issue 17 (trained on 1,200 frames of 30
+episodes: typical, human and boxes scenarios; held-out test: 8 new episodes, 320 frames;
+the same ~4-8 min of one CPU core each): CenterNet stride 4 RGB AP50 0.995 (0.999 for
+robots under 30 px tall), stride 8 0.992 (0.994), stride 4 RGB-D 0.989 (0.964), SSDlite
+RGB 0.930 (0.880, recall 0.53 at its operating point). Earlier, on a smaller set
+(160 frames of 6 episodes), SSDlite reached 0.64 and FCOS 0.01 (its box regression had
+not converged in the same budget).
 ``in_chans = 3`` feeds RGB (the paper's YOLO detector used RGB only); ``in_chans = 4``
 adds depth as a fourth channel (metres / ``max_depth``), replacing the first
 convolution, which is free when training from scratch.
@@ -49,7 +51,7 @@ if TYPE_CHECKING:  # torch is imported where it is used: ONNX Runtime detection 
 WEIGHTS_NAME = "model.safetensors"
 CONFIG_NAME = "config.json"
 FORMAT_VERSION = 1
-ARCHITECTURES = ("ssdlite", "fcos")
+ARCHITECTURES = ("ssdlite", "fcos", "centernet")
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,9 @@ class TrainedDetectorConfig:
         anchor_scales: SSD's smallest and largest default box, as fractions of the image
             (torchvision's 0.2-0.95; 0.07-0.6, sized for the patrollers far down the
             hallway, measured worse: held-out AP50 0.43 against 0.59).
+        out_stride: CenterNet's output stride (4 or 8).
+        widths: CenterNet's backbone channels (stem and the four stages).
+        head_channels: width of CenterNet's top-down path and head.
     """
 
     arch: str = "ssdlite"
@@ -81,6 +86,9 @@ class TrainedDetectorConfig:
     width_mult: float = 1.0
     anchor_scales: tuple[float, float] = (0.2, 0.95)
     fpn_channels: int = 96
+    out_stride: int = 4
+    widths: tuple[int, ...] = (16, 32, 64, 96, 128)
+    head_channels: int = 48
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -100,6 +108,13 @@ class TrainedDetectorConfig:
             raise ValueError(f"width_mult must be in [0.1, 2], got {self.width_mult}")
         if self.max_depth <= 0 or self.max_detections < 1:
             raise ValueError("max_depth must be positive and max_detections >= 1")
+        if self.out_stride not in (4, 8):
+            raise ValueError(f"out_stride must be 4 or 8, got {self.out_stride}")
+        if len(self.widths) != 5 or min(self.widths) < 4 or self.head_channels < 8:
+            raise ValueError(
+                f"widths must be 5 channel counts >= 4 and head_channels >= 8, got "
+                f"{self.widths} / {self.head_channels}"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -108,8 +123,9 @@ class TrainedDetectorConfig:
     def from_dict(cls, d: dict[str, Any]) -> TrainedDetectorConfig:
         d = dict(d)
         d["image_size"] = tuple(d["image_size"])
-        if "anchor_scales" in d:
-            d["anchor_scales"] = tuple(d["anchor_scales"])
+        for k in ("anchor_scales", "widths"):
+            if k in d:
+                d[k] = tuple(d[k])
         return cls(**d)
 
 
@@ -243,7 +259,22 @@ def build_fcos(cfg: TrainedDetectorConfig) -> nn.Module:
     return _widen_input(model, cfg.in_chans)
 
 
-BUILDERS = {"ssdlite": build_ssdlite, "fcos": build_fcos}
+def build_centernet(cfg: TrainedDetectorConfig) -> nn.Module:
+    """The stride-4 (or 8) centre-heatmap detector of :mod:`sanet.detection.centernet`."""
+    from sanet.detection.centernet import CenterNet
+
+    return CenterNet(
+        cfg.in_chans,
+        cfg.widths,
+        cfg.head_channels,
+        cfg.out_stride,
+        score_thresh=0.01,
+        nms_thresh=cfg.nms_threshold,
+        detections_per_img=cfg.max_detections,
+    )
+
+
+BUILDERS = {"ssdlite": build_ssdlite, "fcos": build_fcos, "centernet": build_centernet}
 
 
 def build_model(cfg: TrainedDetectorConfig) -> nn.Module:
