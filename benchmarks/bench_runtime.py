@@ -4,7 +4,7 @@ Run: ``python benchmarks/bench_runtime.py [--quick]``. Frames come from patrol e
 generated here (``sanet generate``, 3 Hz, two patrollers). Each frame takes the ROS 2
 node's path: the colour (bgr8) and depth (16UC1) buffers a camera driver publishes are
 decoded by the node's conversion, then the real :class:`~sanet.runtime.stream.StreamRuntime`
-detects (MOG2 or a trained SSDlite), tracks, cuts crops and masks, runs SA-Net on all
+detects (MOG2 or a trained CenterNet/SSDlite), tracks, cuts crops and masks, runs SA-Net on all
 experts of the frame in one call, and the node's JSON message is made and written
 ("publish"). Per case it reports the per-frame latency (median, p95, p99) over the frames
 where an expert was recognised, ONNX Runtime and eager PyTorch measured in the same run
@@ -13,11 +13,11 @@ recorded folder adds instead, and the peak RSS of a ``sanet stream`` process.
 
 SA-Net is randomly initialised (seeded) at each size: its cost does not depend on its
 weights. The trained detector *is* trained (``--detector-epochs`` on the generated frames,
-operating point 0.1), since its box decoding and NMS depend on what it outputs. "1 expert" is the runtime with
+operating point lowered), since its box decoding and NMS depend on what it outputs. "1 expert" is the runtime with
 ``max_experts=1`` (the observed-robot count) on the same two-patroller frames.
 
 ``--quick`` (under 3 minutes) measures the headline case (1 expert, 320x240, MOG2, the
-``paper``-size network) and prints ``runtime: median_ms=N p99_ms=N rss_mb=N
+first ``--arch`` (sanet+, the default recogniser) at the first ``--sizes`` (``paper``)) and prints ``runtime: median_ms=N p99_ms=N rss_mb=N
 onnx_speedup=N`` as its last line (``onnx_speedup``: end to end).
 """
 
@@ -44,7 +44,9 @@ from sanet.runtime.stream import RuntimeConfig, StreamRuntime
 
 SIZES = {"paper": ((240, 320), (100, 150)), "quick": ((120, 160), (50, 75))}
 RESOLUTIONS = {"320x240": (320, 240), "640x480": (640, 480)}
-SSD_THRESHOLD = 0.1
+# a briefly trained net scores lower than a converged one: its operating point is lowered
+# so that it reports boxes as the converged detector would
+THRESHOLDS = {"centernet": 0.2, "ssdlite": 0.1}
 
 
 def sanet(*args: str) -> None:
@@ -83,35 +85,34 @@ def make_data(work: Path, res: str, frames: int) -> Path:
     return out
 
 
-def make_model(work: Path, size: str) -> Path:
+def make_model(work: Path, size: str, arch: str) -> Path:
     import torch
 
-    from sanet.model import SANet
+    from sanet.model.build import build_model
     from sanet.model.io import save_checkpoint
     from sanet.tasks import PATROL
     from sanet.training.config import RunConfig
 
-    out = work / f"sanet-{size}"
+    out = work / f"{arch.replace('+', '_plus')}-{size}"
     if not (out / "config.json").exists():
         frame, crop = SIZES[size]
-        run = RunConfig.make(frame_size=frame, crop_size=crop, seed=0, arch="paper")
+        run = RunConfig.make(frame_size=frame, crop_size=crop, seed=0, arch=arch)
         torch.manual_seed(0)
-        save_checkpoint(out, SANet(PATROL, run.model).eval(), extra={"run": run.to_dict()})
+        model = build_model(PATROL, run.model).eval()
+        save_checkpoint(out, model, extra={"run": run.to_dict()})
     return out
 
 
-def make_detector(work: Path, data: Path, res: str, epochs: int) -> Path:
+def make_detector(work: Path, data: Path, res: str, epochs: int, arch: str) -> Path:
     from sanet.detection.fit import DetectorTrainConfig, train_detector
     from sanet.detection.models import TrainedDetectorConfig
 
-    out = work / f"ssdlite-{res}"
+    out = work / f"{arch}-{res}"
     if not (out / "config.json").exists():
         cfg = DetectorTrainConfig(epochs=epochs, max_images=80, val_fraction=0.0, seed=0)
-        # a briefly trained net scores lower than a converged one: its operating point is
-        # lowered so that it reports boxes as the converged detector would
-        det_cfg = TrainedDetectorConfig(score_threshold=SSD_THRESHOLD)
+        det_cfg = TrainedDetectorConfig(arch=arch, score_threshold=THRESHOLDS[arch])
         _, m = train_detector(data, det_cfg, cfg, out, log=lambda *_: None)
-        print(f"  trained ssdlite {res}: {epochs} epochs in {m['train_seconds']:.0f} s")
+        print(f"  trained {arch} {res}: {epochs} epochs in {m['train_seconds']:.0f} s")
     return out
 
 
@@ -197,10 +198,20 @@ def main() -> None:
         default=["paper", "quick"],
         help="SA-Net input sizes (--quick: the first)",
     )
+    ap.add_argument(
+        "--arch",
+        nargs="+",
+        choices=["sanet+", "paper"],
+        default=["sanet+", "paper"],
+        help="networks (sanet+: the default recogniser, calibrated; --quick: the first)",
+    )
     ap.add_argument("--threads", type=int, default=1, help="inference threads of both backends")
     ap.add_argument("--loops", type=int, default=3, help="passes over the episode per case")
     ap.add_argument("--frames", type=int, default=60, help="frames per generated episode")
     ap.add_argument("--detector-epochs", type=int, default=6)
+    ap.add_argument(
+        "--detector", choices=sorted(THRESHOLDS), default="centernet", help="trained detector"
+    )
     ap.add_argument("--work", help="keep generated data and models here (reused next time)")
     a = ap.parse_args()
     import torch
@@ -223,25 +234,27 @@ def main() -> None:
         data = make_data(work, res, frames)
         detectors = {"mog2": "mog2"}
         if not a.quick:
-            detectors["ssdlite"] = str(make_detector(work, data, res, a.detector_epochs))
-        for size, (det_name, det), n in itertools.product(
-            sizes, detectors.items(), [1] if a.quick else [1, 2]
+            path = make_detector(work, data, res, a.detector_epochs, a.detector)
+            detectors[a.detector] = str(path)
+        archs = a.arch[:1] if a.quick else a.arch
+        for arch, size, (det_name, det), n in itertools.product(
+            archs, sizes, detectors.items(), [1] if a.quick else [1, 2]
         ):
-            model = make_model(work, size)
+            model = make_model(work, size, arch)
             cfg = dict(model=str(model), detector=det, threads=a.threads, max_experts=n)
             sink = work / "r.jsonl"
             both = {b: RuntimeConfig(**cfg, backend=b) for b in ("onnx", "eager")}
             m = measure(both, data, a.loops, sink)
             onnx, eager = m["onnx"], m["eager"]
-            rows.append((size, res, det_name, n, onnx, eager))
+            rows.append((f"{arch} {size}", res, det_name, n, onnx, eager))
             print(
-                f"  {size} {res} {det_name} {n} expert(s): onnx {onnx['median']:.1f} ms, "
+                f"  {arch} {size} {res} {det_name} {n} expert(s): onnx {onnx['median']:.1f} ms, "
                 f"eager {eager['median']:.1f} ms",
                 flush=True,
             )
     ep = str(work / "patrol-320x240" / "episodes" / "ep_00000")
     stream = [
-        str(make_model(work, sizes[0])),
+        str(make_model(work, sizes[0], a.arch[0])),
         ep,
         "--out",
         str(work / "s.jsonl"),
@@ -254,8 +267,8 @@ def main() -> None:
     rss = {"MOG2, ONNX Runtime": peak_rss_mb(stream)}
     if not a.quick:
         rss["MOG2, eager"] = peak_rss_mb([*stream, "--eager"])
-        det = ["--detector", str(work / "ssdlite-320x240")]
-        rss["SSDlite, ONNX Runtime"] = peak_rss_mb([*stream, *det])
+        det = ["--detector", str(work / f"{a.detector}-320x240")]
+        rss[f"{a.detector}, ONNX Runtime"] = peak_rss_mb([*stream, *det])
     print()
     print(
         "| SA-Net | frames | detector | experts | ONNX median / p95 / p99 ms | eager median / "
@@ -275,7 +288,7 @@ def main() -> None:
         + ", ".join(f"{r} {v:.1f} ms" for r, v in png.items())
     )
     print(
-        f"peak RSS of `sanet stream` ({sizes[0]} SA-Net, 320x240): "
+        f"peak RSS of `sanet stream` ({a.arch[0]} {sizes[0]}, 320x240): "
         + "; ".join(f"{k} {v:.0f} MB" for k, v in rss.items())
     )
     load1 = os.getloadavg()
