@@ -102,6 +102,34 @@ def synthetic_dataset(tmp_path_factory):
     return write_synthetic_dataset(tmp_path_factory.mktemp("synthetic") / "ds")
 
 
+@pytest.fixture(scope="session")
+def tiny_model(synthetic_dataset, tmp_path_factory):
+    """The default recogniser (sanet+) trained one epoch on the synthetic set at a tiny input
+    size by ``sanet train``, shared by the slow tests that only use a trained model."""
+    import sanet.cli.common as common
+    from sanet.cli.main import main
+
+    run = tmp_path_factory.mktemp("tiny_model") / "run"
+    argv = ["train", str(synthetic_dataset), "--out", str(run), "--size", "quick"]
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
+        assert main([*argv, "--epochs", "1", "--no-progress"]) == 0
+    return run / "model"
+
+
+@pytest.fixture
+def lab_frames(synthetic_dataset, tmp_path):
+    """Episode 0 of the synthetic set as a lab records a folder of raw frames: ``rgb/``,
+    ``depth/`` and ``background/`` (the empty scene), no labels and no ``camera.json``."""
+    import shutil
+
+    ep = synthetic_dataset / "episodes" / "ep_00000"
+    folder = tmp_path / "frames"
+    for sub in ("rgb", "depth", "background"):
+        shutil.copytree(ep / sub, folder / sub)
+    return folder
+
+
 class DroppingDetector:
     """The ground-truth replay of an episode with chosen frames missing (every box, or
     expert 0's) and no track ids, for box sources and streams that must cope with misses."""

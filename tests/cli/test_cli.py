@@ -91,25 +91,16 @@ def test_bad_arguments_exit_nonzero(argv):
 
 
 @pytest.mark.slow
-def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, monkeypatch):
+def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tiny_model, lab_frames, capsys):
     import shutil
 
-    import sanet.cli.common as common
-
-    monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
-    run = tmp_path / "run"
-    train = ["train", str(synthetic_dataset), "--out", str(run)]
-    assert main([*train, "--size", "quick", "--epochs", "1", "--no-progress"]) == 0
-    ep = synthetic_dataset / "episodes" / "ep_00000"
-    folder = tmp_path / "frames"
-    for sub in ("rgb", "depth", "background"):  # the empty scene, as a lab would record it
-        shutil.copytree(ep / sub, folder / sub)
-    out = tmp_path / "p.jsonl"
+    model, folder = str(tiny_model), lab_frames
+    out = folder.parent / "p.jsonl"
     # the default (sanet+) model is calibrated: without the camera it refuses, naming the fix
-    assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 2
+    assert main(["predict", model, str(folder), "--out", str(out)]) == 2
     assert "camera.json or --calibration" in capsys.readouterr().err and not out.exists()
-    shutil.copy(ep / "camera.json", folder / "camera.json")
-    assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 0
+    shutil.copy(synthetic_dataset / "episodes" / "ep_00000" / "camera.json", folder)
+    assert main(["predict", model, str(folder), "--out", str(out)]) == 0
     rows = [json.loads(x) for x in out.read_text().splitlines()]
     assert {r["frame"] for r in rows} == set(range(14))  # every frame has a row
     assert all(not r["found"] for r in rows if r["frame"] < 2)  # no 3-frame sequence yet
@@ -118,14 +109,12 @@ def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tmp_path, capsys, 
         r["action"] in ("forward", "stop", "turn_left", "turn_right") for r in found
     )
     # every 2nd frame: rows keep the folder's frame numbers, the first two have no sequence
-    assert (
-        main(["predict", str(run / "model"), str(folder), "--out", str(out), "--every", "2"]) == 0
-    )
+    assert main(["predict", model, str(folder), "--out", str(out), "--every", "2"]) == 0
     rows = [json.loads(x) for x in out.read_text().splitlines()]
     assert {r["frame"] for r in rows} == set(range(0, 14, 2))
     assert all(not r["found"] for r in rows if r["frame"] < 4)
     (folder / "depth" / "000003.png").unlink()
-    assert main(["predict", str(run / "model"), str(folder), "--out", str(out)]) == 2
+    assert main(["predict", model, str(folder), "--out", str(out)]) == 2
     assert "same file names" in capsys.readouterr().err
 
 

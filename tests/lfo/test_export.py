@@ -241,36 +241,17 @@ def test_cli_exports_and_never_overwrites(synthetic_dataset, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_real_predict_outputs_export(synthetic_dataset, tmp_path, capsys, monkeypatch):
+def test_real_predict_outputs_export(synthetic_dataset, tiny_model, lab_frames, tmp_path, capsys):
     """sanet predict on a data set (CSV) and on a frame folder (JSONL, --every 2), then export."""
     import shutil
 
-    import sanet.cli.common as common
     from sanet.cli.main import main
 
-    monkeypatch.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))
-    run = tmp_path / "run"
-    assert (
-        main(
-            [
-                "train",
-                str(synthetic_dataset),
-                "--out",
-                str(run),
-                "--size",
-                "quick",
-                "--epochs",
-                "1",
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
     assert (
         main(
             [
                 "predict",
-                str(run / "model"),
+                str(tiny_model),
                 str(synthetic_dataset),
                 "--out",
                 str(tmp_path / "p.csv"),
@@ -296,13 +277,10 @@ def test_real_predict_outputs_export(synthetic_dataset, tmp_path, capsys, monkey
     data = np.load(tmp_path / "p.npz", allow_pickle=True)
     assert data["obs"].shape[1] == 3 and len(data["acts"]) > 0
     assert set(np.unique(data["acts"])) <= set(range(len(PATROL.actions)))
-    ep = synthetic_dataset / "episodes" / "ep_00000"
-    folder = tmp_path / "frames"
-    for sub in ("rgb", "depth", "background"):
-        shutil.copytree(ep / sub, folder / sub)
-    shutil.copy(ep / "camera.json", folder / "camera.json")  # the default model is calibrated
+    folder = lab_frames  # with its camera.json: the default model is calibrated
+    shutil.copy(synthetic_dataset / "episodes" / "ep_00000" / "camera.json", folder)
     out = tmp_path / "f.jsonl"
-    argv = ["predict", str(run / "model"), str(folder), "--out", str(out), "--every", "2"]
+    argv = ["predict", str(tiny_model), str(folder), "--out", str(out), "--every", "2"]
     assert main(argv) == 0
     capsys.readouterr()
     assert (
