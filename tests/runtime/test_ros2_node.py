@@ -202,9 +202,12 @@ def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, ep
     time.sleep(0.5)
     ros.stop()
     got = [r["msg"] for r in ros.results()]
-    # every third pair, none dropped (best-effort transport may lose the odd pair itself)
+    # every third pair, none dropped by the node. Best-effort keep-last-1 transport may lose
+    # the odd message itself while the node is busy (how many depends on the machine's load:
+    # 2-3 of 28 in the full suite on 2 cores), so the pair count is bounded as the results
+    # are (>= 9 results at a stride of 3 need >= 25 pairs); speed belongs in bench_runtime
     assert [m["frame"] for m in got] == list(range(0, 3 * len(got), 3)) and len(got) >= 9
-    assert got[-1]["dropped"] == 0 and got[-1]["pairs"] >= 26
+    assert got[-1]["dropped"] == 0 and got[-1]["pairs"] >= 25
     assert max(m["age_ms"] for m in got) < 500
     info = "/camera/color/camera_info: no message yet: running without calibration"
     assert info in ros.log("node") and sum(m["found"] for m in got) >= 7  # and it ran on
