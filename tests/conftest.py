@@ -103,13 +103,13 @@ def synthetic_dataset(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def tiny_model(synthetic_dataset, tmp_path_factory):
+def trained_tiny_model(synthetic_dataset, tmp_path_factory):
     """The default recogniser (sanet+) trained one epoch on the synthetic set at a tiny input
     size by ``sanet train``, shared by the slow tests that only use a trained model."""
     import sanet.cli.common as common
     from sanet.cli.main import main
 
-    run = tmp_path_factory.mktemp("tiny_model") / "run"
+    run = tmp_path_factory.mktemp("trained_tiny_model") / "run"
     argv = ["train", str(synthetic_dataset), "--out", str(run), "--size", "quick"]
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(common.SIZES, "quick", ((48, 64), (30, 45)))

@@ -91,10 +91,12 @@ def test_bad_arguments_exit_nonzero(argv):
 
 
 @pytest.mark.slow
-def test_predict_on_a_folder_of_raw_frames(synthetic_dataset, tiny_model, lab_frames, capsys):
+def test_predict_on_a_folder_of_raw_frames(
+    synthetic_dataset, trained_tiny_model, lab_frames, capsys
+):
     import shutil
 
-    model, folder = str(tiny_model), lab_frames
+    model, folder = str(trained_tiny_model), lab_frames
     out = folder.parent / "p.jsonl"
     # the default (sanet+) model is calibrated: without the camera it refuses, naming the fix
     assert main(["predict", model, str(folder), "--out", str(out)]) == 2

@@ -241,7 +241,9 @@ def test_cli_exports_and_never_overwrites(synthetic_dataset, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_real_predict_outputs_export(synthetic_dataset, tiny_model, lab_frames, tmp_path, capsys):
+def test_real_predict_outputs_export(
+    synthetic_dataset, trained_tiny_model, lab_frames, tmp_path, capsys
+):
     """sanet predict on a data set (CSV) and on a frame folder (JSONL, --every 2), then export."""
     import shutil
 
@@ -251,7 +253,7 @@ def test_real_predict_outputs_export(synthetic_dataset, tiny_model, lab_frames, 
         main(
             [
                 "predict",
-                str(tiny_model),
+                str(trained_tiny_model),
                 str(synthetic_dataset),
                 "--out",
                 str(tmp_path / "p.csv"),
@@ -280,7 +282,7 @@ def test_real_predict_outputs_export(synthetic_dataset, tiny_model, lab_frames, 
     folder = lab_frames  # with its camera.json: the default model is calibrated
     shutil.copy(synthetic_dataset / "episodes" / "ep_00000" / "camera.json", folder)
     out = tmp_path / "f.jsonl"
-    argv = ["predict", str(tiny_model), str(folder), "--out", str(out), "--every", "2"]
+    argv = ["predict", str(trained_tiny_model), str(folder), "--out", str(out), "--every", "2"]
     assert main(argv) == 0
     capsys.readouterr()
     assert (
