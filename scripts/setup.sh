@@ -32,6 +32,9 @@ stamp=.venv/.sanet-installed
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "setup: installing sanet and its dependencies into .venv (a few minutes the first time)"
+  # no pip cache: the wheels would take a second copy of ~6 GB on disk (a CI run once
+  # failed with "No space left on device" during this install)
+  export PIP_NO_CACHE_DIR=1
   .venv/bin/python -m pip install -q --upgrade pip
   # the ros2 extra (the ROS 2 node and its tests) where its wheels exist for this Python;
   # elsewhere the ROS tests skip and say why

@@ -60,6 +60,26 @@ def test_foreground_by_depth_and_by_colour_where_depth_is_missing():
     assert foreground(rgb, depth, None, GeometryConfig()).all()
 
 
+@pytest.mark.parametrize("depth_dtype", [np.uint16, np.float32, np.int32])
+def test_foreground_matches_its_definition_on_random_frames(depth_dtype):
+    # the fast path (cv2.absdiff, channel adds) against the definition written out in numpy
+    rng = np.random.default_rng(0)
+    rgb, bg_rgb = (rng.integers(0, 256, (48, 64, 3), dtype=np.uint8) for _ in range(2))
+    depth, bg_depth = (rng.integers(0, 6000, (48, 64)).astype(depth_dtype) for _ in range(2))
+    depth[rng.random(depth.shape) < 0.3] = 0
+    bg_depth[rng.random(depth.shape) < 0.2] = 0
+    bg_depth[::3] = depth[::3] + 30  # within the depth threshold: background by depth
+    cfg = GeometryConfig()
+    d, b = depth.astype(np.float64), bg_depth.astype(np.float64)
+    diff = np.abs(rgb.astype(np.int64) - bg_rgb.astype(np.int64)).sum(-1)
+    want = ((d > 0) & ((b == 0) | (np.abs(d - b) > 1000 * cfg.depth_threshold))) | (
+        (d == 0) & (diff > cfg.colour_threshold)
+    )
+    got = foreground(rgb, depth, (bg_rgb, bg_depth), cfg)
+    assert 0.2 < want.mean() < 0.8
+    np.testing.assert_array_equal(got, want.astype(np.uint8))
+
+
 def test_box_geometry_finds_an_object_and_its_motion():
     cam = looking_along_x()
     cfg = GeometryConfig(surface_offset=0.1)
