@@ -32,8 +32,8 @@ stamp=.venv/.sanet-installed
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "setup: installing sanet and its dependencies into .venv (a few minutes the first time)"
-  # no pip cache: the wheels would take a second copy of ~6 GB on disk (a CI run once
-  # failed with "No space left on device" during this install)
+  # no pip cache: downloaded wheels would be kept a second time on disk (a CI run once
+  # failed with "No space left on device" during this install; the venv is ~6.6 GB)
   export PIP_NO_CACHE_DIR=1
   .venv/bin/python -m pip install -q --upgrade pip
   # the ros2 extra (the ROS 2 node and its tests) where its wheels exist for this Python;
