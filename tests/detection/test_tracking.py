@@ -98,3 +98,54 @@ def test_crossing_is_hard_for_plain_iou():
     t = next(t for t, d in enumerate(dets) if box_iou([d[0].box], [d[1].box])[0, 0] > 0.5)
     prev = np.array([x.box for x in dets[t - 1]])
     assert (box_iou(prev, np.array([x.box for x in dets[t]])) > 0.2).all()
+
+
+def test_a_confirmed_track_is_reported_at_its_prediction_for_coast_frames():
+    # A moves right 4 px a frame; its detector misses frames 5, 6 and 7
+    dets, who = crossing(frames=10, gap=(5, 6, 7))
+    dets = [[d for d, w in zip(ds, ws, strict=True) if w == "A"] for ds, ws in zip(dets, who)]
+    tracked = track_episode(dets, TrackerConfig(coast_frames=2), image_size=(200, 200))
+    for t in (5, 6):  # carried at the constant-velocity prediction, flagged
+        (p,) = tracked[t]
+        assert p.predicted and p.track_id == tracked[4][0].track_id
+        assert p.box == (10 + 4 * t, 50, 30 + 4 * t, 70)
+    assert tracked[7] == []  # coast_frames over
+    assert not tracked[8][0].predicted and tracked[8][0].track_id == tracked[4][0].track_id
+    # detections only without an image size (the detector's metrics, the teacher's labels)
+    assert [len(d) for d in track_episode(dets, TrackerConfig(coast_frames=2))][5:8] == [0, 0, 0]
+
+
+def test_no_prediction_for_an_unconfirmed_track_or_one_leaving_the_image():
+    tr = IoUTracker(TrackerConfig(min_hits=3))
+    tr.update([box(0, 0)], (100, 100))
+    assert tr.update([], (100, 100)) == []  # one hit: not confirmed
+    tr = IoUTracker()
+    for x in (60, 70, 80):  # moving right 10 px a frame toward the right edge at 100
+        tr.update([box(x, 0)], (100, 100))
+    (p,) = tr.update([], (100, 100))
+    assert p.predicted and p.box == (90, 0, 100, 20)  # clipped: half inside
+    assert tr.update([], (100, 100)) == []  # 100..120: outside
+
+
+def test_coast_frames_validation():
+    with pytest.raises(ValueError, match="coast_frames"):
+        TrackerConfig(coast_frames=-1)
+    with pytest.raises(ValueError, match="occluded_cover"):
+        TrackerConfig(occluded_cover=0.0)
+    with pytest.raises(ValueError, match="min_hits"):
+        TrackerConfig(min_hits=0)
+
+
+def test_an_expert_hidden_behind_another_is_carried_while_it_is_covered():
+    # a far, small, still robot (A) with a near, large one (B) in front of it from frame 3:
+    # the detector then sees only B; A's prediction lies inside B's box
+    a, b = box(100, 50, w=16, h=22), box(90, 45, w=40, h=50)
+    dets = [[a]] * 3 + [[b]] * 6
+    tracked = track_episode(dets, TrackerConfig(coast_frames=2), image_size=(200, 200))
+    hidden = [[d for d in ds if d.predicted] for ds in tracked[3:]]
+    assert all(len(h) == 1 and h[0].box == a.box for h in hidden)
+    assert {h[0].track_id for h in hidden} == {tracked[0][0].track_id}
+    # the same frames with B elsewhere: A is not covered, only coast_frames are reported
+    far = [[a]] * 3 + [[box(10, 10, w=40, h=50)]] * 6
+    tracked = track_episode(far, TrackerConfig(coast_frames=2), image_size=(200, 200))
+    assert [sum(d.predicted for d in ds) for ds in tracked[3:]] == [1, 1, 0, 0, 0, 0]

@@ -5,6 +5,7 @@ from sanet.data.format import RecordingSet
 from sanet.data.samples import SampleConfig
 from sanet.detection.base import GroundTruthDetector
 from sanet.detection.crop import CropConfig
+from sanet.detection.tracking import TrackerConfig
 from sanet.runtime.front import ExpertStream, expert_inputs
 
 CFG = SampleConfig(frame_size=(48, 64), crop=CropConfig(out_size=(30, 45)))
@@ -29,12 +30,23 @@ def test_expert_inputs_mask_the_others_and_empty_frames_are_not_found(synthetic_
 
 def test_stream_reports_not_found_until_an_expert_is_seen(synthetic_dataset):
     ep = RecordingSet(synthetic_dataset).episodes()[0]
-    stream = ExpertStream(Dropping(ep, drop_all={3}), CFG, background=ep.background())
+    no_coast = TrackerConfig(coast_frames=0)
+    stream = ExpertStream(Dropping(ep, drop_all={3}), CFG, ep.background(), no_coast)
     results = [stream.step(ep.rgb(t), ep.depth_mm(t)) for t in range(6)]
     assert [r.found for r in results] == [False, False, True, False, True, True]
     assert results[3].inputs == [] and results[3].detections == []
     ids = {x.track_id for r in results for x in r.inputs}
     assert len(ids) == 2  # the tracker kept both experts' ids through the empty frame
+
+
+def test_a_missed_frame_of_confirmed_tracks_is_recognised_at_their_predictions(synthetic_dataset):
+    ep = RecordingSet(synthetic_dataset).episodes()[0]
+    stream = ExpertStream(Dropping(ep, drop_all={3}), CFG, background=ep.background())
+    results = [stream.step(ep.rgb(t), ep.depth_mm(t)) for t in range(6)]
+    assert [r.found for r in results] == [False, False, True, True, True, True]
+    assert [x.predicted for x in results[3].inputs] == [True, True]
+    assert not any(x.predicted for r in results[4:] for x in r.inputs)
+    assert {x.track_id for x in results[3].inputs} == {x.track_id for x in results[2].inputs}
 
 
 def test_stream_without_a_background_learns_one_first(synthetic_dataset):

@@ -5,14 +5,19 @@ expert's box per frame ``{expert: (F, 4) int64}`` with ``-1`` rows where the exp
 not found; :func:`sanet.data.dataset.build_cache` cuts the crops with it. Ground truth
 (:func:`~sanet.data.dataset.gt_boxes`) is the upper bound and the default; a detector's
 boxes (:func:`detector_box_source`) are what inference will see: the detector runs on
-every frame, its detections are tracked and each box is given to the labelled expert it
-is (:func:`sanet.detection.source.expert_boxes`), so that the expert's labels go with it.
+every frame, its detections are tracked (a confirmed track missed for a frame or two is
+carried at its predicted box, as the live front end does) and each box is given to the
+labelled expert it is (:func:`sanet.detection.source.expert_boxes`), so that the expert's
+labels go with it.
 
 This is the data side of detection: it reads episodes and their labels, which the
 detection layer below does not import.
 """
 
 from __future__ import annotations
+
+import hashlib
+import json
 
 import numpy as np
 
@@ -39,8 +44,9 @@ def detector_box_source(
 
     def source(episode) -> dict[int, np.ndarray]:
         dets, _ = run_detector(detector, episode, use_background)
+        size = (episode.camera.height, episode.camera.width)
         boxes, s = expert_boxes(
-            track_episode(dets, tracker), gt_boxes(episode), episode.num_frames, match_iou
+            track_episode(dets, tracker, size), gt_boxes(episode), episode.num_frames, match_iou
         )
         if stats is not None:
             stats.append({"episode": episode.name, **s})
@@ -55,4 +61,8 @@ def box_source(spec: str, **kwargs) -> tuple[BoxSource, str]:
     if spec == "gt":
         return gt_boxes, "gt"
     det, name = make_detector(spec)
+    # the tracker decides boxes too (predicted boxes for missed frames): part of the name
+    tracker = kwargs.get("tracker") or TrackerConfig()
+    key = json.dumps(tracker.to_dict(), sort_keys=True).encode()
+    name = f"{name}-track-{hashlib.sha256(key).hexdigest()[:8]}"
     return detector_box_source(det, **kwargs), name

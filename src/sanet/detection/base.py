@@ -30,7 +30,9 @@ Frame = tuple[np.ndarray, np.ndarray]  # (rgb (H, W, 3) uint8, depth (H, W) uint
 
 @dataclass(frozen=True)
 class Detection:
-    """One detected expert: integer pixel box, confidence in [0, 1], optional track id."""
+    """One detected expert: integer pixel box, confidence in [0, 1], optional track id
+    (``predicted``: not detected in this frame but carried by its track, see
+    :meth:`sanet.detection.tracking.IoUTracker.update`)."""
 
     x1: int
     y1: int
@@ -38,6 +40,7 @@ class Detection:
     y2: int
     score: float = 1.0
     track_id: int | None = None
+    predicted: bool = False  # a tracker's predicted box for a frame its detector missed
 
     def __post_init__(self) -> None:
         if self.x2 <= self.x1 or self.y2 <= self.y1:

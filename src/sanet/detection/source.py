@@ -66,11 +66,12 @@ def expert_boxes(
     """Each expert's detected box per frame ``{expert: (F, 4) int64}`` (-1 rows: not found).
 
     Also returns statistics: ``found`` (fraction of labelled boxes given a detected
-    box) and ``track_agreement`` (fraction of those whose track's expert agrees).
+    box), ``predicted`` (fraction of those that are a tracker's predicted box, not a
+    detection) and ``track_agreement`` (fraction whose track's expert agrees).
     """
     owner = track_experts(tracked, gt, match_iou)
     out = {e: np.full((num_frames, 4), -1, np.int64) for e in gt}
-    labelled = found = agree = 0
+    labelled = found = agree = predicted = 0
     for t in range(num_frames):
         dets = tracked[t] if t < len(tracked) else []
         experts, gboxes = _gt_frame(gt, t)
@@ -82,9 +83,11 @@ def expert_boxes(
         for di, gi in _match(iou, bonus, match_iou):
             out[experts[gi]][t] = dets[di].box
             found += 1
+            predicted += int(dets[di].predicted)
             agree += int(owner.get(dets[di].track_id) == experts[gi])
     stats = {
         "found": found / labelled if labelled else float("nan"),
+        "predicted": predicted / found if found else float("nan"),
         "track_agreement": agree / found if found else float("nan"),
     }
     return out, stats

@@ -11,7 +11,15 @@ in frames ``t-2, t-1, t``; the learner also needs each patroller's own trajector
   (``scipy.optimize.linear_sum_assignment``), and a pair counts only when its IoU is
   at least ``iou_threshold``;
 * an unmatched detection starts a new track (birth); a track unmatched for more than
-  ``max_missed`` consecutive frames ends (death).
+  ``max_missed`` consecutive frames ends (death);
+* a *confirmed* track (matched in ``min_hits`` frames) that its detector misses is
+  reported at its predicted box, flagged ``predicted``, for up to ``coast_frames``
+  frames, when the caller gives the image size (recognition asks for this, so one
+  missed detection does not cost the expert a state-action label; the detector's own
+  metrics and the teacher's pseudo-labels take detections only). A track whose
+  predicted box lies mostly (``occluded_cover``) inside another detection of the frame
+  is hidden behind that expert, not gone: it is reported for up to ``coast_occluded``
+  frames. A predicted box that leaves the image by more than half is not reported.
 
 During a crossing the two experts' boxes overlap, and a background-subtraction
 detector may return one merged box. A detection that overlaps the predictions of
@@ -23,7 +31,7 @@ tracks come out of the crossing moving the way they went in.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +49,11 @@ class TrackerConfig:
     velocity_smoothing: float = 0.5  # weight of the newest velocity estimate
     constant_velocity: bool = True  # False: predict "no motion" (plain IoU tracking, a baseline)
     merge_area_ratio: float = 1.5  # detection/track area ratio making an ambiguous match a merge
+    coast_frames: int = 2  # frames a confirmed track is reported at its prediction when missed
+    coast_occluded: int = 10  # ... when its prediction lies inside another detection
+    # (both bounded by max_missed: the track has ended by then)
+    occluded_cover: float = 0.5  # share of the predicted box inside a detection: occluded
+    min_hits: int = 2  # matched frames that confirm a track
 
     def __post_init__(self) -> None:
         if not 0.0 < self.iou_threshold <= 1.0:
@@ -51,6 +64,15 @@ class TrackerConfig:
             raise ValueError(f"velocity_smoothing must be in (0, 1], got {self.velocity_smoothing}")
         if self.merge_area_ratio < 1.0:
             raise ValueError(f"merge_area_ratio must be >= 1, got {self.merge_area_ratio}")
+        if self.coast_frames < 0 or self.coast_occluded < 0:
+            raise ValueError(
+                f"coast_frames and coast_occluded must be >= 0, got {self.coast_frames} and "
+                f"{self.coast_occluded}"
+            )
+        if not 0.0 < self.occluded_cover <= 1.0:
+            raise ValueError(f"occluded_cover must be in (0, 1], got {self.occluded_cover}")
+        if self.min_hits < 1:
+            raise ValueError(f"min_hits must be >= 1, got {self.min_hits}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -68,6 +90,7 @@ class Track:
     since_obs: int = 0  # frames since last_obs
     hits: int = 1
     has_velocity: bool = False
+    score: float = 1.0  # of the last matched detection
 
     def predict(self, moving: bool = True) -> np.ndarray:
         return self.box + self.velocity if moving else self.box.copy()
@@ -88,8 +111,15 @@ class IoUTracker:
         self.tracks: list[Track] = []
         self.next_id = 0
 
-    def update(self, detections: list[Detection]) -> list[Detection]:
-        """Assign track ids to one frame's detections (returned in the input order)."""
+    def update(
+        self, detections: list[Detection], image_size: tuple[int, int] | None = None
+    ) -> list[Detection]:
+        """Assign track ids to one frame's detections (returned in the input order).
+
+        With ``image_size`` (``(H, W)``), the confirmed tracks missed in this frame follow,
+        at their predicted boxes clipped to the image, flagged ``predicted`` (see the
+        module docstring).
+        """
         c = self.config
         for t in self.tracks:
             t.since_obs += 1
@@ -108,6 +138,7 @@ class IoUTracker:
             tr = self.tracks[r]
             ambiguous = int((iou[:, k] >= c.iou_threshold).sum()) > 1
             self._correct(tr, preds[r], boxes[k], ambiguous)
+            tr.score = detections[k].score
             ids[k] = tr.track_id
         survivors = []
         for r, tr in enumerate(self.tracks):
@@ -117,12 +148,40 @@ class IoUTracker:
             if tr.missed <= c.max_missed:
                 survivors.append(tr)
         self.tracks = survivors
+        coasting = [
+            tr
+            for tr in survivors
+            if tr.missed >= 1
+            and tr.hits >= c.min_hits
+            and (
+                tr.missed <= c.coast_frames
+                or (tr.missed <= c.coast_occluded and _cover(tr.box, boxes) >= c.occluded_cover)
+            )
+        ]
         for k in range(len(detections)):
             if ids[k] is None:
-                self.tracks.append(Track(self.next_id, boxes[k].copy(), boxes[k].copy()))
+                b = boxes[k].copy()
+                self.tracks.append(Track(self.next_id, b, b.copy(), score=detections[k].score))
                 ids[k] = self.next_id
                 self.next_id += 1
-        return [d.with_track(i) for d, i in zip(detections, ids, strict=True)]
+        out = [d.with_track(i) for d, i in zip(detections, ids, strict=True)]
+        if image_size is not None:
+            out += [p for p in (self._predicted(tr, image_size) for tr in coasting) if p]
+        return out
+
+    @staticmethod
+    def _predicted(tr: Track, image_size: tuple[int, int]) -> Detection | None:
+        """The track's box as a ``predicted`` detection, clipped to the image (None if it
+        is more than half outside)."""
+        h, w = image_size
+        x1, y1, x2, y2 = tr.box
+        cx1, cy1, cx2, cy2 = max(x1, 0.0), max(y1, 0.0), min(x2, float(w)), min(y2, float(h))
+        if cx2 - cx1 < 1 or cy2 - cy1 < 1:
+            return None
+        if (cx2 - cx1) * (cy2 - cy1) < 0.5 * max(tr.area, 1e-9):
+            return None
+        d = Detection.from_box((cx1, cy1, cx2, cy2), tr.score, tr.track_id)
+        return replace(d, predicted=True, x2=min(d.x2, w), y2=min(d.y2, h))
 
     def _correct(self, tr: Track, pred: np.ndarray, obs: np.ndarray, ambiguous: bool) -> None:
         """Move a matched track to its detection (or keep its prediction, for a merge)."""
@@ -145,9 +204,23 @@ class IoUTracker:
         tr.hits += 1
 
 
+def _cover(box: np.ndarray, boxes: np.ndarray) -> float:
+    """The largest share of ``box``'s area that lies inside one of ``boxes``."""
+    if len(boxes) == 0:
+        return 0.0
+    w = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
+    h = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
+    area = max(float((box[2] - box[0]) * (box[3] - box[1])), 1e-9)
+    return float((w * h).max()) / area
+
+
 def track_episode(
-    detections: list[list[Detection]], config: TrackerConfig | None = None
+    detections: list[list[Detection]],
+    config: TrackerConfig | None = None,
+    image_size: tuple[int, int] | None = None,
 ) -> list[list[Detection]]:
-    """Track a whole recording's per-frame detections with a fresh tracker."""
+    """Track a whole recording's per-frame detections with a fresh tracker (with
+    ``image_size``, missed confirmed tracks are reported at their predictions, see
+    :meth:`IoUTracker.update`)."""
     tracker = IoUTracker(config)
-    return [tracker.update(d) for d in detections]
+    return [tracker.update(d, image_size) for d in detections]

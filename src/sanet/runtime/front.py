@@ -2,7 +2,8 @@
 
 :class:`ExpertStream` runs a detector and the IoU tracker on each frame and, once it has
 the ``T`` frames a sample needs, turns the tracked detections into one input per
-detected expert (:func:`expert_inputs`), the other experts painted over with the
+detected expert (:func:`expert_inputs`; a confirmed track its detector missed for a
+frame or two counts, at its predicted box), the other experts painted over with the
 background (:func:`sanet.data.samples.build_sample`, the same code that cuts the training
 samples). No detection means an empty result, never a made-up state. The streaming
 runtime (:mod:`sanet.runtime.stream`) puts the network behind it.
@@ -29,6 +30,7 @@ class ExpertInput:
     box: Box
     score: float
     sample: dict[str, np.ndarray]
+    predicted: bool = False  # the box is the track's prediction (its detector missed it)
 
 
 def _same_expert(d: Detection, dets: list[Detection]) -> int | None:
@@ -68,6 +70,7 @@ def expert_inputs(
                 d.box,
                 d.score,
                 build_sample(frames, d.box, others, background, cfg, camera, task),
+                d.predicted,
             )
         )
     return out
@@ -128,7 +131,7 @@ class ExpertStream:
         return self.cfg.mask_others and self.background is None
 
     def step(self, rgb: np.ndarray, depth: np.ndarray) -> FrontResult:
-        dets = self.tracker.update(self.detector.detect(rgb, depth))
+        dets = self.tracker.update(self.detector.detect(rgb, depth), depth.shape[:2])
         self.history.append(((rgb, depth), dets))
         if self.needs_background:
             self._warmup.append((rgb, depth))

@@ -25,7 +25,11 @@ Expert fields (JSONL: on the same line; ROS: each entry of ``experts``):
 
 ``track_id``       the tracker's id for this expert (stable while it stays in view).
 ``box``            ``[x1, y1, x2, y2]`` pixels of the frame (x2, y2 exclusive).
-``detection_score`` the detector's confidence in [0, 1].
+``detection_score`` the detector's confidence in [0, 1] (for a predicted box: that of the
+                   track's last detection).
+``predicted``      true when the detector missed the expert in this frame and ``box`` is
+                   its track's predicted box (for at most the tracker's ``coast_frames``
+                   frames); false for a detection.
 ``heads``          per head (``X``, ``Y``[, ``Z``], ``theta``, ``action``, ``dX``...):
                    ``{"label": L, "index": i, "p": p, "probs": [...]}``. ``index`` is the
                    class index, ``p`` its probability, ``probs`` every class's probability
@@ -72,6 +76,7 @@ class ExpertResult:
     detection_score: float
     probs: dict[str, np.ndarray]  # head -> class probabilities
     decoded: Decoded | None = None
+    predicted: bool = False  # box from the track's prediction (see the module docstring)
 
     @property
     def labels(self) -> dict[str, int]:
@@ -122,6 +127,7 @@ def expert_record(task: TaskSpec, e: ExpertResult) -> dict[str, Any]:
         "track_id": e.track_id,
         "box": [int(v) for v in e.box],
         "detection_score": round(float(e.detection_score), 6),
+        "predicted": bool(e.predicted),
         "heads": heads,
         "decoded": e.decoded.to_dict() if e.decoded is not None else None,
     }
