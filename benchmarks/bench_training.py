@@ -12,7 +12,12 @@ on held-out episodes, so a faster path that learns worse shows up in the same ta
 * ``+batched``: the cache held in RAM, whole batches gathered, converted and augmented
   at once (``SANetDataset.__getitems__``);
 * ``+channels-last``, ``+bf16``, ``+bf16+channels-last``: memory order and autocast;
-* larger batches with a scaled learning rate.
+* larger batches with a scaled learning rate;
+* ``+max-pool before ReLU``: the streams' "conv -> BN -> ReLU -> max-pool" computed as
+  "conv -> BN -> max-pool -> ReLU" (:func:`sanet.model.coordinate.pool_relu`, exactly the
+  same function and gradients; every row above it runs today's order);
+* ``+1 loader worker``: the next batch gathered and augmented in a DataLoader worker
+  process while this one trains.
 
 The last lines time the chosen default end to end through ``sanet.training.fit`` (the
 Lightning loop, validation and checkpoints included) and print the speedup of the
@@ -48,6 +53,8 @@ class Variant:
     bf16: bool = False
     batch_size: int = 32
     lr: float = 2e-3
+    pool_first: bool = False  # max-pool before ReLU (the model's order now)
+    workers: int = 0
 
 
 VARIANTS = (
@@ -58,8 +65,48 @@ VARIANTS = (
     Variant("+bf16+channels-last", channels_last=True, bf16=True),
     Variant("+bf16+cl, batch 64, lr 3e-3", channels_last=True, bf16=True, batch_size=64, lr=3e-3),
     Variant("+bf16+cl, batch 128, lr 4e-3", channels_last=True, bf16=True, batch_size=128, lr=4e-3),
+    Variant(
+        "+max-pool before ReLU (b64)",
+        channels_last=True,
+        bf16=True,
+        batch_size=64,
+        lr=3e-3,
+        pool_first=True,
+    ),
+    Variant(
+        "+1 loader worker",
+        channels_last=True,
+        bf16=True,
+        batch_size=64,
+        lr=3e-3,
+        pool_first=True,
+        workers=1,
+    ),
 )
-DEFAULT = 5  # index of the configuration TrainConfig's defaults correspond to
+DEFAULT = 7  # index of the configuration TrainConfig's defaults correspond to
+
+
+@contextlib.contextmanager
+def relu_before_pool(enabled: bool):
+    """Build models in the paper's literal order (ReLU, then max-pool): today's path."""
+    if not enabled:
+        yield
+        return
+    import torch.nn as nn
+
+    from sanet.model import coordinate, orientation
+
+    def literal(kernel, stride=None):
+        return nn.Sequential(nn.ReLU(inplace=True), nn.MaxPool2d(kernel, stride))
+
+    saved = coordinate.pool_relu
+    coordinate.pool_relu = orientation.pool_relu = literal
+    try:
+        yield
+    finally:
+        coordinate.pool_relu = orientation.pool_relu = saved
+
+
 QUANTILE = 25  # percentile of the per-sample step time reported (see train_variant)
 
 
@@ -100,13 +147,14 @@ def train_variant(
     )
     ds = SANetDataset(cache, train, Augment(), seed=seed)
     if v.batched:
-        dl = batch_loader(ds, v.batch_size, True, seed, drop_last=True)
+        dl = batch_loader(ds, v.batch_size, True, seed, drop_last=True, workers=v.workers)
     else:
         g = torch.Generator().manual_seed(seed)
         dl = torch.utils.data.DataLoader(
             PerSample(ds), batch_size=v.batch_size, shuffle=True, generator=g, drop_last=True
         )
-    module = SANetModule(cache.task, run, steps_per_epoch=len(dl))
+    with relu_before_pool(not v.pool_first):
+        module = SANetModule(cache.task, run, steps_per_epoch=len(dl))
     module.train()
     opt = torch.optim.AdamW(module.model.parameters(), lr=v.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, module.schedule)

@@ -103,7 +103,10 @@ def test_crossing_is_hard_for_plain_iou():
 def test_a_confirmed_track_is_reported_at_its_prediction_for_coast_frames():
     # A moves right 4 px a frame; its detector misses frames 5, 6 and 7
     dets, who = crossing(frames=10, gap=(5, 6, 7))
-    dets = [[d for d, w in zip(ds, ws, strict=True) if w == "A"] for ds, ws in zip(dets, who)]
+    dets = [
+        [d for d, w in zip(ds, ws, strict=True) if w == "A"]
+        for ds, ws in zip(dets, who, strict=True)
+    ]
     tracked = track_episode(dets, TrackerConfig(coast_frames=2), image_size=(200, 200))
     for t in (5, 6):  # carried at the constant-velocity prediction, flagged
         (p,) = tracked[t]

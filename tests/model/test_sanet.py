@@ -149,3 +149,20 @@ def test_wrong_input_shapes_raise(frame_shape, crops_shape):
     model = SANet(PATROL, TINY)
     with pytest.raises(ValueError):
         model(torch.rand(frame_shape), torch.rand(crops_shape))
+
+
+@pytest.mark.parametrize("kernel, stride", [((4, 3), (4, 3)), (4, 3), (2, 2)])
+def test_pool_then_relu_is_exactly_the_papers_relu_then_pool(kernel, stride):
+    # the streams compute conv -> BN -> max-pool -> ReLU, the paper's conv -> BN -> ReLU ->
+    # max-pool in the cheaper order: identical outputs and gradients
+    from sanet.model.coordinate import pool_relu
+
+    x = torch.randn(2, 3, 24, 30, generator=torch.Generator().manual_seed(0)) - 2.0
+    a, b = x.clone().requires_grad_(True), x.clone().requires_grad_(True)
+    ya = pool_relu(kernel, stride)(a)
+    yb = torch.nn.functional.max_pool2d(torch.relu(b), kernel, stride)
+    assert torch.equal(ya, yb) and (ya == 0).any() and (ya > 0).any()
+    g = torch.randn(ya.shape, generator=torch.Generator().manual_seed(1))
+    ya.backward(g)
+    yb.backward(g)
+    assert torch.equal(a.grad, b.grad)

@@ -355,17 +355,17 @@ class Augment:
 
         b, c = 1.0 + u(self.brightness), 1.0 + u(self.contrast)
 
-        def colour(x: torch.Tensor) -> torch.Tensor:
+        def colour(x: torch.Tensor) -> torch.Tensor:  # in place, on a copy of the input
             shape = (n,) + (1,) * (x.ndim - 1)
             rgb, d = x[..., :3, :, :], x[..., 3:4, :, :]
             mean = rgb.mean(dim=(-1, -2, -3), keepdim=True)
-            rgb = (((rgb - mean) * c.view(shape) + mean) * b.view(shape)).clamp_(0.0, 1.0)
+            rgb.sub_(mean).mul_(c.view(shape)).add_(mean).mul_(b.view(shape)).clamp_(0.0, 1.0)
             noise = 1.0 + self.depth_noise * torch.randn(d.shape, generator=g)
             drop = torch.rand(d.shape, generator=g) < self.depth_dropout
-            d = torch.where(drop, torch.zeros_like(d), d * noise)
-            return torch.cat([rgb, d, x[..., 4:, :, :]], dim=-3)
+            d.mul_(noise).masked_fill_(drop, 0.0)
+            return x
 
-        frame, crops = colour(frame), colour(crops)
+        frame, crops = colour(frame.clone()), colour(crops.clone())
         s = self.crop_shift
         if s > 0:
             shifts = torch.randint(-s, s + 1, (n, 2), generator=g).tolist()
@@ -430,16 +430,23 @@ def _identity(batch: Any) -> Any:
 
 
 def batch_loader(
-    ds: SANetDataset, batch_size: int, shuffle: bool, seed: int, drop_last: bool = False
+    ds: SANetDataset,
+    batch_size: int,
+    shuffle: bool,
+    seed: int,
+    drop_last: bool = False,
+    workers: int = 0,
 ) -> torch.utils.data.DataLoader:
-    """A DataLoader that fetches whole batches through :meth:`SANetDataset.__getitems__`."""
+    """A DataLoader that fetches whole batches through :meth:`SANetDataset.__getitems__`
+    (``workers`` > 0: in that many worker processes, kept across epochs)."""
     g = torch.Generator().manual_seed(seed)
     return torch.utils.data.DataLoader(
         ds,
         batch_size=batch_size,
         shuffle=shuffle,
         generator=g,
-        num_workers=0,
+        num_workers=workers,
+        persistent_workers=workers > 0,
         drop_last=drop_last,
         collate_fn=_identity,
     )

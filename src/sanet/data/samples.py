@@ -223,24 +223,30 @@ def to_arrays(sample: dict[str, np.ndarray], max_depth: float) -> dict[str, np.n
     directly (no torch in the process); :func:`to_tensors` wraps them for PyTorch.
     """
     scale = np.float32(1.0 / (max_depth * 1000.0))  # mm -> fraction of max_depth
+    calibrated = "frame_fg" in sample
 
-    def rgbd(rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
-        c = np.ascontiguousarray(rgb).astype(np.float32) / np.float32(255.0)
-        d = np.clip(depth.astype(np.float32) * scale, 0.0, 1.0)
-        return np.concatenate([np.moveaxis(c, -1, -3), d[..., None, :, :]], axis=-3)
+    def rgbd(rgb: np.ndarray, depth: np.ndarray, fg: np.ndarray | None) -> np.ndarray:
+        # written into one (..., C, H, W) array: no per-channel temporaries or concatenation
+        out = np.empty((*depth.shape[:-2], 4 + (fg is not None), *depth.shape[-2:]), np.float32)
+        np.divide(np.moveaxis(rgb, -1, -3), np.float32(255.0), out=out[..., :3, :, :])
+        d = out[..., 3, :, :]
+        np.multiply(depth, scale, out=d, dtype=np.float32)
+        np.clip(d, 0.0, 1.0, out=d)
+        if fg is not None:
+            out[..., 4, :, :] = fg
+        return out
 
-    frame = rgbd(sample["frame_rgb"], sample["frame_depth"])
-    crops = rgbd(sample["crop_rgb"], sample["crop_depth"])
-    if "frame_fg" not in sample:
-        return {"frame": frame, "crops": crops}
-    fg = np.asarray(sample["frame_fg"], dtype=np.float32)[..., None, :, :]
-    crop_fg = np.asarray(sample["crop_fg"], dtype=np.float32)[..., None, :, :]
     out = {
-        "frame": np.concatenate([frame, fg], axis=-3),
-        "crops": np.concatenate([crops, crop_fg], axis=-3),
+        "frame": rgbd(
+            sample["frame_rgb"], sample["frame_depth"], sample["frame_fg"] if calibrated else None
+        ),
+        "crops": rgbd(
+            sample["crop_rgb"], sample["crop_depth"], sample["crop_fg"] if calibrated else None
+        ),
     }
-    for k in CALIBRATED_INPUTS:
-        out[k] = np.ascontiguousarray(sample[k], dtype=np.float32)
+    if calibrated:
+        for k in CALIBRATED_INPUTS:
+            out[k] = np.ascontiguousarray(sample[k], dtype=np.float32)
     return out
 
 

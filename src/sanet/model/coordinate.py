@@ -22,13 +22,27 @@ def fc(in_dim: int, out_dim: int, dropout: float) -> nn.Sequential:
 
 
 def conv_block(
-    in_ch: int, out_ch: int, kernel: int | tuple[int, int], stride: int, batch_norm: bool
+    in_ch: int,
+    out_ch: int,
+    kernel: int | tuple[int, int],
+    stride: int,
+    batch_norm: bool,
+    relu: bool = True,
 ) -> nn.Sequential:
-    """Conv ('same'-style padding) -> [BatchNorm] -> ReLU."""
+    """Conv ('same'-style padding) -> [BatchNorm] -> ReLU (``relu=False``: the ReLU is the
+    caller's, see :func:`pool_relu`)."""
     kh, kw = (kernel, kernel) if isinstance(kernel, int) else kernel
     conv = nn.Conv2d(in_ch, out_ch, (kh, kw), stride, (kh // 2, kw // 2), bias=not batch_norm)
     norm = [nn.BatchNorm2d(out_ch)] if batch_norm else []
-    return nn.Sequential(conv, *norm, nn.ReLU(inplace=True))
+    return nn.Sequential(conv, *norm, *([nn.ReLU(inplace=True)] if relu else []))
+
+
+def pool_relu(kernel, stride=None) -> nn.Sequential:
+    """Max-pool then ReLU: the paper's "conv -> ReLU -> max-pool" computed in the cheaper
+    order. ReLU is monotone, so ``max(relu(x)) == relu(max(x))`` exactly (gradients too),
+    and the ReLU runs on the pooled map (4-12x smaller: ~15 % of a CPU training step). No
+    parameters, so checkpoints are unchanged."""
+    return nn.Sequential(nn.MaxPool2d(kernel, stride), nn.ReLU(inplace=True))
 
 
 class CoordinateStream(nn.Module):
@@ -57,10 +71,11 @@ class CoordinateStream(nn.Module):
         pools = iter(config.coord_pools)
         for i in range(5):
             in_ch = (in_chans or config.net_in_chans) if i == 0 else f
-            layers.append(conv_block(in_ch, f, (kh, kw), 1, config.batch_norm))
-            if i in (0, 2, 4):  # pools after conv 1, 3, 5
+            pooled = i in (0, 2, 4)  # pools after conv 1, 3, 5
+            layers.append(conv_block(in_ch, f, (kh, kw), 1, config.batch_norm, relu=not pooled))
+            if pooled:
                 k, s = next(pools)
-                layers.append(nn.MaxPool2d(k, s))
+                layers.append(pool_relu(k, s))
         self.convs = nn.Sequential(*layers)
         c, h, w = config.feature_shapes()["coordinate"]
         self.fc = nn.Sequential(

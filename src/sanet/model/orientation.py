@@ -14,7 +14,7 @@ import torch
 from torch import Tensor, nn
 
 from sanet.model.config import ModelConfig
-from sanet.model.coordinate import conv_block, fc
+from sanet.model.coordinate import conv_block, fc, pool_relu
 
 
 class TimeDistributed(nn.Module):
@@ -29,9 +29,9 @@ class TimeDistributed(nn.Module):
         return self.module(x.flatten(0, 1)).unflatten(0, (-1, t_len))
 
 
-def td_conv(in_ch: int, out_ch: int, config: ModelConfig) -> TimeDistributed:
+def td_conv(in_ch: int, out_ch: int, config: ModelConfig, relu: bool = True) -> TimeDistributed:
     return TimeDistributed(
-        conv_block(in_ch, out_ch, config.crop_kernel, config.crop_stride, config.batch_norm)
+        conv_block(in_ch, out_ch, config.crop_kernel, config.crop_stride, config.batch_norm, relu)
     )
 
 
@@ -43,8 +43,8 @@ class CropEncoder(nn.Module):
         f = config.filters
         self.layers = nn.Sequential(
             td_conv(in_chans or config.net_in_chans, f, config),
-            td_conv(f, f, config),
-            TimeDistributed(nn.MaxPool2d(*config.crop_pool)),
+            td_conv(f, f, config, relu=False),
+            TimeDistributed(pool_relu(*config.crop_pool)),  # = ReLU then max-pool
         )
         self.out_shape = config.feature_shapes()["crop_encoder"]
 

@@ -264,7 +264,9 @@ class StreamRuntime:
             model_ms = (time.perf_counter() - t1) * 1e3
             for i, x in enumerate(front.inputs):
                 p = {h: probs[h][i] for h in self.engine.heads}
-                result.experts.append(ExpertResult(x.track_id, x.box, x.score, p, predicted=x.predicted))
+                result.experts.append(
+                    ExpertResult(x.track_id, x.box, x.score, p, predicted=x.predicted)
+                )
         self._decode(result)
         result.latency_ms = (time.perf_counter() - t0) * 1e3
         front_ms = (t1 - t0) * 1e3
