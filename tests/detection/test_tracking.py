@@ -140,15 +140,27 @@ def test_coast_frames_validation():
 
 
 def test_an_expert_hidden_behind_another_is_carried_while_it_is_covered():
-    # a far, small, still robot (A) with a near, large one (B) in front of it from frame 3:
-    # the detector then sees only B; A's prediction lies inside B's box
-    a, b = box(100, 50, w=16, h=22), box(90, 45, w=40, h=50)
-    dets = [[a]] * 3 + [[b]] * 6
+    # a far, small, still robot (A); a near, large one (B) drives left in front of it, and
+    # from frame 3 the detector sees only B, whose box then holds A's prediction
+    a = box(100, 50, w=16, h=22)
+    bx = [115, 110, 105, 100, 95, 90, 90, 90, 90]
+    dets = [
+        [a, box(x, 45, w=40, h=50)] if t < 3 else [box(x, 45, w=40, h=50)] for t, x in enumerate(bx)
+    ]
     tracked = track_episode(dets, TrackerConfig(coast_frames=2), image_size=(200, 200))
     hidden = [[d for d in ds if d.predicted] for ds in tracked[3:]]
     assert all(len(h) == 1 and h[0].box == a.box for h in hidden)
     assert {h[0].track_id for h in hidden} == {tracked[0][0].track_id}
-    # the same frames with B elsewhere: A is not covered, only coast_frames are reported
-    far = [[a]] * 3 + [[box(10, 10, w=40, h=50)]] * 6
+    # B elsewhere: A is not covered, only coast_frames are reported
+    far = [[a, box(10, 10, w=40, h=50)] if t < 3 else [box(10, 10, w=40, h=50)] for t in range(9)]
     tracked = track_episode(far, TrackerConfig(coast_frames=2), image_size=(200, 200))
     assert [sum(d.predicted for d in ds) for ds in tracked[3:]] == [1, 1, 0, 0, 0, 0]
+
+
+def test_no_predicted_box_where_a_new_track_overlaps_it():
+    # the expert is found again, under a new track (a jump its track could not follow):
+    # it is reported once, as the detection
+    dets = [[box(10, 10)]] * 3 + [[box(24, 10)]]
+    tracked = track_episode(dets, TrackerConfig(iou_threshold=0.5), image_size=(100, 100))
+    assert [d.predicted for d in tracked[3]] == [False]
+    assert tracked[3][0].track_id != tracked[0][0].track_id

@@ -47,6 +47,10 @@ def test_a_missed_frame_of_confirmed_tracks_is_recognised_at_their_predictions(s
     assert [x.predicted for x in results[3].inputs] == [True, True]
     assert not any(x.predicted for r in results[4:] for x in r.inputs)
     assert {x.track_id for x in results[3].inputs} == {x.track_id for x in results[2].inputs}
+    # never more experts than the observed-robot count: detections first
+    one = ExpertStream(Dropping(ep, drop_expert0={3}), CFG, ep.background(), max_experts=1)
+    results = [one.step(ep.rgb(t), ep.depth_mm(t)) for t in range(4)]
+    assert [x.predicted for x in results[3].inputs] == [False]
 
 
 def test_stream_without_a_background_learns_one_first(synthetic_dataset):

@@ -226,7 +226,10 @@ def test_a_flood_drops_frames_with_bounded_latency_and_flat_memory(ros, episode,
     # the paper-size network: ~20-60 ms a frame here, so 1 kHz is over 10x its speed
     model = make_model(tmp_path / "paper", (240, 320), (100, 150), filters=32, fc_dim=256)
     sanet_onnx(model, log=lambda *_: None)
-    start_node(ros, model, episode)
+    # the observed-robot count, as a lab sets it: without it, a tracked robot's predicted box
+    # beside its re-detection made one batch of 3 at the episode's loop, and ONNX Runtime's
+    # arena grew by ~56 MB for the new batch size (bounded, but not the flat line asserted)
+    start_node(ros, model, episode, "--max-experts", "2")
     node = ros.procs["node"][0]
     replay = ros.sanet(
         "replay",

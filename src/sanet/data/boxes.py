@@ -25,7 +25,7 @@ from sanet.data.dataset import BoxSource, gt_boxes
 from sanet.detection.base import Detector
 from sanet.detection.metrics import run_detector
 from sanet.detection.source import expert_boxes, make_detector
-from sanet.detection.tracking import TrackerConfig, track_episode
+from sanet.detection.tracking import TRACKER_VERSION, TrackerConfig, track_episode
 
 
 def detector_box_source(
@@ -63,6 +63,6 @@ def box_source(spec: str, **kwargs) -> tuple[BoxSource, str]:
     det, name = make_detector(spec)
     # the tracker decides boxes too (predicted boxes for missed frames): part of the name
     tracker = kwargs.get("tracker") or TrackerConfig()
-    key = json.dumps(tracker.to_dict(), sort_keys=True).encode()
+    key = json.dumps([TRACKER_VERSION, tracker.to_dict()], sort_keys=True).encode()
     name = f"{name}-track-{hashlib.sha256(key).hexdigest()[:8]}"
     return detector_box_source(det, **kwargs), name

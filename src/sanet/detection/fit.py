@@ -22,7 +22,10 @@ brightness/contrast jitter like the sensor's exposure changes.
 Speed: on CPUs with native bfloat16 (AVX512-BF16 / AMX) the forward pass runs under bf16
 autocast with channels-last tensors (``precision="auto"``): measured for CenterNet at
 batch 8 on one thread, 17 ms of CPU per image against 48 ms in fp32 (2.8x). Losses are
-computed in fp32.
+computed in fp32. SSDlite (torchvision's MobileNetV3 + SSDLite head) stays channels-first:
+with bf16 + channels-last, 1 process in 10 got NaN losses from its first step on (PyTorch
+2.14.1, this CPU), none in 10 with fp32 or with bf16 channels-first. A step whose loss is
+not finite is skipped and counted (``skipped_steps`` in the metrics), never applied.
 """
 
 from __future__ import annotations
@@ -212,10 +215,13 @@ def fit(
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=total)
     bf16 = use_bf16(cfg)
-    fmt = torch.channels_last if cfg.channels_last else torch.contiguous_format
+    from torchvision.models.detection.ssd import SSD
+
+    channels_last = cfg.channels_last and not isinstance(model, SSD)  # see the module docstring
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
     model.to(memory_format=fmt)
     model.train()
-    step, last = 0, {}
+    step, skipped, last = 0, 0, {}
     for epoch in range(cfg.epochs):
         order = torch.randperm(len(frames), generator=g).tolist()
         sums: dict[str, float] = {}
@@ -231,9 +237,13 @@ def fit(
                 losses = model(xs, ts)
             loss = sum(losses.values())
             opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
-            opt.step()
+            if torch.isfinite(loss):
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+                opt.step()
+            else:  # never let one bad batch turn every weight into NaN
+                skipped += 1
+                log(f"step {step + 1}: loss is {float(loss)}; step skipped")
             sched.step()
             for k, v in losses.items():
                 sums[k] = sums.get(k, 0.0) + float(v.detach())
@@ -250,7 +260,7 @@ def fit(
             break
     model.to(memory_format=torch.contiguous_format)
     model.eval()
-    return last
+    return {**last, "skipped_steps": skipped}
 
 
 def load_episodes(roots: Sequence[str | os.PathLike]) -> list[Episode]:

@@ -40,6 +40,11 @@ from scipy.optimize import linear_sum_assignment
 from sanet.detection.base import Detection, as_boxes, box_iou
 
 
+# bumped when the tracker's output changes for the same config (it is part of the sample
+# cache name of detector boxes, so such a change rebuilds those caches)
+TRACKER_VERSION = 2
+
+
 @dataclass(frozen=True)
 class TrackerConfig:
     """Association and track life-cycle settings of :class:`IoUTracker`."""
@@ -166,7 +171,15 @@ class IoUTracker:
                 self.next_id += 1
         out = [d.with_track(i) for d, i in zip(detections, ids, strict=True)]
         if image_size is not None:
-            out += [p for p in (self._predicted(tr, image_size) for tr in coasting) if p]
+            # a detection that started a track here and overlaps a coasting track's
+            # prediction is most likely that expert found again: no second (predicted) box
+            born = boxes[[k for k in range(len(detections)) if k not in {p for _, p in pairs}]]
+            for tr in coasting:
+                if len(born) and box_iou(tr.box[None], born).max() > 0:
+                    continue
+                p = self._predicted(tr, image_size)
+                if p is not None:
+                    out.append(p)
         return out
 
     @staticmethod

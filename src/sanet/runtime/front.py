@@ -97,7 +97,9 @@ class ExpertStream:
     one (and with ``cfg.mask_others``), the first ``warmup_frames`` frames are collected
     and their per-pixel median becomes the background; until then no inputs are made.
     ``camera`` (the stream's ``CameraInfo``) and ``task`` are what calibrated (sanet+)
-    inputs are computed from; set them per stream.
+    inputs are computed from; set them per stream. ``max_experts`` (the observed-robot
+    count, 0: any) caps detections plus predicted boxes: a track's prediction is used only
+    while the frame has fewer detections than that.
     """
 
     def __init__(
@@ -109,8 +111,10 @@ class ExpertStream:
         warmup_frames: int = 30,
         camera=None,
         task=None,
+        max_experts: int = 0,
     ):
         self.camera, self.task = camera, task
+        self.max_experts = max_experts  # the observed-robot count (0: any)
         if warmup_frames < 1:
             raise ValueError(f"warmup_frames must be >= 1, got {warmup_frames}")
         self.detector, self.cfg, self.background = detector, cfg, background
@@ -132,6 +136,10 @@ class ExpertStream:
 
     def step(self, rgb: np.ndarray, depth: np.ndarray) -> FrontResult:
         dets = self.tracker.update(self.detector.detect(rgb, depth), depth.shape[:2])
+        if self.max_experts:  # predicted boxes only up to the observed-robot count
+            found = [d for d in dets if not d.predicted]
+            room = max(0, self.max_experts - len(found))
+            dets = found + [d for d in dets if d.predicted][:room]
         self.history.append(((rgb, depth), dets))
         if self.needs_background:
             self._warmup.append((rgb, depth))

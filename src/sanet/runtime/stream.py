@@ -171,7 +171,11 @@ class StreamRuntime:
         self.detector_size = detector_frame_size(det)
         self._det = _FrontDetector(det, config.max_experts)
         self.stream = ExpertStream(
-            self._det, self.info.sample, None, warmup_frames=config.warmup_frames
+            self._det,
+            self.info.sample,
+            None,
+            warmup_frames=config.warmup_frames,
+            max_experts=config.max_experts,
         )
         self._decoders: dict[int | None, TrackDecoder] = {}
         self.start()
