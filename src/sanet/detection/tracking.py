@@ -39,7 +39,6 @@ from scipy.optimize import linear_sum_assignment
 
 from sanet.detection.base import Detection, as_boxes, box_iou
 
-
 # bumped when the tracker's output changes for the same config (it is part of the sample
 # cache name of detector boxes, so such a change rebuilds those caches)
 TRACKER_VERSION = 2
