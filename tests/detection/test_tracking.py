@@ -164,3 +164,30 @@ def test_no_predicted_box_where_a_new_track_overlaps_it():
     tracked = track_episode(dets, TrackerConfig(iou_threshold=0.5), image_size=(100, 100))
     assert [d.predicted for d in tracked[3]] == [False]
     assert tracked[3][0].track_id != tracked[0][0].track_id
+
+
+def test_a_low_scored_candidate_continues_a_confirmed_track_but_never_starts_one():
+    tr = IoUTracker()
+    weak = Detection(12, 10, 32, 30, score=0.3)
+    assert tr.update([], (100, 100), [weak]) == []  # no track to continue: dropped
+    ids = [tr.update([box(10 + 2 * t, 10)], (100, 100))[0].track_id for t in range(3)]
+    (d,) = tr.update([], (100, 100), [Detection(16, 10, 36, 30, score=0.3)])
+    assert d.track_id == ids[0] and not d.predicted and d.score == 0.3
+    assert tr.tracks[0].missed == 0  # an observation, not a coast
+
+
+def test_candidates_from_a_trained_detectors_operating_point():
+    from types import SimpleNamespace
+
+    from sanet.detection.tracking import candidate_threshold, split_candidates
+
+    det = SimpleNamespace(config=SimpleNamespace(score_threshold=0.6), min_score=0.6)
+    assert candidate_threshold(det, TrackerConfig()) == 0.6 and det.min_score == 0.3
+    high, low = split_candidates([box(0, 0), Detection(0, 0, 5, 5, score=0.4)], 0.6)
+    assert [d.score for d in high] == [1.0] and [d.score for d in low] == [0.4]
+    mog2 = SimpleNamespace(config=SimpleNamespace(min_score=0.2))  # no operating point
+    assert candidate_threshold(mog2, TrackerConfig()) is None
+    assert split_candidates([box(0, 0)], None) == ([box(0, 0)], [])
+    off = SimpleNamespace(config=SimpleNamespace(score_threshold=0.6), min_score=0.6)
+    assert candidate_threshold(off, TrackerConfig(candidate_fraction=0.0)) is None
+    assert off.min_score == 0.6

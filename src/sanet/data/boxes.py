@@ -5,8 +5,9 @@ expert's box per frame ``{expert: (F, 4) int64}`` with ``-1`` rows where the exp
 not found; :func:`sanet.data.dataset.build_cache` cuts the crops with it. Ground truth
 (:func:`~sanet.data.dataset.gt_boxes`) is the upper bound and the default; a detector's
 boxes (:func:`detector_box_source`) are what inference will see: the detector runs on
-every frame, its detections are tracked (a confirmed track missed for a frame or two is
-carried at its predicted box, as the live front end does) and each box is given to the
+every frame, its detections are tracked (boxes scored just under a trained detector's
+operating point may continue a confirmed track, and a confirmed track missed for a frame
+or two is carried at its predicted box, as the live front end does) and each box is given to the
 labelled expert it is (:func:`sanet.detection.source.expert_boxes`), so that the expert's
 labels go with it.
 
@@ -25,7 +26,13 @@ from sanet.data.dataset import BoxSource, gt_boxes
 from sanet.detection.base import Detector
 from sanet.detection.metrics import run_detector
 from sanet.detection.source import expert_boxes, make_detector
-from sanet.detection.tracking import TRACKER_VERSION, TrackerConfig, track_episode
+from sanet.detection.tracking import (
+    TRACKER_VERSION,
+    TrackerConfig,
+    candidate_threshold,
+    split_candidates,
+    track_episode,
+)
 
 
 def detector_box_source(
@@ -42,12 +49,14 @@ def detector_box_source(
     :func:`~sanet.detection.source.expert_boxes` statistics are appended to it.
     """
 
+    threshold = candidate_threshold(detector, tracker or TrackerConfig())
+
     def source(episode) -> dict[int, np.ndarray]:
         dets, _ = run_detector(detector, episode, use_background)
+        found, cands = zip(*(split_candidates(d, threshold) for d in dets), strict=True)
         size = (episode.camera.height, episode.camera.width)
-        boxes, s = expert_boxes(
-            track_episode(dets, tracker, size), gt_boxes(episode), episode.num_frames, match_iou
-        )
+        tracked = track_episode(list(found), tracker, size, list(cands))
+        boxes, s = expert_boxes(tracked, gt_boxes(episode), episode.num_frames, match_iou)
         if stats is not None:
             stats.append({"episode": episode.name, **s})
         return boxes

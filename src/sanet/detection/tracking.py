@@ -19,7 +19,12 @@ in frames ``t-2, t-1, t``; the learner also needs each patroller's own trajector
   metrics and the teacher's pseudo-labels take detections only). A track whose
   predicted box lies mostly (``occluded_cover``) inside another detection of the frame
   is hidden behind that expert, not gone: it is reported for up to ``coast_occluded``
-  frames. A predicted box that leaves the image by more than half is not reported.
+  frames. A predicted box that leaves the image by more than half is not reported;
+* a trained detector's boxes scored under its operating point (down to
+  ``candidate_fraction`` of it) are *candidates*: after the detections, they may continue
+  a confirmed track that no detection matched (a second association, as in ByteTrack: a
+  robot standing still in a dim corner often scores just under the threshold), but never
+  start one.
 
 During a crossing the two experts' boxes overlap, and a background-subtraction
 detector may return one merged box. A detection that overlaps the predictions of
@@ -41,7 +46,7 @@ from sanet.detection.base import Detection, as_boxes, box_iou
 
 # bumped when the tracker's output changes for the same config (it is part of the sample
 # cache name of detector boxes, so such a change rebuilds those caches)
-TRACKER_VERSION = 2
+TRACKER_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,9 @@ class TrackerConfig:
     # (both bounded by max_missed: the track has ended by then)
     occluded_cover: float = 0.5  # share of the predicted box inside a detection: occluded
     min_hits: int = 2  # matched frames that confirm a track
+    # a trained detector's boxes scored from this fraction of its operating point up to it
+    # may continue a confirmed track (never start one); 0: off
+    candidate_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         if not 0.0 < self.iou_threshold <= 1.0:
@@ -73,6 +81,8 @@ class TrackerConfig:
                 f"coast_frames and coast_occluded must be >= 0, got {self.coast_frames} and "
                 f"{self.coast_occluded}"
             )
+        if not 0.0 <= self.candidate_fraction <= 1.0:
+            raise ValueError(f"candidate_fraction must be in [0, 1], got {self.candidate_fraction}")
         if not 0.0 < self.occluded_cover <= 1.0:
             raise ValueError(f"occluded_cover must be in (0, 1], got {self.occluded_cover}")
         if self.min_hits < 1:
@@ -116,13 +126,19 @@ class IoUTracker:
         self.next_id = 0
 
     def update(
-        self, detections: list[Detection], image_size: tuple[int, int] | None = None
+        self,
+        detections: list[Detection],
+        image_size: tuple[int, int] | None = None,
+        candidates: list[Detection] | None = None,
     ) -> list[Detection]:
         """Assign track ids to one frame's detections (returned in the input order).
 
-        With ``image_size`` (``(H, W)``), the confirmed tracks missed in this frame follow,
-        at their predicted boxes clipped to the image, flagged ``predicted`` (see the
-        module docstring).
+        ``candidates`` are detections scored under the detector's operating point: after the
+        detections, they may continue a *confirmed* track that none of them matched (a
+        second association, as in ByteTrack), and follow the detections in the output;
+        they never start a track. With ``image_size`` (``(H, W)``), the confirmed tracks
+        still missed follow, at their predicted boxes clipped to the image, flagged
+        ``predicted`` (see the module docstring).
         """
         c = self.config
         for t in self.tracks:
@@ -144,6 +160,20 @@ class IoUTracker:
             self._correct(tr, preds[r], boxes[k], ambiguous)
             tr.score = detections[k].score
             ids[k] = tr.track_id
+        rescued: list[Detection] = []
+        if candidates:
+            open_ = [r for r, t in enumerate(self.tracks) if r not in matched_tracks]
+            open_ = [r for r in open_ if self.tracks[r].hits >= c.min_hits]
+            cand = as_boxes(candidates)
+            ciou = box_iou(preds[open_], cand) if open_ else np.zeros((0, len(candidates)))
+            if ciou.size:
+                for i, k in zip(*linear_sum_assignment(1.0 - ciou), strict=True):
+                    if ciou[i, k] >= c.iou_threshold:
+                        tr = self.tracks[open_[i]]
+                        self._correct(tr, preds[open_[i]], cand[k], False)
+                        tr.score = candidates[k].score
+                        matched_tracks.add(open_[i])
+                        rescued.append(candidates[k].with_track(tr.track_id))
         survivors = []
         for r, tr in enumerate(self.tracks):
             if r not in matched_tracks:
@@ -168,7 +198,7 @@ class IoUTracker:
                 self.tracks.append(Track(self.next_id, b, b.copy(), score=detections[k].score))
                 ids[k] = self.next_id
                 self.next_id += 1
-        out = [d.with_track(i) for d, i in zip(detections, ids, strict=True)]
+        out = [d.with_track(i) for d, i in zip(detections, ids, strict=True)] + rescued
         if image_size is not None:
             # a detection that started a track here and overlaps a coasting track's
             # prediction is most likely that expert found again: no second (predicted) box
@@ -230,9 +260,34 @@ def track_episode(
     detections: list[list[Detection]],
     config: TrackerConfig | None = None,
     image_size: tuple[int, int] | None = None,
+    candidates: list[list[Detection]] | None = None,
 ) -> list[list[Detection]]:
     """Track a whole recording's per-frame detections with a fresh tracker (with
-    ``image_size``, missed confirmed tracks are reported at their predictions, see
-    :meth:`IoUTracker.update`)."""
+    ``image_size``, missed confirmed tracks are reported at their predictions; per-frame
+    ``candidates`` may continue confirmed tracks; see :meth:`IoUTracker.update`)."""
     tracker = IoUTracker(config)
-    return [tracker.update(d, image_size) for d in detections]
+    cands = candidates or [None] * len(detections)
+    return [tracker.update(d, image_size, k) for d, k in zip(detections, cands, strict=True)]
+
+
+def split_candidates(
+    detections: list[Detection], threshold: float | None
+) -> tuple[list[Detection], list[Detection]]:
+    """(detections at or above ``threshold``, the candidates under it); all are detections
+    when there is no threshold."""
+    if threshold is None:
+        return list(detections), []
+    return [d for d in detections if d.score >= threshold], [
+        d for d in detections if d.score < threshold
+    ]
+
+
+def candidate_threshold(detector, config: TrackerConfig) -> float | None:
+    """Lower a trained detector's reporting cut-off to ``config.candidate_fraction`` of its
+    operating point, so that it also returns the tracker's candidates; returns the operating
+    point (None, and nothing changed, for a detector without one, e.g. MOG2)."""
+    threshold = getattr(getattr(detector, "config", None), "score_threshold", None)
+    if threshold is None or not hasattr(detector, "min_score") or config.candidate_fraction <= 0:
+        return None
+    detector.min_score = threshold * config.candidate_fraction
+    return threshold

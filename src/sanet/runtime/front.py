@@ -19,7 +19,12 @@ import numpy as np
 from sanet.data.samples import SampleConfig, build_sample
 from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou
 from sanet.detection.crop import Box, median_background
-from sanet.detection.tracking import IoUTracker, TrackerConfig
+from sanet.detection.tracking import (
+    IoUTracker,
+    TrackerConfig,
+    candidate_threshold,
+    split_candidates,
+)
 
 
 @dataclass
@@ -119,6 +124,8 @@ class ExpertStream:
             raise ValueError(f"warmup_frames must be >= 1, got {warmup_frames}")
         self.detector, self.cfg, self.background = detector, cfg, background
         self.tracker = IoUTracker(tracker)
+        # a trained detector also returns the tracker's candidates (under its operating point)
+        self._threshold = candidate_threshold(detector, self.tracker.config)
         self.warmup_frames = warmup_frames
         self.reset(background)
 
@@ -135,7 +142,8 @@ class ExpertStream:
         return self.cfg.mask_others and self.background is None
 
     def step(self, rgb: np.ndarray, depth: np.ndarray) -> FrontResult:
-        dets = self.tracker.update(self.detector.detect(rgb, depth), depth.shape[:2])
+        dets, cands = split_candidates(self.detector.detect(rgb, depth), self._threshold)
+        dets = self.tracker.update(dets, depth.shape[:2], cands)
         if self.max_experts:  # predicted boxes only up to the observed-robot count
             found = [d for d in dets if not d.predicted]
             room = max(0, self.max_experts - len(found))

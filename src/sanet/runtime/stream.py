@@ -103,6 +103,15 @@ class _FrontDetector:
 
     def __init__(self, detector: Detector, max_experts: int):
         self.detector, self.max_experts, self.last_ms = detector, max_experts, 0.0
+        self.config = getattr(detector, "config", None)  # the tracker reads its operating point
+
+    @property
+    def min_score(self) -> float:
+        return self.detector.min_score
+
+    @min_score.setter
+    def min_score(self, value: float) -> None:
+        self.detector.min_score = value
 
     def reset(self, background: Frame | None = None) -> None:
         self.detector.reset(background)
