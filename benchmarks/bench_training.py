@@ -57,6 +57,15 @@ class Variant:
     workers: int = 0
 
 
+# the configuration TrainConfig's defaults correspond to
+DEFAULT_VARIANT = Variant(
+    "+max-pool before ReLU (b64)",
+    channels_last=True,
+    bf16=True,
+    batch_size=64,
+    lr=3e-3,
+    pool_first=True,
+)
 VARIANTS = (
     Variant("baseline (fp32, per-sample, memmap)", batched=False),
     Variant("+batched in-memory"),
@@ -65,25 +74,10 @@ VARIANTS = (
     Variant("+bf16+channels-last", channels_last=True, bf16=True),
     Variant("+bf16+cl, batch 64, lr 3e-3", channels_last=True, bf16=True, batch_size=64, lr=3e-3),
     Variant("+bf16+cl, batch 128, lr 4e-3", channels_last=True, bf16=True, batch_size=128, lr=4e-3),
-    Variant(
-        "+max-pool before ReLU (b64)",
-        channels_last=True,
-        bf16=True,
-        batch_size=64,
-        lr=3e-3,
-        pool_first=True,
-    ),
-    Variant(
-        "+1 loader worker",
-        channels_last=True,
-        bf16=True,
-        batch_size=64,
-        lr=3e-3,
-        pool_first=True,
-        workers=1,
-    ),
+    DEFAULT_VARIANT,
+    replace(DEFAULT_VARIANT, name="+1 loader worker", workers=1),
 )
-DEFAULT = 7  # index of the configuration TrainConfig's defaults correspond to
+DEFAULT = VARIANTS.index(DEFAULT_VARIANT)
 
 
 @contextlib.contextmanager

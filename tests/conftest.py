@@ -97,6 +97,19 @@ def write_synthetic_dataset(root, episodes=6, frames=14, seed=0):
     return root
 
 
+@pytest.fixture
+def one_torch_thread():
+    """Torch on one thread for the test: tiny nets on a shared 2-core machine, where two
+    threads waiting on each other made a tiny training step 5-50x slower (measured 40-60 s
+    against 3 s)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def synthetic_dataset(tmp_path_factory):
     return write_synthetic_dataset(tmp_path_factory.mktemp("synthetic") / "ds")

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from golden import (
     BOX_SOURCE,
@@ -119,14 +118,9 @@ def test_detector_checkpoint_loads_and_gives_the_golden_outputs(expected, tmp_pa
     assert _files(tmp_path / "again") == _files(DETECTOR_DIR)
 
 
-def test_the_script_writes_the_committed_artifacts(tmp_path):
+def test_the_script_writes_the_committed_artifacts(tmp_path, one_torch_thread):
     """scripts/make_test_artifacts.py is deterministic and the committed files are its output."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        write_artifacts(tmp_path / "a")
-    finally:
-        torch.set_num_threads(threads)
+    write_artifacts(tmp_path / "a")
     committed = DATASET_DIR.parent
     for name in GENERATED:
         if name == "expected.json":  # floats: equal within the tolerance on another CPU

@@ -179,15 +179,15 @@ def test_a_low_scored_candidate_continues_a_confirmed_track_but_never_starts_one
 def test_candidates_from_a_trained_detectors_operating_point():
     from types import SimpleNamespace
 
-    from sanet.detection.tracking import candidate_threshold, split_candidates
+    from sanet.detection.tracking import enable_candidates, split_candidates
 
     det = SimpleNamespace(config=SimpleNamespace(score_threshold=0.6), min_score=0.6)
-    assert candidate_threshold(det, TrackerConfig()) == 0.6 and det.min_score == 0.3
+    assert enable_candidates(det, TrackerConfig()) == 0.6 and det.min_score == 0.3
     high, low = split_candidates([box(0, 0), Detection(0, 0, 5, 5, score=0.4)], 0.6)
     assert [d.score for d in high] == [1.0] and [d.score for d in low] == [0.4]
     mog2 = SimpleNamespace(config=SimpleNamespace(min_score=0.2))  # no operating point
-    assert candidate_threshold(mog2, TrackerConfig()) is None
+    assert enable_candidates(mog2, TrackerConfig()) is None
     assert split_candidates([box(0, 0)], None) == ([box(0, 0)], [])
     off = SimpleNamespace(config=SimpleNamespace(score_threshold=0.6), min_score=0.6)
-    assert candidate_threshold(off, TrackerConfig(candidate_fraction=0.0)) is None
+    assert enable_candidates(off, TrackerConfig(candidate_fraction=0.0)) is None
     assert off.min_score == 0.6

@@ -50,6 +50,9 @@ W, H, F = 384, 144, 24
 FX = 140.0  # 40 px per metre at the marker's depth of 3.5 m
 CAM_XY, CAM_Z, MARKER_Z = (4.5, 1.5), 4.0, 0.5
 
+# tiny nets: one torch thread (tests/conftest.py)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
 
 def overhead_camera() -> CameraInfo:
     """A camera 4 m above the hallway looking straight down (x right = world +x)."""
@@ -289,13 +292,6 @@ def test_missing_marker_counts_as_wrong(overhead):
 
 
 # -- two-stream CNN ---------------------------------------------------------------------
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny nets on a shared 2-core machine: a second thread only adds waiting (5-50x slower)."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def tiny_two_stream(**kw) -> TwoStreamConfig:

@@ -29,7 +29,7 @@ from sanet.detection.source import expert_boxes, make_detector
 from sanet.detection.tracking import (
     TRACKER_VERSION,
     TrackerConfig,
-    candidate_threshold,
+    enable_candidates,
     split_candidates,
     track_episode,
 )
@@ -49,7 +49,7 @@ def detector_box_source(
     :func:`~sanet.detection.source.expert_boxes` statistics are appended to it.
     """
 
-    threshold = candidate_threshold(detector, tracker or TrackerConfig())
+    threshold = enable_candidates(detector, tracker or TrackerConfig())
 
     def source(episode) -> dict[int, np.ndarray]:
         dets, _ = run_detector(detector, episode, use_background)

@@ -111,6 +111,21 @@ def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
 
 
+def cover(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``(N, M)``: the share of each box of ``a`` lying inside each box of ``b``."""
+    a, b = as_boxes(a), as_boxes(b)
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros((len(a), len(b)))
+    iw = np.clip(
+        np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None
+    )
+    ih = np.clip(
+        np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None
+    )
+    area = np.maximum((a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1]), 1e-12)
+    return iw * ih / area[:, None]
+
+
 def valid_box(b: np.ndarray | Box) -> bool:
     """True for a real box; False for a ``-1`` "not found" row or an empty box."""
     return bool(b[0] >= 0 and b[2] > b[0] and b[3] > b[1])

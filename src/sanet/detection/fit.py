@@ -23,8 +23,9 @@ Speed: on CPUs with native bfloat16 (AVX512-BF16 / AMX) the forward pass runs un
 autocast with channels-last tensors (``precision="auto"``): measured for CenterNet at
 batch 8 on one thread, 17 ms of CPU per image against 48 ms in fp32 (2.8x). Losses are
 computed in fp32. SSDlite (torchvision's MobileNetV3 + SSDLite head) stays channels-first:
-with bf16 + channels-last, 1 process in 10 got NaN losses from its first step on (PyTorch
-2.14.1, this CPU), none in 10 with fp32 or with bf16 channels-first. A step whose loss is
+with bf16 + channels-last, 1 process in 10 (the tests' tiny training, repeated by a
+throwaway script) got NaN losses from its first step on (PyTorch 2.14.1, this CPU), none in
+10 with fp32 or with bf16 channels-first. A step whose loss is
 not finite is skipped and counted (``skipped_steps`` in the metrics), never applied.
 """
 

@@ -34,7 +34,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from sanet.detection.base import Detection, Detector, as_boxes, box_iou, valid_box
+from sanet.detection.base import Detection, Detector, as_boxes, box_iou, cover, valid_box
 
 # (name, min height, max height) in pixels, min inclusive, max exclusive
 SIZE_BUCKETS: tuple[tuple[str, float, float], ...] = (
@@ -191,21 +191,6 @@ def false_positives(
     if distractors is not None:
         out["fp_distractor_per_frame"] = on / n
     return out
-
-
-def cover(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``(N, M)``: the share of each box of ``a`` lying inside each box of ``b``."""
-    a, b = as_boxes(a), as_boxes(b)
-    if len(a) == 0 or len(b) == 0:
-        return np.zeros((len(a), len(b)))
-    iw = np.clip(
-        np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None
-    )
-    ih = np.clip(
-        np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None
-    )
-    area = np.maximum((a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1]), 1e-12)
-    return iw * ih / area[:, None]
 
 
 def static_distractor_boxes(episode, task) -> np.ndarray:

@@ -41,8 +41,8 @@ from typing import Any
 import numpy as np
 
 from sanet.data.format import CameraInfo, Episode
-from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou
-from sanet.detection.metrics import average_precision, cover, episode_truth, operating_point
+from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou, cover
+from sanet.detection.metrics import average_precision, episode_truth, operating_point
 from sanet.detection.mog2 import BackgroundSubtractionDetector, MOG2Config
 from sanet.detection.tracking import IoUTracker, TrackerConfig
 

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from sanet.detection.base import Detection, as_boxes, box_iou
+from sanet.detection.base import Detection, as_boxes, box_iou, cover
 
 # bumped when the tracker's output changes for the same config (it is part of the sample
 # cache name of detector boxes, so such a change rebuilds those caches)
@@ -162,10 +162,13 @@ class IoUTracker:
             ids[k] = tr.track_id
         rescued: list[Detection] = []
         if candidates:
-            open_ = [r for r, t in enumerate(self.tracks) if r not in matched_tracks]
-            open_ = [r for r in open_ if self.tracks[r].hits >= c.min_hits]
+            open_ = [
+                r
+                for r, t in enumerate(self.tracks)
+                if r not in matched_tracks and t.hits >= c.min_hits
+            ]
             cand = as_boxes(candidates)
-            ciou = box_iou(preds[open_], cand) if open_ else np.zeros((0, len(candidates)))
+            ciou = box_iou(preds[open_], cand)
             if ciou.size:
                 for i, k in zip(*linear_sum_assignment(1.0 - ciou), strict=True):
                     if ciou[i, k] >= c.iou_threshold:
@@ -189,7 +192,10 @@ class IoUTracker:
             and tr.hits >= c.min_hits
             and (
                 tr.missed <= c.coast_frames
-                or (tr.missed <= c.coast_occluded and _cover(tr.box, boxes) >= c.occluded_cover)
+                or (
+                    tr.missed <= c.coast_occluded
+                    and cover(tr.box[None], boxes).max(initial=0.0) >= c.occluded_cover
+                )
             )
         ]
         for k in range(len(detections)):
@@ -202,7 +208,8 @@ class IoUTracker:
         if image_size is not None:
             # a detection that started a track here and overlaps a coasting track's
             # prediction is most likely that expert found again: no second (predicted) box
-            born = boxes[[k for k in range(len(detections)) if k not in {p for _, p in pairs}]]
+            matched = {k for _, k in pairs}
+            born = boxes[[k for k in range(len(detections)) if k not in matched]]
             for tr in coasting:
                 if len(born) and box_iou(tr.box[None], born).max() > 0:
                     continue
@@ -246,16 +253,6 @@ class IoUTracker:
         tr.hits += 1
 
 
-def _cover(box: np.ndarray, boxes: np.ndarray) -> float:
-    """The largest share of ``box``'s area that lies inside one of ``boxes``."""
-    if len(boxes) == 0:
-        return 0.0
-    w = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
-    h = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
-    area = max(float((box[2] - box[0]) * (box[3] - box[1])), 1e-9)
-    return float((w * h).max()) / area
-
-
 def track_episode(
     detections: list[list[Detection]],
     config: TrackerConfig | None = None,
@@ -282,10 +279,11 @@ def split_candidates(
     ]
 
 
-def candidate_threshold(detector, config: TrackerConfig) -> float | None:
-    """Lower a trained detector's reporting cut-off to ``config.candidate_fraction`` of its
-    operating point, so that it also returns the tracker's candidates; returns the operating
-    point (None, and nothing changed, for a detector without one, e.g. MOG2)."""
+def enable_candidates(detector, config: TrackerConfig) -> float | None:
+    """Make a trained detector also report the tracker's candidates: lowers its reporting
+    cut-off (``min_score``, changed in place) to ``config.candidate_fraction`` of its
+    operating point, and returns the operating point, the line :func:`split_candidates`
+    splits at (None, and nothing changed, for a detector without one, e.g. MOG2)."""
     threshold = getattr(getattr(detector, "config", None), "score_threshold", None)
     if threshold is None or not hasattr(detector, "min_score") or config.candidate_fraction <= 0:
         return None

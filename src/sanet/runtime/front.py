@@ -22,7 +22,7 @@ from sanet.detection.crop import Box, median_background
 from sanet.detection.tracking import (
     IoUTracker,
     TrackerConfig,
-    candidate_threshold,
+    enable_candidates,
     split_candidates,
 )
 
@@ -103,8 +103,8 @@ class ExpertStream:
     and their per-pixel median becomes the background; until then no inputs are made.
     ``camera`` (the stream's ``CameraInfo``) and ``task`` are what calibrated (sanet+)
     inputs are computed from; set them per stream. ``max_experts`` (the observed-robot
-    count, 0: any) caps detections plus predicted boxes: a track's prediction is used only
-    while the frame has fewer detections than that.
+    count, 0: any) keeps the best-scored detections, and the tracker's candidates and
+    predicted boxes only while the frame has fewer than that.
     """
 
     def __init__(
@@ -125,7 +125,7 @@ class ExpertStream:
         self.detector, self.cfg, self.background = detector, cfg, background
         self.tracker = IoUTracker(tracker)
         # a trained detector also returns the tracker's candidates (under its operating point)
-        self._threshold = candidate_threshold(detector, self.tracker.config)
+        self._threshold = enable_candidates(detector, self.tracker.config)
         self.warmup_frames = warmup_frames
         self.reset(background)
 
@@ -143,11 +143,12 @@ class ExpertStream:
 
     def step(self, rgb: np.ndarray, depth: np.ndarray) -> FrontResult:
         dets, cands = split_candidates(self.detector.detect(rgb, depth), self._threshold)
+        n = self.max_experts
+        if n and len(dets) > n:  # the observed-robot count: the best-scored detections
+            dets = sorted(dets, key=lambda d: -d.score)[:n]
         dets = self.tracker.update(dets, depth.shape[:2], cands)
-        if self.max_experts:  # predicted boxes only up to the observed-robot count
-            found = [d for d in dets if not d.predicted]
-            room = max(0, self.max_experts - len(found))
-            dets = found + [d for d in dets if d.predicted][:room]
+        if n:  # detections first, then candidates that continued a track, then predictions
+            dets = dets[:n]
         self.history.append(((rgb, depth), dets))
         if self.needs_background:
             self._warmup.append((rgb, depth))

@@ -99,10 +99,10 @@ DecoderFactory = Callable[[int | None], TrackDecoder]
 
 
 class _FrontDetector:
-    """The stream's detector, timed, and cut to the ``max_experts`` best detections."""
+    """The stream's detector, timed (the front end caps detections at ``max_experts``)."""
 
-    def __init__(self, detector: Detector, max_experts: int):
-        self.detector, self.max_experts, self.last_ms = detector, max_experts, 0.0
+    def __init__(self, detector: Detector):
+        self.detector, self.last_ms = detector, 0.0
         self.config = getattr(detector, "config", None)  # the tracker reads its operating point
 
     @property
@@ -119,8 +119,6 @@ class _FrontDetector:
     def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
         t0 = time.perf_counter()
         dets = self.detector.detect(rgb, depth)
-        if self.max_experts and len(dets) > self.max_experts:
-            dets = sorted(dets, key=lambda d: -d.score)[: self.max_experts]
         self.last_ms = (time.perf_counter() - t0) * 1e3
         return dets
 
@@ -178,7 +176,7 @@ class StreamRuntime:
         self.engine = make_engine(self.info, config.backend, config.threads, log)
         det = make_detector(config.detector, config.backend, config.threads, log)
         self.detector_size = detector_frame_size(det)
-        self._det = _FrontDetector(det, config.max_experts)
+        self._det = _FrontDetector(det)
         self.stream = ExpertStream(
             self._det,
             self.info.sample,
