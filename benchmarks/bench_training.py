@@ -16,6 +16,9 @@ on held-out episodes, so a faster path that learns worse shows up in the same ta
 * ``+max-pool before ReLU``: the streams' "conv -> BN -> ReLU -> max-pool" computed as
   "conv -> BN -> max-pool -> ReLU" (:func:`sanet.model.coordinate.pool_relu`, exactly the
   same function and gradients; every row above it runs today's order);
+* ``+freed memory kept in the heap``: glibc keeps the blocks a step frees for the next
+  step instead of unmapping them (:func:`sanet.training.fit.kept_heap`,
+  ``TrainConfig.keep_heap``): fresh pages cost a fault and a zeroing each;
 * ``+1 loader worker``: the next batch gathered and augmented in a DataLoader worker
   process while this one trains.
 
@@ -40,7 +43,7 @@ import torch
 from sanet.data.dataset import Augment, SampleCache, SANetDataset, batch_loader, build_cache
 from sanet.training.config import RunConfig, TrainConfig, cpu_has_bf16
 from sanet.training.cv import cache_episodes, episode_indices, stratified_episode_folds
-from sanet.training.fit import default_threads, fit, predict
+from sanet.training.fit import default_threads, fit, kept_heap, predict
 from sanet.training.module import SANetModule
 from sanet.training.report import balanced_accuracy
 
@@ -54,11 +57,11 @@ class Variant:
     batch_size: int = 32
     lr: float = 2e-3
     pool_first: bool = False  # max-pool before ReLU (the model's order now)
+    keep_heap: bool = False  # glibc keeps freed blocks in the heap (kept_heap)
     workers: int = 0
 
 
-# the configuration TrainConfig's defaults correspond to
-DEFAULT_VARIANT = Variant(
+POOL_FIRST = Variant(
     "+max-pool before ReLU (b64)",
     channels_last=True,
     bf16=True,
@@ -66,6 +69,8 @@ DEFAULT_VARIANT = Variant(
     lr=3e-3,
     pool_first=True,
 )
+# the configuration TrainConfig's defaults correspond to
+DEFAULT_VARIANT = replace(POOL_FIRST, name="+freed memory kept in the heap", keep_heap=True)
 VARIANTS = (
     Variant("baseline (fp32, per-sample, memmap)", batched=False),
     Variant("+batched in-memory"),
@@ -74,6 +79,7 @@ VARIANTS = (
     Variant("+bf16+channels-last", channels_last=True, bf16=True),
     Variant("+bf16+cl, batch 64, lr 3e-3", channels_last=True, bf16=True, batch_size=64, lr=3e-3),
     Variant("+bf16+cl, batch 128, lr 4e-3", channels_last=True, bf16=True, batch_size=128, lr=4e-3),
+    POOL_FIRST,
     DEFAULT_VARIANT,
     replace(DEFAULT_VARIANT, name="+1 loader worker", workers=1),
 )
@@ -154,19 +160,20 @@ def train_variant(
     sched = torch.optim.lr_scheduler.LambdaLR(opt, module.schedule)
     autocast = torch.autocast("cpu", dtype=torch.bfloat16) if v.bf16 else contextlib.nullcontext()
     per_sample = []
-    for epoch in range(epochs):
-        ds.epoch = epoch
-        t0 = time.perf_counter()
-        for batch in dl:
-            with autocast:
-                loss, _, _ = module.compute_loss(batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            t1 = time.perf_counter()
-            per_sample.append((t1 - t0) / len(batch["index"]))
-            t0 = time.perf_counter()  # the next fetch is part of the next step
+    with kept_heap(v.keep_heap):
+        for epoch in range(epochs):
+            ds.epoch = epoch
+            t0 = time.perf_counter()
+            for batch in dl:
+                with autocast:
+                    loss, _, _ = module.compute_loss(batch)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                sched.step()
+                t1 = time.perf_counter()
+                per_sample.append((t1 - t0) / len(batch["index"]))
+                t0 = time.perf_counter()  # the next fetch is part of the next step
     return 1.0 / float(np.percentile(per_sample[1:], QUANTILE)), module
 
 

@@ -10,7 +10,7 @@ from sanet.model.io import load_checkpoint
 from sanet.training.checkpoint_io import load_tree, save_tree
 from sanet.training.config import RunConfig, TrainConfig
 from sanet.training.cv import cross_validate, stratified_episode_folds
-from sanet.training.fit import fit, inverse_frequency_weights, predict
+from sanet.training.fit import _mallopt, fit, inverse_frequency_weights, predict
 
 
 def tiny_run(**train):
@@ -68,6 +68,7 @@ def test_fit_learns_saves_and_reloads(synthetic_dataset, tmp_path):
     res = fit(cache, tr, va, run, tmp_path / "run", progress=False)
     model, task, cfg, extra = load_checkpoint(res.model_dir)
     assert extra["seed"] == 0 and extra["train_samples"] == len(tr)
+    assert extra["kept_heap"] == (_mallopt() is not None)
     p1 = predict(res.model, cache, va)
     p2 = predict(model, cache, va)
     assert all(np.allclose(p1[h], p2[h], atol=1e-6) for h in p1)
@@ -75,6 +76,45 @@ def test_fit_learns_saves_and_reloads(synthetic_dataset, tmp_path):
     losses = [h["train/loss"] for h in res.history if "train/loss" in h]
     assert len(losses) == 4 and losses[-1] < losses[0]
     assert (tmp_path / "run" / "checkpoints" / "last.ckpt" / "tensors.safetensors").exists()
+
+
+_FAULTS = """
+import resource, sys, torch
+from sanet.training.fit import kept_heap
+
+def faults():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+with kept_heap(enabled=sys.argv[1] == "1") as kept:
+    counts = []
+    for _ in range(8):  # allocate, fill and free an 80 MB tensor, as a training step does
+        before = faults()
+        torch.empty(80 << 20, dtype=torch.uint8).fill_(1)
+        counts.append(faults() - before)
+print(int(kept), sum(counts[4:]))  # the steady state: the last four cycles
+"""
+
+
+def _steady_page_faults(enabled: bool) -> tuple[bool, int]:
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", _FAULTS, str(int(enabled))],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    return bool(int(out[0])), int(out[1])
+
+
+@pytest.mark.skipif(_mallopt() is None, reason="kept_heap acts on glibc's allocator only")
+def test_kept_heap_reuses_freed_pages():
+    pages = 4 * (80 << 20) // 4096  # what four fresh 80 MB tensors fault in
+    kept, faults = _steady_page_faults(True)
+    assert kept and faults < 0.05 * pages, faults
+    kept, faults = _steady_page_faults(False)  # glibc's default: a fresh mmap per block
+    assert not kept and faults > 0.5 * pages, faults
 
 
 def test_inverse_weights_balance_counts(synthetic_dataset):

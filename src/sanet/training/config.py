@@ -79,6 +79,11 @@ class TrainConfig:
             :func:`resolve_precision`), fp32 elsewhere.
         channels_last: channels-last memory order for the network and its 4D inputs.
         in_memory: hold the sample cache in RAM during training (else memory-mapped).
+        keep_heap: keep freed memory in the process heap while training instead of
+            handing each large block back to the OS (see
+            :func:`sanet.training.fit.kept_heap`; glibc only, no effect elsewhere): a
+            step's activations are allocated afresh every step, and a fresh page costs a
+            page fault and a zeroing by the kernel.
     """
 
     epochs: int = 40
@@ -99,6 +104,7 @@ class TrainConfig:
     precision: str = "auto"
     channels_last: bool = True
     in_memory: bool = True
+    keep_heap: bool = True
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1:
