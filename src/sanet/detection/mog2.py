@@ -118,6 +118,11 @@ class BackgroundSubtractionDetector:
             self.mog.apply(bgr, learningRate=-1)
         if c.use_depth and depth is not None:
             self.bg_depth = depth.astype(np.float32)
+            # per-pixel depth band of "the background", fixed once seeded
+            tol = np.maximum(c.depth_diff_mm, c.depth_diff_rel * self.bg_depth)
+            self._bg_valid = self.bg_depth > 0
+            self._near = self.bg_depth - tol  # nearer than this: in front of the background
+            self._far = self.bg_depth + tol
         self.rate = 0.0 if c.learning_rate is None else c.learning_rate
 
     def foreground(self, rgb: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
@@ -141,9 +146,8 @@ class BackgroundSubtractionDetector:
         mask = fg > 200  # 255 = foreground, 127 = shadow
         if self.bg_depth is not None and depth is not None:
             d = depth.astype(np.float32)
-            both = (d > 0) & (self.bg_depth > 0)
-            tol = np.maximum(c.depth_diff_mm, c.depth_diff_rel * self.bg_depth)
-            differs = both & (np.abs(d - self.bg_depth) > tol)
+            both = (d > 0) & self._bg_valid
+            differs = both & ((d < self._near) | (d > self._far))
             same = both & ~differs
             mask = (mask & ~same) | differs
         m = mask.astype(np.uint8)
@@ -159,10 +163,8 @@ class BackgroundSubtractionDetector:
             return []
         front = None
         if self.bg_depth is not None and depth is not None:
-            c = self.config
             d = depth.astype(np.float32)
-            tol = np.maximum(c.depth_diff_mm, c.depth_diff_rel * self.bg_depth)
-            front = (d > 0) & ((self.bg_depth <= 0) | (d < self.bg_depth - tol))
+            front = (d > 0) & (~self._bg_valid | (d < self._near))
         dets: list[Detection] = []
         for group in self._groups(mask):
             layers = [group] if front is None else self._split_by_depth(group, front, depth)
@@ -202,15 +204,14 @@ class BackgroundSubtractionDetector:
                         break
                 if merged:
                     break
-        return [np.isin(labels, ids) for ids, _ in groups]
+        return [labels == ids[0] if len(ids) == 1 else np.isin(labels, ids) for ids, _ in groups]
 
     def _box(self, pixels: np.ndarray) -> Detection | None:
         """The detection around a group's pixels, or None if too small or too sparse."""
-        area = int(pixels.sum())
+        area = int(np.count_nonzero(pixels))
         if area < self.config.min_area:
             return None
-        ys, xs = np.nonzero(pixels)
-        x1, y1, x2, y2 = int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1
+        x1, y1, x2, y2 = _extent(pixels)
         score = area / float((x2 - x1) * (y2 - y1))
         return Detection(x1, y1, x2, y2, score) if score >= self.config.min_score else None
 
@@ -227,8 +228,7 @@ class BackgroundSubtractionDetector:
         if cut is None:
             return [group]
         # pixels without a usable depth (edges, dropouts) join the nearer layer in the image
-        ys, xs = np.nonzero(group)
-        y1, y2, x1, x2 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        x1, y1, x2, y2 = _extent(group)
         roi = (slice(y1, y2), slice(x1, x2))
         near = sel[roi] & (depth[roi] <= cut)
         far = sel[roi] & (depth[roi] > cut)
@@ -240,6 +240,13 @@ class BackgroundSubtractionDetector:
             layer[roi] = group[roi] & part
             layers.append(layer)
         return layers
+
+
+def _extent(pixels: np.ndarray) -> tuple[int, int, int, int]:
+    """``(x1, y1, x2, y2)`` (exclusive ends) of the True pixels of a non-empty mask."""
+    rows = np.flatnonzero(pixels.any(axis=1))
+    cols = np.flatnonzero(pixels.any(axis=0))
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
 
 
 def _absorb(dets: list[Detection], fraction: float) -> list[Detection]:
