@@ -110,10 +110,11 @@ def kept_heap(enabled: bool = True):
     kernel faults in and zeroes: on the 2-core machine allocating and zeroing one took
     17 ms against 2.4 ms for zeroing it in place, and a step of the paper's network at
     the ``quick`` size took 334 ms with glibc's defaults, 256 ms with this
-    (``benchmarks/bench_training.py``: +10 to +23 % samples/s in two runs). With mmap off and a high trim threshold, freed
-    blocks stay in the heap for the next step's tensors. The glibc defaults are restored
-    on exit (which also hands the kept memory back at the next ``free``). A no-op on other
-    C libraries and when not ``enabled``.
+    (``benchmarks/bench_training.py``: 2.84-2.90x -> 3.42-3.56x the fp32 baseline). With
+    mmap off and a high trim threshold, freed blocks stay in the heap for the next step's
+    tensors. glibc's defaults are restored on exit; the heap already grown is handed back
+    to the OS only as glibc trims its top, so a long-lived process keeps its training
+    peak. A no-op on other C libraries and when not ``enabled``.
     """
     mallopt = _mallopt() if enabled else None
     if mallopt is None:
