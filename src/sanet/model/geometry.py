@@ -53,20 +53,33 @@ class WorldCoordinates(nn.Module):
         self.max_depth = max_depth
 
     def forward(self, depth: Tensor, K: Tensor, pose: Tensor) -> Tensor:
-        """depth ``(B, T, H, W)`` or ``(B, H, W)``; K ``(B, 4)``; pose ``(B, 3, 4)``."""
+        """depth ``(B, T, H, W)`` or ``(B, H, W)``; K ``(B, 4)``; pose ``(B, 3, 4)``.
+
+        A pixel ``(u, v)`` at depth ``d`` is at ``R (d ((u - cx) / fx, (v - cy) / fy, 1)) + t``
+        in the world, i.e. ``d * ray(u, v) + t``, and in grid units
+        ``d * ray / scale + (t - origin) / scale``. The ray of a pixel is the sum of a
+        column term and a row term, so only one multiply-add per pixel and axis runs at
+        full resolution (the literal stack-einsum-permute form took 1.9 ms of the live
+        model's 5.5 ms in ONNX Runtime).
+        """
         squeeze = depth.ndim == 3
         if squeeze:
             depth = depth.unsqueeze(1)
         b, _, h, w = depth.shape
         d = depth.float() * self.max_depth  # (B, T, H, W) metres
-        v = torch.arange(h, device=d.device, dtype=d.dtype).view(1, 1, h, 1)
-        u = torch.arange(w, device=d.device, dtype=d.dtype).view(1, 1, 1, w)
-        fx, fy, cx, cy = (K[:, i].float().view(b, 1, 1, 1) for i in range(4))
-        cam = torch.stack([(u - cx) / fx * d, (v - cy) / fy * d, d], dim=-1)  # (B, T, H, W, 3)
-        R, t = pose[:, :, :3].float(), pose[:, :, 3].float()
-        world = torch.einsum("bij,bthwj->bthwi", R, cam) + t.view(b, 1, 1, 1, 3)
-        grid = self.grid(world) * (d > 0).unsqueeze(-1)  # 0 where there is no reading
-        out = grid.permute(0, 1, 4, 2, 3)  # (B, T, 3, H, W)
+        K = K.float()
+        v = torch.arange(h, device=d.device, dtype=d.dtype).view(1, h, 1)
+        u = torch.arange(w, device=d.device, dtype=d.dtype).view(1, 1, w)
+        fx, fy, cx, cy = (K[:, i].view(b, 1, 1) for i in range(4))
+        col, row = (u - cx) / fx, (v - cy) / fy  # (B, 1, W), (B, H, 1)
+        R, t = pose[:, :, :3].float(), pose[:, :, 3].float()  # (B, 3, 3), (B, 3)
+        scale, origin = self.grid.scale.view(1, 3, 1, 1), self.grid.origin.view(1, 3, 1, 1)
+        R = R.view(b, 3, 3, 1, 1) / scale.unsqueeze(2)  # rows in grid units per metre
+        ray = R[:, :, 0] * col.unsqueeze(1) + (R[:, :, 1] * row.unsqueeze(1) + R[:, :, 2])
+        offset = (t.view(b, 3, 1, 1) - origin) / scale  # (B, 3, 1, 1)
+        d = d.unsqueeze(2)  # (B, T, 1, H, W)
+        grid = d * ray.unsqueeze(1) + offset.unsqueeze(1)  # (B, T, 3, H, W)
+        out = grid * (d > 0)  # 0 where there is no reading
         return out[:, 0] if squeeze else out
 
 

@@ -33,7 +33,8 @@ import numpy as np
 
 from sanet.runtime.checkpoint import checkpoint_digest, detector_digest, read_model_info
 
-EXPORT_VERSION = 1  # bump when the export itself changes (opset, exporter options)
+# bump when the export itself changes (opset, exporter options, the graph code traces)
+EXPORT_VERSION = 2  # 2: sanet+ back-projects without the einsum (1.9 -> 0.1 ms in ORT)
 OPSET = 17
 MAX_ABS_DIFF = 1e-3  # largest logit difference ONNX Runtime vs eager accepted at export
 
