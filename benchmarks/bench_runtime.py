@@ -156,7 +156,7 @@ def measure(cfgs: dict[str, RuntimeConfig], data: Path, loops: int, out: Path) -
     out_stats = {}
     for k, st in stats.items():
         if not st["total"]:
-            raise RuntimeError(f"{cfgs[k]}: no frame with a recognised expert")
+            raise NoExpertFound(f"{cfgs[k]}: no frame with a recognised expert")
         t = st["total"]
         out_stats[k] = {
             "median": statistics.median(t),
@@ -168,6 +168,10 @@ def measure(cfgs: dict[str, RuntimeConfig], data: Path, loops: int, out: Path) -
             "png_ms": statistics.median(png_ms),
         }
     return out_stats
+
+
+class NoExpertFound(RuntimeError):
+    """A case whose detector found no expert in any frame: nothing of the path to time."""
 
 
 # A small launcher measures the child: the benchmark process holds torch, and a child forked
@@ -244,7 +248,11 @@ def main() -> None:
             cfg = dict(model=str(model), detector=det, threads=a.threads, max_experts=n)
             sink = work / "r.jsonl"
             both = {b: RuntimeConfig(**cfg, backend=b) for b in ("onnx", "eager")}
-            m = measure(both, data, a.loops, sink)
+            try:
+                m = measure(both, data, a.loops, sink)
+            except NoExpertFound as e:  # e.g. a briefly trained detector at a new resolution
+                print(f"  {arch} {size} {res} {det_name} {n} expert(s): skipped, {e}", flush=True)
+                continue
             onnx, eager = m["onnx"], m["eager"]
             rows.append((f"{arch} {size}", res, det_name, n, onnx, eager))
             print(
