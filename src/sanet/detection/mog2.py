@@ -132,39 +132,45 @@ class BackgroundSubtractionDetector:
         collected (empty masks); their per-pixel median then seeds the model, which is
         robust to experts moving during the warm-up.
         """
+        return self._foreground(rgb, depth)[0]
+
+    def _foreground(
+        self, rgb: np.ndarray, depth: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The foreground mask and the pixels in front of the background (None without
+        a background depth): both from one comparison of the frame's depth with the band."""
         c = self.config
         self.frames_seen += 1
         if self.mog is None:
             self._warmup.append((rgb, depth if depth is not None else np.zeros(rgb.shape[:2])))
             if len(self._warmup) < max(c.warmup_frames, 1):
-                return np.zeros(rgb.shape[:2], bool)
+                return np.zeros(rgb.shape[:2], bool), None
             self._seed(median_background(self._warmup))
             self._warmup = []
             if c.warmup_frames > 0:
-                return np.zeros(rgb.shape[:2], bool)
+                return np.zeros(rgb.shape[:2], bool), None
         fg = self.mog.apply(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), learningRate=self.rate)
         mask = fg > 200  # 255 = foreground, 127 = shadow
+        front = None
         if self.bg_depth is not None and depth is not None:
             d = depth.astype(np.float32)
-            both = (d > 0) & self._bg_valid
-            differs = both & ((d < self._near) | (d > self._far))
+            valid, nearer = d > 0, d < self._near
+            both = valid & self._bg_valid
+            differs = both & (nearer | (d > self._far))
             same = both & ~differs
             mask = (mask & ~same) | differs
+            front = valid & (~self._bg_valid | nearer)
         m = mask.astype(np.uint8)
         if self._open is not None:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
         if self._close is not None:
             m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
-        return m.astype(bool)
+        return m.astype(bool), front
 
     def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
-        mask = self.foreground(rgb, depth)
+        mask, front = self._foreground(rgb, depth)
         if not mask.any():
             return []
-        front = None
-        if self.bg_depth is not None and depth is not None:
-            d = depth.astype(np.float32)
-            front = (d > 0) & (~self._bg_valid | (d < self._near))
         dets: list[Detection] = []
         for group in self._groups(mask):
             layers = [group] if front is None else self._split_by_depth(group, front, depth)
