@@ -20,7 +20,13 @@ def test_cache_samples_shapes_and_labels(synthetic_dataset):
     frame, crops = s["inputs"]["frame"], s["inputs"]["crops"]
     assert frame.shape == (4, 48, 64) and crops.shape == (3, 4, 30, 45)
     assert frame.dtype == torch.float32 and float(frame.min()) >= 0 and float(frame.max()) <= 1
-    assert set(s["targets"]) == {*PATROL.heads, "position"}
+    assert set(s["targets"]) == {*PATROL.heads, "position", "yaw"}
+    # the yaw of every crop's frame: the sample's own at t, its predecessors' before it
+    assert cache.yaws.shape == (len(cache), 3) and np.isfinite(cache.yaws).all()
+    assert np.allclose(cache.yaws[:, -1], cache.positions[:, 3])
+    key = {tuple(m): i for i, m in enumerate(cache.meta)}  # (episode, frame, expert)
+    i, j = next((i, key[(ep, t - 1, e)]) for i, (ep, t, e) in enumerate(cache.meta) if t >= 3)
+    assert cache.yaws[i, 1] == cache.positions[j, 3]
     # a second build finds the same cache instead of rebuilding
     assert build_cache(synthetic_dataset, CFG, progress=False) == path
 

@@ -44,7 +44,7 @@ BoxSource = Callable[[Episode], dict[int, np.ndarray]]
 
 ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
 CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
-CACHE_VERSION = 3  # 2: positions.npy and the calibrated arrays; 3: foreground flow
+CACHE_VERSION = 4  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy
 
 
 # Ground-truth boxes from the labels (-1 rows where the expert is not visible): the box
@@ -75,6 +75,14 @@ def sample_index(
             if t >= cfg.num_frames - 1 and _valid(boxes[e][t]):
                 pairs.append((int(t), e))
     return sorted(pairs)
+
+
+def _yaws_at(rows: dict[str, np.ndarray], frames: range) -> list[float]:
+    """The expert's labelled yaw at each of ``frames`` (NaN where labels.csv has no row)."""
+    j = np.searchsorted(rows["frame"], np.asarray(frames))
+    j = np.minimum(j, len(rows["frame"]) - 1)
+    hit = rows["frame"][j] == np.asarray(frames)
+    return np.where(hit, rows["yaw"][j], np.nan).tolist()
 
 
 def gt_sample_counts(root: str | os.PathLike, cfg: SampleConfig) -> dict[str, int]:
@@ -230,6 +238,7 @@ def _fill_cache(
     labels = np.zeros((n, len(heads)), dtype=np.int64)
     meta = np.zeros((n, 3), dtype=np.int64)  # episode, frame, expert
     positions = np.zeros((n, 4), dtype=np.float32)  # x, y, z, yaw of the expert (labels.csv)
+    yaws = np.full((n, T), np.nan, dtype=np.float32)  # its yaw at each crop's frame (NaN: none)
     box_arr = np.zeros((n, 4), dtype=np.int64)
     i = 0
     bar = tqdm(total=n, desc="building sample cache", disable=not progress, unit="sample")
@@ -258,6 +267,7 @@ def _fill_cache(
             j = int(np.searchsorted(r["frame"], t))
             labels[i] = [r[hd][j] for hd in heads]
             positions[i] = [r[c][j] for c in ("x", "y", "z", "yaw")]
+            yaws[i] = _yaws_at(r, range(t - T + 1, t + 1))
             meta[i] = (ei, t, e)
             box_arr[i] = boxes[e][t]
             i += 1
@@ -271,6 +281,7 @@ def _fill_cache(
     np.save(tmp / "meta.npy", meta)
     np.save(tmp / "boxes.npy", box_arr)
     np.save(tmp / "positions.npy", positions)
+    np.save(tmp / "yaws.npy", yaws)
     index = {
         "heads": heads,
         "num_samples": n,
@@ -301,6 +312,7 @@ class SampleCache:
         self.meta = np.load(self.path / "meta.npy")
         self.boxes = np.load(self.path / "boxes.npy")
         self.positions = np.load(self.path / "positions.npy")
+        self.yaws = np.load(self.path / "yaws.npy")  # (N, T) radians, NaN where unknown
         self.fps: dict[str, float] = self.info.get("fps", {})
         self.episode_names: list[str] = self.info["episodes"]
         self.in_memory = False
@@ -422,6 +434,7 @@ class SANetDataset(Dataset):
         labels = torch.from_numpy(self.cache.labels[idx])
         targets = {h: labels[:, j] for j, h in enumerate(self.cache.heads)}
         targets["position"] = torch.from_numpy(self.cache.positions[idx, :3])
+        targets["yaw"] = torch.from_numpy(self.cache.yaws[idx])
         return {"inputs": inputs, "targets": targets, "index": torch.from_numpy(idx)}
 
 
