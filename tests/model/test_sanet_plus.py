@@ -3,32 +3,41 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 import torch
 
 from sanet.model import PlusConfig, SANetPlus, build_model, load_checkpoint, save_checkpoint
+from sanet.model.config import ModelConfig
 from sanet.model.export import OnnxSANet, export_onnx
-from sanet.model.geometry import WorldCoordinates
+from sanet.model.geometry import (
+    WorldCoordinates,
+    rotation_between,
+    to_world_heading,
+)
 from sanet.tasks import PATROL
 
 from .helpers import ARM, TINY, make_plus_inputs, make_targets
 
 PLUS = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16))
+PLUS_YAW = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16, yaw_head=True))
 
 
 def targets(model, batch):
     t = make_targets(model, batch)
     t["position"] = torch.rand(batch, 3) * 4.0
+    t["yaw"] = (torch.rand(batch, model.config.seq_len) - 0.5) * 6.28
+    t["yaw"][0, 0] = float("nan")  # no labelled pose at that crop's frame
     return t
 
 
 @pytest.mark.parametrize("task", [PATROL, ARM], ids=["patrol2d", "arm3d"])
 def test_heads_position_and_every_parameter_learns(task):
     torch.manual_seed(0)
-    model = build_model(task, PLUS)
-    assert isinstance(model, SANetPlus) and PLUS.arch == "sanet+"
-    inputs = make_plus_inputs(PLUS, task, batch=3)
+    model = build_model(task, PLUS_YAW)
+    assert isinstance(model, SANetPlus) and PLUS_YAW.arch == "sanet+"
+    inputs = make_plus_inputs(PLUS_YAW, task, batch=3)
     out = model(**inputs)
     sizes = task.head_sizes()
     assert out["position"].shape == (3, task.ndim)
@@ -36,6 +45,10 @@ def test_heads_position_and_every_parameter_learns(task):
         assert out[h].shape == (3, sizes[h]) and torch.isfinite(out[h]).all(), h
     loss, parts = model.loss(out, targets(model, 3))
     assert "position" in parts and torch.isfinite(loss)
+    # the yaw head: planar tasks only, a world heading vector per crop
+    assert ("yaw" in out) == (task.motion == "planar") == ("yaw" in parts)
+    if "yaw" in out:
+        assert out["yaw"].shape == (3, PLUS_YAW.seq_len, 2) and math.isfinite(parts["yaw"])
     loss.backward()
     missing = [n for n, p in model.named_parameters() if p.grad is None or p.grad.abs().sum() == 0]
     assert not missing, missing
@@ -54,12 +67,12 @@ def test_world_coordinates_back_project_the_depth():
 
 
 @pytest.mark.parametrize(
-    "switch", ["world_coords", "foreground", "motion", "box_geometry", "coordconv"]
+    "switch", ["world_coords", "foreground", "motion", "box_geometry", "coordconv", "yaw_head"]
 )
 def test_each_switch_builds_and_runs(switch):
     changes = {switch: not getattr(PlusConfig(), switch)}
     if switch == "box_geometry":
-        changes["position_head"] = False
+        changes["position_head"] = changes["yaw_head"] = False
     plus = dataclasses.replace(PlusConfig(geo_dim=8), **changes)
     cfg = dataclasses.replace(TINY, plus=plus)
     model = build_model(PATROL, cfg).eval()
@@ -69,22 +82,54 @@ def test_each_switch_builds_and_runs(switch):
         PlusConfig(box_geometry=False, position_head=True)
 
 
-def test_save_load_and_onnx_match_eager(tmp_path):
+@pytest.mark.parametrize("config", [PLUS, PLUS_YAW], ids=["default", "yaw_head"])
+def test_save_load_and_onnx_match_eager(tmp_path, config):
     torch.manual_seed(1)
-    model = build_model(PATROL, PLUS).eval()
-    inputs = make_plus_inputs(PLUS, PATROL, batch=2)
+    model = build_model(PATROL, config).eval()
+    inputs = make_plus_inputs(config, PATROL, batch=2)
     save_checkpoint(tmp_path / "ck", model)
     back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
-    assert isinstance(back, SANetPlus) and cfg.plus == PLUS.plus
+    assert isinstance(back, SANetPlus) and cfg.plus == config.plus
     with torch.no_grad():
         want = model(**inputs)
         assert all(torch.equal(back(**inputs)[h], want[h]) for h in want)
     path = export_onnx(model, tmp_path / "plus.onnx", inputs)
     runner = OnnxSANet(path, num_threads=1)
     assert set(runner.input_names) == set(model.input_names)
-    other = make_plus_inputs(PLUS, PATROL, batch=3, seed=2)
+    other = make_plus_inputs(config, PATROL, batch=3, seed=2)
     got = runner(**other)
     with torch.no_grad():
         ref = model(**other)
     for h in ref:
         assert (got[h] - ref[h]).abs().max().item() < 1e-3, h
+
+
+def test_yaw_head_geometry_turns_relative_headings_into_world_rotations():
+    # looking north (bearing +y), a robot seen side-on facing the camera's right...
+    world = to_world_heading(torch.tensor([[1.0, 0.0]]), torch.tensor([[0.0, 1.0]]))
+    assert torch.allclose(world, torch.tensor([[0.0, 1.0]]), atol=1e-6)
+    # ... and the rotation between consecutive headings: counter-clockwise = a left turn
+    yaw = torch.deg2rad(torch.tensor([[0.0, 20.0, 40.0]]))
+    heading = torch.stack([yaw.cos(), yaw.sin()], -1)  # (1, 3, 2)
+    rot = rotation_between(heading)  # cross products, then dot products
+    assert rot.shape == (1, 4) and (rot[0, :2] > 0.3).all() and (rot[0, 2:] > 0.9).all()
+    assert (rotation_between(heading.flip(1))[0, :2] < -0.3).all()
+
+
+def test_yaw_loss_ignores_unlabelled_crops_and_old_configs_have_no_yaw_head():
+    torch.manual_seed(0)
+    model = build_model(PATROL, PLUS_YAW)
+    out = model(**make_plus_inputs(PLUS_YAW, PATROL, batch=2))
+    t = targets(model, 2)
+    t["yaw"][:] = float("nan")
+    loss, parts = model.loss(out, t)
+    assert torch.isfinite(loss) and parts["yaw"] == 0.0
+    t["yaw"][:] = 0.0  # every crop facing +x: the loss is the squared error of the vector
+    _, parts = model.loss(out, t)
+    want = ((out["yaw"] - torch.tensor([1.0, 0.0])) ** 2).sum(-1).mean()
+    assert parts["yaw"] == pytest.approx(float(want.detach()), rel=1e-5)
+    # a checkpoint's config written before the yaw head existed rebuilds without one
+    d = PLUS_YAW.to_dict()
+    del d["plus"]["yaw_head"]
+    old = ModelConfig.from_dict(d)
+    assert old.plus.yaw_head is False and not build_model(PATROL, old).use_yaw

@@ -50,9 +50,22 @@ class PlusConfig:
             also learns to work from the calibrated evidence alone: on 30 episodes the image
             streams memorise the training hallway views and, unchecked, overrule the geometry
             on new episodes and vantage points.
+        yaw_head: regress the expert's continuous yaw in every crop (planar tasks; other
+            tasks' orientation is not a yaw, and the switch does nothing there). The crop
+            features give the yaw relative to the camera's line of sight to the expert (what
+            a crop shows: the same look means the same relative yaw from any vantage point),
+            the calibrated bearing of that line turns it into a world heading, a
+            ``(cos, sin)`` vector whose length is the model's confidence; its dot product with
+            each class heading is added to the theta logits, and the rotation between
+            consecutive crops (their cross and dot products) to the action's activity
+            evidence. Trained on every crop's labelled yaw (squared error of the vector).
+            Needs ``box_geometry``. Off by default: on the development set it raised raw
+            theta (+3.7 points, 3 folds) but not the decoded trajectories (see
+            ``docs/results.md``, session 7).
         geo_dim: width of the geometry features.
         rbf_sigma: width (cells) of the soft one-hot of the regressed position.
         position_weight: weight of the position regression loss (smooth L1, grid units).
+        yaw_weight: weight of the yaw regression loss.
         max_depth: metres the depth channel's 1.0 stands for (the samples' ``max_depth``).
     """
 
@@ -62,10 +75,12 @@ class PlusConfig:
     motion: bool = True
     box_geometry: bool = True
     position_head: bool = True
+    yaw_head: bool = False
     stream_dropout: float = 0.5
     geo_dim: int = 64
     rbf_sigma: float = 0.3
     position_weight: float = 1.0
+    yaw_weight: float = 1.0
     max_depth: float = 8.0
 
     def __post_init__(self) -> None:
@@ -76,15 +91,24 @@ class PlusConfig:
             "motion",
             "box_geometry",
             "position_head",
+            "yaw_head",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"plus.{name} must be a bool, got {getattr(self, name)!r}")
         if self.position_head and not self.box_geometry:
             raise ValueError("plus.position_head needs plus.box_geometry")
+        if self.yaw_head and not self.box_geometry:
+            raise ValueError("plus.yaw_head needs plus.box_geometry")
         if not 0 <= self.stream_dropout < 1:
             raise ValueError(f"plus.stream_dropout must be in [0, 1), got {self.stream_dropout}")
-        if self.geo_dim < 1 or self.rbf_sigma <= 0 or self.position_weight < 0:
-            raise ValueError("plus.geo_dim >= 1, rbf_sigma > 0 and position_weight >= 0 needed")
+        if (
+            self.geo_dim < 1
+            or self.rbf_sigma <= 0
+            or min(self.position_weight, self.yaw_weight) < 0
+        ):
+            raise ValueError(
+                "plus.geo_dim >= 1, rbf_sigma > 0, position_weight >= 0 and yaw_weight >= 0 needed"
+            )
         if self.max_depth <= 0:
             raise ValueError(f"plus.max_depth must be positive, got {self.max_depth}")
 

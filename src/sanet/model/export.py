@@ -51,7 +51,7 @@ def export_onnx(
     try:
         with torch.no_grad():
             outputs = list(model(*example_inputs))  # the output names, in forward's order
-        heads = [h for h in outputs if h in model.heads or h == "position"]
+        heads = [h for h in outputs if h in model.heads or h in ("position", "yaw")]
         dynamic_axes = {name: {0: "batch"} for name in (*names, *heads)}
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", category=DeprecationWarning)  # legacy exporter notice

@@ -147,6 +147,15 @@ class GeometryEncoder(nn.Module):
         base = pv * point + (1 - pv) * fv * floor
         return base[:, :ndim]
 
+    def bearings(self, geo: Tensor) -> Tensor:
+        """``(B, T, 2)`` unit vectors from the camera to the expert in the world's x-y plane
+        (to the median foreground point, else the floor contact), one per frame."""
+        geo = geo.float()
+        pv, fv = geo[..., P_VALID : P_VALID + 1], geo[..., F_VALID : F_VALID + 1]
+        point = pv * geo[..., POINT][..., :2] + (1 - pv) * fv * geo[..., FLOOR]
+        d = point - geo[..., CAMERA][..., :2]
+        return d / torch.sqrt((d**2).sum(-1, keepdim=True) + 1e-6)
+
     def motion_evidence(self, geo: Tensor) -> Tensor:
         """``(B, n_directions)`` evidence of the motion from the first to the last frame."""
         return self._pairs(geo.float())[1][-1]
@@ -211,6 +220,23 @@ def appearance_change(crops: Tensor, max_depth: float) -> Tensor:
     rgb_change = (d_rgb * mask).sum((2, 3)) / mask.sum((2, 3)).clamp_min(1.0)
     depth_change = (d_depth * both).sum((2, 3)) / both.sum((2, 3)).clamp_min(1.0)
     return torch.cat([20 * rgb_change, depth_change.clamp_max(10.0)], dim=1)
+
+
+def to_world_heading(relative: Tensor, bearing: Tensor) -> Tensor:
+    """``(..., 2)`` heading vectors relative to the line of sight -> the world's x-y frame:
+    rotated by the line's bearing (unit vectors ``(..., 2)``), lengths kept."""
+    c, s = bearing[..., 0], bearing[..., 1]
+    x, y = relative[..., 0], relative[..., 1]
+    return torch.stack([c * x - s * y, s * x + c * y], dim=-1)
+
+
+def rotation_between(heading: Tensor) -> Tensor:
+    """``(B, T, 2)`` heading vectors -> ``(B, 2 (T-1))``: for each consecutive pair the cross
+    product (positive: counter-clockwise, a left turn) and the dot product."""
+    a, b = heading[:, :-1], heading[:, 1:]
+    cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    dot = (a * b).sum(-1)
+    return torch.cat([cross, dot], dim=1)
 
 
 def soft_one_hot(p: Tensor, n: int, sigma: float) -> Tensor:

@@ -64,8 +64,12 @@ class OrientationStream(nn.Module):
         self.head = nn.Linear(config.fc_dim + coord_dim, num_orientations)
 
     def forward_features(self, enc: Tensor) -> Tensor:
+        return self.forward_steps(enc)[0]
+
+    def forward_steps(self, enc: Tensor) -> tuple[Tensor, Tensor]:
+        """The orientation features and the per-step maps they come from ``(B, T, C, h, w)``."""
         x = self.conv(enc)  # (B, T, C, h, w)
-        return self.fc(x.flatten(1))  # (B, fc_dim): time and space in one vector
+        return self.fc(x.flatten(1)), x  # (B, fc_dim): time and space in one vector
 
     def forward_head(self, feats: Tensor, coord_feats: Tensor) -> Tensor:
         return self.head(torch.cat([feats, coord_feats], dim=1))  # (B, N_theta)

@@ -18,9 +18,14 @@ changes is what they see and what the heads are told::
            -> soft one-hot per axis -> X, Y[, Z] fusion and a direct, learned-scale logit term
       -> motion evidence (direction of the median point's motion, t-2 -> t) -> a direct,
          learned-scale logit term of theta (planar tasks) or of the action (cartesian)
+    orientation stream's per-step maps -> yaw head (planar tasks): each crop's yaw relative
+      to the line of sight (cos, sin; regressed) -> rotated by the calibrated bearing of that
+      line = world heading per crop -> its agreement with each class heading, a direct
+      logit term of theta; the rotation between consecutive crops -> the action's evidence
 
 Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
-measured by ablation. The model's extra output ``position`` is not a class head.
+measured by ablation. The model's extra outputs ``position`` and ``yaw`` are not class
+heads.
 """
 
 from __future__ import annotations
@@ -38,7 +43,9 @@ from sanet.model.geometry import (
     WorldCoordinates,
     appearance_change,
     pixel_coordinates,
+    rotation_between,
     soft_one_hot,
+    to_world_heading,
 )
 from sanet.model.loss import multitask_loss
 from sanet.model.orientation import CropEncoder, OrientationStream
@@ -71,6 +78,7 @@ class SANetPlus(SANet):
         crop_chans = frame_chans + 4 * plus.motion
         self.world = WorldCoordinates(task, plus.max_depth)
 
+        self.use_yaw = plus.yaw_head and task.motion == "planar"
         geo = plus.geo_dim if plus.box_geometry else 0
         rbf = sum(coord.values()) if plus.position_head else 0
         self.coordinate = CoordinateStream(config, coord, relative, frame_chans, geo + rbf)
@@ -90,6 +98,16 @@ class SANetPlus(SANet):
             nn.init.normal_(self.position[-1].weight, std=1e-3)  # start at the geometric estimate
             nn.init.zeros_(self.position[-1].bias)
             self.rbf_scale = nn.Parameter(torch.full((len(coord),), 4.0))
+        if self.use_yaw:  # each crop's yaw relative to the line of sight, (cos, sin)
+            c, h, w = config.feature_shapes()["orientation"]
+            self.yaw = nn.Sequential(
+                fc(c * h * w, config.fc_dim // 4, 0.0), nn.Linear(config.fc_dim // 4, 2)
+            )
+            self.yaw_scale = nn.Parameter(torch.tensor(2.0))
+            heading = torch.tensor(task.orientation_yaws, dtype=torch.float32)
+            self.register_buffer(
+                "class_headings", torch.stack([heading.cos(), heading.sin()], 1), persistent=False
+            )  # (n_theta, 2)
         if plus.box_geometry:  # motion evidence straight into the head it names
             self.motion_head = "theta" if task.motion == "planar" else "action"
             self.forward_class = task.actions.index("forward") if task.motion == "planar" else -1
@@ -100,6 +118,7 @@ class SANetPlus(SANet):
             t = config.time_steps
             n_in = t * (t - 1) // 2 + 3 * (t - 1)  # speeds, foreground flow
             n_in += 2 * (t - 1) if plus.motion and plus.foreground else 0  # appearance change
+            n_in += 2 * (t - 1) if self.use_yaw else 0  # rotation between the crops' yaws
             self.activity = nn.Linear(n_in, sizes["action"])
             nn.init.zeros_(self.activity.weight)
             nn.init.zeros_(self.activity.bias)
@@ -139,7 +158,7 @@ class SANetPlus(SANet):
 
         feats = {"coordinate": self.coordinate.forward_features(frame_in)}  # (B, fc_dim)
         enc = self.encoder(crops_in)  # (B, T, F, h', w')
-        feats["orientation"] = self.orientation.forward_features(enc)  # (B, fc_dim)
+        feats["orientation"], steps = self.orientation.forward_steps(enc)  # (B, fc_dim), per step
         feats["motion"] = self.action.forward_features(enc)  # (B, F*h''*w'')
         if self.plus.box_geometry:
             change = None
@@ -148,6 +167,10 @@ class SANetPlus(SANet):
             feats["geometry"] = self.geometry(geometry, change)  # (B, geo_dim)
             speeds = self.geometry.speeds(geometry)  # (B, pairs)
             activity = [speeds, self.geometry.flow(geometry)]  # (B, pairs), (B, 3 (T-1))
+            if self.use_yaw:  # the world heading of every crop (B, T, 2), and its rotation
+                relative = self.yaw(steps.flatten(2)).float()
+                feats["yaw"] = to_world_heading(relative, self.geometry.bearings(geometry))
+                activity.append(rotation_between(feats["yaw"]))  # (B, 2 (T-1))
             feats["activity"] = torch.cat(activity if change is None else [*activity, change], 1)
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
@@ -182,6 +205,10 @@ class SANetPlus(SANet):
             for i, k in enumerate(self.coord_names):  # evidence straight from the position
                 logits[k] = logits[k] + self.rbf_scale[i] * bumps[i]
         logits["theta"] = self.orientation.forward_head(f_orient, torch.cat([f_coord, *geo], 1))
+        if "yaw" in feats:  # the regressed heading at t, against each class heading
+            out["yaw"] = feats["yaw"]
+            agree = feats["yaw"][:, -1] @ self.class_headings.T  # (B, n_theta)
+            logits["theta"] = logits["theta"] + self.yaw_scale * agree.to(logits["theta"].dtype)
         state = torch.cat([f_coord, *geo], 1)
         logits["action"] = self.action.forward_head(feats["motion"], state, f_orient)
         if "motion_evidence" in feats:  # heading (planar) or action (cartesian) from the motion
@@ -216,7 +243,8 @@ class SANetPlus(SANet):
         targets: dict[str, Tensor],
         class_weights: dict[str, Tensor] | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
-        """The paper's summed cross-entropies plus the position regression (smooth L1)."""
+        """The paper's summed cross-entropies plus the position regression (smooth L1) and
+        the yaw regression (squared error of the heading vector)."""
         logits = {k: v for k, v in outputs.items() if k in self.heads}
         total, parts = multitask_loss(logits, targets, class_weights)
         if "position" in outputs and "position" in targets:
@@ -224,5 +252,15 @@ class SANetPlus(SANet):
             reg = F.smooth_l1_loss(outputs["position"].float(), target)
             total = total + self.plus.position_weight * reg
             parts["position"] = reg.item()
+            parts["loss"] = total.item()
+        if "yaw" in outputs and "yaw" in targets:  # (B, T) radians, NaN where unknown
+            target = targets["yaw"].float()[:, -outputs["yaw"].shape[1] :]
+            valid = torch.isfinite(target)
+            target = torch.where(valid, target, 0.0)  # no NaN anywhere in the graph
+            unit = torch.stack([target.cos(), target.sin()], -1)
+            err = ((outputs["yaw"].float() - unit) ** 2).sum(-1)
+            reg = err[valid].mean() if bool(valid.any()) else err.sum() * 0.0
+            total = total + self.plus.yaw_weight * reg
+            parts["yaw"] = reg.item()
             parts["loss"] = total.item()
         return total, parts

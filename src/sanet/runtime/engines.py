@@ -64,7 +64,7 @@ class OnnxEngine:
         self.session = ort_session(self.path, threads)
         self.input_names = tuple(i.name for i in self.session.get_inputs())
         outs = tuple(o.name for o in self.session.get_outputs())
-        if set(outs) - {"position"} != set(info.heads):  # sanet+ also regresses its position
+        if set(outs) - {"position", "yaw"} != set(info.heads):  # sanet+ also regresses these
             raise ValueError(f"{self.path}: outputs {outs} are not the model's heads {info.heads}")
         self.heads = info.heads
 
