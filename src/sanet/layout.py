@@ -22,3 +22,8 @@ GEOMETRY_FEATURES = (
     "flow_u", "flow_v", "flow_mag",
 )  # fmt: skip
 NUM_GEOMETRY = len(GEOMETRY_FEATURES)
+
+# Outputs of a sanet+ model besides its class heads (regressions, in grid units or heading
+# vectors): written by the network (sanet.model.sanet_plus), named in its ONNX export
+# (sanet.model.export) and told apart from the heads by the ONNX engine (sanet.runtime).
+REGRESSION_OUTPUTS = ("position", "yaw", "keypoint", "pointing")

@@ -15,7 +15,7 @@ ARM = TaskSpec(
     grid_shape=(5, 5, 4),
     cell_size=(0.04, 0.04, 0.04),
     origin=(0.0, 0.0, 0.0),
-    orientations=tuple(f"o{i}" for i in range(6)),
+    orientations=("point+x", "point-x", "point+y", "point-y", "point+z", "point-z"),
     actions=("+x", "-x", "+y", "-y", "+z", "-z"),
     motion="cartesian",
 )

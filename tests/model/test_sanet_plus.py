@@ -35,8 +35,10 @@ def targets(model, batch):
 @pytest.mark.parametrize("task", [PATROL, ARM], ids=["patrol2d", "arm3d"])
 def test_heads_position_and_every_parameter_learns(task):
     torch.manual_seed(0)
-    model = build_model(task, PLUS_YAW)
-    assert isinstance(model, SANetPlus) and PLUS_YAW.arch == "sanet+"
+    # no stream dropout: on 3 samples it may zero the image streams of all of them
+    cfg = dataclasses.replace(PLUS_YAW, plus=dataclasses.replace(PLUS_YAW.plus, stream_dropout=0.0))
+    model = build_model(task, cfg)
+    assert isinstance(model, SANetPlus) and cfg.arch == "sanet+"
     inputs = make_plus_inputs(PLUS_YAW, task, batch=3)
     out = model(**inputs)
     sizes = task.head_sizes()
@@ -67,26 +69,43 @@ def test_world_coordinates_back_project_the_depth():
 
 
 @pytest.mark.parametrize(
-    "switch", ["world_coords", "foreground", "motion", "box_geometry", "coordconv", "yaw_head"]
+    "switch",
+    [
+        "world_coords",
+        "foreground",
+        "motion",
+        "box_geometry",
+        "coordconv",
+        "yaw_head",
+        "keypoint_head",
+    ],
 )
-def test_each_switch_builds_and_runs(switch):
+@pytest.mark.parametrize("task", [PATROL, ARM], ids=["patrol2d", "arm3d"])
+def test_each_switch_builds_and_runs(switch, task):
     changes = {switch: not getattr(PlusConfig(), switch)}
     if switch == "box_geometry":
-        changes["position_head"] = changes["yaw_head"] = False
+        changes["position_head"] = changes["yaw_head"] = changes["keypoint_head"] = False
     plus = dataclasses.replace(PlusConfig(geo_dim=8), **changes)
     cfg = dataclasses.replace(TINY, plus=plus)
-    model = build_model(PATROL, cfg).eval()
-    out = model(**make_plus_inputs(cfg, PATROL))
-    assert out["action"].shape == (2, 4)
+    model = build_model(task, cfg).eval()
+    out = model(**make_plus_inputs(cfg, task))
+    assert out["action"].shape == (2, len(task.actions))
+    assert ("keypoint" in out) == (task.motion == "cartesian" and plus.keypoint_head)
     with pytest.raises(ValueError, match="needs plus.box_geometry"):
         PlusConfig(box_geometry=False, position_head=True)
+    with pytest.raises(ValueError, match="needs plus.box_geometry"):
+        PlusConfig(box_geometry=False, position_head=False, keypoint_head=True)
 
 
-@pytest.mark.parametrize("config", [PLUS, PLUS_YAW], ids=["default", "yaw_head"])
-def test_save_load_and_onnx_match_eager(tmp_path, config):
+@pytest.mark.parametrize(
+    ("config", "task"),
+    [(PLUS, PATROL), (PLUS_YAW, PATROL), (PLUS, ARM)],
+    ids=["default", "yaw_head", "arm_keypoint"],
+)
+def test_save_load_and_onnx_match_eager(tmp_path, config, task):
     torch.manual_seed(1)
-    model = build_model(PATROL, config).eval()
-    inputs = make_plus_inputs(config, PATROL, batch=2)
+    model = build_model(task, config).eval()
+    inputs = make_plus_inputs(config, task, batch=2)
     save_checkpoint(tmp_path / "ck", model)
     back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
     assert isinstance(back, SANetPlus) and cfg.plus == config.plus
@@ -96,10 +115,11 @@ def test_save_load_and_onnx_match_eager(tmp_path, config):
     path = export_onnx(model, tmp_path / "plus.onnx", inputs)
     runner = OnnxSANet(path, num_threads=1)
     assert set(runner.input_names) == set(model.input_names)
-    other = make_plus_inputs(config, PATROL, batch=3, seed=2)
+    other = make_plus_inputs(config, task, batch=3, seed=2)
     got = runner(**other)
     with torch.no_grad():
         ref = model(**other)
+    assert set(got) == set(ref)
     for h in ref:
         assert (got[h] - ref[h]).abs().max().item() < 1e-3, h
 

@@ -50,7 +50,8 @@ PLUS_ABLATIONS = {
     "no_motion": {"motion": False},
     "no_position_head": {"position_head": False},
     "with_yaw_head": {"yaw_head": True},
-    "no_box_geometry": {"box_geometry": False, "position_head": False},
+    "no_keypoint_head": {"keypoint_head": False},
+    "no_box_geometry": {"box_geometry": False, "position_head": False, "keypoint_head": False},
     "no_stream_dropout": {"stream_dropout": 0.0},
 }
 

@@ -62,7 +62,15 @@ class PlusConfig:
             Needs ``box_geometry``. Off by default: on the development set it raised raw
             theta (+3.7 points, 3 folds) but not the decoded trajectories (see
             ``docs/results.md``, session 7).
-        geo_dim: width of the geometry features.
+        keypoint_head: find the labelled point in every crop with a learnt spatial
+            soft-argmax over the expert's pixels, read in the crop's world coordinates
+            (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the median foreground
+            point as the position head's base, its motion from ``t-1`` to ``t`` is direct
+            evidence of the action. For cartesian tasks only (an arm's tool centre point is
+            at the end of the arm, far from its median pixel); a planar robot's centre is
+            what the median point, pushed by the surface offset, already finds (to 3 cm),
+            and the switch does nothing there. Needs ``box_geometry``. Checkpoint configs
+            written before it existed read back without it. width of the geometry features.
         rbf_sigma: width (cells) of the soft one-hot of the regressed position.
         position_weight: weight of the position regression loss (smooth L1, grid units).
         yaw_weight: weight of the yaw regression loss.
@@ -76,6 +84,7 @@ class PlusConfig:
     box_geometry: bool = True
     position_head: bool = True
     yaw_head: bool = False
+    keypoint_head: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
     rbf_sigma: float = 0.3
@@ -92,6 +101,7 @@ class PlusConfig:
             "box_geometry",
             "position_head",
             "yaw_head",
+            "keypoint_head",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"plus.{name} must be a bool, got {getattr(self, name)!r}")
@@ -99,6 +109,8 @@ class PlusConfig:
             raise ValueError("plus.position_head needs plus.box_geometry")
         if self.yaw_head and not self.box_geometry:
             raise ValueError("plus.yaw_head needs plus.box_geometry")
+        if self.keypoint_head and not self.box_geometry:
+            raise ValueError("plus.keypoint_head needs plus.box_geometry")
         if not 0 <= self.stream_dropout < 1:
             raise ValueError(f"plus.stream_dropout must be in [0, 1), got {self.stream_dropout}")
         if (
@@ -278,7 +290,8 @@ class ModelConfig:
             plus_known = {f.name for f in fields(PlusConfig)}
             if set(d["plus"]) - plus_known:
                 raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
-            d["plus"] = PlusConfig(**d["plus"])
+            # written before the keypoint head existed: a model without one
+            d["plus"] = PlusConfig(**{"keypoint_head": False, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
             if key in d:
                 d[key] = tuple(d[key])

@@ -118,11 +118,8 @@ class GeometryEncoder(nn.Module):
         if self.planar:
             yaw = torch.tensor(task.orientation_yaws, dtype=torch.float32)
             dirs = torch.stack([torch.cos(yaw), torch.sin(yaw), torch.zeros_like(yaw)], 1)
-        else:  # one unit vector per action "+x", "-y", ... (the others: zero)
-            dirs = torch.zeros(len(task.actions), 3)
-            for k, a in enumerate(task.actions):
-                if len(a) == 2 and a[0] in "+-" and a[1] in "xyz":
-                    dirs[k, "xyz".index(a[1])] = 1.0 if a[0] == "+" else -1.0
+        else:  # one unit vector per action "+x", "-y", ...
+            dirs = signed_axes(task.actions)
         self.register_buffer("dirs", dirs, persistent=False)
         mask = torch.tensor([1.0, 1.0, 0.0 if self.planar else 1.0])  # a ground robot's z: noise
         self.register_buffer("axis_mask", mask, persistent=False)
@@ -178,12 +175,14 @@ class GeometryEncoder(nn.Module):
             for j in range(i + 1, t_len):
                 both = (pv[:, i] * pv[:, j]).unsqueeze(1)
                 d = (geo[:, j, POINT] - geo[:, i, POINT]) * both * self.axis_mask  # metres
-                norm = d.norm(dim=1, keepdim=True)
-                gate = norm / torch.sqrt(norm**2 + self.MOTION_SCALE**2)
-                unit = d / torch.sqrt(norm**2 + 1e-12)
-                evidence.append(gate * (unit @ self.dirs.T))
-                feats.append(torch.cat([10 * d, 10 * norm], 1))
+                evidence.append(self.direction_evidence(d))
+                feats.append(torch.cat([10 * d, 10 * d.norm(dim=1, keepdim=True)], 1))
         return feats, evidence
+
+    def direction_evidence(self, d: Tensor) -> Tensor:
+        """``(B, 3)`` displacement (metres) -> ``(B, n_directions)`` evidence per direction
+        class (see :func:`direction_evidence`)."""
+        return direction_evidence(d * self.axis_mask, self.dirs, self.MOTION_SCALE)
 
     def forward(self, geo: Tensor, change: Tensor | None = None) -> Tensor:
         """``change``: optional ``(B, k)`` appearance-change features (see
@@ -201,6 +200,26 @@ class GeometryEncoder(nn.Module):
         if change is not None:
             parts.append(change.float())
         return self.mlp(torch.cat(parts, dim=1))
+
+
+def signed_axes(names: tuple[str, ...]) -> Tensor:
+    """``(n, 3)`` unit vectors of class names ending in a signed world axis (``"+x"``,
+    ``"point-z"``, ...); zero rows for other names."""
+    out = torch.zeros(len(names), 3)
+    for k, name in enumerate(names):
+        if len(name) >= 2 and name[-2] in "+-" and name[-1] in "xyz":
+            out[k, "xyz".index(name[-1])] = 1.0 if name[-2] == "+" else -1.0
+    return out
+
+
+def direction_evidence(d: Tensor, dirs: Tensor, scale: float) -> Tensor:
+    """``(B, 3)`` vector (metres) -> ``(B, n)``: its cosine to each class direction ``dirs``
+    ``(n, 3)``, gated by its length (``g = |d| / sqrt(|d|^2 + scale^2)``), so that a vector
+    much shorter than ``scale`` gives little evidence."""
+    norm = d.norm(dim=1, keepdim=True)
+    gate = norm / torch.sqrt(norm**2 + scale**2)
+    unit = d / torch.sqrt(norm**2 + 1e-12)
+    return gate * (unit @ dirs.T)
 
 
 def appearance_change(crops: Tensor, max_depth: float) -> Tensor:

@@ -22,6 +22,14 @@ changes is what they see and what the heads are told::
       to the line of sight (cos, sin; regressed) -> rotated by the calibrated bearing of that
       line = world heading per crop -> its agreement with each class heading, a direct
       logit term of theta; the rotation between consecutive crops -> the action's evidence
+    crops + their world coordinates -> keypoint head (cartesian tasks): learnt soft-argmaxes
+      over the expert's pixels = the labelled point (an arm's tool centre point) and a second
+      point, per crop, world grid units
+      -> the labelled point at t: the position head's base (instead of the median point);
+         its motion t-1 -> t: a direct, learned-scale logit term of the action
+      -> second point -> labelled point at t = the pointing: a direct, learned-scale logit
+         term of theta (cosine to each class's axis), and a learnt reach along it for the
+         position (trained on the labelled class's axis, 1 - cosine)
 
 Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
 measured by ablation. The model's extra outputs ``position`` and ``yaw`` are not class
@@ -42,11 +50,14 @@ from sanet.model.geometry import (
     GeometryEncoder,
     WorldCoordinates,
     appearance_change,
+    direction_evidence,
     pixel_coordinates,
     rotation_between,
+    signed_axes,
     soft_one_hot,
     to_world_heading,
 )
+from sanet.model.keypoint import KeypointHead
 from sanet.model.loss import multitask_loss
 from sanet.model.orientation import CropEncoder, OrientationStream
 from sanet.model.sanet import SANet
@@ -55,6 +66,8 @@ from sanet.tasks.spec import TaskSpec
 
 class SANetPlus(SANet):
     """SA-Net with calibrated geometry, foreground and motion inputs (see module docstring)."""
+
+    POINTING_EPS = 0.01  # metres: pointings much shorter than this say little
 
     input_names = ("frame", "crops", "geometry", "frame_K", "crop_K", "pose")
 
@@ -79,6 +92,7 @@ class SANetPlus(SANet):
         self.world = WorldCoordinates(task, plus.max_depth)
 
         self.use_yaw = plus.yaw_head and task.motion == "planar"
+        self.use_keypoint = plus.keypoint_head and task.motion == "cartesian"
         geo = plus.geo_dim if plus.box_geometry else 0
         rbf = sum(coord.values()) if plus.position_head else 0
         self.coordinate = CoordinateStream(config, coord, relative, frame_chans, geo + rbf)
@@ -91,9 +105,10 @@ class SANetPlus(SANet):
         if plus.box_geometry:
             change = 2 * (config.time_steps - 1) if plus.motion and plus.foreground else 0
             self.geometry = GeometryEncoder(task, NUM_GEOMETRY, config.time_steps, geo, change)
-        if plus.position_head:
+        if plus.position_head:  # (+ the keypoint relative to the median point)
             self.position = nn.Sequential(
-                fc(geo, config.fc_dim, 0.0), nn.Linear(config.fc_dim, task.ndim)
+                fc(geo + 2 * task.ndim * self.use_keypoint, config.fc_dim, 0.0),
+                nn.Linear(config.fc_dim, task.ndim),
             )
             nn.init.normal_(self.position[-1].weight, std=1e-3)  # start at the geometric estimate
             nn.init.zeros_(self.position[-1].bias)
@@ -108,6 +123,16 @@ class SANetPlus(SANet):
             self.register_buffer(
                 "class_headings", torch.stack([heading.cos(), heading.sin()], 1), persistent=False
             )  # (n_theta, 2)
+        if self.use_keypoint:  # the labelled point and a second one, for the pointing
+            self.keypoint = KeypointHead(
+                crop_chans, config.filters // 2, config.batch_norm, points=2
+            )
+            self.keypoint_scale = nn.Parameter(torch.tensor(4.0))
+            self.pointing_scale = nn.Parameter(torch.tensor(4.0))
+            self.reach = nn.Parameter(torch.zeros(()))  # metres along the pointing
+            self.register_buffer(
+                "pointing_axes", signed_axes(task.orientations), persistent=False
+            )  # (n_theta, 3)
         if plus.box_geometry:  # motion evidence straight into the head it names
             self.motion_head = "theta" if task.motion == "planar" else "action"
             self.forward_class = task.actions.index("forward") if task.motion == "planar" else -1
@@ -119,6 +144,7 @@ class SANetPlus(SANet):
             n_in = t * (t - 1) // 2 + 3 * (t - 1)  # speeds, foreground flow
             n_in += 2 * (t - 1) if plus.motion and plus.foreground else 0  # appearance change
             n_in += 2 * (t - 1) if self.use_yaw else 0  # rotation between the crops' yaws
+            n_in += 3 * (t - 1) if self.use_keypoint else 0  # the keypoint's displacements
             self.activity = nn.Linear(n_in, sizes["action"])
             nn.init.zeros_(self.activity.weight)
             nn.init.zeros_(self.activity.bias)
@@ -171,10 +197,49 @@ class SANetPlus(SANet):
                 relative = self.yaw(steps.flatten(2)).float()
                 feats["yaw"] = to_world_heading(relative, self.geometry.bearings(geometry))
                 activity.append(rotation_between(feats["yaw"]))  # (B, 2 (T-1))
-            feats["activity"] = torch.cat(activity if change is None else [*activity, change], 1)
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
+            if self.use_keypoint:
+                self._keypoint_features(feats, crops, crops_in, crop_K, pose, activity)
+            feats["activity"] = torch.cat(activity if change is None else [*activity, change], 1)
         return feats
+
+    def _keypoint_features(
+        self,
+        feats: dict[str, Tensor],
+        crops: Tensor,
+        crops_in: Tensor,
+        crop_K: Tensor,
+        pose: Tensor,
+        activity: list[Tensor],
+    ) -> None:
+        """The two keypoints per crop (into ``feats`` and ``activity``): the labelled point at
+        ``t`` plus the learnt reach along the pointing becomes the base position where found,
+        its motion ``t-1 -> t`` the action's evidence, the pointing at ``t`` theta's."""
+        world = self.world(crops[:, :, 3], crop_K, pose)  # (B, T, 3, h, w) grid units
+        weight = crops[:, :, 4] * (crops[:, :, 3] > 0)  # the expert's pixels with depth
+        points, valid = self.keypoint(crops_in, world, weight)  # (B, T, 2, 3), (B, T)
+        nd, scale = self.task.ndim, self.world.grid.scale
+        point, ok = points[:, :, 0], valid[:, -1:]  # the labelled point per crop; found at t
+        base = feats["base_position"]
+        pointing = (point[:, -1] - points[:, -1, 1]) * scale * ok  # (B, 3) metres
+        unit = pointing / torch.sqrt((pointing**2).sum(1, keepdim=True) + self.POINTING_EPS**2)
+        reach = (self.reach * unit / scale)[:, :nd]  # grid units along the pointing
+        feats["keypoint"] = point[:, -1, :nd] + reach
+        feats["pointing"] = pointing
+        feats["pointing_evidence"] = direction_evidence(
+            pointing, self.pointing_axes, self.POINTING_EPS
+        )  # (B, n_theta)
+        feats["keypoint_offset"] = torch.cat(  # vs the median point, and the pointing
+            [(point[:, -1, :nd] - base) * ok, (pointing / scale)[:, :nd]], 1
+        )
+        feats["base_position"] = torch.where(ok > 0, feats["keypoint"], base)
+        both = valid[:, 1:] * valid[:, :-1]  # (B, T-1)
+        steps = (point[:, 1:] - point[:, :-1]) * both.unsqueeze(-1)  # (B, T-1, 3) grid units
+        activity.append(steps.flatten(1))
+        if self.config.time_steps > 1:  # t-1 -> t, metres
+            metres = steps[:, -1] * scale
+            feats["keypoint_evidence"] = self.geometry.direction_evidence(metres)  # (B, n_act)
 
     def _stream_dropout(self, *feats: Tensor) -> list[Tensor]:
         """Zero the image-state features of a random share of the samples (training only)."""
@@ -193,8 +258,11 @@ class SANetPlus(SANet):
         extra = list(geo)
         if self.plus.position_head:
             # the geometric estimate plus a correction learnt from the geometry, grid units
-            pos = feats["base_position"] + self.position(geo[0])
+            correct = [geo[0], feats["keypoint_offset"]] if self.use_keypoint else geo
+            pos = feats["base_position"] + self.position(torch.cat(correct, 1))
             out["position"] = pos
+            if self.use_keypoint:
+                out["keypoint"] = feats["keypoint"]
             bumps = [
                 soft_one_hot(pos[:, i], self.task.grid_shape[i], self.plus.rbf_sigma)
                 for i in range(len(self.coord_names))
@@ -205,6 +273,10 @@ class SANetPlus(SANet):
             for i, k in enumerate(self.coord_names):  # evidence straight from the position
                 logits[k] = logits[k] + self.rbf_scale[i] * bumps[i]
         logits["theta"] = self.orientation.forward_head(f_orient, torch.cat([f_coord, *geo], 1))
+        if "pointing_evidence" in feats:  # the keypoints' pointing, against each class axis
+            out["pointing"] = feats["pointing"]
+            ev = self.pointing_scale * feats["pointing_evidence"]
+            logits["theta"] = logits["theta"] + ev.to(logits["theta"].dtype)
         if "yaw" in feats:  # the regressed heading at t, against each class heading
             out["yaw"] = feats["yaw"]
             agree = feats["yaw"][:, -1] @ self.class_headings.T  # (B, n_theta)
@@ -213,6 +285,9 @@ class SANetPlus(SANet):
         logits["action"] = self.action.forward_head(feats["motion"], state, f_orient)
         if "motion_evidence" in feats:  # heading (planar) or action (cartesian) from the motion
             logits["action"] = logits["action"] + self.activity(feats["activity"])
+            if "keypoint_evidence" in feats:
+                kp = self.keypoint_scale * feats["keypoint_evidence"]
+                logits["action"] = logits["action"] + kp.to(logits["action"].dtype)
             evidence = self.motion_scale * feats["motion_evidence"]
             if self.motion_head == "theta":  # a heading only from a translation: a robot
                 # turning on the spot also shifts its median point a little, in no heading
@@ -252,6 +327,19 @@ class SANetPlus(SANet):
             reg = F.smooth_l1_loss(outputs["position"].float(), target)
             total = total + self.plus.position_weight * reg
             parts["position"] = reg.item()
+            if "keypoint" in outputs:  # the keypoint alone must find the point too
+                kp = F.smooth_l1_loss(outputs["keypoint"].float(), target)
+                total = total + self.plus.position_weight * kp
+                parts["keypoint"] = kp.item()
+            parts["loss"] = total.item()
+        if "pointing" in outputs and "theta" in targets:  # along the labelled class's axis
+            axis = self.pointing_axes[targets["theta"]]  # (B, 3), zero for non-axis classes
+            v = outputs["pointing"].float()
+            cos = (v * axis).sum(1) / torch.sqrt((v**2).sum(1) + self.POINTING_EPS**2)
+            has = axis.abs().sum(1) > 0
+            reg = (1 - cos)[has].mean() if bool(has.any()) else cos.sum() * 0.0
+            total = total + self.plus.position_weight * reg
+            parts["pointing"] = reg.item()
             parts["loss"] = total.item()
         if "yaw" in outputs and "yaw" in targets:  # (B, T) radians, NaN where unknown
             target = targets["yaw"].float()[:, -outputs["yaw"].shape[1] :]

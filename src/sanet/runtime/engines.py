@@ -16,6 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from sanet.detection.base import Detector
+from sanet.layout import REGRESSION_OUTPUTS
 from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
 
 BACKENDS = ("onnx", "eager")
@@ -64,7 +65,7 @@ class OnnxEngine:
         self.session = ort_session(self.path, threads)
         self.input_names = tuple(i.name for i in self.session.get_inputs())
         outs = tuple(o.name for o in self.session.get_outputs())
-        if set(outs) - {"position", "yaw"} != set(info.heads):  # sanet+ also regresses these
+        if set(outs) - set(REGRESSION_OUTPUTS) != set(info.heads):  # sanet+ also regresses
             raise ValueError(f"{self.path}: outputs {outs} are not the model's heads {info.heads}")
         self.heads = info.heads
 

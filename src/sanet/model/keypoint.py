@@ -1,0 +1,70 @@
+"""Keypoint head: where in each crop the labelled point is, read in calibrated world units.
+
+The label of an arm is its tool centre point (TCP), not the middle of the arm: the median
+of the expert's back-projected pixels is 15 cm from it (median; 18 % of X cells right on
+the 60-episode manipulation set), the arm's pixel farthest from the shoulder 8 cm (78 %),
+because a folded elbow can stick out further than the fingertips. This head learns it::
+
+    crop channels (B, T, C, h, w)    world x, y, z of every crop pixel (B, T, 3, h, w), grid units
+        |                                              |
+    conv 3x3 -> conv 3x3/s2 -> conv 3x3 (dilated) -> 1x1 = heat logits, upsampled to (h, w)
+        -> softmax over the expert's pixels with a depth reading (spatial soft-argmax)
+        -> expected world point of the crop (B, T, 3) --------------------------+
+                                                                                |
+    its point at t: the position head's base estimate; its motion t-1 -> t: evidence of the
+    action (a cartesian task's action is the axis of the largest end-effector displacement)
+
+A second heat map finds a second point; the direction between the two at ``t`` is the
+pointing in world coordinates, evidence of the orientation (an arm's class is the signed
+axis its gripper points along) and the direction in which the position head corrects the
+first point (a soft-argmax over the fingers lands a few cm behind the tool centre point).
+
+It needs no keypoint labels: the world point is differentiable in the heat logits, and the
+position regression on the point at ``t`` trains them (the same head reads every crop).
+At initialisation the heat is almost flat, so the point starts near the mean foreground
+point.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from sanet.model.coordinate import conv_block
+
+
+class KeypointHead(nn.Module):
+    """``(B, T, C, h, w)`` crop channels -> ``(B, T, P, 3)`` world points and ``(B, T)`` validity.
+
+    ``points``: how many points it finds (one heat map each): sanet+ asks for two, the
+    labelled point and a second one whose direction from it tells the pointing.
+    """
+
+    def __init__(
+        self, in_chans: int, width: int = 16, batch_norm: bool = True, points: int = 1
+    ) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            conv_block(in_chans, width, 3, 1, batch_norm),
+            conv_block(width, 2 * width, 3, 2, batch_norm),
+            nn.Conv2d(2 * width, 2 * width, 3, padding=2, dilation=2),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(2 * width, points, 1),
+        )
+        nn.init.normal_(self.net[-1].weight, std=1e-3)  # ~flat heat: the mean foreground point
+        nn.init.zeros_(self.net[-1].bias)
+        self.points = points
+
+    def forward(self, crops: Tensor, world: Tensor, weight: Tensor) -> tuple[Tensor, Tensor]:
+        """``crops`` (B, T, C, h, w); ``world`` (B, T, 3, h, w) grid units; ``weight``
+        (B, T, h, w): 1 on the expert's pixels with a depth reading, else 0."""
+        b, t_len, _, h, w = crops.shape
+        heat = self.net(crops.flatten(0, 1))  # (B*T, P, h/2, w/2)
+        heat = F.interpolate(heat.float(), size=(h, w), mode="bilinear", align_corners=False)
+        heat = heat.view(b, t_len, self.points, h * w)
+        mask = (weight.float().flatten(2) > 0).unsqueeze(2)  # (B, T, 1, h*w)
+        prob = torch.softmax(heat.masked_fill(~mask, -1e4), dim=-1) * mask
+        prob = prob / prob.sum(-1, keepdim=True).clamp_min(1e-12)
+        point = torch.einsum("btpn,btcn->btpc", prob, world.float().flatten(3))  # (B, T, P, 3)
+        return point, mask.any(-1)[:, :, 0].to(point.dtype)

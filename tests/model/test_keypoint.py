@@ -1,0 +1,68 @@
+"""The keypoint head: a soft-argmax over the expert's pixels, read in world coordinates."""
+
+from __future__ import annotations
+
+import torch
+
+from sanet.model.keypoint import KeypointHead
+
+
+def ramp_world(b: int, t: int, h: int, w: int) -> torch.Tensor:
+    """World coordinates that tell every pixel apart: x = column, y = row, z = 1."""
+    v, u = torch.meshgrid(torch.arange(h).float(), torch.arange(w).float(), indexing="ij")
+    return torch.stack([u, v, torch.ones_like(u)]).expand(b, t, 3, h, w).clone()
+
+
+def test_flat_heat_gives_the_mean_expert_point_and_other_pixels_never_count():
+    torch.manual_seed(0)
+    head = KeypointHead(in_chans=5, width=4, points=2).eval()
+    torch.nn.init.zeros_(head.net[-1].weight)  # exactly flat heat
+    b, t, h, w = 2, 3, 12, 16
+    crops = torch.rand(b, t, 5, h, w)
+    world = ramp_world(b, t, h, w)
+    weight = torch.zeros(b, t, h, w)
+    weight[:, :, 2:5, 3:7] = 1.0  # the expert's pixels with depth
+    weight[1, 2] = 0.0  # no expert pixel in that crop
+    world[:, :, :, 8:, :] = 1e6  # pixels off the expert: must not count
+    point, valid = head(crops, world, weight)
+    assert point.shape == (b, t, 2, 3) and valid.shape == (b, t)
+    assert valid[1, 2] == 0 and valid[0].all() and torch.isfinite(point).all()
+    want = torch.tensor([4.5, 3.0, 1.0])  # columns 3-6, rows 2-4
+    assert torch.allclose(point[0, 0], want.expand(2, 3), atol=1e-4)
+    assert torch.allclose(point[1, 1], want.expand(2, 3), atol=1e-4)
+
+
+def test_learns_to_find_a_marked_pixel_without_keypoint_labels():
+    """Only the regression of the world point trains the heat (as in sanet+)."""
+    torch.manual_seed(0)
+    b, t, h, w = 16, 1, 12, 16
+    head = KeypointHead(in_chans=2, width=8)
+    opt = torch.optim.Adam(head.parameters(), lr=1e-2)
+    world = ramp_world(b, t, h, w)
+    weight = torch.ones(b, t, h, w)
+
+    def batch():
+        crops = torch.zeros(b, t, 2, h, w)
+        crops[:, :, 1] = 0.5  # a flat "arm"
+        rows, cols = torch.randint(1, h - 1, (b,)), torch.randint(1, w - 1, (b,))
+        crops[torch.arange(b), 0, 0, rows, cols] = 1.0  # the marked "fingertip"
+        return crops, torch.stack([cols.float(), rows.float()], 1)
+
+    def error() -> float:
+        crops, target = batch()
+        with torch.no_grad():
+            point, _ = head.eval()(crops, world, weight)
+        head.train()
+        return float((point[:, 0, 0, :2] - target).norm(dim=1).mean())
+
+    before = error()
+    for _ in range(60):
+        crops, target = batch()
+        point, _ = head(crops, world, weight)
+        loss = torch.nn.functional.smooth_l1_loss(point[:, 0, 0, :2], target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = error()
+    assert before > 3.0  # the flat start: the crop's centre, pixels from the mark
+    assert after < 0.5 * before, (before, after)
