@@ -153,3 +153,15 @@ def test_yaw_loss_ignores_unlabelled_crops_and_old_configs_have_no_yaw_head():
     del d["plus"]["yaw_head"]
     old = ModelConfig.from_dict(d)
     assert old.plus.yaw_head is False and not build_model(PATROL, old).use_yaw
+
+
+def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tmp_path):
+    d = PLUS.to_dict()
+    del d["plus"]["keypoint_head"]  # a checkpoint's config written before the head existed
+    old = ModelConfig.from_dict(d)
+    assert old.plus.keypoint_head is False and not build_model(ARM, old).use_keypoint
+    model = build_model(ARM, PLUS).eval()
+    assert model.use_keypoint and not build_model(PATROL, PLUS).use_keypoint  # arms only
+    save_checkpoint(tmp_path / "ck", model)
+    back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
+    assert cfg.plus.keypoint_head and back.use_keypoint

@@ -66,11 +66,15 @@ class PlusConfig:
             soft-argmax over the expert's pixels, read in the crop's world coordinates
             (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the median foreground
             point as the position head's base, its motion from ``t-1`` to ``t`` is direct
-            evidence of the action. For cartesian tasks only (an arm's tool centre point is
-            at the end of the arm, far from its median pixel); a planar robot's centre is
-            what the median point, pushed by the surface offset, already finds (to 3 cm),
-            and the switch does nothing there. Needs ``box_geometry``. Checkpoint configs
-            written before it existed read back without it. width of the geometry features.
+            evidence of the action, and the direction to it from a second learnt point (the
+            pointing, trained on the labelled class's axis) is direct evidence of theta and
+            the direction of a learnt reach added to the base. For cartesian tasks only (an
+            arm's tool centre point is at the end of the arm, far from its median pixel); a
+            planar robot's centre is what the median point, pushed by the surface offset,
+            already finds (to 3 cm), and the switch does nothing there. Needs
+            ``box_geometry``. Checkpoint configs written before it existed read back
+            without it.
+        geo_dim: width of the geometry features.
         rbf_sigma: width (cells) of the soft one-hot of the regressed position.
         position_weight: weight of the position regression loss (smooth L1, grid units).
         yaw_weight: weight of the yaw regression loss.

@@ -1,16 +1,15 @@
 """Keypoint head: where in each crop the labelled point is, read in calibrated world units.
 
 The label of an arm is its tool centre point (TCP), not the middle of the arm: the median
-of the expert's back-projected pixels is 15 cm from it (median; 18 % of X cells right on
-the 60-episode manipulation set), the arm's pixel farthest from the shoulder 8 cm (78 %),
-because a folded elbow can stick out further than the fingertips. This head learns it::
+of the expert's back-projected pixels is 15 cm from it (median over 20 simulated episodes;
+18 % of X cells right), the arm's pixels farthest from the shoulder 8 cm (78 %), because a
+folded elbow can stick out further than the fingertips. This head learns it::
 
     crop channels (B, T, C, h, w)    world x, y, z of every crop pixel (B, T, 3, h, w), grid units
         |                                              |
     conv 3x3 -> conv 3x3/s2 -> conv 3x3 (dilated) -> 1x1 = heat logits, upsampled to (h, w)
         -> softmax over the expert's pixels with a depth reading (spatial soft-argmax)
-        -> expected world point of the crop (B, T, 3) --------------------------+
-                                                                                |
+        -> expected world point of the crop, one per heat map (B, T, P, 3)
     its point at t: the position head's base estimate; its motion t-1 -> t: evidence of the
     action (a cartesian task's action is the axis of the largest end-effector displacement)
 
