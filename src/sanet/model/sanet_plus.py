@@ -32,8 +32,8 @@ changes is what they see and what the heads are told::
          position (trained on the labelled class's axis, 1 - cosine)
 
 Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
-measured by ablation. The model's extra outputs ``position`` and ``yaw`` are not class
-heads.
+measured by ablation. The model's extra outputs (``position``, ``yaw``, ``keypoint``,
+``pointing``: :data:`sanet.layout.REGRESSION_OUTPUTS`) are not class heads.
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ class SANetPlus(SANet):
         if plus.box_geometry:
             change = 2 * (config.time_steps - 1) if plus.motion and plus.foreground else 0
             self.geometry = GeometryEncoder(task, NUM_GEOMETRY, config.time_steps, geo, change)
-        if plus.position_head:  # (+ the keypoint relative to the median point)
+        if plus.position_head:  # (+ the keypoint relative to the median point, the pointing)
             self.position = nn.Sequential(
                 fc(geo + 2 * task.ndim * self.use_keypoint, config.fc_dim, 0.0),
                 nn.Linear(config.fc_dim, task.ndim),
@@ -150,13 +150,16 @@ class SANetPlus(SANet):
             nn.init.zeros_(self.activity.bias)
 
     # -- inputs -----------------------------------------------------------------------
-    def _channels(self, x: Tensor, K: Tensor, pose: Tensor) -> Tensor:
-        """RGB-D + foreground ``(B, [T,] 5, h, w)`` -> the stream's input channels."""
+    def _channels(self, x: Tensor, K: Tensor, pose: Tensor, world: Tensor | None = None) -> Tensor:
+        """RGB-D + foreground ``(B, [T,] 5, h, w)`` -> the stream's input channels (``world``:
+        its world coordinates, when the caller has them already)."""
         plus = self.plus
         rgbd, fg = x[..., :4, :, :], x[..., 4:5, :, :]
         parts = [rgbd, (rgbd[..., 3:4, :, :] > 0).to(x.dtype)]  # + depth validity
         if plus.world_coords:
-            parts.append(self.world(rgbd[..., 3, :, :], K, pose).to(x.dtype))
+            if world is None:
+                world = self.world(rgbd[..., 3, :, :], K, pose)
+            parts.append(world.to(x.dtype))
         if plus.coordconv:
             h, w = x.shape[-2:]
             parts.append(pixel_coordinates(h, w, x).expand(*x.shape[:-3], 2, h, w))
@@ -176,7 +179,10 @@ class SANetPlus(SANet):
         if not self.config.use_temporal:
             crops, geometry = crops[:, -1:], geometry[:, -1:]
         frame_in = self._channels(frame, frame_K, pose)  # (B, C', H, W)
-        crops_in = self._channels(crops, crop_K, pose)  # (B, T, C', h, w)
+        crop_world = None  # (B, T, 3, h, w) grid units, for the channels and the keypoints
+        if self.use_keypoint:
+            crop_world = self.world(crops[:, :, 3], crop_K, pose)
+        crops_in = self._channels(crops, crop_K, pose, crop_world)  # (B, T, C', h, w)
         if self.plus.motion:
             rgbd = crops[:, :, :4]
             diff = torch.cat([torch.zeros_like(rgbd[:, :1]), rgbd[:, 1:] - rgbd[:, :-1]], dim=1)
@@ -200,7 +206,7 @@ class SANetPlus(SANet):
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
             if self.use_keypoint:
-                self._keypoint_features(feats, crops, crops_in, crop_K, pose, activity)
+                self._keypoint_features(feats, crops, crops_in, crop_world, activity)
             feats["activity"] = torch.cat(activity if change is None else [*activity, change], 1)
         return feats
 
@@ -209,14 +215,12 @@ class SANetPlus(SANet):
         feats: dict[str, Tensor],
         crops: Tensor,
         crops_in: Tensor,
-        crop_K: Tensor,
-        pose: Tensor,
+        world: Tensor,
         activity: list[Tensor],
     ) -> None:
         """The two keypoints per crop (into ``feats`` and ``activity``): the labelled point at
         ``t`` plus the learnt reach along the pointing becomes the base position where found,
         its motion ``t-1 -> t`` the action's evidence, the pointing at ``t`` theta's."""
-        world = self.world(crops[:, :, 3], crop_K, pose)  # (B, T, 3, h, w) grid units
         weight = crops[:, :, 4] * (crops[:, :, 3] > 0)  # the expert's pixels with depth
         points, valid = self.keypoint(crops_in, world, weight)  # (B, T, 2, 3), (B, T)
         nd, scale = self.task.ndim, self.world.grid.scale
