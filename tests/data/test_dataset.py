@@ -109,3 +109,20 @@ def test_concurrent_cache_builds_do_not_clobber_each_other(synthetic_dataset, mo
     assert (other / "frame_rgb.npy").read_bytes() == b"half"  # left alone
     assert not any(p.name.endswith(f"partial-{os.getpid()}") for p in path.parent.iterdir())
     shutil.rmtree(other)
+
+
+def test_calibrated_cache_keys_follow_the_geometry_the_samples_are_cut_with():
+    import dataclasses
+
+    from sanet.data.dataset import cache_key
+    from sanet.data.geometry import GeometryConfig
+    from sanet.tasks import MANIPULATION
+
+    cal = dataclasses.replace(CFG, calibrated=True)
+    # the task's geometry defaults are part of the key (cfg.geometry None resolves to them)
+    assert cache_key(cal, "gt", "f", PATROL) != cache_key(cal, "gt", "f", MANIPULATION)
+    assert cache_key(cal, "gt", "f", PATROL) != cache_key(cal, "gt", "f")
+    other = dataclasses.replace(cal, geometry=GeometryConfig(surface_offset=0.2))
+    assert cache_key(other, "gt", "f", PATROL) != cache_key(cal, "gt", "f", PATROL)
+    # uncalibrated samples have no geometry: the task does not change their key
+    assert cache_key(CFG, "gt", "f", PATROL) == cache_key(CFG, "gt", "f", MANIPULATION)

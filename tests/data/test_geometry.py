@@ -10,6 +10,7 @@ from sanet.data.geometry import (
     GeometryConfig,
     back_project,
     box_geometry,
+    depth_gate,
     floor_contact,
     foreground,
     resized_intrinsics,
@@ -54,14 +55,21 @@ def test_foreground_by_depth_and_by_colour_where_depth_is_missing():
     depth[1, 1] = 3020  # 2 cm: sensor noise, background
     depth[2, 2], rgb[2, 2] = 0, 200  # no reading, other colour: foreground
     depth[3, 3] = 0  # no reading, same colour: background
+    depth[0, 3] = 3500  # behind the background: noise (nothing is seen through a wall)
+    bg_depth[1, 3] = 0  # a hole in the background, same colour: background ...
+    bg_depth[2, 3], rgb[2, 3] = 0, 180  # ... other colour: foreground
     fg = foreground(rgb, depth, (bg_rgb, bg_depth), GeometryConfig())
     assert fg.dtype == np.uint8
-    assert {tuple(v) for v in np.argwhere(fg)} == {(0, 0), (2, 2)}
+    assert {tuple(v) for v in np.argwhere(fg)} == {(0, 0), (2, 2), (2, 3)}
+    # the rule before session 9: any difference, any reading over a background hole
+    old = foreground(rgb, depth, (bg_rgb, bg_depth), GeometryConfig(nearer_only=False))
+    assert {tuple(v) for v in np.argwhere(old)} == {(0, 0), (2, 2), (0, 3), (1, 3), (2, 3)}
     assert foreground(rgb, depth, None, GeometryConfig()).all()
 
 
+@pytest.mark.parametrize("nearer_only", [True, False])
 @pytest.mark.parametrize("depth_dtype", [np.uint16, np.float32, np.int32])
-def test_foreground_matches_its_definition_on_random_frames(depth_dtype):
+def test_foreground_matches_its_definition_on_random_frames(depth_dtype, nearer_only):
     # the fast path (cv2.absdiff, channel adds) against the definition written out in numpy
     rng = np.random.default_rng(0)
     rgb, bg_rgb = (rng.integers(0, 256, (48, 64, 3), dtype=np.uint8) for _ in range(2))
@@ -69,15 +77,48 @@ def test_foreground_matches_its_definition_on_random_frames(depth_dtype):
     depth[rng.random(depth.shape) < 0.3] = 0
     bg_depth[rng.random(depth.shape) < 0.2] = 0
     bg_depth[::3] = depth[::3] + 30  # within the depth threshold: background by depth
-    cfg = GeometryConfig()
+    cfg = GeometryConfig(nearer_only=nearer_only)
     d, b = depth.astype(np.float64), bg_depth.astype(np.float64)
     diff = np.abs(rgb.astype(np.int64) - bg_rgb.astype(np.int64)).sum(-1)
-    want = ((d > 0) & ((b == 0) | (np.abs(d - b) > 1000 * cfg.depth_threshold))) | (
-        (d == 0) & (diff > cfg.colour_threshold)
-    )
+    thr = 1000 * cfg.depth_threshold
+    if nearer_only:
+        want = ((d > 0) & (b - d > thr)) | (((d == 0) | (b == 0)) & (diff > cfg.colour_threshold))
+    else:
+        want = ((d > 0) & ((b == 0) | (np.abs(d - b) > thr))) | (
+            (d == 0) & (diff > cfg.colour_threshold)
+        )
     got = foreground(rgb, depth, (bg_rgb, bg_depth), cfg)
     assert 0.2 < want.mean() < 0.8
     np.testing.assert_array_equal(got, want.astype(np.uint8))
+
+
+def test_depth_gate_drops_what_lies_far_behind_the_expert_inside_the_box_only():
+    depth = np.full((20, 20), 3000, np.uint16)
+    mask = np.zeros((20, 20), np.uint8)
+    mask[5:15, 5:15] = 1  # the expert, 3 m away ...
+    depth[5:15, 5:15] = 3000 + np.arange(10, dtype=np.uint16)[:, None] * 30  # 27 cm deep
+    depth[5:7, 5:15] = 6000  # ... and 20 of its box's pixels 3 m behind it (noise)
+    depth[14, 14] = 0  # a pixel without depth (foreground by colour) is kept
+    mask[0, 0], depth[0, 0] = 1, 9000  # outside the box: untouched
+    got = depth_gate(mask, depth, (4, 4, 16, 16), 0.3)
+    want = mask.copy()
+    want[5:7, 5:15] = 0
+    np.testing.assert_array_equal(got, want)
+    assert mask[5, 5] == 1  # a copy: the input is not changed
+    np.testing.assert_array_equal(depth_gate(mask, depth, (4, 4, 16, 16), 0.0), mask)
+    empty = np.zeros_like(mask)
+    np.testing.assert_array_equal(depth_gate(empty, depth, (4, 4, 16, 16), 0.3), empty)
+
+
+def test_geometry_config_read_back_keeps_the_foreground_it_was_made_with():
+    legacy = {"depth_threshold": 0.08, "colour_threshold": 60.0, "surface_offset": 0.12,
+              "floor_z": 0.0, "min_pixels": 4}  # fmt: skip
+    old = GeometryConfig.from_dict(legacy)
+    assert old.nearer_only is False and old.depth_gate == 0.0
+    new = GeometryConfig()
+    assert GeometryConfig.from_dict(new.to_dict()) == new
+    with pytest.raises(ValueError, match="depth_gate"):
+        GeometryConfig(depth_gate=-1.0)
 
 
 def test_box_geometry_finds_an_object_and_its_motion():

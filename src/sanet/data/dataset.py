@@ -44,7 +44,8 @@ BoxSource = Callable[[Episode], dict[int, np.ndarray]]
 
 ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
 CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
-CACHE_VERSION = 4  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy
+CACHE_VERSION = 5  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy;
+# 5: the foreground nearer than the background only, depth-gated in the box
 
 
 # Ground-truth boxes from the labels (-1 rows where the expert is not visible): the box
@@ -93,15 +94,21 @@ def gt_sample_counts(root: str | os.PathLike, cfg: SampleConfig) -> dict[str, in
     return {ep.name: len(sample_index(ep, task, cfg, gt_boxes(ep))) for ep in rs.episodes()}
 
 
-def cache_key(cfg: SampleConfig, source_name: str, fingerprint: str = "") -> str:
+def cache_key(
+    cfg: SampleConfig, source_name: str, fingerprint: str = "", task: TaskSpec | None = None
+) -> str:
     """The cache folder name: a hash of the sample settings, the box source, the data and
-    the cache layout version."""
+    the cache layout version; for calibrated samples of ``task`` also the geometry settings
+    they are cut with (the task's defaults where ``cfg.geometry`` is None, so a change of a
+    default builds a new cache instead of reusing one cut with the old)."""
     key = {
         "sample": cfg.to_dict(),
         "boxes": source_name,
         "data": fingerprint,
         "version": CACHE_VERSION,
     }
+    if task is not None and cfg.calibrated:
+        key["geometry"] = cfg.geometry_for(task).to_dict()
     return hashlib.sha256(dumps_json(key).encode()).hexdigest()[:12]
 
 
@@ -166,7 +173,7 @@ def build_cache(
     source_name = source_name or "custom"
     rs = RecordingSet(root)
     fingerprint = data_fingerprint(root)
-    final = Path(root) / "cache" / cache_key(cfg, source_name, fingerprint)
+    final = Path(root) / "cache" / cache_key(cfg, source_name, fingerprint, rs.task)
     if (final / "index.json").exists():
         return final
     # one scratch folder per process: two runs building the same cache at once (say a CV

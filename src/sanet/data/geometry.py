@@ -5,10 +5,13 @@ Every episode (and every live stream) comes with its camera's intrinsics and
 recogniser is given them, as inputs computed here from the frames, the expert's box,
 the stored background and the calibration (no learning, no labels):
 
-* **Foreground** (:func:`foreground`): pixels whose depth differs from the background's
-  by more than ``depth_threshold`` (or that have a reading where the background has
-  none), and, where there is no depth, whose colour differs by more than
-  ``colour_threshold``. One ``uint8`` channel beside RGB-D for the frame and the crops.
+* **Foreground** (:func:`foreground`): pixels nearer than the background by more than
+  ``depth_threshold`` (an expert occludes the background; it is never behind it), and,
+  where the frame or the background has no depth reading, whose colour differs by more
+  than ``colour_threshold``. Inside the expert's box, :func:`depth_gate` then keeps the
+  pixels within ``depth_gate`` metres of their own median depth (the expert is one
+  compact object; what the depth noise lets through lies metres behind it). One
+  ``uint8`` channel beside RGB-D for the frame and the crops.
 * **Box geometry** (:func:`box_geometry`), per frame ``t-2, t-1, t``: the median world
   point of the expert's foreground pixels in its (buffered) box, back-projected through
   the intrinsics and ``T_world_camera`` (:func:`back_project`), the same point pushed
@@ -42,12 +45,23 @@ class GeometryConfig:
     """How calibrated inputs are cut from frames.
 
     Attributes:
-        depth_threshold: metres by which a pixel's depth must differ from the background's
-            to be foreground.
+        depth_threshold: metres by which a pixel must be nearer than the background to be
+            foreground.
         colour_threshold: sum of absolute RGB differences (0-765) from the background for
-            pixels without a depth reading to be foreground.
+            pixels without a depth reading (in the frame or in the background) to be
+            foreground.
+        nearer_only: count by depth only pixels *nearer* than the background, and judge
+            pixels whose background has no depth by colour. ``False`` is the rule before
+            session 9: any depth difference, and any reading where the background has none
+            (at the hallway's far end the quantised depth's noise and the background's
+            holes made a third of a box's foreground pixels lie metres behind the robot).
+        depth_gate: half-width (m) of the depth band about the median depth of the box's
+            foreground pixels that :func:`depth_gate` keeps (about the expert's size;
+            0: off).
         surface_offset: metres added along the horizontal viewing ray to the median
-            foreground point (0.12 m for a TurtleBot's 0.18 m radius base).
+            foreground point (0.09 m for a TurtleBot's 0.18 m radius base: with the
+            depth-gated foreground, the median lands in the right cell most often at
+            0.08-0.10 m on the patrol development set; 0.12 m before the gate).
         floor_z: world height of the floor for the floor-contact estimate, ``None`` when
             the expert does not stand on a floor (an arm's end effector).
         min_pixels: foreground pixels needed for a median point.
@@ -55,25 +69,36 @@ class GeometryConfig:
 
     depth_threshold: float = 0.08
     colour_threshold: float = 60.0
-    surface_offset: float = 0.12
+    surface_offset: float = 0.09
     floor_z: float | None = 0.0
     min_pixels: int = 4
+    nearer_only: bool = True
+    depth_gate: float = 0.3
 
     def __post_init__(self) -> None:
         if self.depth_threshold <= 0 or self.colour_threshold <= 0:
             raise ValueError("depth_threshold and colour_threshold must be positive")
         if self.surface_offset < 0 or self.min_pixels < 1:
             raise ValueError("surface_offset must be >= 0 and min_pixels >= 1")
+        if self.depth_gate < 0:
+            raise ValueError(f"depth_gate must be >= 0 m (0: off), got {self.depth_gate}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> GeometryConfig:
+        """Read a stored config; one written before ``nearer_only`` and ``depth_gate``
+        existed keeps the foreground (and the offset) it was made with."""
+        return cls(**{"nearer_only": False, "depth_gate": 0.0, "surface_offset": 0.12, **d})
+
+    @classmethod
     def for_task(cls, task: TaskSpec) -> GeometryConfig:
-        """Defaults per task: ground robots stand on the floor, an end effector does not."""
+        """Defaults per task: ground robots stand on the floor (a TurtleBot is 0.36 m
+        across), an end effector does not (an arm reaches about 0.5 m from its base)."""
         if task.motion == "planar":
             return cls()
-        return cls(surface_offset=0.0, floor_z=None)
+        return cls(surface_offset=0.0, floor_z=None, depth_gate=0.5)
 
 
 def foreground(
@@ -82,7 +107,8 @@ def foreground(
     background: tuple[np.ndarray, np.ndarray] | None,
     cfg: GeometryConfig,
 ) -> np.ndarray:
-    """``uint8`` mask (1 = foreground) of a frame against the background (all ones without one)."""
+    """``uint8`` mask (1 = foreground) of a frame against the background (all ones without
+    one); the rule is ``cfg.nearer_only``'s (see :class:`GeometryConfig`)."""
     if background is None:
         return np.ones(depth_mm.shape, np.uint8)
     bg_rgb, bg_depth = background
@@ -90,9 +116,14 @@ def foreground(
     if d.dtype != b.dtype or d.dtype not in (np.uint16, np.float32):
         d, b = d.astype(np.float32), b.astype(np.float32)
     thr = 1000.0 * cfg.depth_threshold
-    # cv2.absdiff and channel adds instead of int16 casts and a sum over the last axis:
-    # the same mask, ~7x faster (it runs on three full frames per live sample)
-    by_depth = (d > 0) & ((b == 0) | (cv2.absdiff(d, b) > thr))
+    # cv2.absdiff/subtract and channel adds instead of int16 casts and a sum over the last
+    # axis: the same mask, ~7x faster (it runs on three full frames per live sample)
+    if cfg.nearer_only:
+        by_depth = (d > 0) & (cv2.subtract(b, d) > thr)  # saturates at 0 for uint16
+        by_colour = (d == 0) | (b == 0)
+    else:
+        by_depth = (d > 0) & ((b == 0) | (cv2.absdiff(d, b) > thr))
+        by_colour = d == 0
     if rgb.dtype == bg_rgb.dtype == np.uint8:
         diff = cv2.absdiff(rgb, bg_rgb)
         colour = diff[..., 0].astype(np.uint16)
@@ -100,7 +131,32 @@ def foreground(
         colour += diff[..., 2]
     else:
         colour = np.abs(rgb.astype(np.float32) - bg_rgb.astype(np.float32)).sum(-1)
-    return (by_depth | ((d == 0) & (colour > cfg.colour_threshold))).astype(np.uint8)
+    return (by_depth | (by_colour & (colour > cfg.colour_threshold))).astype(np.uint8)
+
+
+def depth_gate(
+    mask: np.ndarray, depth_mm: np.ndarray, box: tuple[int, int, int, int], width: float
+) -> np.ndarray:
+    """``mask`` with the foreground pixels of ``box`` farther than ``width`` metres from
+    their median depth dropped (the median taken again over the kept pixels, three times;
+    pixels without depth are kept). A copy; the mask outside the box is unchanged."""
+    out = mask.copy()
+    if width <= 0:
+        return out
+    x1, y1, x2, y2 = (int(v) for v in box)
+    m, d = out[y1:y2, x1:x2], depth_mm[y1:y2, x1:x2]
+    vv, uu = np.nonzero((m > 0) & (d > 0))
+    if len(vv) == 0:
+        return out
+    z = d[vv, uu].astype(np.float32)
+    keep = np.ones(len(z), bool)
+    for _ in range(3):
+        near = np.abs(z - np.median(z[keep])) < 1000.0 * width
+        if not near.any():
+            break
+        keep = near
+    m[vv[~keep], uu[~keep]] = 0
+    return out
 
 
 def back_project(

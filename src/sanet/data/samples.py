@@ -30,6 +30,7 @@ from sanet.data.geometry import (
     box_geometry,
     camera_pose,
     crop_flow,
+    depth_gate,
     foreground,
     resized_intrinsics,
 )
@@ -100,7 +101,7 @@ class SampleConfig:
             d["crop"] = CropConfig(**c)
         d["frame_size"] = tuple(d["frame_size"])
         if isinstance(d.get("geometry"), dict):
-            d["geometry"] = GeometryConfig(**d["geometry"])
+            d["geometry"] = GeometryConfig.from_dict(d["geometry"])
         return cls(**d)
 
     def geometry_for(self, task: TaskSpec) -> GeometryConfig:
@@ -189,7 +190,10 @@ def calibrated_arrays(
     geo = cfg.geometry_for(task)
     full = frames[-1][1].shape
     crop = buffered_box(box, full, cfg.crop.r, cfg.crop.c_min)
-    masks = [foreground(rgb, depth, background, geo) for rgb, depth in frames]
+    masks = [
+        depth_gate(foreground(rgb, depth, background, geo), depth, crop, geo.depth_gate)
+        for rgb, depth in frames
+    ]
     h, w = cfg.frame_size
     ch, cw = cfg.crop.out_size
     x1, y1, x2, y2 = crop
