@@ -13,6 +13,7 @@ from sanet.model.config import ModelConfig
 from sanet.model.export import OnnxSANet, export_onnx
 from sanet.model.geometry import (
     WorldCoordinates,
+    cell_log_likelihood,
     rotation_between,
     to_world_heading,
 )
@@ -78,13 +79,15 @@ def test_world_coordinates_back_project_the_depth():
         "coordconv",
         "yaw_head",
         "keypoint_head",
+        "cell_likelihood",
     ],
 )
 @pytest.mark.parametrize("task", [PATROL, ARM], ids=["patrol2d", "arm3d"])
 def test_each_switch_builds_and_runs(switch, task):
     changes = {switch: not getattr(PlusConfig(), switch)}
     if switch == "box_geometry":
-        changes["position_head"] = changes["yaw_head"] = changes["keypoint_head"] = False
+        for dependent in ("position_head", "yaw_head", "keypoint_head", "cell_likelihood"):
+            changes[dependent] = False
     plus = dataclasses.replace(PlusConfig(geo_dim=8), **changes)
     cfg = dataclasses.replace(TINY, plus=plus)
     model = build_model(task, cfg).eval()
@@ -95,6 +98,8 @@ def test_each_switch_builds_and_runs(switch, task):
         PlusConfig(box_geometry=False, position_head=True)
     with pytest.raises(ValueError, match="needs plus.box_geometry"):
         PlusConfig(box_geometry=False, position_head=False, keypoint_head=True)
+    with pytest.raises(ValueError, match="needs plus.position_head"):
+        PlusConfig(position_head=False, cell_likelihood=True)
 
 
 @pytest.mark.parametrize(
@@ -153,6 +158,38 @@ def test_yaw_loss_ignores_unlabelled_crops_and_old_configs_have_no_yaw_head():
     del d["plus"]["yaw_head"]
     old = ModelConfig.from_dict(d)
     assert old.plus.yaw_head is False and not build_model(PATROL, old).use_yaw
+
+
+def test_cell_log_likelihood_is_a_distribution_over_cells_that_the_position_decides():
+    p = torch.tensor([0.3, 2.5, 4.96, -1.0, 9.0, 3.0])  # grid units, 5 cells
+    ll = cell_log_likelihood(p, 5, 0.1)
+    assert ll.shape == (6, 5) and ll.dtype == torch.float32
+    assert torch.allclose(ll.exp().sum(1), torch.ones(6), atol=1e-4)
+    assert ll.argmax(1).tolist() == [0, 2, 4, 0, 4, 2]  # off the grid: the nearest edge cell
+    assert torch.isclose(ll[5, 2], ll[5, 3])  # on a boundary: even between its two cells
+    assert ll[1, 2] > math.log(0.99) and ll.min() >= math.log(1e-6) - 1e-4
+    wide = cell_log_likelihood(p[1:2], 5, 2.0)
+    assert wide[0].exp().max() < 0.5  # a wide error leaves the cell to the head
+
+
+def test_cell_likelihood_makes_the_regressed_cell_win_for_planar_tasks_only():
+    torch.manual_seed(0)
+    with_ll = build_model(PATROL, PLUS).eval()
+    without = build_model(PATROL, dataclasses.replace(PLUS, plus=dataclasses.replace(
+        PLUS.plus, cell_likelihood=False))).eval()  # fmt: skip
+    without.load_state_dict(with_ll.state_dict())
+    inputs = make_plus_inputs(PLUS, PATROL, batch=4)
+    with torch.no_grad():
+        a, b = with_ll(**inputs), without(**inputs)
+    assert torch.equal(a["position"], b["position"])
+    for i, k in enumerate(("X", "Y")):
+        want = b[k] + cell_log_likelihood(a["position"][:, i], b[k].shape[1], 0.1)
+        assert torch.allclose(a[k], want, atol=1e-5), k
+    assert torch.equal(a["theta"], b["theta"])
+    assert with_ll.use_cell_likelihood and not build_model(ARM, PLUS).use_cell_likelihood
+    d = PLUS.to_dict()
+    del d["plus"]["cell_likelihood"]  # written before the switch existed
+    assert ModelConfig.from_dict(d).plus.cell_likelihood is False
 
 
 def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tmp_path):

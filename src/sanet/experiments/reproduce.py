@@ -43,15 +43,22 @@ from sanet.training.config import ABLATIONS, RunConfig
 
 ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
 # sanet+ additions switched off one at a time (PlusConfig fields; box_geometry takes the
-# position head with it, which needs it; the yaw head is off by default, so it is switched on)
+# position head and what needs it with it, the position head the cell likelihood; the yaw
+# head is off by default, so it is switched on)
 PLUS_ABLATIONS = {
     "no_world_coords": {"world_coords": False},
     "no_foreground": {"foreground": False},
     "no_motion": {"motion": False},
-    "no_position_head": {"position_head": False},
+    "no_position_head": {"position_head": False, "cell_likelihood": False},
+    "no_cell_likelihood": {"cell_likelihood": False},
     "with_yaw_head": {"yaw_head": True},
     "no_keypoint_head": {"keypoint_head": False},
-    "no_box_geometry": {"box_geometry": False, "position_head": False, "keypoint_head": False},
+    "no_box_geometry": {
+        "box_geometry": False,
+        "position_head": False,
+        "keypoint_head": False,
+        "cell_likelihood": False,
+    },
     "no_stream_dropout": {"stream_dropout": 0.0},
 }
 

@@ -74,6 +74,16 @@ class PlusConfig:
             already finds (to 3 cm), and the switch does nothing there. Needs
             ``box_geometry``. Checkpoint configs written before it existed read back
             without it.
+        cell_likelihood: add to each coordinate head's logits the log-probability that the
+            regressed position (detached: the regression is trained by its own loss only),
+            with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
+            position decides the cell unless it is near a boundary, where the head's learnt
+            evidence can tip it. For planar tasks only: on the patrol development set the
+            floor of the regressed position is the better cell (X 96.5 vs the head's 95.3, Y
+            99.2 vs 98.5, 5 folds), on the arm's it is not (X 86.7 vs 87.8, Z 69.9 vs 73.3),
+            and the switch does nothing there. Needs ``position_head``. Checkpoint configs
+            written before it existed read back without it.
+        cell_sigma: the position's error (cells) that ``cell_likelihood`` assumes.
         geo_dim: width of the geometry features.
         rbf_sigma: width (cells) of the soft one-hot of the regressed position.
         position_weight: weight of the position regression loss (smooth L1, grid units).
@@ -89,9 +99,11 @@ class PlusConfig:
     position_head: bool = True
     yaw_head: bool = False
     keypoint_head: bool = True
+    cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
     rbf_sigma: float = 0.3
+    cell_sigma: float = 0.1
     position_weight: float = 1.0
     yaw_weight: float = 1.0
     max_depth: float = 8.0
@@ -106,6 +118,7 @@ class PlusConfig:
             "position_head",
             "yaw_head",
             "keypoint_head",
+            "cell_likelihood",
         ):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"plus.{name} must be a bool, got {getattr(self, name)!r}")
@@ -115,15 +128,19 @@ class PlusConfig:
             raise ValueError("plus.yaw_head needs plus.box_geometry")
         if self.keypoint_head and not self.box_geometry:
             raise ValueError("plus.keypoint_head needs plus.box_geometry")
+        if self.cell_likelihood and not self.position_head:
+            raise ValueError("plus.cell_likelihood needs plus.position_head")
         if not 0 <= self.stream_dropout < 1:
             raise ValueError(f"plus.stream_dropout must be in [0, 1), got {self.stream_dropout}")
         if (
             self.geo_dim < 1
             or self.rbf_sigma <= 0
+            or self.cell_sigma <= 0
             or min(self.position_weight, self.yaw_weight) < 0
         ):
             raise ValueError(
-                "plus.geo_dim >= 1, rbf_sigma > 0, position_weight >= 0 and yaw_weight >= 0 needed"
+                "plus.geo_dim >= 1, rbf_sigma > 0, cell_sigma > 0, position_weight >= 0 and "
+                "yaw_weight >= 0 needed"
             )
         if self.max_depth <= 0:
             raise ValueError(f"plus.max_depth must be positive, got {self.max_depth}")
@@ -294,8 +311,9 @@ class ModelConfig:
             plus_known = {f.name for f in fields(PlusConfig)}
             if set(d["plus"]) - plus_known:
                 raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
-            # written before the keypoint head existed: a model without one
-            d["plus"] = PlusConfig(**{"keypoint_head": False, **d["plus"]})
+            # written before the keypoint head or the cell likelihood existed: without them
+            legacy = {"keypoint_head": False, "cell_likelihood": False}
+            d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
             if key in d:
                 d[key] = tuple(d[key])

@@ -17,6 +17,8 @@ heads read: ``exp(-(p - c_i)^2 / (2 sigma^2))`` over the cell centres ``c_i``.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor, nn
 
@@ -256,6 +258,18 @@ def rotation_between(heading: Tensor) -> Tensor:
     cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     dot = (a * b).sum(-1)
     return torch.cat([cross, dot], dim=1)
+
+
+def cell_log_likelihood(p: Tensor, n: int, sigma: float, floor: float = 1e-6) -> Tensor:
+    """``(B,)`` continuous grid coordinate -> ``(B, n)`` log-probability that a Gaussian of
+    width ``sigma`` (cells) about it falls in each cell (the first and the last cell extend
+    to infinity; probabilities floored at ``floor``). Float32, whatever the input's dtype."""
+    p = p.float().unsqueeze(1)
+    edges = torch.arange(1, n, device=p.device, dtype=torch.float32)  # inner boundaries
+    cdf = 0.5 * (1 + torch.erf((edges - p) / (sigma * math.sqrt(2.0))))  # (B, n - 1)
+    zeros, ones = torch.zeros_like(p), torch.ones_like(p)
+    cdf = torch.cat([zeros, cdf, ones], 1)  # (B, n + 1)
+    return (cdf[:, 1:] - cdf[:, :-1]).clamp_min(floor).log()
 
 
 def soft_one_hot(p: Tensor, n: int, sigma: float) -> Tensor:

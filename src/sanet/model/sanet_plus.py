@@ -50,6 +50,7 @@ from sanet.model.geometry import (
     GeometryEncoder,
     WorldCoordinates,
     appearance_change,
+    cell_log_likelihood,
     direction_evidence,
     pixel_coordinates,
     rotation_between,
@@ -93,6 +94,7 @@ class SANetPlus(SANet):
 
         self.use_yaw = plus.yaw_head and task.motion == "planar"
         self.use_keypoint = plus.keypoint_head and task.motion == "cartesian"
+        self.use_cell_likelihood = plus.cell_likelihood and task.motion == "planar"
         geo = plus.geo_dim if plus.box_geometry else 0
         rbf = sum(coord.values()) if plus.position_head else 0
         self.coordinate = CoordinateStream(config, coord, relative, frame_chans, geo + rbf)
@@ -276,6 +278,10 @@ class SANetPlus(SANet):
         if self.plus.position_head:
             for i, k in enumerate(self.coord_names):  # evidence straight from the position
                 logits[k] = logits[k] + self.rbf_scale[i] * bumps[i]
+                if self.use_cell_likelihood:  # the regressed position decides, but near edges
+                    n, sigma = self.task.grid_shape[i], self.plus.cell_sigma
+                    ll = cell_log_likelihood(pos[:, i].detach(), n, sigma)
+                    logits[k] = logits[k] + ll.to(logits[k].dtype)
         logits["theta"] = self.orientation.forward_head(f_orient, torch.cat([f_coord, *geo], 1))
         if "pointing_evidence" in feats:  # the keypoints' pointing, against each class axis
             out["pointing"] = feats["pointing"]
