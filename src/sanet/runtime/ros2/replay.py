@@ -40,12 +40,18 @@ class ReplayConfig:
     lockstep_timeout: float = 30.0
     wait_subscribers: float = 30.0
     frame_id: str = "camera"
+    # s the publishers stay up after the last frame: best-effort writers get no
+    # acknowledgements, and one destroyed right after its last publish can take that frame
+    # (sent in fragments, for an image) with it
+    linger: float = 0.5
 
     def __post_init__(self) -> None:
         if self.rate < 0 or self.loops < 0 or self.duration < 0 or self.every < 1:
             raise ValueError("rate, loops and duration must be >= 0 and every >= 1")
         if self.loops == 0 and self.duration == 0 and not self.lockstep:
             raise ValueError("loops=0 repeats forever: give a duration")
+        if self.linger < 0:
+            raise ValueError(f"linger must be >= 0 s, got {self.linger}")
 
 
 def replay(source: str, cfg: ReplayConfig, log=print) -> dict:
@@ -112,6 +118,9 @@ def replay(source: str, cfg: ReplayConfig, log=print) -> dict:
                 continue
             break
         seconds = time.monotonic() - t0
+        t_end = time.monotonic() + cfg.linger
+        while (left := t_end - time.monotonic()) > 0:  # let the last frame leave
+            rclpy.spin_once(node, timeout_sec=min(left, 0.05))
     finally:
         node.destroy_node()
         rclpy.shutdown()
