@@ -44,8 +44,8 @@ BoxSource = Callable[[Episode], dict[int, np.ndarray]]
 
 ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
 CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
-CACHE_VERSION = 5  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy;
-# 5: the foreground nearer than the background only, depth-gated in the box
+CACHE_VERSION = 4  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy
+# (a change of how calibrated samples are cut shows in their key's resolved geometry)
 
 
 # Ground-truth boxes from the labels (-1 rows where the expert is not visible): the box
