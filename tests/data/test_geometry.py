@@ -13,6 +13,7 @@ from sanet.data.geometry import (
     depth_gate,
     floor_contact,
     foreground,
+    point_estimate,
     resized_intrinsics,
 )
 from sanet.model.geometry import GEOMETRY_FEATURES
@@ -114,11 +115,27 @@ def test_geometry_config_read_back_keeps_the_foreground_it_was_made_with():
     legacy = {"depth_threshold": 0.08, "colour_threshold": 60.0, "surface_offset": 0.12,
               "floor_z": 0.0, "min_pixels": 4}  # fmt: skip
     old = GeometryConfig.from_dict(legacy)
-    assert old.nearer_only is False and old.depth_gate == 0.0
+    assert old.nearer_only is False and old.depth_gate == 0.0 and old.point_estimate == "median"
+    session9 = {**legacy, "nearer_only": True, "depth_gate": 0.3, "surface_offset": 0.09}
+    assert GeometryConfig.from_dict(session9).point_estimate == "median"
     new = GeometryConfig()
+    assert new.point_estimate == "trimmed_mean"
     assert GeometryConfig.from_dict(new.to_dict()) == new
     with pytest.raises(ValueError, match="depth_gate"):
         GeometryConfig(depth_gate=-1.0)
+    with pytest.raises(ValueError, match="point_estimate"):
+        GeometryConfig(point_estimate="mode")
+
+
+def test_trimmed_mean_falls_between_quantisation_steps_where_the_median_snaps():
+    # a patch at 7.05 m seen through 16 cm depth steps: noisy readings rounded to 6.96 / 7.12
+    rng = np.random.default_rng(0)
+    z = 7.05 + rng.normal(0.0, 0.08, 400)
+    steps = np.where(np.abs(z - 6.96) < np.abs(z - 7.12), 6.96, 7.12)
+    pts = np.stack([steps, np.zeros(400), np.zeros(400)], 1)
+    pts[:20, 0] = 9.0  # a few strays the gate let through
+    assert point_estimate(pts, "median")[0] in (6.96, 7.12)
+    assert abs(point_estimate(pts, "trimmed_mean")[0] - 7.05) < 0.03
 
 
 def test_box_geometry_finds_an_object_and_its_motion():

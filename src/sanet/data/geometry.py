@@ -12,8 +12,9 @@ the stored background and the calibration (no learning, no labels):
   pixels within ``depth_gate`` metres of their own median depth (the expert is one
   compact object; what the depth noise lets through lies metres behind it). One
   ``uint8`` channel beside RGB-D for the frame and the crops.
-* **Box geometry** (:func:`box_geometry`), per frame ``t-2, t-1, t``: the median world
-  point of the expert's foreground pixels in its (buffered) box, back-projected through
+* **Box geometry** (:func:`box_geometry`), per frame ``t-2, t-1, t``: the central world
+  point (per-axis trimmed mean, ``point_estimate``) of the expert's foreground pixels in
+  its (buffered) box, back-projected through
   the intrinsics and ``T_world_camera`` (:func:`back_project`), the same point pushed
   ``surface_offset`` further along the horizontal viewing ray (the depth camera sees the
   near surface, the label is the robot's centre), the box's floor contact point (the ray
@@ -34,10 +35,13 @@ from typing import Any
 
 import cv2
 import numpy as np
+from scipy.stats import trim_mean
 
 from sanet.data.format import CameraInfo
 from sanet.layout import GEOMETRY_FEATURES, NUM_GEOMETRY
 from sanet.tasks.spec import TaskSpec
+
+POINT_ESTIMATES = ("median", "trimmed_mean")
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,11 @@ class GeometryConfig:
         floor_z: world height of the floor for the floor-contact estimate, ``None`` when
             the expert does not stand on a floor (an arm's end effector).
         min_pixels: foreground pixels needed for a median point.
+        point_estimate: how the box's foreground points become one point per axis:
+            ``"median"`` (before session 10) or ``"trimmed_mean"`` (the mean of the middle
+            half). The depth is quantised in disparity steps that grow with the square of
+            the distance (16 cm at 7 m), so the median snaps to one step; the trimmed mean
+            of many noisy pixels falls between steps.
     """
 
     depth_threshold: float = 0.08
@@ -74,12 +83,17 @@ class GeometryConfig:
     min_pixels: int = 4
     nearer_only: bool = True
     depth_gate: float = 0.3
+    point_estimate: str = "trimmed_mean"
 
     def __post_init__(self) -> None:
         if self.depth_threshold <= 0 or self.colour_threshold <= 0:
             raise ValueError("depth_threshold and colour_threshold must be positive")
         if self.surface_offset < 0 or self.min_pixels < 1:
             raise ValueError("surface_offset must be >= 0 and min_pixels >= 1")
+        if self.point_estimate not in POINT_ESTIMATES:
+            raise ValueError(
+                f"point_estimate must be one of {POINT_ESTIMATES}, got {self.point_estimate!r}"
+            )
         if self.depth_gate < 0:
             raise ValueError(f"depth_gate must be >= 0 m (0: off), got {self.depth_gate}")
 
@@ -90,7 +104,8 @@ class GeometryConfig:
     def from_dict(cls, d: dict[str, Any]) -> GeometryConfig:
         """Read a stored config; one written before ``nearer_only`` and ``depth_gate``
         existed keeps the foreground (and the offset) it was made with."""
-        return cls(**{"nearer_only": False, "depth_gate": 0.0, "surface_offset": 0.12, **d})
+        old = {"nearer_only": False, "depth_gate": 0.0, "surface_offset": 0.12}
+        return cls(**{**old, "point_estimate": "median", **d})
 
     @classmethod
     def for_task(cls, task: TaskSpec) -> GeometryConfig:
@@ -213,7 +228,7 @@ def box_geometry(
         row[feat["depth_frac"]] = len(vv) / max(1, n_fg)
         if len(vv) >= cfg.min_pixels:
             pts = back_project(camera, uu + x1, vv + y1, d[vv, uu] / 1000.0)
-            raw = np.median(pts, axis=0)
+            raw = point_estimate(pts, cfg.point_estimate)
             ray = raw[:2] - cam_pos[:2]
             dist = float(np.linalg.norm(ray))
             pushed = raw.copy()
@@ -232,6 +247,13 @@ def box_geometry(
         row[feat["bw"]], row[feat["bh"]] = (x2 - x1) / w, (y2 - y1) / h
         row[feat["cx"] : feat["cz"] + 1] = cam_pos
     return out
+
+
+def point_estimate(points: np.ndarray, how: str) -> np.ndarray:
+    """One point from ``(N, 3)`` points: the per-axis median or trimmed mean (middle half)."""
+    if how == "median":
+        return np.median(points, axis=0)
+    return trim_mean(points, 0.25, axis=0)
 
 
 def crop_flow(crops_rgb: np.ndarray, crops_fg: np.ndarray) -> np.ndarray:

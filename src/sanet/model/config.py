@@ -40,7 +40,7 @@ class PlusConfig:
         coordconv: normalised pixel coordinates (x, y in [-1, 1]) as input channels.
         foreground: the foreground channel (depth or colour differs from the background).
         motion: the differences of consecutive crops (RGB-D) as channels of the crops.
-        box_geometry: the per-frame box geometry (back-projected median foreground point,
+        box_geometry: the per-frame box geometry (back-projected central foreground point,
             floor contact, their displacements between frames) through an MLP to every head.
         position_head: regress the expert's continuous position (grid units) from the
             geometry and coordinate features; a soft one-hot of it per axis feeds the
@@ -64,13 +64,13 @@ class PlusConfig:
             ``docs/results.md``, session 7).
         keypoint_head: find the labelled point in every crop with a learnt spatial
             soft-argmax over the expert's pixels, read in the crop's world coordinates
-            (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the median foreground
+            (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the central foreground
             point as the position head's base, its motion from ``t-1`` to ``t`` is direct
             evidence of the action, and the direction to it from a second learnt point (the
             pointing, trained on the labelled class's axis) is direct evidence of theta and
             the direction of a learnt reach added to the base. For cartesian tasks only (an
             arm's tool centre point is at the end of the arm, far from its median pixel); a
-            planar robot's centre is what the median point, pushed by the surface offset,
+            planar robot's centre is what the central point, pushed by the surface offset,
             already finds (to 3 cm), and the switch does nothing there. Needs
             ``box_geometry``. Checkpoint configs written before it existed read back
             without it.

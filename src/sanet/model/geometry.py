@@ -7,7 +7,7 @@ grid units (``(p - origin) / cell_size``; a 2D task's z stays in metres), 0 wher
 is no depth. It is plain tensor arithmetic, so it exports to ONNX.
 
 :class:`GeometryEncoder` turns the per-frame box geometry of :mod:`sanet.data.geometry`
-(median foreground point, floor contact, validity, box size, camera position; metres)
+(central foreground point, floor contact, validity, box size, camera position; metres)
 into grid units, adds the displacements between consecutive frames (where both ends are
 valid), and embeds them with an MLP.
 
@@ -101,7 +101,7 @@ class GeometryEncoder(nn.Module):
     for planar tasks ``g * cos(heading of the motion - class heading)`` per orientation,
     for cartesian tasks the signed component along each action's axis, both gated by the
     motion's size (``g = |d| / sqrt(|d|^2 + motion_scale^2)``) so that a still expert gives
-    no evidence. At 3 Hz a patroller moves about 7 cm between frames, the median point's
+    no evidence. At 3 Hz a patroller moves about 7 cm between frames, the central point's
     noise is about 3 cm, and a robot turning on the spot shifts it by 2-4 cm; the evidence
     over ``t-2 -> t`` (about 15 cm when driving) is strong.
     """
@@ -138,7 +138,7 @@ class GeometryEncoder(nn.Module):
 
     def base_position(self, geo: Tensor, ndim: int) -> Tensor:
         """The geometric position estimate at the last frame, ``(B, ndim)`` grid units: the
-        median foreground point, else the floor contact, else 0 (then the head must learn)."""
+        central foreground point, else the floor contact, else 0 (then the head must learn)."""
         last = geo[:, -1].float()
         point = self.grid(last[:, POINT])
         floor = self.grid(torch.cat([last[:, FLOOR], torch.zeros_like(last[:, :1])], -1))
@@ -148,7 +148,7 @@ class GeometryEncoder(nn.Module):
 
     def bearings(self, geo: Tensor) -> Tensor:
         """``(B, T, 2)`` unit vectors from the camera to the expert in the world's x-y plane
-        (to the median foreground point, else the floor contact), one per frame."""
+        (to the central foreground point, else the floor contact), one per frame."""
         geo = geo.float()
         pv, fv = geo[..., P_VALID : P_VALID + 1], geo[..., F_VALID : F_VALID + 1]
         point = pv * geo[..., POINT][..., :2] + (1 - pv) * fv * geo[..., FLOOR]
@@ -160,7 +160,7 @@ class GeometryEncoder(nn.Module):
         return self._pairs(geo.float())[1][-1]
 
     def speeds(self, geo: Tensor) -> Tensor:
-        """``(B, pairs)`` distance (dm) the median point moved between each pair of frames."""
+        """``(B, pairs)`` distance (dm) the central point moved between each pair of frames."""
         return torch.cat([f[:, -1:] for f in self._pairs(geo.float())[0]], dim=1)
 
     @staticmethod

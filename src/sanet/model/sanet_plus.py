@@ -9,14 +9,14 @@ changes is what they see and what the heads are told::
         |                                           |
     coordinate stream (paper)                 crop encoder -> orientation / action streams (paper)
         |                                           |
-    geometry (B,T,G): median foreground point, floor contact, validity, box; their motion;
+    geometry (B,T,G): central foreground point, floor contact, validity, box; their motion;
       and how much the expert's pixels change between crops (a turn on the spot changes its
       look but moves no point)
       -> GeometryEncoder MLP = f_geo ---------------+--> every head's fusion
-      -> position head: continuous (x, y[, z]) in grid units = the median foreground point
+      -> position head: continuous (x, y[, z]) in grid units = the central foreground point
            (else the floor contact) + a learnt correction (regressed, smooth L1)
            -> soft one-hot per axis -> X, Y[, Z] fusion and a direct, learned-scale logit term
-      -> motion evidence (direction of the median point's motion, t-2 -> t) -> a direct,
+      -> motion evidence (direction of the central point's motion, t-2 -> t) -> a direct,
          learned-scale logit term of theta (planar tasks) or of the action (cartesian)
     orientation stream's per-step maps -> yaw head (planar tasks): each crop's yaw relative
       to the line of sight (cos, sin; regressed) -> rotated by the calibrated bearing of that
