@@ -68,7 +68,7 @@ class GeometryConfig:
             0.08-0.10 m on the patrol development set; 0.12 m before the gate).
         floor_z: world height of the floor for the floor-contact estimate, ``None`` when
             the expert does not stand on a floor (an arm's end effector).
-        min_pixels: foreground pixels needed for a median point.
+        min_pixels: foreground pixels needed for a central point.
         point_estimate: how the box's foreground points become one point per axis:
             ``"median"`` (before session 10) or ``"trimmed_mean"`` (the mean of the middle
             half). The depth is quantised in disparity steps that grow with the square of
@@ -103,7 +103,8 @@ class GeometryConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> GeometryConfig:
         """Read a stored config; one written before ``nearer_only`` and ``depth_gate``
-        existed keeps the foreground (and the offset) it was made with."""
+        existed keeps the foreground (and the offset) it was made with, one written before
+        ``point_estimate`` the median."""
         old = {"nearer_only": False, "depth_gate": 0.0, "surface_offset": 0.12}
         return cls(**{**old, "point_estimate": "median", **d})
 
