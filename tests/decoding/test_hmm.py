@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from sanet.decoding import (
+    DecoderConfig,
     HMMDecoder,
     OnlineDecoder,
     TransitionModel,
     decode_samples,
     label_sequences,
 )
+from sanet.decoding.hmm import turn_runs
 from sanet.tasks import PATROL
 
 E = PATROL.orientations.index("E")
@@ -155,3 +158,58 @@ def test_heading_changes_are_at_least_the_training_dwell_apart():
     assert np.all(np.diff(flips) >= 3)
     marg = dec.marginals(probs, track["frame"])
     assert np.allclose(marg["theta"].sum(1), 1.0)
+
+
+def test_turn_runs_find_one_turn_action_between_seen_frames():
+    N, W = (PATROL.orientations.index(o) for o in ("N", "W"))
+    RIGHT = PATROL.actions.index("turn_right")
+    action = np.array([LEFT, FWD, LEFT, LEFT, LEFT, FWD, RIGHT, RIGHT, FWD, LEFT, LEFT])
+    theta = np.array([E, E, E, N, N, N, N, N, N, N, W])
+    frames = np.arange(11)
+    frames[7:] += 1  # a gap inside the right turn
+    turns = (LEFT, RIGHT)
+    # the first run starts the track and the last ends it: neither is a turn between seen
+    # frames; the right turn has a gap
+    assert turn_runs(action, theta, frames, turns) == [(2, 5, 1)]
+    theta[3] = E  # the heading now changes at the run's second frame... and at its third
+    theta[4] = W
+    assert turn_runs(action, theta, frames, turns) == [(2, 5, None)]
+
+
+def turn_track() -> dict[str, np.ndarray]:
+    """East along y = 1 for 10 frames, a 4-frame left turn (north from its third frame),
+    north for 10 frames."""
+    north = PATROL.orientations.index("N")
+    rows = [(2 + t // 4, 1, E, FWD) for t in range(10)]
+    rows += [(4, 1, E, LEFT)] * 2 + [(4, 1, north, LEFT)] * 2
+    rows += [(4, 1 + (t + 1) // 4, north, FWD) for t in range(10)]
+    a = np.array(rows)
+    return {
+        "frame": np.arange(len(a)),
+        "X": a[:, 0],
+        "Y": a[:, 1],
+        "theta": a[:, 2],
+        "action": a[:, 3],
+    }
+
+
+def test_viterbi_puts_a_turns_heading_change_where_the_labels_do():
+    track = turn_track()
+    m = TransitionModel.fit(PATROL, [track] * 3, fps=3.0)
+    assert m.turn_flips == {4: [0, 0, 3, 0]}
+    assert m.flip_offset(4) == 2 and m.flip_offset(5) == 2  # unseen lengths: the middle
+    probs = noisy_probs(track, flip=0.0, seed=0)
+    theta = probs["theta"].copy()
+    theta[12] = np.eye(4)[E] * 0.9 + 0.025  # the evidence says the turn flips a frame late
+    probs["theta"] = theta / theta.sum(1, keepdims=True)
+    raw = HMMDecoder(dataclasses.replace(m, config=DecoderConfig(place_flips=False)))
+    late = raw.viterbi(probs, track["frame"])
+    assert late["theta"][12] == E and np.array_equal(late["theta"][13:], track["theta"][13:])
+    placed = HMMDecoder(m).viterbi(probs, track["frame"])
+    assert np.array_equal(placed["theta"], track["theta"])
+    assert np.array_equal(placed["action"], late["action"])  # only the headings move
+    # the counts travel with the decoder; files written before them read back without
+    back = TransitionModel.from_dict(json.loads(json.dumps(m.to_dict())))
+    assert back.turn_flips == m.turn_flips
+    old = {k: v for k, v in m.to_dict().items() if k != "turn_flips"}
+    assert TransitionModel.from_dict(old).turn_flips == {}

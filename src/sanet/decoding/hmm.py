@@ -17,7 +17,10 @@ manipulation task. Combinations the training labels never show back off to table
 pooled over the previous heading (the chance that the heading stays, per action; the
 cell moves, per action), so an unseen (heading, action) pair still keeps its heading.
 
-* :meth:`HMMDecoder.viterbi`: the MAP trajectory of a whole track (offline).
+* :meth:`HMMDecoder.viterbi`: the MAP trajectory of a whole track (offline). A planar
+  task's heading then changes at the counted point of each decoded turn (see
+  :func:`place_turn_flips`): a first-order chain cannot count how far into a turn it is,
+  and during a turn the evidence of the heading is weak, so it flips anywhere in it.
 * :meth:`HMMDecoder.marginals`: forward-backward posteriors per head (offline).
 * :class:`OnlineDecoder`: fixed-lag smoothing for live use: each frame's labels are
   released ``lag`` frames later, from the forward messages and a backward pass over the
@@ -55,6 +58,9 @@ class DecoderConfig:
         max_gap: longest run of missing frames bridged by the chain.
         max_dwell: the most frames between heading changes the decoder enforces (see
             :class:`HMMDecoder`); the training labels' own minimum is used when smaller.
+        place_flips: in offline decoding, move the heading change of every decoded
+            one-class turn to the frame the training labels put it at for a turn of that
+            length (:func:`place_turn_flips`).
     """
 
     smoothing: float = 0.5
@@ -63,6 +69,7 @@ class DecoderConfig:
     floor: float = 1e-4
     max_gap: int = 6
     max_dwell: int = 4
+    place_flips: bool = True
 
     def __post_init__(self) -> None:
         if self.smoothing <= 0 or self.backoff <= 0:
@@ -94,6 +101,8 @@ class TransitionModel:
     config: DecoderConfig = field(default_factory=DecoderConfig)
     transitions_counted: int = 0
     min_dwell: int = 1  # fewest frames between two heading changes in the training labels
+    # turn length (frames) -> counts of the heading change's offset in the turn (planar)
+    turn_flips: dict[int, list[int]] = field(default_factory=dict)
 
     @property
     def spec(self) -> TaskSpec:
@@ -122,7 +131,13 @@ class TransitionModel:
         c_prior = {h: np.full(sizes[h], s) for h in (*coords, "theta", "action")}
         n = 0
         dwell = config.max_dwell
+        turns = turn_actions(task)
+        flip_counts: dict[int, list[int]] = {}
         for seq in sequences:
+            for start, stop, at in turn_runs(seq["action"], seq["theta"], seq["frame"], turns):
+                if at is not None:
+                    counts = flip_counts.setdefault(stop - start, [0] * (stop - start))
+                    counts[at] += 1
             frames = np.asarray(seq["frame"])
             for h in c_prior:
                 np.add.at(c_prior[h], np.asarray(seq[h]), 1)
@@ -178,7 +193,14 @@ class TransitionModel:
             config=config,
             transitions_counted=n,
             min_dwell=max(1, dwell),
+            turn_flips=dict(sorted(flip_counts.items())),
         )
+
+    def flip_offset(self, length: int) -> int:
+        """Where in a turn of ``length`` frames the heading changes: the offset the training
+        labels show most often, else the middle (the labels flip at 45 degrees)."""
+        counts = self.turn_flips.get(length)
+        return int(np.argmax(counts)) if counts else length // 2
 
     # -- (de)serialisation --------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -193,6 +215,7 @@ class TransitionModel:
             "config": asdict(self.config),
             "transitions_counted": self.transitions_counted,
             "min_dwell": self.min_dwell,
+            "turn_flips": {str(k): v for k, v in self.turn_flips.items()},
         }
 
     @classmethod
@@ -209,8 +232,10 @@ class TransitionModel:
                 config=DecoderConfig(**d.get("config", {})),
                 transitions_counted=int(d.get("transitions_counted", 0)),
                 min_dwell=int(d.get("min_dwell", 1)),
+                # written before flips were counted: the middle of every turn
+                turn_flips={int(k): list(v) for k, v in d.get("turn_flips", {}).items()},
             )
-        except (KeyError, TypeError) as e:
+        except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"invalid decoder file: {e}") from None
 
 
@@ -241,6 +266,7 @@ class HMMDecoder:
             "action": self.nd + 2,
         }
         self.off_diag = ~np.eye(self.nt, dtype=bool)  # (theta, theta')
+        self.turns = turn_actions(task)
 
     # -- pieces -------------------------------------------------------------------------
     def emissions(self, probs: dict[str, np.ndarray]) -> np.ndarray:
@@ -395,6 +421,11 @@ class HMMDecoder:
             for i, state in zip(seg, path, strict=True):
                 for j, h in enumerate(out):
                     out[h][i] = self.labels_of(state)[j]
+            if self.model.config.place_flips and self.turns:
+                f = np.asarray(frames)[seg]
+                out["theta"][seg] = place_turn_flips(
+                    self.model, out["action"][seg], out["theta"][seg], f, self.turns
+                )
         return out
 
     def _viterbi(self, em: np.ndarray, frames: np.ndarray) -> list[tuple[int, ...]]:
@@ -508,6 +539,61 @@ class OnlineDecoder:
 
 
 DECODE_MODES = ("none", "viterbi", "online")
+
+
+def turn_actions(task: TaskSpec) -> tuple[int, ...]:
+    """The actions that turn a planar task's heading (none for other tasks)."""
+    if task.motion != "planar":
+        return ()
+    return tuple(i for i, a in enumerate(task.actions) if a in ("turn_left", "turn_right"))
+
+
+def turn_runs(
+    action: np.ndarray, theta: np.ndarray, frames: np.ndarray, turns: tuple[int, ...]
+) -> list[tuple[int, int, int | None]]:
+    """``(start, stop, offset)`` of every run of one turn action in a track whose frames
+    ``start - 1 .. stop`` are consecutive (the headings before and after are seen);
+    ``offset`` = index in the run of the first frame with the new heading, or None unless
+    the heading changes exactly once in the run (and not at the frame after it)."""
+    action, theta, frames = (np.asarray(v) for v in (action, theta, frames))
+    out = []
+    i, n = 0, len(action)
+    while i < n:
+        if action[i] not in turns:
+            i += 1
+            continue
+        j = i
+        while j < n and action[j] == action[i]:
+            j += 1
+        if i > 0 and j < n and np.all(np.diff(frames[i - 1 : j + 1]) == 1):
+            changes = np.flatnonzero(theta[i:j] != theta[i - 1 : j - 1])
+            once = len(changes) == 1 and theta[j] == theta[j - 1]
+            at = int(changes[0]) if once else None
+            out.append((i, j, at))
+        i = j
+    return out
+
+
+def place_turn_flips(
+    model: TransitionModel,
+    action: np.ndarray,
+    theta: np.ndarray,
+    frames: np.ndarray,
+    turns: tuple[int, ...],
+) -> np.ndarray:
+    """Decoded headings of one track with each decoded one-class turn's heading change moved
+    to :meth:`TransitionModel.flip_offset` of its length (the headings before and after the
+    turn kept). Turns at a track's end or gap, and turns of two classes, are left alone."""
+    theta = np.array(theta, copy=True)
+    nt = len(model.spec.orientations)
+    for start, stop, _ in turn_runs(action, theta, frames, turns):
+        before, after = int(theta[start - 1]), int(theta[stop])
+        if (after - before) % nt not in (1, nt - 1):
+            continue
+        k = model.flip_offset(stop - start)
+        theta[start : start + k] = before
+        theta[start + k : stop] = after
+    return theta
 
 
 def decode_samples(
