@@ -171,7 +171,7 @@ def test_turn_runs_find_one_turn_action_between_seen_frames():
     # the first run starts the track and the last ends it: neither is a turn between seen
     # frames; the right turn has a gap
     assert turn_runs(action, theta, frames, turns) == [(2, 5, 1)]
-    theta[3] = E  # the heading now changes at the run's second frame... and at its third
+    theta[3] = E  # the heading now changes at the run's last frame and again after it
     theta[4] = W
     assert turn_runs(action, theta, frames, turns) == [(2, 5, None)]
 
