@@ -23,6 +23,7 @@ from .helpers import ARM, TINY, make_plus_inputs, make_targets
 
 PLUS = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16))
 PLUS_YAW = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16, yaw_head=True))
+PLUS_POOL = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16, frame_pool=2))
 
 
 def targets(model, batch):
@@ -104,8 +105,8 @@ def test_each_switch_builds_and_runs(switch, task):
 
 @pytest.mark.parametrize(
     ("config", "task"),
-    [(PLUS, PATROL), (PLUS_YAW, PATROL), (PLUS, ARM)],
-    ids=["default", "yaw_head", "arm_keypoint"],
+    [(PLUS, PATROL), (PLUS_YAW, PATROL), (PLUS, ARM), (PLUS_POOL, PATROL)],
+    ids=["default", "yaw_head", "arm_keypoint", "frame_pool"],
 )
 def test_save_load_and_onnx_match_eager(tmp_path, config, task):
     torch.manual_seed(1)
@@ -202,3 +203,32 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     save_checkpoint(tmp_path / "ck", model)
     back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
     assert cfg.plus.keypoint_head and back.use_keypoint
+
+
+def test_frame_pool_shows_the_coordinate_stream_an_averaged_frame_and_old_configs_keep_it_whole():
+    torch.manual_seed(0)
+    pooled, whole = build_model(PATROL, PLUS_POOL).eval(), build_model(PATROL, PLUS).eval()
+    seen = {}
+    for name, m in (("pooled", pooled), ("whole", whole)):
+        m.coordinate.convs[0].register_forward_pre_hook(
+            lambda mod, args, name=name: seen.update({name: args[0]})
+        )
+    inputs = make_plus_inputs(PLUS, PATROL, batch=2)
+    with torch.no_grad():
+        pooled(**inputs)
+        whole(**inputs)
+    h, w = TINY.frame_size
+    assert seen["whole"].shape[-2:] == (h, w) and seen["pooled"].shape[-2:] == (h // 2, w // 2)
+    # the same channels, each the mean of a 2 x 2 block of the whole frame's
+    want = torch.nn.functional.avg_pool2d(seen["whole"], 2)
+    assert torch.allclose(seen["pooled"], want, atol=1e-6)
+    assert PLUS_POOL.feature_shapes()["coordinate"][1:] < PLUS.feature_shapes()["coordinate"][1:]
+    assert PLUS_POOL.feature_shapes()["orientation"] == PLUS.feature_shapes()["orientation"]
+    d = PLUS_POOL.to_dict()
+    del d["plus"]["frame_pool"]  # a checkpoint's config written before the switch existed
+    assert ModelConfig.from_dict(d).plus.frame_pool == 1
+    for bad in (0, True, 1.5):
+        with pytest.raises(ValueError, match="frame_pool"):
+            PlusConfig(frame_pool=bad)
+    with pytest.raises(ValueError, match="frame pool|coordinate pool"):
+        dataclasses.replace(TINY, plus=PlusConfig(frame_pool=16)).feature_shapes()

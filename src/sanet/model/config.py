@@ -84,6 +84,15 @@ class PlusConfig:
             and the switch does nothing there. Needs ``position_head``. Checkpoint configs
             written before it existed read back without it.
         cell_sigma: the position's error (cells) that ``cell_likelihood`` assumes.
+        frame_pool: the coordinate stream sees the frame's input channels average-pooled by
+            this factor (1: at the frame's size, as the paper's network does). Its
+            convolutions at the ``quick`` frame's full 120 x 160 are four fifths of a CPU
+            training step; in ``sanet+`` the position comes from the calibrated geometry and
+            the stream's image features are a correction, so a coarser frame costs it
+            little: at 30 x 40 (pool 4) the patrol development set scores the same at the
+            same epochs, each epoch 5-7x cheaper on an AVX2 CPU (``docs/results.md``,
+            session 12). The size presets set it (``sanet.training.config.PLUS_FRAME_POOL``);
+            checkpoint configs written before it existed read back with 1.
         geo_dim: width of the geometry features.
         rbf_sigma: width (cells) of the soft one-hot of the regressed position.
         position_weight: weight of the position regression loss (smooth L1, grid units).
@@ -104,6 +113,7 @@ class PlusConfig:
     geo_dim: int = 64
     rbf_sigma: float = 0.3
     cell_sigma: float = 0.1
+    frame_pool: int = 1
     position_weight: float = 1.0
     yaw_weight: float = 1.0
     max_depth: float = 8.0
@@ -144,6 +154,10 @@ class PlusConfig:
             )
         if self.max_depth <= 0:
             raise ValueError(f"plus.max_depth must be positive, got {self.max_depth}")
+        if not isinstance(self.frame_pool, int) or isinstance(self.frame_pool, bool):
+            raise ValueError(f"plus.frame_pool must be an integer, got {self.frame_pool!r}")
+        if self.frame_pool < 1:
+            raise ValueError(f"plus.frame_pool must be >= 1, got {self.frame_pool}")
 
 
 ARCHS = ("paper", "sanet+")
@@ -262,6 +276,13 @@ class ModelConfig:
         """Length of the crop sequence the orientation/action streams actually use."""
         return self.seq_len if self.use_temporal else 1
 
+    @property
+    def coordinate_frame_size(self) -> tuple[int, int]:
+        """(H, W) the coordinate stream's convolutions see (``sanet+``: after ``frame_pool``)."""
+        p = self.plus.frame_pool if self.plus is not None else 1
+        h, w = self.frame_size
+        return _checked("frame pool", h // p, w // p, self)
+
     def feature_shapes(self) -> dict[str, tuple[int, int, int]]:
         """(C, H, W) of the feature map at the end of each conv trunk.
 
@@ -270,7 +291,7 @@ class ModelConfig:
         second ConvLSTM. Raises ValueError naming the layer where a size drops below 1.
         """
         c = self.filters
-        h, w = self.frame_size
+        h, w = self.coordinate_frame_size
         for i, (k, s) in enumerate(self.coord_pools):
             h, w = _checked(f"coordinate pool {i + 1}", conv_out(h, k, s), conv_out(w, k, s), self)
         coord = (c, h, w)
@@ -311,8 +332,9 @@ class ModelConfig:
             plus_known = {f.name for f in fields(PlusConfig)}
             if set(d["plus"]) - plus_known:
                 raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
-            # written before the keypoint head or the cell likelihood existed: without them
-            legacy = {"keypoint_head": False, "cell_likelihood": False}
+            # written before the keypoint head, the cell likelihood or the frame pooling
+            # existed: without them
+            legacy = {"keypoint_head": False, "cell_likelihood": False, "frame_pool": 1}
             d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
             if key in d:

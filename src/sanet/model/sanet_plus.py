@@ -5,6 +5,7 @@ changes is what they see and what the heads are told::
 
     frame (B,5,H,W) = RGB-D + foreground      crops (B,T,5,h,w), frame_K/crop_K (B,4), pose (B,3,4)
       + validity + world x,y,z (grid units, back-projected through K and pose) [+ CoordConv]
+      [average-pooled by frame_pool]
       crops also + (crop_t - crop_t-1) RGB-D motion channels
         |                                           |
     coordinate stream (paper)                 crop encoder -> orientation / action streams (paper)
@@ -190,6 +191,8 @@ class SANetPlus(SANet):
             diff = torch.cat([torch.zeros_like(rgbd[:, :1]), rgbd[:, 1:] - rgbd[:, :-1]], dim=1)
             crops_in = torch.cat([crops_in, diff], dim=2)  # (B, T, C'+4, h, w)
 
+        if self.plus.frame_pool > 1:  # (B, C', H/p, W/p)
+            frame_in = F.avg_pool2d(frame_in, self.plus.frame_pool)
         feats = {"coordinate": self.coordinate.forward_features(frame_in)}  # (B, fc_dim)
         enc = self.encoder(crops_in)  # (B, T, F, h', w')
         feats["orientation"], steps = self.orientation.forward_steps(enc)  # (B, fc_dim), per step

@@ -1,0 +1,42 @@
+"""What the coordinate stream's frame pooling saves: sanet+ on patrol, ``frame_pool`` 1, 2, 4.
+
+Run: ``python benchmarks/bench_frame_pool.py`` (1-3 minutes on 2 cores). Every variant is
+built, timed and exported in the same run; the ratios are to ``frame_pool=1`` (the
+coordinate stream at the frame's own 120 x 160, as before session 12): parameters, eager
+and ONNX Runtime batch-1 latency, training samples/s (batch 64, bf16 autocast where the
+CPU computes bf16 natively). What each variant learns: ``docs/results.md``, session 12.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import torch
+from plus_costs import QUICK, costs, print_table
+
+from sanet.tasks import PATROL
+from sanet.training.config import cpu_has_bf16
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=12, help="timed runs per figure")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--pools", type=int, nargs="+", default=[1, 2, 4])
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    results = [
+        costs(
+            PATROL,
+            dataclasses.replace(QUICK, plus=dataclasses.replace(QUICK.plus, frame_pool=p)),
+            args.repeats,
+        )
+        for p in args.pools
+    ]
+    print(f"sanet+ on patrol, quick sizes, {args.threads} threads, bf16={cpu_has_bf16()}")
+    print_table([f"frame_pool {p}" for p in args.pools], results)
+
+
+if __name__ == "__main__":
+    main()
