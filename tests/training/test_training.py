@@ -38,6 +38,18 @@ def test_checkpoint_tree_round_trip_keeps_types(tmp_path):
     assert back["opt"][0]["groups"] == ({"lr": 0.1},) and back["n"] is None and back["f"] == 1.5
 
 
+def test_size_presets_pool_the_coordinate_frame_of_sanet_plus_to_30_by_40():
+    for size in ("quick", "paper"):
+        model = RunConfig.make(size=size).model
+        assert model.coordinate_frame_size == (30, 40), size
+        assert model.plus.frame_pool == {"quick": 4, "paper": 8}[size]
+    assert RunConfig.make(size="quick", plus={"frame_pool": 1}).model.plus.frame_pool == 1
+    assert RunConfig.make(size="quick", plus={"motion": False}).model.plus.frame_pool == 4
+    # explicit sizes keep PlusConfig's default; the paper's network has no such switch
+    assert RunConfig.make(frame_size=(48, 64), crop_size=(30, 45)).model.plus.frame_pool == 1
+    assert RunConfig.make(size="quick", arch="paper").model.coordinate_frame_size == (120, 160)
+
+
 def test_run_config_validation_and_round_trip():
     run = tiny_run()
     assert RunConfig.from_dict(json.loads(json.dumps(run.to_dict()))).to_dict() == run.to_dict()

@@ -17,6 +17,11 @@ SIZES: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
     "paper": ((240, 320), (100, 150)),
     "quick": ((120, 160), (50, 75)),
 }
+# sanet+'s coordinate stream sees each preset's frame average-pooled to 30 x 40
+# (``PlusConfig.frame_pool``): its convolutions at the frame's own size were four fifths of a
+# CPU training step, and at 30 x 40 the patrol development set scores the same at the same
+# epochs (docs/results.md, session 12). Explicit frame sizes keep PlusConfig's default, 1.
+PLUS_FRAME_POOL: dict[str, int] = {"paper": 8, "quick": 4}
 
 
 # The recogniser sanet users run: the paper's streams given the calibration, foreground and
@@ -194,7 +199,8 @@ class RunConfig:
 
         Sizes come from the ``size`` preset (:data:`SIZES`) unless given explicitly.
         ``arch`` is ``"paper"`` (the paper's network) or ``"sanet+"`` (with calibrated
-        inputs; ``plus`` overrides :class:`~sanet.model.config.PlusConfig` fields).
+        inputs; ``plus`` overrides :class:`~sanet.model.config.PlusConfig` fields; a size
+        preset also sets its ``frame_pool``, :data:`PLUS_FRAME_POOL`).
 
         ``ablation`` is one of :data:`ABLATIONS`: ``"no_relative"``, ``"no_temporal"``,
         ``"no_depth"``, ``"no_detection"``. ``boxes`` picks the crops' box source
@@ -206,6 +212,8 @@ class RunConfig:
             raise ValueError(f"unknown arch {arch!r}; known: {', '.join(ARCHS)}")
         if plus and arch != "sanet+":
             raise ValueError("plus settings apply to arch 'sanet+' only")
+        if arch == "sanet+" and frame_size is None:
+            plus = {"frame_pool": PLUS_FRAME_POOL[size], **(plus or {})}
         plus_cfg = PlusConfig(**(plus or {})) if arch == "sanet+" else None
         frame_size = frame_size or SIZES[size][0]
         crop_size = crop_size or SIZES[size][1]
