@@ -8,7 +8,7 @@ from lightning.pytorch.callbacks import Callback
 from sanet.data.dataset import SampleCache, build_cache
 from sanet.model.io import load_checkpoint
 from sanet.training.checkpoint_io import load_tree, save_tree
-from sanet.training.config import RunConfig, TrainConfig
+from sanet.training.config import RunConfig, TrainConfig, preset_frame_pool
 from sanet.training.cv import cross_validate, stratified_episode_folds
 from sanet.training.fit import _mallopt, fit, inverse_frequency_weights, predict
 
@@ -48,6 +48,8 @@ def test_size_presets_pool_the_coordinate_frame_of_sanet_plus_to_30_by_40():
     # explicit sizes keep PlusConfig's default; the paper's network has no such switch
     assert RunConfig.make(frame_size=(48, 64), crop_size=(30, 45)).model.plus.frame_pool == 1
     assert RunConfig.make(size="quick", arch="paper").model.coordinate_frame_size == (120, 160)
+    # a preset too small to pool (as the CLI tests patch "quick") keeps the whole frame
+    assert preset_frame_pool((48, 64)) == 1 and preset_frame_pool((60, 80)) == 2
 
 
 def test_run_config_validation_and_round_trip():

@@ -91,7 +91,7 @@ class PlusConfig:
             the stream's image features are a correction, so a coarser frame costs it
             little: at 30 x 40 (pool 4) the patrol development set scores the same at the
             same epochs, each epoch 5-7x cheaper on an AVX2 CPU (``docs/results.md``,
-            session 12). The size presets set it (``sanet.training.config.PLUS_FRAME_POOL``);
+            session 12). The size presets set it (``sanet.training.config.preset_frame_pool``);
             checkpoint configs written before it existed read back with 1.
         geo_dim: width of the geometry features.
         rbf_sigma: width (cells) of the soft one-hot of the regressed position.

@@ -17,11 +17,17 @@ SIZES: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
     "paper": ((240, 320), (100, 150)),
     "quick": ((120, 160), (50, 75)),
 }
-# sanet+'s coordinate stream sees each preset's frame average-pooled to 30 x 40
-# (``PlusConfig.frame_pool``): its convolutions at the frame's own size were four fifths of a
-# CPU training step, and at 30 x 40 the patrol development set scores the same at the same
-# epochs (docs/results.md, session 12). Explicit frame sizes keep PlusConfig's default, 1.
-PLUS_FRAME_POOL: dict[str, int] = {"paper": 8, "quick": 4}
+# sanet+'s coordinate stream sees a preset's frame average-pooled to about 30 x 40
+# (``PlusConfig.frame_pool``: 4 for "quick", 8 for "paper"): its convolutions at the frame's
+# own size were four fifths of a CPU training step, and at 30 x 40 the patrol development set
+# scores the same at the same epochs (docs/results.md, session 12). Explicit frame sizes
+# keep PlusConfig's default, 1.
+PLUS_COORD_FRAME = (30, 40)
+
+
+def preset_frame_pool(frame_size: tuple[int, int]) -> int:
+    """The largest pooling that leaves a preset's frame at least ``PLUS_COORD_FRAME``."""
+    return max(1, min(f // c for f, c in zip(frame_size, PLUS_COORD_FRAME, strict=True)))
 
 
 # The recogniser sanet users run: the paper's streams given the calibration, foreground and
@@ -200,7 +206,7 @@ class RunConfig:
         Sizes come from the ``size`` preset (:data:`SIZES`) unless given explicitly.
         ``arch`` is ``"paper"`` (the paper's network) or ``"sanet+"`` (with calibrated
         inputs; ``plus`` overrides :class:`~sanet.model.config.PlusConfig` fields; a size
-        preset also sets its ``frame_pool``, :data:`PLUS_FRAME_POOL`).
+        preset also sets its ``frame_pool``, :func:`preset_frame_pool`).
 
         ``ablation`` is one of :data:`ABLATIONS`: ``"no_relative"``, ``"no_temporal"``,
         ``"no_depth"``, ``"no_detection"``. ``boxes`` picks the crops' box source
@@ -213,7 +219,7 @@ class RunConfig:
         if plus and arch != "sanet+":
             raise ValueError("plus settings apply to arch 'sanet+' only")
         if arch == "sanet+" and frame_size is None:
-            plus = {"frame_pool": PLUS_FRAME_POOL[size], **(plus or {})}
+            plus = {"frame_pool": preset_frame_pool(SIZES[size][0]), **(plus or {})}
         plus_cfg = PlusConfig(**(plus or {})) if arch == "sanet+" else None
         frame_size = frame_size or SIZES[size][0]
         crop_size = crop_size or SIZES[size][1]
