@@ -10,13 +10,11 @@ CPU computes bf16 natively). What each variant learns: ``docs/results.md``, sess
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import torch
-from plus_costs import QUICK, costs, print_table
+from plus_costs import compare
 
 from sanet.tasks import PATROL
-from sanet.training.config import cpu_has_bf16
 
 
 def main() -> None:
@@ -26,16 +24,8 @@ def main() -> None:
     parser.add_argument("--pools", type=int, nargs="+", default=[1, 2, 4])
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    results = [
-        costs(
-            PATROL,
-            dataclasses.replace(QUICK, plus=dataclasses.replace(QUICK.plus, frame_pool=p)),
-            args.repeats,
-        )
-        for p in args.pools
-    ]
-    print(f"sanet+ on patrol, quick sizes, {args.threads} threads, bf16={cpu_has_bf16()}")
-    print_table([f"frame_pool {p}" for p in args.pools], results)
+    labels = [f"frame_pool {p}" for p in args.pools]
+    compare(PATROL, "frame_pool", args.pools, labels, args.repeats)
 
 
 if __name__ == "__main__":

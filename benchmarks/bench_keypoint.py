@@ -9,13 +9,11 @@ the CPU computes bf16 natively, as ``precision="auto"`` trains).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import torch
-from plus_costs import QUICK, costs, print_table
+from plus_costs import compare
 
 from sanet.tasks import MANIPULATION
-from sanet.training.config import cpu_has_bf16
 
 
 def main() -> None:
@@ -24,16 +22,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    results = [
-        costs(
-            MANIPULATION,
-            dataclasses.replace(QUICK, plus=dataclasses.replace(QUICK.plus, keypoint_head=k)),
-            args.repeats,
-        )
-        for k in (False, True)
-    ]
-    print(f"sanet+ on manipulation, quick sizes, {args.threads} threads, bf16={cpu_has_bf16()}")
-    print_table(["without", "with keypoint"], results)
+    compare(
+        MANIPULATION, "keypoint_head", [False, True], ["without", "with keypoint"], args.repeats
+    )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """What a sanet+ configuration costs, measured the same way for every variant of a run.
 
-Shared by ``bench_keypoint.py`` and ``bench_frame_pool.py``: parameters, eager and ONNX
+Shared by ``bench_keypoint.py`` and ``bench_frame_pool.py`` (:func:`compare`): parameters, eager and ONNX
 Runtime batch-1 latency and training samples/s (batch 64, bf16 autocast where the CPU
 computes bf16 natively, as ``precision="auto"`` trains) of one network on calibrated
 inputs of the right shapes. A training step's cost does not depend on the pixel values,
@@ -11,6 +11,7 @@ so the inputs are random; what each variant learns is measured by cross-validati
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import tempfile
 from pathlib import Path
 
@@ -96,3 +97,19 @@ def print_table(names: list[str], results: list[dict[str, float]]) -> None:
         vals = "".join(f"{fmt.format(r[key]):>16}" for r in results)
         ratios = "".join(f"{r[key] / results[0][key]:>8.2f}x" for r in results[1:])
         print(f"{label:30}{vals}{ratios}")
+
+
+def compare(task: TaskSpec, field: str, values: list, labels: list[str], repeats: int) -> None:
+    """Cost every ``PlusConfig.<field>`` value of ``values`` on ``task`` and print the table
+    (the first value is the baseline of the ratios)."""
+    results = [
+        costs(
+            task,
+            dataclasses.replace(QUICK, plus=dataclasses.replace(QUICK.plus, **{field: v})),
+            repeats,
+        )
+        for v in values
+    ]
+    threads = torch.get_num_threads()
+    print(f"sanet+ on {task.name}, quick sizes, {threads} threads, bf16={cpu_has_bf16()}")
+    print_table(labels, results)

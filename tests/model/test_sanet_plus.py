@@ -222,7 +222,9 @@ def test_frame_pool_shows_the_coordinate_stream_an_averaged_frame_and_old_config
     # the same channels, each the mean of a 2 x 2 block of the whole frame's
     want = torch.nn.functional.avg_pool2d(seen["whole"], 2)
     assert torch.allclose(seen["pooled"], want, atol=1e-6)
-    assert PLUS_POOL.feature_shapes()["coordinate"][1:] < PLUS.feature_shapes()["coordinate"][1:]
+    # the stream's shapes are those of a model built for the pooled frame
+    halved = dataclasses.replace(PLUS, frame_size=(h // 2, w // 2))
+    assert PLUS_POOL.feature_shapes()["coordinate"] == halved.feature_shapes()["coordinate"]
     assert PLUS_POOL.feature_shapes()["orientation"] == PLUS.feature_shapes()["orientation"]
     d = PLUS_POOL.to_dict()
     del d["plus"]["frame_pool"]  # a checkpoint's config written before the switch existed
