@@ -162,6 +162,53 @@ def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
     assert not (tmp_path / "r" / "logs" / "metrics.csv.before-resume").exists()
 
 
+class _Worsening(Callback):
+    """Makes the monitored validation score fall every epoch, so the best epoch is the first."""
+
+    def _set(self, trainer):
+        trainer.callback_metrics["val/acc_mean"] = torch.tensor(1.0 - 0.1 * trainer.current_epoch)
+
+    def on_validation_end(self, trainer, pl_module):
+        self._set(trainer)
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        self._set(trainer)
+
+
+def test_resume_with_validation_continues_from_the_last_epoch_not_the_best(
+    synthetic_dataset, tmp_path
+):
+    class Interrupt(Callback):  # a process killed after the second epoch
+        def on_train_epoch_end(self, trainer, pl_module):
+            if trainer.current_epoch == 1:
+                trainer.should_stop = True
+
+    class Count(Callback):
+        def __init__(self):
+            self.epochs = []
+
+        def on_train_epoch_start(self, trainer, pl_module):
+            self.epochs.append(trainer.current_epoch)
+
+    run = tiny_run(epochs=3)
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    train, val = idx[: len(idx) // 2], idx[len(idx) // 2 :]
+    out = tmp_path / "r"
+    first = fit(cache, train, val, run, out, progress=False, callbacks=[_Worsening(), Interrupt()])
+    assert first.epochs_run == 2
+    assert load_tree(out / "checkpoints" / "best.ckpt")["epoch"] == 0
+    assert load_tree(out / "checkpoints" / "last.ckpt")["epoch"] == 1  # not the best epoch's
+    count = Count()
+    res = fit(
+        cache, train, val, run, out, resume=True, progress=False, callbacks=[_Worsening(), count]
+    )
+    assert count.epochs == [2]  # only the missing epoch ran
+    assert res.epochs_run == 3
+    assert load_tree(out / "checkpoints" / "best.ckpt")["epoch"] == 0
+    assert load_tree(out / "checkpoints" / "last.ckpt")["epoch"] == 2
+
+
 def test_cross_validation_with_detected_boxes_counts_misses(synthetic_dataset, tmp_path):
     run = tiny_run(epochs=1)
     run = RunConfig.make(

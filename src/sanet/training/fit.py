@@ -221,13 +221,17 @@ def fit(
     early = None
     if has_val:
         best = ModelCheckpoint(
-            dirpath=ckpt_dir, filename="best", monitor="val/acc_mean", mode="max", save_last=True
+            dirpath=ckpt_dir, filename="best", monitor="val/acc_mean", mode="max"
         )
-        callbacks.append(best)
+        # what a resume continues from, written every epoch: ``save_last=True`` on ``best``
+        # writes it only when the validation score improves, and a resumed run would redo
+        # every epoch after the best one
+        latest = ModelCheckpoint(dirpath=ckpt_dir, filename="last", enable_version_counter=False)
+        callbacks += [best, latest]
         if cfg.patience > 0:
             early = EarlyStopping(monitor="val/acc_mean", mode="max", patience=cfg.patience)
             callbacks.append(early)
-    else:
+    else:  # nothing monitored: every epoch is saved, and last.ckpt with it
         best = ModelCheckpoint(dirpath=ckpt_dir, filename="best", save_last=True)
         callbacks.append(best)
     precision = resolve_precision(cfg.precision, cfg.accelerator)
