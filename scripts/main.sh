@@ -4,7 +4,8 @@
 # dealt out in turn, an observer parked at marked spots; 3 Hz frames), look at it, and
 # 5-fold cross-validate the sanet+ recogniser on it (split by episode), raw and
 # sequence-decoded, each fold trained for a wall-clock budget.
-# About 12-13 minutes on 2 idle CPU cores (measured: README, "Status and measured results").
+# About 12-15 minutes on 2 idle CPU cores: 11 min 41 s on an AMX Xeon, 15 min 11 s on an
+# AVX2-only AMD EPYC (measured: README, "Status and measured results").
 # OUT (default runs/main) holds everything; BUDGET_MIN sets the minutes per fold.
 set -euo pipefail
 cd "$(dirname "$0")/.."
