@@ -144,15 +144,22 @@ def test_inverse_weights_balance_counts(synthetic_dataset):
     assert np.all(w[~present] == 0)
 
 
-def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
-    class Interrupt(Callback):  # stands in for a killed process after the first epoch
-        def on_train_epoch_end(self, trainer, pl_module):
+class _Interrupt(Callback):
+    """Stands in for a process killed at the end of epoch ``after``."""
+
+    def __init__(self, after: int = 0):
+        self.after = after
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        if trainer.current_epoch == self.after:
             trainer.should_stop = True
 
+
+def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
     run = tiny_run(epochs=2)
     cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
     idx = np.arange(len(cache))
-    first = fit(cache, idx, None, run, tmp_path / "r", progress=False, callbacks=[Interrupt()])
+    first = fit(cache, idx, None, run, tmp_path / "r", progress=False, callbacks=[_Interrupt()])
     assert first.epochs_run == 1
     res = fit(cache, idx, None, run, tmp_path / "r", resume=True, progress=False)
     assert res.epochs_run == 2
@@ -165,24 +172,13 @@ def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
 class _Worsening(Callback):
     """Makes the monitored validation score fall every epoch, so the best epoch is the first."""
 
-    def _set(self, trainer):
+    def on_train_epoch_end(self, trainer, pl_module):  # before the checkpoints read it
         trainer.callback_metrics["val/acc_mean"] = torch.tensor(1.0 - 0.1 * trainer.current_epoch)
-
-    def on_validation_end(self, trainer, pl_module):
-        self._set(trainer)
-
-    def on_train_epoch_end(self, trainer, pl_module):
-        self._set(trainer)
 
 
 def test_resume_with_validation_continues_from_the_last_epoch_not_the_best(
     synthetic_dataset, tmp_path
 ):
-    class Interrupt(Callback):  # a process killed after the second epoch
-        def on_train_epoch_end(self, trainer, pl_module):
-            if trainer.current_epoch == 1:
-                trainer.should_stop = True
-
     class Count(Callback):
         def __init__(self):
             self.epochs = []
@@ -195,7 +191,9 @@ def test_resume_with_validation_continues_from_the_last_epoch_not_the_best(
     idx = np.arange(len(cache))
     train, val = idx[: len(idx) // 2], idx[len(idx) // 2 :]
     out = tmp_path / "r"
-    first = fit(cache, train, val, run, out, progress=False, callbacks=[_Worsening(), Interrupt()])
+    first = fit(
+        cache, train, val, run, out, progress=False, callbacks=[_Worsening(), _Interrupt(after=1)]
+    )
     assert first.epochs_run == 2
     assert load_tree(out / "checkpoints" / "best.ckpt")["epoch"] == 0
     assert load_tree(out / "checkpoints" / "last.ckpt")["epoch"] == 1  # not the best epoch's
