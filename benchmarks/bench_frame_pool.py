@@ -25,7 +25,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     labels = [f"frame_pool {p}" for p in args.pools]
-    compare(PATROL, "frame_pool", args.pools, labels, args.repeats)
+    compare(PATROL, [{"frame_pool": p} for p in args.pools], labels, args.repeats)
 
 
 if __name__ == "__main__":

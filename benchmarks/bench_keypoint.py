@@ -1,9 +1,12 @@
-"""What the keypoint head costs: sanet+ on the manipulation task with and without it.
+"""What the keypoint head costs: sanet+ on the manipulation task without it, with its
+full-size stem (sessions 8-13) and with its half-size stem (the default since session 14).
 
-Run: ``python benchmarks/bench_keypoint.py`` (about a minute on 2 cores). Both variants are
-built, timed and exported in the same run, so the ratios compare like with like: parameters,
-eager and ONNX Runtime batch-1 latency, training samples/s (batch 64, bf16 autocast where
-the CPU computes bf16 natively, as ``precision="auto"`` trains).
+Run: ``python benchmarks/bench_keypoint.py`` (one to two minutes on 2 cores). Every variant
+is built, timed and exported in the same run, at the ``quick`` preset's sizes (the coordinate
+stream's frame pooled as that preset pools it), so the ratios compare like with like:
+parameters, eager and ONNX Runtime batch-1 latency, training samples/s (batch 64, bf16
+autocast where the CPU computes bf16 natively, as ``precision="auto"`` trains). What each
+stem learns: ``docs/results.md``, session 14.
 """
 
 from __future__ import annotations
@@ -22,9 +25,13 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    compare(
-        MANIPULATION, "keypoint_head", [False, True], ["without", "with keypoint"], args.repeats
-    )
+    variants = [
+        {"keypoint_head": False},
+        {"keypoint_head": True, "keypoint_stem": "full"},
+        {"keypoint_head": True, "keypoint_stem": "half"},
+    ]
+    labels = ["without", "keypoint full", "keypoint half"]
+    compare(MANIPULATION, variants, labels, args.repeats)
 
 
 if __name__ == "__main__":

@@ -22,9 +22,14 @@ from sanet.layout import NUM_GEOMETRY
 from sanet.model import ModelConfig, PlusConfig, build_model
 from sanet.model.export import OnnxSANet, export_onnx
 from sanet.tasks.spec import TaskSpec
-from sanet.training.config import cpu_has_bf16
+from sanet.training.config import cpu_has_bf16, preset_frame_pool
 
-QUICK = ModelConfig(frame_size=(120, 160), crop_size=(50, 75), plus=PlusConfig())
+# sanet+ at the ``quick`` size preset, as ``sanet train/cv --size quick`` builds it
+QUICK = ModelConfig(
+    frame_size=(120, 160),
+    crop_size=(50, 75),
+    plus=PlusConfig(frame_pool=preset_frame_pool((120, 160))),
+)
 
 
 def inputs(cfg: ModelConfig, batch: int) -> dict[str, torch.Tensor]:
@@ -99,16 +104,12 @@ def print_table(names: list[str], results: list[dict[str, float]]) -> None:
         print(f"{label:30}{vals}{ratios}")
 
 
-def compare(task: TaskSpec, field: str, values: list, labels: list[str], repeats: int) -> None:
-    """Cost every ``PlusConfig.<field>`` value of ``values`` on ``task`` and print the table
-    (the first value is the baseline of the ratios)."""
+def compare(task: TaskSpec, variants: list[dict], labels: list[str], repeats: int) -> None:
+    """Cost every variant (``PlusConfig`` fields changed from the ``quick`` preset's) on
+    ``task`` and print the table (the first variant is the baseline of the ratios)."""
     results = [
-        costs(
-            task,
-            dataclasses.replace(QUICK, plus=dataclasses.replace(QUICK.plus, **{field: v})),
-            repeats,
-        )
-        for v in values
+        costs(task, dataclasses.replace(QUICK, plus=dataclasses.replace(QUICK.plus, **v)), repeats)
+        for v in variants
     ]
     threads = torch.get_num_threads()
     print(f"sanet+ on {task.name}, quick sizes, {threads} threads, bf16={cpu_has_bf16()}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from sanet.model.keypoint import KeypointHead
@@ -66,3 +67,25 @@ def test_learns_to_find_a_marked_pixel_without_keypoint_labels():
     after = error()
     assert before > 3.0  # the flat start: the crop's centre, pixels from the mark
     assert after < 0.5 * before, (before, after)
+
+
+def test_half_stem_halves_the_crop_at_once_and_both_stems_make_half_size_heat():
+    torch.manual_seed(0)
+    b, t, h, w = 2, 3, 12, 17
+    crops, world = torch.rand(b, t, 5, h, w), ramp_world(b, t, h, w)
+    weight = torch.ones(b, t, h, w)
+    heads = {
+        stem: KeypointHead(5, width=4, points=2, stem=stem).eval() for stem in KeypointHead.STEMS
+    }
+    for stem, head in heads.items():
+        seen: dict[str, torch.Tensor] = {}
+        head.net[-1].register_forward_hook(lambda m, a, out, seen=seen: seen.update(heat=out))
+        point, valid = head(crops, world, weight)
+        assert point.shape == (b, t, 2, 3) and valid.all(), stem
+        assert seen["heat"].shape == (b * t, 2, 6, 9), stem  # half the crop, rounded up
+    assert heads["half"].net[0][0].stride == (2, 2) and heads["full"].net[0][0].stride == (1, 1)
+    assert heads["half"].net[-1].in_channels == 4 and heads["full"].net[-1].in_channels == 8
+    n = {s: sum(p.numel() for p in m.parameters()) for s, m in heads.items()}
+    assert n["half"] < n["full"] / 2, n
+    with pytest.raises(ValueError, match="keypoint stem"):
+        KeypointHead(5, stem="quarter")

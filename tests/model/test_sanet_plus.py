@@ -126,8 +126,10 @@ def test_save_load_and_onnx_match_eager(tmp_path, config, task):
     with torch.no_grad():
         ref = model(**other)
     assert set(got) == set(ref)
-    for h in ref:
-        assert (got[h] - ref[h]).abs().max().item() < 1e-3, h
+    for h in ref:  # relative too: the arm's pointing is a centimetre between two points
+        # ~100 grid units from the origin on these random inputs, and its fp32 cancellation
+        # reaches theta's logits at ~1e-3 in either runtime
+        torch.testing.assert_close(got[h], ref[h], rtol=1e-3, atol=1e-3, msg=h)
 
 
 def test_yaw_head_geometry_turns_relative_headings_into_world_rotations():
@@ -203,6 +205,24 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     save_checkpoint(tmp_path / "ck", model)
     back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
     assert cfg.plus.keypoint_head and back.use_keypoint
+    # written with the keypoint head but before its half-size stem: the full-size layout,
+    # whose weights load and give the same outputs
+    d = PLUS.to_dict()
+    del d["plus"]["keypoint_stem"]
+    legacy = ModelConfig.from_dict(d)
+    assert legacy.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
+    torch.manual_seed(3)
+    full = build_model(ARM, legacy).eval()
+    assert full.keypoint.net[0][0].stride == (1, 1) and model.keypoint.net[0][0].stride == (2, 2)
+    save_checkpoint(tmp_path / "full", full)
+    back, _, cfg, _ = load_checkpoint(tmp_path / "full")
+    assert cfg.plus.keypoint_stem == "full"
+    inputs = make_plus_inputs(PLUS, ARM, batch=2)
+    with torch.no_grad():
+        want, got = full(**inputs), back(**inputs)
+    assert all(torch.equal(got[k], want[k]) for k in want)
+    with pytest.raises(ValueError, match="keypoint_stem"):
+        PlusConfig(keypoint_stem="quarter")
 
 
 def test_frame_pool_shows_the_coordinate_stream_an_averaged_frame_and_old_configs_keep_it_whole():

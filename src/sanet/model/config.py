@@ -74,6 +74,11 @@ class PlusConfig:
             already finds (to 3 cm), and the switch does nothing there. Needs
             ``box_geometry``. Checkpoint configs written before it existed read back
             without it.
+        keypoint_stem: the keypoint head's first layers (:class:`~sanet.model.keypoint.
+            KeypointHead`): ``"half"`` halves the crop in its first conv, ``"full"`` (the
+            layout before session 14; checkpoint configs without the key read back with
+            it) convolves the crop at its own size first, at three times the cost: half of
+            the arm's training step on an AVX2 CPU (``docs/results.md``, session 14).
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
@@ -108,6 +113,7 @@ class PlusConfig:
     position_head: bool = True
     yaw_head: bool = False
     keypoint_head: bool = True
+    keypoint_stem: str = "half"
     cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
@@ -138,6 +144,10 @@ class PlusConfig:
             raise ValueError("plus.yaw_head needs plus.box_geometry")
         if self.keypoint_head and not self.box_geometry:
             raise ValueError("plus.keypoint_head needs plus.box_geometry")
+        if self.keypoint_stem not in ("half", "full"):
+            raise ValueError(
+                f"plus.keypoint_stem must be 'half' or 'full', got {self.keypoint_stem!r}"
+            )
         if self.cell_likelihood and not self.position_head:
             raise ValueError("plus.cell_likelihood needs plus.position_head")
         if not 0 <= self.stream_dropout < 1:
@@ -332,9 +342,14 @@ class ModelConfig:
             plus_known = {f.name for f in fields(PlusConfig)}
             if set(d["plus"]) - plus_known:
                 raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
-            # written before the keypoint head, the cell likelihood or the frame pooling
-            # existed: without them
-            legacy = {"keypoint_head": False, "cell_likelihood": False, "frame_pool": 1}
+            # written before the keypoint head, the cell likelihood, the frame pooling or
+            # the keypoint head's half-size stem existed: as they were then
+            legacy = {
+                "keypoint_head": False,
+                "cell_likelihood": False,
+                "frame_pool": 1,
+                "keypoint_stem": "full",
+            }
             d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
             if key in d:

@@ -7,7 +7,7 @@ folded elbow can stick out further than the fingertips. This head learns it::
 
     crop channels (B, T, C, h, w)    world x, y, z of every crop pixel (B, T, 3, h, w), grid units
         |                                              |
-    conv 3x3 -> conv 3x3/s2 -> conv 3x3 (dilated) -> 1x1 = heat logits, upsampled to (h, w)
+    conv 3x3/s2 -> conv 3x3 -> conv 3x3 (dilated) -> 1x1 = heat logits, upsampled to (h, w)
         -> softmax over the expert's pixels with a depth reading (spatial soft-argmax)
         -> expected world point of the crop, one per heat map (B, T, P, 3)
     its point at t: the position head's base estimate; its motion t-1 -> t: evidence of the
@@ -38,18 +38,38 @@ class KeypointHead(nn.Module):
 
     ``points``: how many points it finds (one heat map each): sanet+ asks for two, the
     labelled point and a second one whose direction from it tells the pointing.
+    ``stem``: ``"half"`` (the default) halves the crop in its first conv and keeps ``width``
+    channels throughout; ``"full"`` is the layout of checkpoints written before it (a first
+    conv at the crop's own size, then ``2 * width`` channels at half size), three times the
+    multiply-adds: on an AVX2 CPU it was half of the arm's training step. The heat map is
+    at half the crop's size either way.
     """
 
+    STEMS = ("half", "full")
+
     def __init__(
-        self, in_chans: int, width: int = 16, batch_norm: bool = True, points: int = 1
+        self,
+        in_chans: int,
+        width: int = 16,
+        batch_norm: bool = True,
+        points: int = 1,
+        stem: str = "half",
     ) -> None:
         super().__init__()
+        if stem not in self.STEMS:
+            raise ValueError(f"keypoint stem must be one of {self.STEMS}, got {stem!r}")
+        if stem == "half":  # (B*T, C, h, w) -> (B*T, width, h/2, w/2) at once
+            first, wide = conv_block(in_chans, width, 3, 2, batch_norm), width
+            second = conv_block(width, width, 3, 1, batch_norm)
+        else:
+            first = conv_block(in_chans, width, 3, 1, batch_norm)
+            second, wide = conv_block(width, 2 * width, 3, 2, batch_norm), 2 * width
         self.net = nn.Sequential(
-            conv_block(in_chans, width, 3, 1, batch_norm),
-            conv_block(width, 2 * width, 3, 2, batch_norm),
-            nn.Conv2d(2 * width, 2 * width, 3, padding=2, dilation=2),
+            first,
+            second,
+            nn.Conv2d(wide, wide, 3, padding=2, dilation=2),
             nn.ReLU(inplace=True),
-            nn.Conv2d(2 * width, points, 1),
+            nn.Conv2d(wide, points, 1),
         )
         nn.init.normal_(self.net[-1].weight, std=1e-3)  # ~flat heat: the mean foreground point
         nn.init.zeros_(self.net[-1].bias)

@@ -128,7 +128,7 @@ class SANetPlus(SANet):
             )  # (n_theta, 2)
         if self.use_keypoint:  # the labelled point and a second one, for the pointing
             self.keypoint = KeypointHead(
-                crop_chans, config.filters // 2, config.batch_norm, points=2
+                crop_chans, config.filters // 2, config.batch_norm, 2, plus.keypoint_stem
             )
             self.keypoint_scale = nn.Parameter(torch.tensor(4.0))
             self.pointing_scale = nn.Parameter(torch.tensor(4.0))
