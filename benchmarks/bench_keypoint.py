@@ -1,7 +1,7 @@
 """What the keypoint head costs: sanet+ on the manipulation task without it, with its
 full-size stem (sessions 8-13) and with its half-size stem (the default since session 14).
 
-Run: ``python benchmarks/bench_keypoint.py`` (one to two minutes on 2 cores). Every variant
+Run: ``python benchmarks/bench_keypoint.py`` (about a minute on 2 cores: 54 s in session 14). Every variant
 is built, timed and exported in the same run, at the ``quick`` preset's sizes (the coordinate
 stream's frame pooled as that preset pools it), so the ratios compare like with like:
 parameters, eager and ONNX Runtime batch-1 latency, training samples/s (batch 64, bf16

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import pytest
@@ -17,6 +18,7 @@ from sanet.model.geometry import (
     rotation_between,
     to_world_heading,
 )
+from sanet.model.io import CONFIG_NAME
 from sanet.tasks import PATROL
 
 from .helpers import ARM, TINY, make_plus_inputs, make_targets
@@ -205,18 +207,19 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     save_checkpoint(tmp_path / "ck", model)
     back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
     assert cfg.plus.keypoint_head and back.use_keypoint
-    # written with the keypoint head but before its half-size stem: the full-size layout,
-    # whose weights load and give the same outputs
-    d = PLUS.to_dict()
-    del d["plus"]["keypoint_stem"]
-    legacy = ModelConfig.from_dict(d)
-    assert legacy.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
+    # written with the keypoint head but before its half-size stem (its config.json has no
+    # keypoint_stem): the full-size layout, whose weights load and give the same outputs
     torch.manual_seed(3)
-    full = build_model(ARM, legacy).eval()
+    full = build_model(
+        ARM, dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, keypoint_stem="full"))
+    ).eval()
     assert full.keypoint.net[0][0].stride == (1, 1) and model.keypoint.net[0][0].stride == (2, 2)
-    save_checkpoint(tmp_path / "full", full)
+    config_file = save_checkpoint(tmp_path / "full", full) / CONFIG_NAME
+    meta = json.loads(config_file.read_text())
+    del meta["model"]["plus"]["keypoint_stem"]
+    config_file.write_text(json.dumps(meta))
     back, _, cfg, _ = load_checkpoint(tmp_path / "full")
-    assert cfg.plus.keypoint_stem == "full"
+    assert cfg.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
     inputs = make_plus_inputs(PLUS, ARM, batch=2)
     with torch.no_grad():
         want, got = full(**inputs), back(**inputs)

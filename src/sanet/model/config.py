@@ -23,6 +23,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+KEYPOINT_STEMS = ("half", "full")  # PlusConfig.keypoint_stem, see sanet.model.keypoint
+
 
 def conv_out(n: int, kernel: int, stride: int = 1, padding: int = 0) -> int:
     """Output length of a conv or pool along one axis (PyTorch floor arithmetic)."""
@@ -144,9 +146,9 @@ class PlusConfig:
             raise ValueError("plus.yaw_head needs plus.box_geometry")
         if self.keypoint_head and not self.box_geometry:
             raise ValueError("plus.keypoint_head needs plus.box_geometry")
-        if self.keypoint_stem not in ("half", "full"):
+        if self.keypoint_stem not in KEYPOINT_STEMS:
             raise ValueError(
-                f"plus.keypoint_stem must be 'half' or 'full', got {self.keypoint_stem!r}"
+                f"plus.keypoint_stem must be one of {KEYPOINT_STEMS}, got {self.keypoint_stem!r}"
             )
         if self.cell_likelihood and not self.position_head:
             raise ValueError("plus.cell_likelihood needs plus.position_head")

@@ -30,6 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from sanet.model.config import KEYPOINT_STEMS
 from sanet.model.coordinate import conv_block
 
 
@@ -45,7 +46,7 @@ class KeypointHead(nn.Module):
     at half the crop's size either way.
     """
 
-    STEMS = ("half", "full")
+    STEMS = KEYPOINT_STEMS
 
     def __init__(
         self,
@@ -59,14 +60,15 @@ class KeypointHead(nn.Module):
         if stem not in self.STEMS:
             raise ValueError(f"keypoint stem must be one of {self.STEMS}, got {stem!r}")
         if stem == "half":  # (B*T, C, h, w) -> (B*T, width, h/2, w/2) at once
-            first, wide = conv_block(in_chans, width, 3, 2, batch_norm), width
-            second = conv_block(width, width, 3, 1, batch_norm)
-        else:
-            first = conv_block(in_chans, width, 3, 1, batch_norm)
-            second, wide = conv_block(width, 2 * width, 3, 2, batch_norm), 2 * width
+            wide = width
+            head = [conv_block(in_chans, width, 3, 2, batch_norm)]
+            head.append(conv_block(width, wide, 3, 1, batch_norm))
+        else:  # at (h, w) first, then (B*T, 2 width, h/2, w/2)
+            wide = 2 * width
+            head = [conv_block(in_chans, width, 3, 1, batch_norm)]
+            head.append(conv_block(width, wide, 3, 2, batch_norm))
         self.net = nn.Sequential(
-            first,
-            second,
+            *head,
             nn.Conv2d(wide, wide, 3, padding=2, dilation=2),
             nn.ReLU(inplace=True),
             nn.Conv2d(wide, points, 1),
