@@ -89,3 +89,52 @@ def test_half_stem_halves_the_crop_at_once_and_both_stems_make_half_size_heat():
     assert n["half"] < n["full"] / 2, n
     with pytest.raises(ValueError, match="keypoint stem"):
         KeypointHead(5, stem="quarter")
+
+
+def test_conditioning_picks_which_end_of_the_expert_the_point_follows():
+    """The same bar, its top wanted under one context and its bottom under the other (an
+    arm's fingertips pointing up or down): only the modulated head can learn both."""
+
+    def train(cond_dim: int) -> float:
+        torch.manual_seed(0)
+        b, t, h, w = 16, 1, 12, 16
+        head = KeypointHead(in_chans=2, width=8, cond_dim=cond_dim)
+        opt = torch.optim.Adam(head.parameters(), lr=1e-2)
+        world = ramp_world(b, t, h, w)
+        gen = torch.Generator().manual_seed(1)
+
+        def batch():
+            cols = torch.randint(2, w - 2, (b,), generator=gen)
+            top = torch.randint(1, 4, (b,), generator=gen)
+            up = torch.randint(0, 2, (b,), generator=gen).float()  # the context
+            crops, weight = torch.zeros(b, t, 2, h, w), torch.zeros(b, t, h, w)
+            for i in range(b):  # a bar of 7 pixels
+                crops[i, 0, 1, top[i] : top[i] + 7, cols[i]] = 1.0
+                weight[i, 0, top[i] : top[i] + 7, cols[i]] = 1.0
+            row = torch.where(up > 0, top, top + 6).float()
+            cond = torch.stack([up, 1 - up], 1) if cond_dim else None
+            return crops, weight, cond, torch.stack([cols.float(), row], 1)
+
+        for _ in range(80):
+            crops, weight, cond, target = batch()
+            point, _ = head(crops, world, weight, cond)
+            loss = torch.nn.functional.smooth_l1_loss(point[:, 0, 0, :2], target)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        crops, weight, cond, target = batch()
+        with torch.no_grad():
+            point, _ = head.eval()(crops, world, weight, cond)
+        return float((point[:, 0, 0, 1] - target[:, 1]).abs().mean())  # rows off
+
+    assert train(0) > 2.0  # without the context: about the bar's middle, 3 rows from either end
+    assert train(2) < 1.0
+    crops, world, weight = (
+        torch.zeros(1, 1, 2, 4, 4),
+        torch.zeros(1, 1, 3, 4, 4),
+        torch.ones(1, 1, 4, 4),
+    )
+    with pytest.raises(ValueError, match="cond"):  # a context the head has no use for
+        KeypointHead(2, width=4)(crops, world, weight, torch.zeros(1, 2))
+    with pytest.raises(ValueError, match="cond"):  # or none where it needs one
+        KeypointHead(2, width=4, cond_dim=2)(crops, world, weight)

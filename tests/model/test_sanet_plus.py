@@ -207,19 +207,20 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     save_checkpoint(tmp_path / "ck", model)
     back, _, cfg, _ = load_checkpoint(tmp_path / "ck")
     assert cfg.plus.keypoint_head and back.use_keypoint
-    # written with the keypoint head but before its half-size stem (its config.json has no
-    # keypoint_stem): the full-size layout, whose weights load and give the same outputs
+    # written with the keypoint head but before its half-size stem and its conditioning (its
+    # config.json has neither key): that layout, whose weights load and give the same outputs
     torch.manual_seed(3)
-    full = build_model(
-        ARM, dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, keypoint_stem="full"))
-    ).eval()
+    old_plus = PlusConfig(geo_dim=16, keypoint_stem="full", keypoint_film=False)
+    full = build_model(ARM, dataclasses.replace(PLUS, plus=old_plus)).eval()
+    assert full.keypoint.film is None and model.keypoint.film is not None
     assert full.keypoint.net[0][0].stride == (1, 1) and model.keypoint.net[0][0].stride == (2, 2)
     config_file = save_checkpoint(tmp_path / "full", full) / CONFIG_NAME
     meta = json.loads(config_file.read_text())
-    del meta["model"]["plus"]["keypoint_stem"]
+    del meta["model"]["plus"]["keypoint_stem"], meta["model"]["plus"]["keypoint_film"]
     config_file.write_text(json.dumps(meta))
     back, _, cfg, _ = load_checkpoint(tmp_path / "full")
     assert cfg.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
+    assert cfg.plus.keypoint_film is False and PLUS.plus.keypoint_film is True
     inputs = make_plus_inputs(PLUS, ARM, batch=2)
     with torch.no_grad():
         want, got = full(**inputs), back(**inputs)

@@ -81,6 +81,12 @@ class PlusConfig:
             layout before session 14; checkpoint configs without the key read back with
             it) convolves the crop at its own size first, at three times the cost: half of
             the arm's training step on an AVX2 CPU (``docs/results.md``, session 14).
+        keypoint_film: modulate the keypoint head's last hidden features per channel by the
+            orientation stream's features (FiLM), so that which end of the expert its heat
+            maps follow can depend on the whole sample, not on the ~6 cm its layers see
+            (without it, an arm's gripper pointing up was read at its bottom, 10 cm below
+            the tool centre point, on training samples too: ``docs/results.md``, session
+            15). Checkpoint configs written before it existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
@@ -116,6 +122,7 @@ class PlusConfig:
     yaw_head: bool = False
     keypoint_head: bool = True
     keypoint_stem: str = "half"
+    keypoint_film: bool = True
     cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
@@ -136,6 +143,7 @@ class PlusConfig:
             "position_head",
             "yaw_head",
             "keypoint_head",
+            "keypoint_film",
             "cell_likelihood",
         ):
             if not isinstance(getattr(self, name), bool):
@@ -344,13 +352,14 @@ class ModelConfig:
             plus_known = {f.name for f in fields(PlusConfig)}
             if set(d["plus"]) - plus_known:
                 raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
-            # written before the keypoint head, the cell likelihood, the frame pooling or
-            # the keypoint head's half-size stem existed: as they were then
+            # written before the keypoint head, the cell likelihood, the frame pooling, the
+            # keypoint head's half-size stem or its conditioning existed: as they were then
             legacy = {
                 "keypoint_head": False,
                 "cell_likelihood": False,
                 "frame_pool": 1,
                 "keypoint_stem": "full",
+                "keypoint_film": False,
             }
             d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):

@@ -7,7 +7,8 @@ folded elbow can stick out further than the fingertips. This head learns it::
 
     crop channels (B, T, C, h, w)    world x, y, z of every crop pixel (B, T, 3, h, w), grid units
         |                                              |
-    conv 3x3/s2 -> conv 3x3 -> conv 3x3 (dilated) -> 1x1 = heat logits, upsampled to (h, w)
+    conv 3x3/s2 -> conv 3x3 -> conv 3x3 (dilated) [x (1 + gamma) + beta] -> 1x1 = heat logits,
+        upsampled to (h, w)                      gamma, beta = Linear(cond): the track's context
         -> softmax over the expert's pixels with a depth reading (spatial soft-argmax)
         -> expected world point of the crop, one per heat map (B, T, P, 3)
     its point at t: the position head's base estimate; its motion t-1 -> t: evidence of the
@@ -17,6 +18,12 @@ A second heat map finds a second point; the direction between the two at ``t`` i
 pointing in world coordinates, evidence of the orientation (an arm's class is the signed
 axis its gripper points along) and the direction in which the position head corrects the
 first point (a soft-argmax over the fingers lands a few cm behind the tool centre point).
+
+Which end of the expert is the labelled point is not a local question: an arm's fingertips
+look the same pointing down as pointing up, and the layers above see about 6 cm of it. With
+``cond_dim`` the last hidden features are modulated per channel (FiLM) by a context vector
+of the whole sample (sanet+ gives the orientation stream's features), so the map can follow
+the top of the gripper when it points up and the bottom when it points down.
 
 It needs no keypoint labels: the world point is differentiable in the heat logits, and the
 position regression on the point at ``t`` trains them (the same head reads every crop).
@@ -55,6 +62,7 @@ class KeypointHead(nn.Module):
         batch_norm: bool = True,
         points: int = 1,
         stem: str = "half",
+        cond_dim: int = 0,
     ) -> None:
         super().__init__()
         if stem not in self.STEMS:
@@ -76,12 +84,26 @@ class KeypointHead(nn.Module):
         nn.init.normal_(self.net[-1].weight, std=1e-3)  # ~flat heat: the mean foreground point
         nn.init.zeros_(self.net[-1].bias)
         self.points = points
+        self.film = None
+        if cond_dim > 0:  # (B, cond_dim) -> per-channel (gamma, beta); starts as the identity
+            self.film = nn.Linear(cond_dim, 2 * wide)
+            nn.init.zeros_(self.film.weight)
+            nn.init.zeros_(self.film.bias)
 
-    def forward(self, crops: Tensor, world: Tensor, weight: Tensor) -> tuple[Tensor, Tensor]:
+    def forward(
+        self, crops: Tensor, world: Tensor, weight: Tensor, cond: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
         """``crops`` (B, T, C, h, w); ``world`` (B, T, 3, h, w) grid units; ``weight``
-        (B, T, h, w): 1 on the expert's pixels with a depth reading, else 0."""
+        (B, T, h, w): 1 on the expert's pixels with a depth reading, else 0; ``cond``
+        (B, cond_dim): the context the heat maps are modulated by (needs ``cond_dim``)."""
         b, t_len, _, h, w = crops.shape
-        heat = self.net(crops.flatten(0, 1))  # (B*T, P, h/2, w/2)
+        if (cond is None) != (self.film is None):
+            raise ValueError("KeypointHead: cond must be given exactly when cond_dim > 0")
+        x = self.net[:-2](crops.flatten(0, 1))  # (B*T, wide, h/2, w/2), before the last ReLU
+        if self.film is not None:
+            gamma, beta = self.film(cond).repeat_interleave(t_len, 0).chunk(2, 1)  # (B*T, wide)
+            x = x * (1 + gamma[..., None, None]) + beta[..., None, None]
+        heat = self.net[-2:](x)  # (B*T, P, h/2, w/2)
         heat = F.interpolate(heat.float(), size=(h, w), mode="bilinear", align_corners=False)
         heat = heat.view(b, t_len, self.points, h * w)
         mask = (weight.float().flatten(2) > 0).unsqueeze(2)  # (B, T, 1, h*w)

@@ -25,7 +25,8 @@ changes is what they see and what the heads are told::
       logit term of theta; the rotation between consecutive crops -> the action's evidence
     crops + their world coordinates -> keypoint head (cartesian tasks): learnt soft-argmaxes
       over the expert's pixels = the labelled point (an arm's tool centre point) and a second
-      point, per crop, world grid units
+      point, per crop, world grid units; its heat maps modulated by the orientation stream's
+      features (which end of the arm the fingertips are is not a local question)
       -> the labelled point at t: the position head's base (instead of the median point);
          its motion t-1 -> t: a direct, learned-scale logit term of the action
       -> second point -> labelled point at t = the pointing: a direct, learned-scale logit
@@ -127,8 +128,9 @@ class SANetPlus(SANet):
                 "class_headings", torch.stack([heading.cos(), heading.sin()], 1), persistent=False
             )  # (n_theta, 2)
         if self.use_keypoint:  # the labelled point and a second one, for the pointing
+            cond = self.orientation.num_features if plus.keypoint_film else 0
             self.keypoint = KeypointHead(
-                crop_chans, config.filters // 2, config.batch_norm, 2, plus.keypoint_stem
+                crop_chans, config.filters // 2, config.batch_norm, 2, plus.keypoint_stem, cond
             )
             self.keypoint_scale = nn.Parameter(torch.tensor(4.0))
             self.pointing_scale = nn.Parameter(torch.tensor(4.0))
@@ -227,7 +229,8 @@ class SANetPlus(SANet):
         ``t`` plus the learnt reach along the pointing becomes the base position where found,
         its motion ``t-1 -> t`` the action's evidence, the pointing at ``t`` theta's."""
         weight = crops[:, :, 4] * (crops[:, :, 3] > 0)  # the expert's pixels with depth
-        points, valid = self.keypoint(crops_in, world, weight)  # (B, T, 2, 3), (B, T)
+        cond = feats["orientation"] if self.plus.keypoint_film else None  # which end is which
+        points, valid = self.keypoint(crops_in, world, weight, cond)  # (B, T, 2, 3), (B, T)
         nd, scale = self.task.ndim, self.world.grid.scale
         point, ok = points[:, :, 0], valid[:, -1:]  # the labelled point per crop; found at t
         base = feats["base_position"]
