@@ -1,12 +1,14 @@
 """What the keypoint head costs: sanet+ on the manipulation task without it, with its
-full-size stem (sessions 8-13) and with its half-size stem (the default since session 14).
+full-size stem (sessions 8-13), with its half-size stem (the default since session 14) and
+with that stem's heat maps modulated by the orientation stream's features (``keypoint_film``,
+measured in session 15 and off by default).
 
 Run: ``python benchmarks/bench_keypoint.py`` (about a minute on 2 cores: 54 s in session 14). Every variant
 is built, timed and exported in the same run, at the ``quick`` preset's sizes (the coordinate
 stream's frame pooled as that preset pools it), so the ratios compare like with like:
 parameters, eager and ONNX Runtime batch-1 latency, training samples/s (batch 64, bf16
 autocast where the CPU computes bf16 natively, as ``precision="auto"`` trains). What each
-stem learns: ``docs/results.md``, session 14.
+learns: ``docs/results.md``, sessions 14 and 15.
 """
 
 from __future__ import annotations
@@ -27,10 +29,11 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     variants = [
         {"keypoint_head": False},
-        {"keypoint_head": True, "keypoint_stem": "full"},
-        {"keypoint_head": True, "keypoint_stem": "half"},
+        {"keypoint_head": True, "keypoint_stem": "full", "keypoint_film": False},
+        {"keypoint_head": True, "keypoint_stem": "half", "keypoint_film": False},
+        {"keypoint_head": True, "keypoint_stem": "half", "keypoint_film": True},
     ]
-    labels = ["without", "keypoint full", "keypoint half"]
+    labels = ["without", "keypoint full", "keypoint half", "half + FiLM"]
     compare(MANIPULATION, variants, labels, args.repeats)
 
 

@@ -212,7 +212,19 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     torch.manual_seed(3)
     old_plus = PlusConfig(geo_dim=16, keypoint_stem="full", keypoint_film=False)
     full = build_model(ARM, dataclasses.replace(PLUS, plus=old_plus)).eval()
-    assert full.keypoint.film is None and model.keypoint.film is not None
+    assert full.keypoint.film is None and model.keypoint.film is None  # off by default
+    film_cfg = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, keypoint_film=True))
+    film = build_model(ARM, film_cfg).eval()
+    torch.nn.init.normal_(film.keypoint.film.weight)  # a trained, not an identity, modulation
+    save_checkpoint(tmp_path / "film", film)
+    back, _, cfg, _ = load_checkpoint(tmp_path / "film")
+    assert cfg.plus.keypoint_film and back.keypoint.film is not None
+    inputs = make_plus_inputs(film_cfg, ARM, batch=2)
+    with torch.no_grad():
+        want, got = film(**inputs), back(**inputs)
+        torch.nn.init.zeros_(back.keypoint.film.weight)  # the identity: the points move
+        assert not torch.allclose(back(**inputs)["keypoint"], want["keypoint"])
+    assert all(torch.equal(got[k], want[k]) for k in want)
     assert full.keypoint.net[0][0].stride == (1, 1) and model.keypoint.net[0][0].stride == (2, 2)
     config_file = save_checkpoint(tmp_path / "full", full) / CONFIG_NAME
     meta = json.loads(config_file.read_text())
@@ -220,7 +232,7 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     config_file.write_text(json.dumps(meta))
     back, _, cfg, _ = load_checkpoint(tmp_path / "full")
     assert cfg.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
-    assert cfg.plus.keypoint_film is False and PLUS.plus.keypoint_film is True
+    assert cfg.plus.keypoint_film is False
     inputs = make_plus_inputs(PLUS, ARM, batch=2)
     with torch.no_grad():
         want, got = full(**inputs), back(**inputs)

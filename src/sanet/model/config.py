@@ -84,9 +84,11 @@ class PlusConfig:
         keypoint_film: modulate the keypoint head's last hidden features per channel by the
             orientation stream's features (FiLM), so that which end of the expert its heat
             maps follow can depend on the whole sample, not on the ~6 cm its layers see
-            (without it, an arm's gripper pointing up was read at its bottom, 10 cm below
-            the tool centre point, on training samples too: ``docs/results.md``, session
-            15). Checkpoint configs written before it existed read back without it.
+            (without it, an arm's gripper pointing up is read at its bottom, 10 cm below
+            the tool centre point, on training samples too). Off by default: on the arm's
+            development set it fixed that on one fold of three and made it worse on
+            another (``docs/results.md``, session 15). Checkpoint configs written before
+            it existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
@@ -122,7 +124,7 @@ class PlusConfig:
     yaw_head: bool = False
     keypoint_head: bool = True
     keypoint_stem: str = "half"
-    keypoint_film: bool = True
+    keypoint_film: bool = False
     cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64

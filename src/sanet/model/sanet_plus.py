@@ -25,8 +25,8 @@ changes is what they see and what the heads are told::
       logit term of theta; the rotation between consecutive crops -> the action's evidence
     crops + their world coordinates -> keypoint head (cartesian tasks): learnt soft-argmaxes
       over the expert's pixels = the labelled point (an arm's tool centre point) and a second
-      point, per crop, world grid units; its heat maps modulated by the orientation stream's
-      features (which end of the arm the fingertips are is not a local question)
+      point, per crop, world grid units [its heat maps modulated by the orientation stream's
+      features: which end of the arm the fingertips are is not a local question]
       -> the labelled point at t: the position head's base (instead of the median point);
          its motion t-1 -> t: a direct, learned-scale logit term of the action
       -> second point -> labelled point at t = the pointing: a direct, learned-scale logit
