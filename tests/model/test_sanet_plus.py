@@ -212,7 +212,25 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     torch.manual_seed(3)
     old_plus = PlusConfig(geo_dim=16, keypoint_stem="full", keypoint_film=False)
     full = build_model(ARM, dataclasses.replace(PLUS, plus=old_plus)).eval()
-    assert full.keypoint.film is None and model.keypoint.film is None  # off by default
+    assert full.keypoint.net[0][0].stride == (1, 1) and model.keypoint.net[0][0].stride == (2, 2)
+    config_file = save_checkpoint(tmp_path / "full", full) / CONFIG_NAME
+    meta = json.loads(config_file.read_text())
+    del meta["model"]["plus"]["keypoint_stem"], meta["model"]["plus"]["keypoint_film"]
+    config_file.write_text(json.dumps(meta))
+    back, _, cfg, _ = load_checkpoint(tmp_path / "full")
+    assert cfg.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
+    assert cfg.plus.keypoint_film is False  # (the default now; the legacy entry keeps it so)
+    inputs = make_plus_inputs(PLUS, ARM, batch=2)
+    with torch.no_grad():
+        want, got = full(**inputs), back(**inputs)
+    assert all(torch.equal(got[k], want[k]) for k in want)
+    with pytest.raises(ValueError, match="keypoint_stem"):
+        PlusConfig(keypoint_stem="quarter")
+
+
+def test_a_conditioned_keypoint_head_round_trips_and_its_modulation_moves_the_points(tmp_path):
+    assert build_model(ARM, PLUS).keypoint.film is None  # off by default
+    torch.manual_seed(0)
     film_cfg = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, keypoint_film=True))
     film = build_model(ARM, film_cfg).eval()
     torch.nn.init.normal_(film.keypoint.film.weight)  # a trained, not an identity, modulation
@@ -225,20 +243,6 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
         torch.nn.init.zeros_(back.keypoint.film.weight)  # the identity: the points move
         assert not torch.allclose(back(**inputs)["keypoint"], want["keypoint"])
     assert all(torch.equal(got[k], want[k]) for k in want)
-    assert full.keypoint.net[0][0].stride == (1, 1) and model.keypoint.net[0][0].stride == (2, 2)
-    config_file = save_checkpoint(tmp_path / "full", full) / CONFIG_NAME
-    meta = json.loads(config_file.read_text())
-    del meta["model"]["plus"]["keypoint_stem"], meta["model"]["plus"]["keypoint_film"]
-    config_file.write_text(json.dumps(meta))
-    back, _, cfg, _ = load_checkpoint(tmp_path / "full")
-    assert cfg.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
-    assert cfg.plus.keypoint_film is False
-    inputs = make_plus_inputs(PLUS, ARM, batch=2)
-    with torch.no_grad():
-        want, got = full(**inputs), back(**inputs)
-    assert all(torch.equal(got[k], want[k]) for k in want)
-    with pytest.raises(ValueError, match="keypoint_stem"):
-        PlusConfig(keypoint_stem="quarter")
 
 
 def test_frame_pool_shows_the_coordinate_stream_an_averaged_frame_and_old_configs_keep_it_whole():

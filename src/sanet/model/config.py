@@ -86,8 +86,8 @@ class PlusConfig:
             maps follow can depend on the whole sample, not on the ~6 cm its layers see
             (without it, an arm's gripper pointing up is read at its bottom, 10 cm below
             the tool centre point, on training samples too). Off by default: on the arm's
-            development set it fixed that on one fold of three and made it worse on
-            another (``docs/results.md``, session 15). Checkpoint configs written before
+            development set it fixed that on two folds of three and lost the up-pointing
+            class on the third (``docs/results.md``, session 15). Checkpoint configs written before
             it existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),

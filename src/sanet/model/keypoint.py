@@ -8,7 +8,7 @@ folded elbow can stick out further than the fingertips. This head learns it::
     crop channels (B, T, C, h, w)    world x, y, z of every crop pixel (B, T, 3, h, w), grid units
         |                                              |
     conv 3x3/s2 -> conv 3x3 -> conv 3x3 (dilated) [x (1 + gamma) + beta] -> 1x1 = heat logits,
-        upsampled to (h, w)                      gamma, beta = Linear(cond): the track's context
+        upsampled to (h, w)                      gamma, beta = Linear(cond): the sample's context
         -> softmax over the expert's pixels with a depth reading (spatial soft-argmax)
         -> expected world point of the crop, one per heat map (B, T, P, 3)
     its point at t: the position head's base estimate; its motion t-1 -> t: evidence of the
