@@ -245,6 +245,18 @@ def test_a_conditioned_keypoint_head_round_trips_and_its_modulation_moves_the_po
     assert all(torch.equal(got[k], want[k]) for k in want)
 
 
+def test_the_keypoint_conditioning_reads_the_orientation_stream_without_training_it():
+    torch.manual_seed(0)
+    film_cfg = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, keypoint_film=True))
+    model = build_model(ARM, film_cfg)
+    torch.nn.init.normal_(model.keypoint.film.weight)  # zero-init would hide an attached path
+    out = model(**make_plus_inputs(film_cfg, ARM, batch=2))
+    out["keypoint"].sum().backward()  # the keypoint's (position) loss alone
+    assert model.keypoint.film.weight.grad.abs().sum() > 0  # the modulation learns from it
+    pulled = [n for n, p in model.orientation.named_parameters() if p.grad is not None]
+    assert not pulled, pulled  # but theta's features are not pulled by it
+
+
 def test_frame_pool_shows_the_coordinate_stream_an_averaged_frame_and_old_configs_keep_it_whole():
     torch.manual_seed(0)
     pooled, whole = build_model(PATROL, PLUS_POOL).eval(), build_model(PATROL, PLUS).eval()

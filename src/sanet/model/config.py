@@ -85,10 +85,11 @@ class PlusConfig:
             orientation stream's features (FiLM), so that which end of the expert its heat
             maps follow can depend on the whole sample, not on the ~6 cm its layers see
             (without it, an arm's gripper pointing up is read at its bottom, 10 cm below
-            the tool centre point, on training samples too). Off by default: on the arm's
-            development set it fixed that on two folds of three and lost the up-pointing
-            class on the third (``docs/results.md``, session 15). Checkpoint configs written before
-            it existed read back without it.
+            the tool centre point, on training samples too). The features are read
+            detached: the keypoint's loss trains the modulation, not the orientation
+            stream (attached, it pulled the features theta shares and lost the up-pointing
+            class on one development fold of three; ``docs/results.md``, sessions 15-16).
+            Checkpoint configs written before it existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the

@@ -229,7 +229,9 @@ class SANetPlus(SANet):
         ``t`` plus the learnt reach along the pointing becomes the base position where found,
         its motion ``t-1 -> t`` the action's evidence, the pointing at ``t`` theta's."""
         weight = crops[:, :, 4] * (crops[:, :, 3] > 0)  # the expert's pixels with depth
-        cond = feats["orientation"] if self.plus.keypoint_film else None  # which end is which
+        # which end is which, read from the orientation stream without training it: attached,
+        # the position loss pulled the features theta shares (dev fold 1: point+z 43 -> 13)
+        cond = feats["orientation"].detach() if self.plus.keypoint_film else None
         points, valid = self.keypoint(crops_in, world, weight, cond)  # (B, T, 2, 3), (B, T)
         nd, scale = self.task.ndim, self.world.grid.scale
         point, ok = points[:, :, 0], valid[:, -1:]  # the labelled point per crop; found at t
