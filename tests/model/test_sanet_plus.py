@@ -219,7 +219,7 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     config_file.write_text(json.dumps(meta))
     back, _, cfg, _ = load_checkpoint(tmp_path / "full")
     assert cfg.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
-    assert cfg.plus.keypoint_film is False  # (the default now; the legacy entry keeps it so)
+    assert cfg.plus.keypoint_film is False and PLUS.plus.keypoint_film  # the legacy entry
     inputs = make_plus_inputs(PLUS, ARM, batch=2)
     with torch.no_grad():
         want, got = full(**inputs), back(**inputs)
@@ -229,9 +229,10 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
 
 
 def test_a_conditioned_keypoint_head_round_trips_and_its_modulation_moves_the_points(tmp_path):
-    assert build_model(ARM, PLUS).keypoint.film is None  # off by default
+    off = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, keypoint_film=False))
+    assert build_model(ARM, off).keypoint.film is None
     torch.manual_seed(0)
-    film_cfg = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, keypoint_film=True))
+    film_cfg = PLUS  # on by default
     film = build_model(ARM, film_cfg).eval()
     torch.nn.init.normal_(film.keypoint.film.weight)  # a trained, not an identity, modulation
     save_checkpoint(tmp_path / "film", film)

@@ -88,8 +88,10 @@ class PlusConfig:
             the tool centre point, on training samples too). The features are read
             detached: the keypoint's loss trains the modulation, not the orientation
             stream (attached, it pulled the features theta shares and lost the up-pointing
-            class on one development fold of three; ``docs/results.md``, sessions 15-16).
-            Checkpoint configs written before it existed read back without it.
+            class on one development fold of three). On by default since session 16: on the
+            arm's development set (3 folds, 14 epochs) every head gained, Z 82.7 -> 87.6,
+            theta 81.8 -> 83.0 (``docs/results.md``). Checkpoint configs written before it
+            existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
@@ -125,7 +127,7 @@ class PlusConfig:
     yaw_head: bool = False
     keypoint_head: bool = True
     keypoint_stem: str = "half"
-    keypoint_film: bool = False
+    keypoint_film: bool = True
     cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
