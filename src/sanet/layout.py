@@ -27,3 +27,7 @@ NUM_GEOMETRY = len(GEOMETRY_FEATURES)
 # vectors): written by the network (sanet.model.sanet_plus), named in its ONNX export
 # (sanet.model.export) and told apart from the heads by the ONNX engine (sanet.runtime).
 REGRESSION_OUTPUTS = ("position", "yaw", "keypoint", "pointing")
+# Class outputs of a sanet+ model that are no task head (no label column, not scored):
+# ``moving`` (still, moving between t-1 and t), read by the sequence decoder. Exported and
+# returned as probabilities beside the heads.
+AUX_HEADS = ("moving",)

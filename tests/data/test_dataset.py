@@ -20,7 +20,7 @@ def test_cache_samples_shapes_and_labels(synthetic_dataset):
     frame, crops = s["inputs"]["frame"], s["inputs"]["crops"]
     assert frame.shape == (4, 48, 64) and crops.shape == (3, 4, 30, 45)
     assert frame.dtype == torch.float32 and float(frame.min()) >= 0 and float(frame.max()) <= 1
-    assert set(s["targets"]) == {*PATROL.heads, "position", "yaw"}
+    assert set(s["targets"]) == {*PATROL.heads, "position", "yaw", "moving"}
     # the yaw of every crop's frame: the sample's own at t, its predecessors' before it
     assert cache.yaws.shape == (len(cache), 3) and np.isfinite(cache.yaws).all()
     assert np.allclose(cache.yaws[:, -1], cache.positions[:, 3])
@@ -29,6 +29,27 @@ def test_cache_samples_shapes_and_labels(synthetic_dataset):
     assert cache.yaws[i, 1] == cache.positions[j, 3]
     # a second build finds the same cache instead of rebuilding
     assert build_cache(synthetic_dataset, CFG, progress=False) == path
+
+
+def test_moving_targets_follow_the_track_speed_and_are_unknown_without_a_predecessor(
+    synthetic_dataset,
+):
+    cache = SampleCache(build_cache(synthetic_dataset, CFG, progress=False))
+    assert (cache.moving == -1).all()  # the synthetic set records no frame rate
+    cache = SampleCache(cache.path)
+    cache.fps = dict.fromkeys(cache.episode_names, 10.0)  # its frames are 0.1 s apart
+    moving, t = cache.moving, cache.meta[:, 1]
+    assert (moving[t == 2] == -1).all()  # a track's first sample: nothing at t-1 to compare
+    later = t > 2
+    key = {tuple(m): i for i, m in enumerate(cache.meta.tolist())}
+    prev = np.array([key[(ep, f - 1, e)] for ep, f, e in cache.meta[later].tolist()])
+    speed = np.abs(cache.positions[later, 0] - cache.positions[prev, 0]) * 10.0
+    # the experts drive at 0 or 0.3 m/s, either side of the task's 0.05 m/s threshold
+    assert set(np.round(speed.astype(np.float64), 3).tolist()) == {0.0, 0.3}
+    assert np.array_equal(moving[later], (speed >= PATROL.linear_threshold).astype(np.int64))
+    assert set(moving[later]) == {0, 1}
+    targets = SANetDataset(cache).__getitems__(list(range(len(cache))))["targets"]
+    assert torch.equal(targets["moving"], torch.from_numpy(moving))
 
 
 def test_other_expert_is_masked_with_background(synthetic_dataset):

@@ -17,7 +17,7 @@ from sanet.decoding import (
     label_sequences,
 )
 from sanet.decoding.hmm import turn_runs
-from sanet.tasks import PATROL
+from sanet.tasks import MANIPULATION, PATROL
 
 E = PATROL.orientations.index("E")
 FWD, STOP, LEFT = (PATROL.actions.index(a) for a in ("forward", "stop", "turn_left"))
@@ -213,3 +213,68 @@ def test_viterbi_puts_a_turns_heading_change_where_the_labels_do():
     assert back.turn_flips == m.turn_flips
     old = {k: v for k, v in m.to_dict().items() if k != "turn_flips"}
     assert TransitionModel.from_dict(old).turn_flips == {}
+
+
+def arm_track(seed: int, n: int = 42) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """An arm's tool moving two cells along a signed axis (a cell every 2 frames), then
+    holding still for 3 frames, labelled as the task does: a still frame keeps the last
+    motion's action. Returns the labels and the moving flag per frame."""
+    rng = np.random.default_rng(seed)
+    cell, rows, moving = np.array([2, 2, 1]), [], []
+    down = MANIPULATION.orientations.index("point-z")
+    while len(rows) < n:
+        ok = []
+        for a in range(len(MANIPULATION.actions)):
+            axis, sign = divmod(a, 2)
+            end = cell[axis] + (2 if sign == 0 else -2)
+            ok += [a] if 0 <= end < MANIPULATION.grid_shape[axis] else []
+        a = int(rng.choice(ok))
+        axis, sign = divmod(a, 2)
+        for k in range(4):
+            if k % 2 == 1:
+                cell[axis] += 1 if sign == 0 else -1
+            rows.append((*cell, down, a))
+            moving.append(1)
+        for _ in range(3):
+            rows.append((*cell, down, a))
+            moving.append(0)
+    r = np.array(rows[:n])
+    labels = {"frame": np.arange(n), **{h: r[:, i] for i, h in enumerate(("X", "Y", "Z"))}}
+    labels.update(theta=r[:, 3], action=r[:, 4])
+    return labels, np.array(moving[:n])
+
+
+def test_a_still_frame_s_action_evidence_is_none_and_the_chain_carries_the_last_motion():
+    m = TransitionModel.fit(MANIPULATION, [arm_track(s)[0] for s in range(8)], fps=3.0)
+    dec = HMMDecoder(m)
+    track, moving = arm_track(seed=11)
+    sizes, n = MANIPULATION.head_sizes(), len(moving)
+    rng = np.random.default_rng(0)
+    probs = {}
+    for h in ("X", "Y", "Z", "theta", "action"):
+        p = np.full((n, sizes[h]), 0.05 / sizes[h])
+        p[np.arange(n), track[h]] += 0.9
+        probs[h] = p
+    # on still frames the network cannot see the last motion: it names another action
+    still = np.flatnonzero(moving == 0)
+    wrong = (track["action"][still] + rng.integers(1, sizes["action"], len(still))) % 6
+    probs["action"][still] = 0.05 / sizes["action"]
+    probs["action"][still, wrong] += 0.9
+    told = {**probs, "moving": np.stack([1.0 - moving, moving], 1) * 0.9 + 0.05}
+    blind = dec.viterbi(probs, track["frame"])["action"]
+    seeing = dec.viterbi(told, track["frame"])["action"]
+    assert np.mean(seeing[still] == track["action"][still]) > 0.9
+    assert (
+        np.mean(seeing[still] == track["action"][still])
+        > np.mean(blind[still] == track["action"][still]) + 0.3
+    )
+    online = decode_samples(m, told, np.zeros(n), track["frame"], "online", lag=3)["action"]
+    assert np.mean(online == track["action"]) > np.mean(blind == track["action"])
+    # a frame surely moving keeps its evidence whole; a task with a stop action ignores it
+    sure = {**probs, "moving": np.tile([0.0, 1.0], (n, 1))}
+    assert np.array_equal(dec.emissions(sure), dec.emissions(probs))
+    pm = fitted()
+    p_track = patrol_track(seed=3)
+    p_probs = noisy_probs(p_track, flip=0.3, seed=2)
+    with_flag = {**p_probs, "moving": np.tile([1.0, 0.0], (len(p_track["frame"]), 1))}
+    assert np.array_equal(HMMDecoder(pm).emissions(with_flag), HMMDecoder(pm).emissions(p_probs))

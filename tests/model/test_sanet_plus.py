@@ -210,16 +210,18 @@ def test_old_configs_have_no_keypoint_head_and_arm_models_with_one_round_trip(tm
     # written with the keypoint head but before its half-size stem and its conditioning (its
     # config.json has neither key): that layout, whose weights load and give the same outputs
     torch.manual_seed(3)
-    old_plus = PlusConfig(geo_dim=16, keypoint_stem="full", keypoint_film=False)
+    old_plus = PlusConfig(geo_dim=16, keypoint_stem="full", keypoint_film=False, moving_head=False)
     full = build_model(ARM, dataclasses.replace(PLUS, plus=old_plus)).eval()
     assert full.keypoint.net[0][0].stride == (1, 1) and model.keypoint.net[0][0].stride == (2, 2)
     config_file = save_checkpoint(tmp_path / "full", full) / CONFIG_NAME
     meta = json.loads(config_file.read_text())
-    del meta["model"]["plus"]["keypoint_stem"], meta["model"]["plus"]["keypoint_film"]
+    for key in ("keypoint_stem", "keypoint_film", "moving_head"):
+        del meta["model"]["plus"][key]
     config_file.write_text(json.dumps(meta))
     back, _, cfg, _ = load_checkpoint(tmp_path / "full")
     assert cfg.plus.keypoint_stem == "full" and PLUS.plus.keypoint_stem == "half"
-    assert cfg.plus.keypoint_film is False and PLUS.plus.keypoint_film  # the legacy entry
+    assert cfg.plus.keypoint_film is False and PLUS.plus.keypoint_film  # the legacy entries
+    assert cfg.plus.moving_head is False
     inputs = make_plus_inputs(PLUS, ARM, batch=2)
     with torch.no_grad():
         want, got = full(**inputs), back(**inputs)
@@ -256,6 +258,30 @@ def test_the_keypoint_conditioning_reads_the_orientation_stream_without_training
     assert model.keypoint.film.weight.grad.abs().sum() > 0  # the modulation learns from it
     pulled = [n for n, p in model.orientation.named_parameters() if p.grad is not None]
     assert not pulled, pulled  # but theta's features are not pulled by it
+
+
+def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_path):
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, moving_head=True))
+    assert build_model(PATROL, cfg).aux_heads == ()  # a stop action says it already
+    model = build_model(ARM, cfg)
+    assert model.aux_heads == ("moving",) and build_model(ARM, PLUS).aux_heads == ()
+    out = model(**make_plus_inputs(cfg, ARM, batch=4))
+    assert out["moving"].shape == (4, 2) and "moving" not in model.heads
+    t = targets(model, 4)
+    t["moving"] = torch.tensor([1, 0, -1, -1])
+    loss, parts = model.loss(out, t)
+    want = torch.nn.functional.cross_entropy(out["moving"][:2], t["moving"][:2])
+    assert parts["moving"] == pytest.approx(want.item(), rel=1e-5)  # the unknown ones ignored
+    t["moving"] = torch.full((4,), -1)
+    assert model.loss(out, t)[1]["moving"] == 0.0
+    loss.backward()
+    assert all(p.grad is not None for p in model.moving.parameters())
+    save_checkpoint(tmp_path / "mv", model.eval())
+    back, _, back_cfg, _ = load_checkpoint(tmp_path / "mv")
+    assert back_cfg.plus.moving_head and back.aux_heads == ("moving",)
+    with pytest.raises(ValueError, match="moving_head needs plus.box_geometry"):
+        PlusConfig(moving_head=True, box_geometry=False, position_head=False, keypoint_head=False)
 
 
 def test_frame_pool_shows_the_coordinate_stream_an_averaged_frame_and_old_configs_keep_it_whole():

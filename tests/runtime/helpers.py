@@ -15,7 +15,7 @@ import torch
 
 from sanet.model import SANet, build_model
 from sanet.model.io import save_checkpoint
-from sanet.tasks import PATROL
+from sanet.tasks import PATROL, TaskSpec
 from sanet.training.config import RunConfig
 
 
@@ -27,15 +27,18 @@ def make_model(
     filters: int = 8,
     fc_dim: int = 32,
     arch: str = "paper",
+    task: TaskSpec = PATROL,
+    plus: dict | None = None,
 ) -> Path:
-    """A random (seeded) SA-Net checkpoint folder for ``PATROL`` with its run config."""
-    plus = {"geo_dim": 8} if arch == "sanet+" else None
+    """A random (seeded) SA-Net checkpoint folder for ``task`` with its run config
+    (``plus``: the sanet+ switches besides the tiny ``geo_dim``)."""
+    plus = {"geo_dim": 8, **(plus or {})} if arch == "sanet+" else None
     run = RunConfig.make(
         frame_size=frame_size, crop_size=crop_size, seed=seed, arch=arch, plus=plus
     )
     run.model.filters, run.model.fc_dim = filters, fc_dim
     torch.manual_seed(seed)
-    model: SANet = build_model(PATROL, run.model).eval()
+    model: SANet = build_model(task, run.model).eval()
     return save_checkpoint(path, model, extra={"run": run.to_dict(), "seed": seed})
 
 

@@ -9,7 +9,12 @@ import pytest
 
 from sanet.data.format import Episode, RecordingSet
 from sanet.decoding import DECODER_NAME, TransitionModel
+from sanet.layout import NUM_GEOMETRY
 from sanet.runtime import RuntimeConfig, StreamRuntime
+from sanet.runtime.checkpoint import read_model_info
+from sanet.runtime.engines import make_engine
+from sanet.runtime.schema import class_label
+from sanet.tasks import MANIPULATION
 
 from .helpers import make_model
 
@@ -53,3 +58,31 @@ def test_sanet_plus_needs_the_calibration(plus_model, episode):
     rt.start("folder without camera.json", None, ep.background())
     with pytest.raises(ValueError, match="needs the camera calibration"):
         rt.process(ep.rgb(0), ep.depth_mm(0), 0.0)
+
+
+def test_an_arm_model_s_moving_head_comes_out_of_both_engines_as_probabilities(tmp_path):
+    path = make_model(
+        tmp_path / "arm", arch="sanet+", task=MANIPULATION, plus={"moving_head": True}
+    )
+    info = read_model_info(path)
+    onnx, eager = make_engine(info, "onnx"), make_engine(info, "eager")
+    assert onnx.heads == eager.heads == (*info.heads, "moving")
+    rng = np.random.default_rng(0)
+    (h, w), (ch, cw) = info.sample.frame_size, info.sample.crop.out_size
+    K = np.array([[40.0, 40.0, (w - 1) / 2, (h - 1) / 2]] * 2, np.float32)
+    pose = np.array([[[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 1]]] * 2, np.float32)
+    geometry = rng.random((2, 3, NUM_GEOMETRY), dtype=np.float32)
+    geometry[..., 0] += 1.0
+    inputs = {
+        "frame": rng.random((2, 5, h, w), dtype=np.float32),
+        "crops": rng.random((2, 3, 5, ch, cw), dtype=np.float32),
+        "geometry": geometry,
+        "frame_K": K,
+        "crop_K": K * 0.9,
+        "pose": pose,
+    }
+    got, want = onnx(inputs), eager(inputs)
+    for head in onnx.heads:  # (random pixels: flat keypoint heat maps, float32 sums differ)
+        np.testing.assert_allclose(got[head], want[head], atol=1e-3)
+    assert got["moving"].shape == (2, 2) and np.allclose(got["moving"].sum(1), 1.0)
+    assert [class_label(MANIPULATION, "moving", i) for i in (0, 1)] == ["still", "moving"]

@@ -19,6 +19,7 @@ for upper bounds and until a detector is trained) or a detector's boxes (see
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import os
 import shutil
@@ -338,6 +339,25 @@ class SampleCache:
     def targets(self, head: str) -> np.ndarray:
         return self.labels[:, self.heads.index(head)]
 
+    @functools.cached_property
+    def moving(self) -> np.ndarray:
+        """``(N,)`` int64: 1 where the expert moved between ``t-1`` and ``t`` at the speed
+        that labels a frame as moving (``task.linear_threshold``, the action labels' own
+        test), 0 where it stood still, -1 where the cache has no sample of the same track at
+        ``t-1`` (a track's first sample, a missed box) or its episode's frame rate is unknown.
+        """
+        out = np.full(len(self), -1, np.int64)
+        at = {tuple(m): i for i, m in enumerate(self.meta.tolist())}  # (episode, frame, expert)
+        nd = self.task.ndim
+        for i, (ep, t, e) in enumerate(self.meta.tolist()):
+            j = at.get((ep, t - 1, e))
+            fps = self.fps.get(self.episode_names[ep], 0.0)
+            if j is None or fps <= 0:
+                continue
+            step = self.positions[i, :nd] - self.positions[j, :nd]
+            out[i] = int(np.linalg.norm(step) * fps >= self.task.linear_threshold)
+        return out
+
     def compact(self, i: int | np.ndarray) -> dict[str, np.ndarray]:
         """Compact arrays of one sample, or of a batch when ``i`` is an index array."""
         return {k: np.asarray(v[i]) for k, v in self.arrays.items()}
@@ -442,6 +462,7 @@ class SANetDataset(Dataset):
         targets = {h: labels[:, j] for j, h in enumerate(self.cache.heads)}
         targets["position"] = torch.from_numpy(self.cache.positions[idx, :3])
         targets["yaw"] = torch.from_numpy(self.cache.yaws[idx])
+        targets["moving"] = torch.from_numpy(self.cache.moving[idx])
         return {"inputs": inputs, "targets": targets, "index": torch.from_numpy(idx)}
 
 

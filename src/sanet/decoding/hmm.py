@@ -26,6 +26,12 @@ cell moves, per action), so an unseen (heading, action) pair still keeps its hea
   released ``lag`` frames later, from the forward messages and a backward pass over the
   last ``lag`` frames.
 
+A task without a stop action (the arm) labels a still frame with the last motion's
+action, which that frame's crops cannot show; a model with a moving head says how likely
+each frame is still, and by that probability the frame keeps the action of the frame
+before (:meth:`HMMDecoder.action_steps`) and its own action evidence counts for nothing
+(:meth:`HMMDecoder.emissions`), so the chain carries the action through the pause.
+
 Gaps in a track (frames where the expert was not seen) advance the chain by that many
 transitions without evidence; a gap longer than ``max_gap`` starts a new segment.
 """
@@ -271,14 +277,24 @@ class HMMDecoder:
     # -- pieces -------------------------------------------------------------------------
     def emissions(self, probs: dict[str, np.ndarray]) -> np.ndarray:
         """``(T, *shape)`` emission scores from per-head probabilities ``head -> (T, n)``
-        (size 1 on the dwell axis: the evidence says nothing about it)."""
+        (size 1 on the dwell axis: the evidence says nothing about it). With ``moving``
+        ``(T, 2)`` (still, moving) and a task without a stop action, each frame's action
+        evidence is mixed with none by the probability that the frame is still."""
         cfg = self.model.config
         t_len = len(probs[self.coords[0]])
         shape = list(self.shape)
         shape[self.nd] = 1
         out = np.zeros((t_len, *shape))
         for h, axis in self.axes.items():
-            lp = np.log(np.clip(np.asarray(probs[h], np.float64), cfg.floor, 1.0))
+            p = np.asarray(probs[h], np.float64)
+            if h == "action" and "moving" in probs and self.task.stop_action is None:
+                # still since t-1: the label is the last motion's, which this frame's crops
+                # cannot show, so its evidence is none (a flat scaled likelihood), weighted
+                # by the probability that the frame is still
+                m = np.asarray(probs["moving"], np.float64)[:, 1:2]
+                flat = np.exp(cfg.prior_weight * self.model.log_prior[h])
+                p = m * p + (1 - m) * flat / flat.sum()
+            lp = np.log(np.clip(p, cfg.floor, 1.0))
             lp = lp - cfg.prior_weight * self.model.log_prior[h]
             view = [t_len] + [1] * len(shape)
             view[axis + 1] = lp.shape[1]
@@ -316,8 +332,11 @@ class HMMDecoder:
     def _k(self, x: np.ndarray, k: int) -> np.ndarray:
         return x[(slice(None),) * self.nd + (k,)]
 
-    def step(self, prev: np.ndarray, reduce: str) -> tuple[np.ndarray, tuple | None]:
-        """One transition of scores ``prev`` (max-product or sum-product).
+    def step(
+        self, prev: np.ndarray, reduce: str, log_action: np.ndarray | None = None
+    ) -> tuple[np.ndarray, tuple | None]:
+        """One transition of scores ``prev`` (max-product or sum-product); ``log_action``:
+        this step's action table instead of the counted one (see :meth:`action_steps`).
 
         Returns the new scores and, for ``max``, the back-pointers (action, move, heading).
         """
@@ -326,7 +345,7 @@ class HMMDecoder:
         red = np.max if is_max else logsumexp
         nd, D = self.nd, self.dwell
         # 1. a -> a': (..., theta, a, 1) + (a, a')
-        s1 = prev[..., :, None] + m.log_action
+        s1 = prev[..., :, None] + (m.log_action if log_action is None else log_action)
         ptr_a = np.argmax(s1, axis=-2) if is_max else None
         s1 = red(s1, axis=-2)  # (cells, D, theta, a')
         # 2. cell move, given the previous heading and a'
@@ -368,7 +387,7 @@ class HMMDecoder:
             )
         return new, (ptr_a, ptr_m, ptr_t) if is_max else None
 
-    def back_step(self, nxt: np.ndarray) -> np.ndarray:
+    def back_step(self, nxt: np.ndarray, log_action: np.ndarray | None = None) -> np.ndarray:
         """Backward message: ``nxt`` = emission + beta at t -> beta at t-1 (sum-product)."""
         m = self.model
         nd, D = self.nd, self.dwell
@@ -391,12 +410,31 @@ class HMMDecoder:
             [self._shift(b2, d, False) + m.log_move[:, :, k] for k, d in enumerate(m.moves)]
         )
         b3 = logsumexp(cands, axis=0)  # (cells, D, theta, a')
-        return logsumexp(b3[..., None, :] + m.log_action, axis=-1)  # (cells, D, theta, a)
+        la = m.log_action if log_action is None else log_action
+        return logsumexp(b3[..., None, :] + la, axis=-1)  # (cells, D, theta, a)
 
-    def _advance(self, prev: np.ndarray, gap: int, reduce: str):
+    def action_steps(self, probs: dict[str, np.ndarray]) -> list[np.ndarray | None]:
+        """Per frame, the action table of the transition into it (None: the counted one).
+
+        Where the task has no stop action and ``moving`` ``(T, 2)`` is given, a still frame
+        keeps the action of the frame before (its label is the last motion's, by the
+        labels' definition): ``P(a' | a) = m * counted(a' | a) + (1 - m) * [a' = a]``, with
+        ``m`` the probability that the frame moved since the one before.
+        """
+        t_len = len(probs[self.coords[0]])
+        if "moving" not in probs or self.task.stop_action is not None:
+            return [None] * t_len
+        m = np.clip(np.asarray(probs["moving"], np.float64)[:, 1], self.model.config.floor, 1)
+        counted, eye = np.exp(self.model.log_action), np.eye(self.na)
+        return [np.log(mi * counted + (1 - mi) * eye) for mi in m]
+
+    def _advance(
+        self, prev: np.ndarray, gap: int, reduce: str, log_action: np.ndarray | None = None
+    ):
+        """``gap`` transitions; the last, into the frame with evidence, with ``log_action``."""
         ptrs = []
-        for _ in range(gap):
-            prev, p = self.step(prev, reduce)
+        for i in range(gap):
+            prev, p = self.step(prev, reduce, log_action if i == gap - 1 else None)
             ptrs.append(p)
         return prev, ptrs
 
@@ -415,9 +453,8 @@ class HMMDecoder:
         """MAP trajectory: head -> ``(T,)`` classes for the frames of one track."""
         out = {h: np.zeros(len(frames), np.int64) for h in (*self.coords, "theta", "action")}
         for seg in self.segments(frames):
-            path = self._viterbi(
-                self.emissions({h: v[seg] for h, v in probs.items()}), np.asarray(frames)[seg]
-            )
+            p = {h: v[seg] for h, v in probs.items()}
+            path = self._viterbi(self.emissions(p), np.asarray(frames)[seg], self.action_steps(p))
             for i, state in zip(seg, path, strict=True):
                 for j, h in enumerate(out):
                     out[h][i] = self.labels_of(state)[j]
@@ -428,11 +465,13 @@ class HMMDecoder:
                 )
         return out
 
-    def _viterbi(self, em: np.ndarray, frames: np.ndarray) -> list[tuple[int, ...]]:
+    def _viterbi(
+        self, em: np.ndarray, frames: np.ndarray, acts: list[np.ndarray | None]
+    ) -> list[tuple[int, ...]]:
         score = self._prior() + em[0]
         history = []
         for t in range(1, len(em)):
-            score, ptrs = self._advance(score, int(frames[t] - frames[t - 1]), "max")
+            score, ptrs = self._advance(score, int(frames[t] - frames[t - 1]), "max", acts[t])
             score = score + em[t]
             history.append(ptrs)
         state = tuple(int(v) for v in np.unravel_index(int(np.argmax(score)), self.shape))
@@ -464,11 +503,12 @@ class HMMDecoder:
         out = {h: np.zeros((len(frames), self.shape[a])) for h, a in self.axes.items()}
         frames = np.asarray(frames)
         for seg in self.segments(frames):
-            em = self.emissions({h: v[seg] for h, v in probs.items()})
+            p = {h: v[seg] for h, v in probs.items()}
+            em, acts = self.emissions(p), self.action_steps(p)
             f = frames[seg]
             alpha = [self._prior() + em[0]]
             for t in range(1, len(em)):
-                a, _ = self._advance(alpha[-1], int(f[t] - f[t - 1]), "sum")
+                a, _ = self._advance(alpha[-1], int(f[t] - f[t - 1]), "sum", acts[t])
                 alpha.append(a + em[t])
             beta = np.zeros(self.shape)
             for t in range(len(em) - 1, -1, -1):
@@ -476,8 +516,8 @@ class HMMDecoder:
                     out[h][seg[t]] = v
                 if t > 0:
                     nxt = em[t] + beta
-                    for _ in range(int(f[t] - f[t - 1])):
-                        nxt = self.back_step(nxt)
+                    for i in range(int(f[t] - f[t - 1])):  # the step into t first
+                        nxt = self.back_step(nxt, acts[t] if i == 0 else None)
                     beta = nxt
         return out
 
@@ -499,12 +539,14 @@ class OnlineDecoder:
 
     def reset(self) -> None:
         self.alpha: np.ndarray | None = None
-        self.window: list[tuple[int, np.ndarray, np.ndarray]] = []  # (frame, alpha, emission)
+        # (frame, alpha, emission, the action table of the step into it)
+        self.window: list[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]] = []
         self.last_frame: int | None = None
 
     def push(self, frame: int, probs: dict[str, np.ndarray]) -> list[tuple[int, dict[str, int]]]:
         """Add frame ``frame``'s probabilities (head -> ``(n,)``); returns released frames."""
-        em = self.dec.emissions({h: np.asarray(v)[None] for h, v in probs.items()})[0]
+        one = {h: np.asarray(v)[None] for h, v in probs.items()}
+        em, act = self.dec.emissions(one)[0], self.dec.action_steps(one)[0]
         released = []
         gap = None if self.last_frame is None else frame - self.last_frame
         if gap is not None and gap <= 0:
@@ -513,10 +555,10 @@ class OnlineDecoder:
             released = self.flush()
             alpha = self.dec._prior() + em
         else:
-            alpha, _ = self.dec._advance(self.alpha, gap, "sum")
+            alpha, _ = self.dec._advance(self.alpha, gap, "sum", act)
             alpha = alpha + em
         self.alpha, self.last_frame = alpha, frame
-        self.window.append((frame, alpha, em))
+        self.window.append((frame, alpha, em, act))
         if len(self.window) > self.lag:
             released.append(self._release(0))
             self.window.pop(0)
@@ -531,8 +573,8 @@ class OnlineDecoder:
         beta = np.zeros(self.dec.shape)
         for j in range(len(self.window) - 1, i, -1):
             nxt = self.window[j][2] + beta
-            for _ in range(self.window[j][0] - self.window[j - 1][0]):
-                nxt = self.dec.back_step(nxt)
+            for k in range(self.window[j][0] - self.window[j - 1][0]):
+                nxt = self.dec.back_step(nxt, self.window[j][3] if k == 0 else None)
             beta = nxt
         marg = self.dec.head_marginals(self.window[i][1] + beta)
         return self.window[i][0], {h: int(np.argmax(v)) for h, v in marg.items()}
@@ -622,7 +664,7 @@ def decode_samples(
         sel = np.flatnonzero(track_id.ravel() == tid)
         sel = sel[np.argsort(np.asarray(frames)[sel], kind="stable")]
         f = np.asarray(frames)[sel]
-        p = {h: np.asarray(probs[h])[sel] for h in heads}
+        p = {h: np.asarray(probs[h])[sel] for h in (*heads, "moving") if h in probs}
         if mode == "viterbi":
             lab = dec.viterbi(p, f)
             for h in heads:
@@ -631,7 +673,7 @@ def decode_samples(
             online = OnlineDecoder(model, lag)
             got = []
             for i, fr in enumerate(f):
-                got += online.push(int(fr), {h: p[h][i] for h in heads})
+                got += online.push(int(fr), {h: v[i] for h, v in p.items()})
             got += online.flush()
             pos = {int(fr): k for k, fr in zip(sel, f, strict=True)}
             for fr, lab in got:

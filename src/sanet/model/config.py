@@ -92,6 +92,13 @@ class PlusConfig:
             arm's development set (3 folds, 14 epochs) every head gained, Z 82.7 -> 87.6,
             theta 81.8 -> 83.0 (``docs/results.md``). Checkpoint configs written before it
             existed read back without it.
+        moving_head: for tasks without a stop action (the arm), an output ``moving`` (two
+            classes, still and moving between ``t-1`` and ``t`` at the action labels' speed
+            threshold) read from the motion cues that feed the action head; the sequence
+            decoder takes a still frame's action evidence as no evidence (such a frame's
+            label is the last motion's, which its three crops cannot show). Needs
+            ``box_geometry``. Checkpoint configs written before it existed read back
+            without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
@@ -128,6 +135,7 @@ class PlusConfig:
     keypoint_head: bool = True
     keypoint_stem: str = "half"
     keypoint_film: bool = True
+    moving_head: bool = False
     cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
@@ -149,6 +157,7 @@ class PlusConfig:
             "yaw_head",
             "keypoint_head",
             "keypoint_film",
+            "moving_head",
             "cell_likelihood",
         ):
             if not isinstance(getattr(self, name), bool):
@@ -159,6 +168,8 @@ class PlusConfig:
             raise ValueError("plus.yaw_head needs plus.box_geometry")
         if self.keypoint_head and not self.box_geometry:
             raise ValueError("plus.keypoint_head needs plus.box_geometry")
+        if self.moving_head and not self.box_geometry:
+            raise ValueError("plus.moving_head needs plus.box_geometry")
         if self.keypoint_stem not in KEYPOINT_STEMS:
             raise ValueError(
                 f"plus.keypoint_stem must be one of {KEYPOINT_STEMS}, got {self.keypoint_stem!r}"
@@ -365,6 +376,7 @@ class ModelConfig:
                 "frame_pool": 1,
                 "keypoint_stem": "full",
                 "keypoint_film": False,
+                "moving_head": False,
             }
             d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):

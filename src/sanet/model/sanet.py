@@ -64,6 +64,7 @@ class SANet(nn.Module):
 
     # -- inputs ---------------------------------------------------------------------
     input_names: tuple[str, ...] = ("frame", "crops")  # forward's arguments, by name
+    aux_heads: tuple[str, ...] = ()  # class outputs that are no task head (sanet.layout)
 
     def prepare(self, x: Tensor) -> Tensor:
         """Select and augment the channels of a frame (B,C,H,W) or crops (B,T,C,h,w)."""

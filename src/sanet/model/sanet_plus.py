@@ -32,10 +32,13 @@ changes is what they see and what the heads are told::
       -> second point -> labelled point at t = the pointing: a direct, learned-scale logit
          term of theta (cosine to each class's axis), and a learnt reach along it for the
          position (trained on the labelled class's axis, 1 - cosine)
+    the motion cues (speeds, flow, look change, keypoint steps) -> [moving head (tasks
+      without a stop action): still / moving since t-1, for the sequence decoder]
 
 Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
 measured by ablation. The model's extra outputs (``position``, ``yaw``, ``keypoint``,
-``pointing``: :data:`sanet.layout.REGRESSION_OUTPUTS`) are not class heads.
+``pointing``: :data:`sanet.layout.REGRESSION_OUTPUTS`; ``moving``:
+:data:`sanet.layout.AUX_HEADS`) are not task heads.
 """
 
 from __future__ import annotations
@@ -97,6 +100,7 @@ class SANetPlus(SANet):
         self.use_yaw = plus.yaw_head and task.motion == "planar"
         self.use_keypoint = plus.keypoint_head and task.motion == "cartesian"
         self.use_cell_likelihood = plus.cell_likelihood and task.motion == "planar"
+        self.use_moving = plus.moving_head and task.stop_action is None  # (needs box_geometry)
         geo = plus.geo_dim if plus.box_geometry else 0
         rbf = sum(coord.values()) if plus.position_head else 0
         self.coordinate = CoordinateStream(config, coord, relative, frame_chans, geo + rbf)
@@ -153,6 +157,13 @@ class SANetPlus(SANet):
             self.activity = nn.Linear(n_in, sizes["action"])
             nn.init.zeros_(self.activity.weight)
             nn.init.zeros_(self.activity.bias)
+        # still or moving since t-1, from the same cues: where the task has no stop action
+        # a still frame's action label is the last motion's, which the decoder must carry
+        if self.use_moving:
+            self.aux_heads = ("moving",)
+            self.moving = nn.Sequential(
+                nn.BatchNorm1d(n_in), nn.Linear(n_in, 32), nn.ReLU(), nn.Linear(32, 2)
+            )
 
     # -- inputs -----------------------------------------------------------------------
     def _channels(self, x: Tensor, K: Tensor, pose: Tensor, world: Tensor | None = None) -> Tensor:
@@ -313,6 +324,8 @@ class SANetPlus(SANet):
                 p_fwd = torch.softmax(logits["action"].float(), 1)[:, k : k + 1]
                 evidence = evidence * p_fwd.to(evidence.dtype)
             logits[self.motion_head] = logits[self.motion_head] + evidence
+        if self.use_moving:
+            out["moving"] = self.moving(feats["activity"])  # (B, 2): still, moving
         out.update({k: logits[k] for k in self.heads})
         return out
 
@@ -358,6 +371,11 @@ class SANetPlus(SANet):
             reg = (1 - cos)[has].mean() if bool(has.any()) else cos.sum() * 0.0
             total = total + self.plus.position_weight * reg
             parts["pointing"] = reg.item()
+            parts["loss"] = total.item()
+        if "moving" in outputs and "moving" in targets:  # -1: no sample at t-1 to tell
+            part, _ = multitask_loss({"moving": outputs["moving"]}, targets, ignore_index=-1)
+            total = total + part
+            parts["moving"] = part.item()
             parts["loss"] = total.item()
         if "yaw" in outputs and "yaw" in targets:  # (B, T) radians, NaN where unknown
             target = targets["yaw"].float()[:, -outputs["yaw"].shape[1] :]

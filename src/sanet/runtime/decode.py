@@ -35,7 +35,10 @@ class OnlineTrackDecoder:
         step = self.steps
         self.steps += 1
         self.frames[step] = frame
-        released = self.online.push(step, {h: np.asarray(probs[h]) for h in self.heads})
+        p = {h: np.asarray(probs[h]) for h in self.heads}
+        if "moving" in probs:  # (a model with a moving head: read by the decoder)
+            p["moving"] = np.asarray(probs["moving"])
+        released = self.online.push(step, p)
         if not released:
             return None
         k, labels = released[-1]  # more than one only after a flush; the newest is what counts

@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from sanet.detection.base import Detector
-from sanet.layout import REGRESSION_OUTPUTS
+from sanet.layout import AUX_HEADS, REGRESSION_OUTPUTS
 from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
 
 BACKENDS = ("onnx", "eager")
@@ -29,7 +29,8 @@ def softmax(logits: np.ndarray) -> np.ndarray:
 
 
 class SANetEngine(Protocol):
-    """Named inputs ``{name: (B, ...) float32}`` in, ``{head: (B, classes)}`` probabilities out."""
+    """Named inputs ``{name: (B, ...) float32}`` in, ``{head: (B, classes)}`` probabilities out
+    (the task's heads, then the model's auxiliary heads such as ``moving``)."""
 
     heads: tuple[str, ...]
     input_names: tuple[str, ...]
@@ -65,9 +66,10 @@ class OnnxEngine:
         self.session = ort_session(self.path, threads)
         self.input_names = tuple(i.name for i in self.session.get_inputs())
         outs = tuple(o.name for o in self.session.get_outputs())
-        if set(outs) - set(REGRESSION_OUTPUTS) != set(info.heads):  # sanet+ also regresses
+        aux = tuple(a for a in AUX_HEADS if a in outs)
+        if set(outs) - set(REGRESSION_OUTPUTS) - set(aux) != set(info.heads):  # sanet+ regresses
             raise ValueError(f"{self.path}: outputs {outs} are not the model's heads {info.heads}")
-        self.heads = info.heads
+        self.heads = (*info.heads, *aux)
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         _check_names(inputs, self.input_names, str(self.path))
@@ -87,7 +89,7 @@ class EagerEngine:
         if threads > 0:
             torch.set_num_threads(threads)
         self.model = load_checkpoint(info.path)[0].eval()
-        self.heads = tuple(self.model.heads)
+        self.heads = (*self.model.heads, *self.model.aux_heads)
         self.input_names = tuple(self.model.input_names)
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

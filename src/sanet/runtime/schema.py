@@ -35,7 +35,9 @@ Expert fields (JSONL: on the same line; ROS: each entry of ``experts``):
                    class index, ``p`` its probability, ``probs`` every class's probability
                    (6 decimals); ``label`` is the class name for ``theta`` and ``action``,
                    the grid cell for ``X``/``Y``/``Z`` and the signed cell offset
-                   (expert minus observer) for ``dX``/``dY``/``dZ``.
+                   (expert minus observer) for ``dX``/``dY``/``dZ``. A model with a moving
+                   head (arm tasks) adds ``moving``: ``still`` or ``moving`` since the
+                   previous processed frame, which the decoder reads.
 ``decoded``        the sequence decoder's labels for this track, or ``null`` when no decoder
                    runs: ``{"frame": f, "labels": {head: label}}``, where ``frame`` may lag
                    behind the current one (a bounded-lag decoder settles older frames).
@@ -107,6 +109,8 @@ def class_label(task: TaskSpec, head: str, index: int) -> Any:
         return task.orientations[index]
     if head == "action":
         return task.actions[index]
+    if head == "moving":
+        return ("still", "moving")[index]
     if head.startswith("d") and head in task.relative_heads:
         n = task.grid_shape[task.relative_heads.index(head)]
         return index - (n - 1)

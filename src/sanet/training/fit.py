@@ -321,12 +321,13 @@ def _history(path: Path) -> list[dict[str, float]]:
 def predict(
     model: SANet, cache: SampleCache, indices: np.ndarray, batch_size: int = 64
 ) -> dict[str, np.ndarray]:
-    """Class probabilities per head for cached samples: head -> (N, classes)."""
+    """Class probabilities per head (and auxiliary head, e.g. ``moving``) for cached samples:
+    head -> (N, classes)."""
     model.eval()
     dl = batch_loader(SANetDataset(cache, indices), batch_size, False, 0)
     out: dict[str, list[np.ndarray]] = {}
     for batch in dl:
         logits = model(**batch["inputs"])
-        for h in model.heads:
+        for h in (*model.heads, *model.aux_heads):
             out.setdefault(h, []).append(torch.softmax(logits[h].float(), 1).numpy())
     return {h: np.concatenate(v) for h, v in out.items()}
