@@ -125,3 +125,16 @@ def test_finished_folds(tmp_path):
     (tmp_path / "fold0").mkdir()  # started, not finished
     (tmp_path / "fold0" / "test_predictions.npz").write_bytes(b"")
     assert finished_folds(tmp_path) == [1]
+
+
+def test_a_run_from_before_a_setting_existed_continues_at_its_legacy_value(ident, tmp_path):
+    out = claim_run_dir(tmp_path / "r", ident)
+    (out / "checkpoints").mkdir()
+    recorded = json.loads((out / RUN_FILE).read_text())
+    del recorded["run"]["model"]["plus"]["moving_head"]  # written before the switch existed
+    (out / RUN_FILE).write_text(json.dumps(recorded))
+    claim_run_dir(out, ident, resume=True)  # its legacy value (off) is today's default
+    del recorded["run"]["model"]["plus"]["keypoint_film"]  # legacy off, today's default on
+    (out / RUN_FILE).write_text(json.dumps(recorded))
+    with pytest.raises(ValueError, match=r"model\.plus\.keypoint_film: False in the run, True"):
+        claim_run_dir(out, ident, resume=True)

@@ -32,6 +32,7 @@ call with another configuration is refused instead of mixing results.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Sequence
@@ -46,6 +47,7 @@ from sanet.data.format import RecordingSet, atomic_write_json, dumps_json, read_
 from sanet.decoding import TransitionModel, decode_samples
 from sanet.training.config import RunConfig
 from sanet.training.metrics import HeadScore, summarize_folds
+from sanet.training.outdir import read_back_run
 
 SPLITS = ("episode", "frame", "vantage", "appearance")
 SPLIT_TEXT = {
@@ -449,6 +451,9 @@ def _pin(out: Path, pinned: dict[str, Any]) -> None:
     path = out / "cv_config.json"
     if path.exists():
         old = read_json(path)
+        with contextlib.suppress(AttributeError, KeyError, TypeError):  # (settings added since)
+            if old["config"]["method"] == "sanet":
+                old["config"]["run"] = read_back_run(old["config"]["run"])
         if dumps_json(old) != dumps_json(pinned):
             diff = sorted(k for k in pinned if dumps_json(old.get(k)) != dumps_json(pinned[k]))
             raise ValueError(

@@ -172,6 +172,17 @@ def _recorded_identity(out: Path, kind: str) -> dict[str, Any] | None:
     return None
 
 
+def read_back_run(run: dict[str, Any]) -> dict[str, Any]:
+    """A recorded run config as this version reads it back: a setting added since the run
+    started takes the value that reproduces that run (its config's legacy default, e.g.
+    ``model.plus.moving_head`` off), so a run from before an upgrade can be continued
+    unless it really differs. A config this version cannot read is returned as it is."""
+    try:
+        return json.loads(dumps_json(RunConfig.from_dict(run).to_dict()))
+    except (KeyError, TypeError, ValueError):
+        return run
+
+
 def differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """Human-readable differences between a recorded run identity and the requested one."""
     out = []
@@ -184,7 +195,9 @@ def differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     if "folds" in new and old.get("folds", new["folds"]) != new["folds"]:
         out.append(f"--folds {new['folds']} given, the run has {old['folds']} folds")
     if "run" in old:
-        a, b = _flatten(old["run"]), _flatten(new["run"])
+        run = read_back_run(old["run"])
+        run["train"] = {k: v for k, v in run["train"].items() if k not in RUNTIME_FIELDS}
+        a, b = _flatten(run), _flatten(new["run"])
         for key in sorted(set(a) | set(b)):
             if a.get(key) != b.get(key):
                 hint = f" ({HINTS[key]})" if key in HINTS else ""
