@@ -275,8 +275,11 @@ def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_
     assert parts["moving"] == pytest.approx(want.item(), rel=1e-5)  # the unknown ones ignored
     t["moving"] = torch.full((4,), -1)
     assert model.loss(out, t)[1]["moving"] == 0.0
-    loss.backward()
+    model.zero_grad()
+    out["moving"].sum().backward()  # its loss trains the head and nothing it reads
     assert all(p.grad is not None for p in model.moving.parameters())
+    others = [n for n, p in model.named_parameters() if p.grad is not None]
+    assert all(n.startswith("moving.") for n in others), others
     save_checkpoint(tmp_path / "mv", model.eval())
     back, _, back_cfg, _ = load_checkpoint(tmp_path / "mv")
     assert back_cfg.plus.moving_head and back.aux_heads == ("moving",)

@@ -324,8 +324,8 @@ class SANetPlus(SANet):
                 p_fwd = torch.softmax(logits["action"].float(), 1)[:, k : k + 1]
                 evidence = evidence * p_fwd.to(evidence.dtype)
             logits[self.motion_head] = logits[self.motion_head] + evidence
-        if self.use_moving:
-            out["moving"] = self.moving(feats["activity"])  # (B, 2): still, moving
+        if self.use_moving:  # a read-out for the decoder: it trains no feature it reads
+            out["moving"] = self.moving(feats["activity"].detach())  # (B, 2): still, moving
         out.update({k: logits[k] for k in self.heads})
         return out
 
