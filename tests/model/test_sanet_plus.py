@@ -33,6 +33,7 @@ def targets(model, batch):
     t["position"] = torch.rand(batch, 3) * 4.0
     t["yaw"] = (torch.rand(batch, model.config.seq_len) - 0.5) * 6.28
     t["yaw"][0, 0] = float("nan")  # no labelled pose at that crop's frame
+    t["moving"] = torch.arange(batch) % 2
     return t
 
 
@@ -82,6 +83,7 @@ def test_world_coordinates_back_project_the_depth():
         "coordconv",
         "yaw_head",
         "keypoint_head",
+        "moving_head",
         "cell_likelihood",
     ],
 )
@@ -89,7 +91,13 @@ def test_world_coordinates_back_project_the_depth():
 def test_each_switch_builds_and_runs(switch, task):
     changes = {switch: not getattr(PlusConfig(), switch)}
     if switch == "box_geometry":
-        for dependent in ("position_head", "yaw_head", "keypoint_head", "cell_likelihood"):
+        for dependent in (
+            "position_head",
+            "yaw_head",
+            "keypoint_head",
+            "moving_head",
+            "cell_likelihood",
+        ):
             changes[dependent] = False
     plus = dataclasses.replace(PlusConfig(geo_dim=8), **changes)
     cfg = dataclasses.replace(TINY, plus=plus)
@@ -262,10 +270,11 @@ def test_the_keypoint_conditioning_reads_the_orientation_stream_without_training
 
 def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_path):
     torch.manual_seed(0)
-    cfg = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, moving_head=True))
+    cfg = PLUS  # on by default
     assert build_model(PATROL, cfg).aux_heads == ()  # a stop action says it already
     model = build_model(ARM, cfg)
-    assert model.aux_heads == ("moving",) and build_model(ARM, PLUS).aux_heads == ()
+    off = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, moving_head=False))
+    assert model.aux_heads == ("moving",) and build_model(ARM, off).aux_heads == ()
     out = model(**make_plus_inputs(cfg, ARM, batch=4))
     assert out["moving"].shape == (4, 2) and "moving" not in model.heads
     t = targets(model, 4)

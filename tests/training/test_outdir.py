@@ -127,13 +127,17 @@ def test_finished_folds(tmp_path):
     assert finished_folds(tmp_path) == [1]
 
 
-def test_a_run_from_before_a_setting_existed_continues_at_its_legacy_value(ident, tmp_path):
+def test_a_run_from_before_a_setting_existed_continues_at_its_legacy_value(
+    synthetic_dataset, tmp_path
+):
+    run = RunConfig.make(frame_size=(48, 64), crop_size=(30, 45), plus={"moving_head": False})
+    ident = run_identity("train", synthetic_dataset, run)
     out = claim_run_dir(tmp_path / "r", ident)
     (out / "checkpoints").mkdir()
     recorded = json.loads((out / RUN_FILE).read_text())
     del recorded["run"]["model"]["plus"]["moving_head"]  # written before the switch existed
     (out / RUN_FILE).write_text(json.dumps(recorded))
-    claim_run_dir(out, ident, resume=True)  # its legacy value (off) is today's default
+    claim_run_dir(out, ident, resume=True)  # its legacy value (off) is the one asked for
     del recorded["run"]["model"]["plus"]["keypoint_film"]  # legacy off, today's default on
     (out / RUN_FILE).write_text(json.dumps(recorded))
     with pytest.raises(ValueError, match=r"model\.plus\.keypoint_film: False in the run, True"):

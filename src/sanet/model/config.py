@@ -96,9 +96,12 @@ class PlusConfig:
             classes, still and moving between ``t-1`` and ``t`` at the action labels' speed
             threshold) read from the motion cues that feed the action head; the sequence
             decoder takes a still frame's action evidence as no evidence (such a frame's
-            label is the last motion's, which its three crops cannot show). Needs
-            ``box_geometry``. Checkpoint configs written before it existed read back
-            without it.
+            label is the last motion's, which its three crops cannot show). It reads the
+            cues detached: a read-out for the decoder trains nothing it reads. On by
+            default since session 16: on the arm's development set (3 folds, 14 epochs)
+            the decoded action rose 4.3-4.4 points a fold with the other heads unchanged
+            (``docs/results.md``). Needs ``box_geometry``. Checkpoint configs written
+            before it existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
@@ -135,7 +138,7 @@ class PlusConfig:
     keypoint_head: bool = True
     keypoint_stem: str = "half"
     keypoint_film: bool = True
-    moving_head: bool = False
+    moving_head: bool = True
     cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
