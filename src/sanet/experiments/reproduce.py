@@ -534,5 +534,6 @@ def per_episode_accuracy(
         out[cache.episode_names[int(e)]] = {
             h: float(np.mean(np.asarray(p)[sel] == cache.targets(h)[idx][sel]))
             for h, p in labels.items()
+            if h in cache.heads  # (not an auxiliary head such as moving)
         }
     return out

@@ -109,8 +109,9 @@ def evaluate_model(
     trained model on a data set, raw and (``decode``) sequence-decoded."""
     cache, idx, probs = predict_dataset(model_dir, root, progress)
     task = cache.task
-    y = {h: cache.targets(h)[idx] for h in probs}
-    raw = score(task, y, {h: p.argmax(1) for h, p in probs.items()}, list(probs))
+    heads = [h for h in probs if h in cache.heads]  # (not an auxiliary head such as moving)
+    y = {h: cache.targets(h)[idx] for h in heads}
+    raw = score(task, y, {h: probs[h].argmax(1) for h in heads}, heads)
     result: dict[str, Any] = {
         "model": str(model_dir),
         "data": str(root),
@@ -149,7 +150,7 @@ def write_predictions(
     """Per-sample predictions with class probabilities, as CSV or JSON lines (written
     atomically); ``decoded`` adds a ``<head>_decoded`` column per decoded head."""
     task = cache.task
-    names = {"theta": task.orientations, "action": task.actions}
+    names = {"theta": task.orientations, "action": task.actions, "moving": ("still", "moving")}
     heads = list(probs)
     rows = []
     for k, i in enumerate(idx):
