@@ -31,3 +31,4 @@ REGRESSION_OUTPUTS = ("position", "yaw", "keypoint", "pointing")
 # ``moving`` (still, moving between t-1 and t), read by the sequence decoder. Exported and
 # returned as probabilities beside the heads.
 AUX_HEADS = ("moving",)
+MOVING_CLASSES = ("still", "moving")  # the ``moving`` output's classes, in index order

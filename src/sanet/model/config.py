@@ -89,17 +89,19 @@ class PlusConfig:
             detached: the keypoint's loss trains the modulation, not the orientation
             stream (attached, it pulled the features theta shares and lost the up-pointing
             class on one development fold of three). On by default since session 16: on the
-            arm's development set (3 folds, 14 epochs) every head gained, Z 82.7 -> 87.6,
-            theta 81.8 -> 83.0 (``docs/results.md``). Checkpoint configs written before it
+            arm's development set (3 folds, 14 epochs) Z rose 82.7 -> 85.1 / 87.6 (two
+            runs) and the up-pointing class was no longer lost; theta moved within the
+            noise (``docs/results.md``). Checkpoint configs written before it
             existed read back without it.
         moving_head: for tasks without a stop action (the arm), an output ``moving`` (two
             classes, still and moving between ``t-1`` and ``t`` at the action labels' speed
             threshold) read from the motion cues that feed the action head; the sequence
-            decoder takes a still frame's action evidence as no evidence (such a frame's
-            label is the last motion's, which its three crops cannot show). It reads the
+            decoder keeps the previous action on a still frame and takes its action
+            evidence as none (such a frame's label is the last motion's, which its three
+            crops cannot show). It reads the
             cues detached: a read-out for the decoder trains nothing it reads. On by
             default since session 16: on the arm's development set (3 folds, 14 epochs)
-            the decoded action rose 4.3-4.4 points a fold with the other heads unchanged
+            the decoded action rose 4.3-6.8 points a fold with the other heads unchanged
             (``docs/results.md``). Needs ``box_geometry``. Checkpoint configs written
             before it existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from sanet.layout import MOVING_CLASSES
 from sanet.tasks.spec import TaskSpec
 
 SCHEMA = "sanet.result"
@@ -110,7 +111,7 @@ def class_label(task: TaskSpec, head: str, index: int) -> Any:
     if head == "action":
         return task.actions[index]
     if head == "moving":
-        return ("still", "moving")[index]
+        return MOVING_CLASSES[index]
     if head.startswith("d") and head in task.relative_heads:
         n = task.grid_shape[task.relative_heads.index(head)]
         return index - (n - 1)

@@ -15,6 +15,7 @@ import numpy as np
 from sanet.data.dataset import SampleCache, build_cache
 from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
 from sanet.decoding import decode_samples, load_decoder
+from sanet.layout import MOVING_CLASSES
 from sanet.model.io import load_checkpoint
 from sanet.training.config import RunConfig
 from sanet.training.cv import cache_episodes, episode_indices, score, stratified_episode_folds
@@ -150,7 +151,7 @@ def write_predictions(
     """Per-sample predictions with class probabilities, as CSV or JSON lines (written
     atomically); ``decoded`` adds a ``<head>_decoded`` column per decoded head."""
     task = cache.task
-    names = {"theta": task.orientations, "action": task.actions, "moving": ("still", "moving")}
+    names = {"theta": task.orientations, "action": task.actions, "moving": MOVING_CLASSES}
     heads = list(probs)
     rows = []
     for k, i in enumerate(idx):
