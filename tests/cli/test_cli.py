@@ -39,9 +39,9 @@ def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch
     )
     ev = json.loads((tmp_path / "ev" / "evaluation.json").read_text())
     assert ev["samples"] == 144 and set(ev["accuracy"]) >= {"X", "Y", "theta", "action"}
-    assert set(ev["balanced"]) >= {"X", "theta", "action"} and ev["decode"] == "viterbi"
+    assert set(ev["balanced"]) >= {"X", "theta", "action"} and ev["decode"] == "posterior"
     assert set(ev["decoded"]) == {"X", "Y", "theta", "action"}
-    assert "viterbi:" in capsys.readouterr().out
+    assert "posterior:" in capsys.readouterr().out
     pred = tmp_path / "p.jsonl"
     assert main(["predict", str(run / "model"), str(synthetic_dataset), "--out", str(pred)]) == 0
     lines = [json.loads(x) for x in pred.read_text().splitlines()]

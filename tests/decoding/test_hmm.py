@@ -16,7 +16,7 @@ from sanet.decoding import (
     decode_samples,
     label_sequences,
 )
-from sanet.decoding.hmm import turn_runs
+from sanet.decoding.hmm import place_turn_flips, turn_runs
 from sanet.tasks import MANIPULATION, PATROL
 
 E = PATROL.orientations.index("E")
@@ -110,6 +110,35 @@ def test_marginals_are_distributions_and_online_with_full_lag_equals_offline():
         assert all(lab[h] == int(marg[h][i].argmax()) for h in lab)
 
 
+def test_posterior_decoding_takes_each_heads_most_probable_class_over_the_whole_track():
+    m = fitted()
+    dec = HMMDecoder(m)
+    track = patrol_track(seed=9)
+    probs = noisy_probs(track, flip=0.3, seed=1)
+    marg = dec.marginals(probs, track["frame"])
+    lab = decode_samples(m, probs, np.zeros(len(track["frame"])), track["frame"], "posterior")
+    for h in ("X", "Y", "action"):
+        assert np.array_equal(lab[h], marg[h].argmax(1)), h
+    # the headings too, with each decoded turn's change placed as Viterbi places it
+    theta = place_turn_flips(m, lab["action"], marg["theta"].argmax(1), track["frame"], dec.turns)
+    assert np.array_equal(lab["theta"], theta)
+    # it beats the frames' own argmax as Viterbi does, and per head it scores at least as
+    # well on average (each frame's most probable class, not the most probable path)
+    raw = {h: p.argmax(1) for h, p in probs.items()}
+    right = {h: np.mean(lab[h] == track[h]) for h in ("X", "theta", "action")}
+    assert all(right[h] > np.mean(raw[h] == track[h]) for h in right), right
+    seeds = range(20, 30)
+    vit = post = 0.0
+    for s in seeds:
+        t = patrol_track(seed=s)
+        p = noisy_probs(t, flip=0.4, seed=s)
+        v = dec.viterbi(p, t["frame"])
+        q = decode_samples(m, p, np.zeros(len(t["frame"])), t["frame"], "posterior")
+        vit += sum(np.mean(v[h] == t[h]) for h in ("X", "theta", "action"))
+        post += sum(np.mean(q[h] == t[h]) for h in ("X", "theta", "action"))
+    assert post >= vit
+
+
 def test_online_lag_releases_frames_late_and_gaps_split_tracks():
     m = fitted()
     online = OnlineDecoder(m, lag=2)
@@ -132,7 +161,7 @@ def test_decode_samples_groups_tracks_in_any_order_and_round_trips():
     frames = np.concatenate([a["frame"], b["frame"]])[order]
     pa, pb = noisy_probs(a, 0.0, 0), noisy_probs(b, 0.0, 1)
     probs = {h: np.concatenate([pa[h], pb[h]])[order] for h in pa}
-    for mode in ("viterbi", "online"):
+    for mode in ("viterbi", "posterior", "online"):
         lab = decode_samples(m, probs, tracks, frames, mode)
         truth = np.concatenate([a["X"], b["X"]])[order]
         assert np.array_equal(lab["X"], truth), mode
@@ -208,6 +237,9 @@ def test_viterbi_puts_a_turns_heading_change_where_the_labels_do():
     placed = HMMDecoder(m).viterbi(probs, track["frame"])
     assert np.array_equal(placed["theta"], track["theta"])
     assert np.array_equal(placed["action"], late["action"])  # only the headings move
+    # the posterior decoding places it the same way
+    assert raw.posterior(probs, track["frame"])["theta"][12] == E
+    assert np.array_equal(HMMDecoder(m).posterior(probs, track["frame"])["theta"], track["theta"])
     # the counts travel with the decoder; files written before them read back without
     back = TransitionModel.from_dict(json.loads(json.dumps(m.to_dict())))
     assert back.turn_flips == m.turn_flips

@@ -39,6 +39,7 @@ def test_reproduce_end_to_end_and_resume(tmp_path):
         "87.53",
         "frame split",
         "sanet+, episode split",
+        "decoded (posterior)",
         "decoded (viterbi)",
         "Frame split vs episode split",
         "where its validation",
@@ -62,7 +63,7 @@ def test_reproduce_end_to_end_and_resume(tmp_path):
     assert set(steps["cv_patrol_plus_episode_no_motion"]["per_fold"]) == {"0"}
     assert set(steps["cv_patrol_paper_episode"]["per_fold"]) == {"0", "1"}
     assert steps["cv_patrol_plus_vantage"]["split"] == "vantage"
-    assert steps["cv_patrol_plus_episode"]["summary_decoded"]["viterbi"]
+    assert steps["cv_patrol_plus_episode"]["summary_decoded"]["posterior"]
     for png in ("typical.png", "robustness.png"):
         assert (out / png).stat().st_size > 1000 and f"]({png})" in report
     assert (out / "cv" / "patrol_plus_episode" / "curves.png").exists()

@@ -104,13 +104,14 @@ def test_no_answer_is_wrong_and_balanced_accuracy_is_mean_recall():
 def test_sanet_cv_report_has_balanced_decoded_recall_and_curves(synthetic_dataset, tmp_path):
     res = cross_validate(synthetic_dataset, tiny_run(), tmp_path / "cv", folds=3, progress=False)
     assert set(res.summary) >= {"X", "Y", "theta", "action"}
-    assert set(res.summary_decoded) == {"viterbi", "online"}
+    assert set(res.summary_decoded) == {"viterbi", "posterior", "online"}
     cv = json.loads((tmp_path / "cv" / "cv.json").read_text())
     assert set(cv["summary_balanced"]) >= {"X", "theta", "action"}
     assert cv["folds"][0]["info"]["curves"]["epoch"] == [0]
     report = write_cv_outputs(cv, PATROL, tmp_path / "cv").read_text()
     assert "SA-Net (paper, physical, frame split)" in report and "98.85" in report
     assert "balanced accuracy" in report and "decoded (viterbi)" in report
+    assert "decoded (posterior)" in report
     assert "Per-class recall" in report and "forward" in report
     assert (tmp_path / "cv" / "curves.png").stat().st_size > 1000
     assert (tmp_path / "cv" / "fold0" / "model" / "decoder.json").exists()

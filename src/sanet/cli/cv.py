@@ -39,8 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--decode",
         nargs="+",
         choices=DECODE_MODES,
-        default=["viterbi", "online"],
-        help="sequence-decoded rows to report besides the raw one (default viterbi online)",
+        default=list(DECODE_MODES[1:]),
+        help="sequence-decoded rows to report besides the raw one (default: "
+        f"{' '.join(DECODE_MODES[1:])})",
     )
     p.add_argument(
         "--resume", action="store_true", help="run the folds of the CV in OUT that are not finished"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from sanet.cli.common import out_dir
-from sanet.decoding import DECODE_MODES
+from sanet.decoding import DECODE_MODES, REPORT_DECODE
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,8 +15,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--decode",
         choices=DECODE_MODES,
-        default="viterbi",
-        help="also score sequence-decoded tracks (default viterbi; none: raw only)",
+        default=REPORT_DECODE,
+        help=f"also score sequence-decoded tracks (default {REPORT_DECODE}: each frame's most "
+        "probable class over its whole track; none: raw only)",
     )
 
 

@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 from sanet.cli.common import int_at_least, out_file
+from sanet.decoding import DECODE_MODES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -26,7 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--decode",
-        choices=("none", "viterbi", "online"),
+        choices=DECODE_MODES,
         default="viterbi",
         help="for data sets: add sequence-decoded labels per track (default viterbi)",
     )

@@ -7,6 +7,7 @@ and the runtime hand it per-head probabilities and track/frame indices.
 from sanet.decoding.hmm import (
     DECODE_MODES,
     DECODER_NAME,
+    REPORT_DECODE,
     DecoderConfig,
     HMMDecoder,
     OnlineDecoder,
@@ -22,6 +23,7 @@ __all__ = [
     "DecoderConfig",
     "HMMDecoder",
     "OnlineDecoder",
+    "REPORT_DECODE",
     "TransitionModel",
     "decode_samples",
     "label_sequences",

@@ -21,7 +21,9 @@ cell moves, per action), so an unseen (heading, action) pair still keeps its hea
   task's heading then changes at the counted point of each decoded turn (see
   :func:`place_turn_flips`): a first-order chain cannot count how far into a turn it is,
   and during a turn the evidence of the heading is weak, so it flips anywhere in it.
-* :meth:`HMMDecoder.marginals`: forward-backward posteriors per head (offline).
+* :meth:`HMMDecoder.marginals`: forward-backward posteriors per head (offline);
+  :meth:`HMMDecoder.posterior` takes each frame's most probable class per head from them
+  (the most frames right, not a path), its turns' heading changes placed as Viterbi's.
 * :class:`OnlineDecoder`: fixed-lag smoothing for live use: each frame's labels are
   released ``lag`` frames later, from the forward messages and a backward pass over the
   last ``lag`` frames.
@@ -64,9 +66,9 @@ class DecoderConfig:
         max_gap: longest run of missing frames bridged by the chain.
         max_dwell: the most frames between heading changes the decoder enforces (see
             :class:`HMMDecoder`); the training labels' own minimum is used when smaller.
-        place_flips: in offline decoding, move the heading change of every decoded
-            one-class turn to the frame the training labels put it at for a turn of that
-            length (:func:`place_turn_flips`).
+        place_flips: in offline decoding (Viterbi and posterior), move the heading change
+            of every decoded one-class turn to the frame the training labels put it at for
+            a turn of that length (:func:`place_turn_flips`).
     """
 
     smoothing: float = 0.5
@@ -458,10 +460,22 @@ class HMMDecoder:
             for i, state in zip(seg, path, strict=True):
                 for j, h in enumerate(out):
                     out[h][i] = self.labels_of(state)[j]
-            if self.model.config.place_flips and self.turns:
-                f = np.asarray(frames)[seg]
+        return self._place_flips(out, frames)
+
+    def posterior(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
+        """Per frame and head the class of highest :meth:`marginals` (the most frames right
+        per head; a frame's labels need not form a path the chain allows), with the turns'
+        heading changes placed as in :meth:`viterbi`: head -> ``(T,)``."""
+        marg = self.marginals(probs, frames)
+        return self._place_flips({h: v.argmax(1) for h, v in marg.items()}, frames)
+
+    def _place_flips(self, out: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
+        """``out`` with :func:`place_turn_flips` applied per segment (if configured)."""
+        if self.model.config.place_flips and self.turns:
+            frames = np.asarray(frames)
+            for seg in self.segments(frames):
                 out["theta"][seg] = place_turn_flips(
-                    self.model, out["action"][seg], out["theta"][seg], f, self.turns
+                    self.model, out["action"][seg], out["theta"][seg], frames[seg], self.turns
                 )
         return out
 
@@ -580,7 +594,12 @@ class OnlineDecoder:
         return self.window[i][0], {h: int(np.argmax(v)) for h, v in marg.items()}
 
 
-DECODE_MODES = ("none", "viterbi", "online")
+DECODE_MODES = ("none", "viterbi", "posterior", "online")
+#: the decoded row the reports lead with and ``sanet evaluate`` scores by default: per frame
+#: the most probable class (on the patrol and arm development sets ahead of Viterbi on θ
+#: and the action, within 0.3 on the cells; docs/results.md session 17). Trajectories
+#: handed on (``predict``, the IRL experiment) stay Viterbi paths, which the chain allows.
+REPORT_DECODE = "posterior"
 
 
 def turn_actions(task: TaskSpec) -> tuple[int, ...]:
@@ -650,7 +669,10 @@ def decode_samples(
 
     ``tracks`` ``(N,)`` or ``(N, k)`` names the track of each sample (e.g. episode and
     expert), ``frames`` its frame index; samples may come in any order. ``mode``:
-    ``"viterbi"`` (MAP path per track) or ``"online"`` (fixed-lag smoothing, as live).
+    ``"viterbi"`` (MAP path per track), ``"posterior"`` (:meth:`HMMDecoder.posterior`: per
+    frame and head the class of highest forward-backward posterior over the whole track,
+    the most frames right per head, though a frame's labels need not form a path) or
+    ``"online"`` (fixed-lag smoothing, as live).
     """
     if mode not in DECODE_MODES[1:]:
         raise ValueError(f"unknown decode mode {mode!r}; use one of {DECODE_MODES[1:]}")
@@ -665,8 +687,8 @@ def decode_samples(
         sel = sel[np.argsort(np.asarray(frames)[sel], kind="stable")]
         f = np.asarray(frames)[sel]
         p = {h: np.asarray(probs[h])[sel] for h in (*heads, "moving") if h in probs}
-        if mode == "viterbi":
-            lab = dec.viterbi(p, f)
+        if mode != "online":
+            lab = (dec.viterbi if mode == "viterbi" else dec.posterior)(p, f)
             for h in heads:
                 out[h][sel] = lab[h]
         else:

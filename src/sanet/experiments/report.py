@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from sanet.decoding import DECODE_MODES, REPORT_DECODE
 from sanet.paper import (
     PENETRATION,
     TABLE2_SANET,
@@ -93,7 +94,7 @@ def write_report_plots(r: dict[str, Any], out: Path) -> None:
         "SA-Net (paper net), episode split": _summ(r, "cv_patrol_paper_episode"),
         "SA-Net (paper net), frame split": _summ(r, "cv_patrol_paper_frame"),
         "sanet+ raw": _summ(r, "cv_patrol_plus_episode"),
-        "sanet+ decoded": _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi"),
+        "sanet+ decoded": _summ(r, "cv_patrol_plus_episode", "summary_decoded", REPORT_DECODE),
         "centroid": _summ(r, "centroid_patrol"),
         "two-stream CNN": _summ(r, "two_stream_patrol"),
     }
@@ -139,7 +140,7 @@ def _cv_rows(r: dict[str, Any], task: str, label: str) -> list[tuple]:
             continue
         rows.append((label, f"{method}: accuracy", s["summary"]))
         rows.append((label, "... balanced accuracy", s.get("summary_balanced")))
-        for mode in ("viterbi", "online"):
+        for mode in (REPORT_DECODE, *(m for m in DECODE_MODES[1:] if m != REPORT_DECODE)):
             dec = (s.get("summary_decoded") or {}).get(mode)
             if dec and "plus" in step:
                 rows.append((label, f"... decoded ({mode})", dec))
@@ -284,7 +285,11 @@ def render_report(r: dict[str, Any], out: Path) -> str:
                 rows.append(("Patrolling", "... balanced", st.get("summary_balanced")))
                 if "plus" in step and st.get("summary_decoded"):
                     rows.append(
-                        ("Patrolling", "... decoded (viterbi)", st["summary_decoded"]["viterbi"])
+                        (
+                            "Patrolling",
+                            f"... decoded ({REPORT_DECODE})",
+                            st["summary_decoded"].get(REPORT_DECODE),
+                        )
                     )
         lines.append(markdown_table(rows, HEADS4))
 
@@ -314,7 +319,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         (
             "Patrolling",
             "sanet+ decoded (ours)",
-            _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi"),
+            _summ(r, "cv_patrol_plus_episode", "summary_decoded", REPORT_DECODE),
         ),
         ("Patrolling", "sanet+ raw (ours)", _summ(r, "cv_patrol_plus_episode")),
         ("Patrolling", "Centroid (ours)", cen),
@@ -364,9 +369,9 @@ def render_report(r: dict[str, Any], out: Path) -> str:
 
     lines.append("## The paper's orderings and sanet+'s targets\n")
     lines.append("| claim | ours | holds |\n|---|---|---|")
-    plus_dec = _summ(r, "cv_patrol_plus_episode", "summary_decoded", "viterbi")
+    plus_dec = _summ(r, "cv_patrol_plus_episode", "summary_decoded", REPORT_DECODE)
     plus_raw = _summ(r, "cv_patrol_plus_episode")
-    plus_bal = _summ(r, "cv_patrol_plus_episode", "summary_decoded_balanced", "viterbi")
+    plus_bal = _summ(r, "cv_patrol_plus_episode", "summary_decoded_balanced", REPORT_DECODE)
     paper_ep = _summ(r, "cv_patrol_paper_episode")
     paper_fr = _summ(r, "cv_patrol_paper_frame")
     for h in HEADS4:

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
+from sanet.decoding import REPORT_DECODE
 from sanet.sim.presets import preset_overrides
 from sanet.training.config import ABLATIONS, RunConfig
 
@@ -388,7 +389,7 @@ class Reproduction:
                     out[key][s] = per_episode_accuracy(
                         cache, idx, {h: p.argmax(1) for h, p in probs.items()}
                     )
-                    dec = decode_dataset(model.model_dir, cache, idx, probs, "viterbi")
+                    dec = decode_dataset(model.model_dir, cache, idx, probs, REPORT_DECODE)
                     out[f"{key}_decoded"][s] = per_episode_accuracy(cache, idx, dec)
             for s in sets:
                 root = self.data(s)

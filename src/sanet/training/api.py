@@ -14,7 +14,7 @@ import numpy as np
 
 from sanet.data.dataset import SampleCache, build_cache
 from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
-from sanet.decoding import decode_samples, load_decoder
+from sanet.decoding import REPORT_DECODE, decode_samples, load_decoder
 from sanet.layout import MOVING_CLASSES
 from sanet.model.io import load_checkpoint
 from sanet.training.config import RunConfig
@@ -104,7 +104,7 @@ def evaluate_model(
     root: str | os.PathLike,
     out_dir: str | os.PathLike | None = None,
     progress: bool = True,
-    decode: str = "viterbi",
+    decode: str = REPORT_DECODE,
 ) -> dict[str, Any]:
     """Per-head accuracy, balanced accuracy, per-class recall and confusion matrices of a
     trained model on a data set, raw and (``decode``) sequence-decoded."""

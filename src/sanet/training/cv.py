@@ -44,7 +44,7 @@ import numpy as np
 
 from sanet.data.dataset import SampleCache, build_cache, gt_sample_counts
 from sanet.data.format import RecordingSet, atomic_write_json, dumps_json, read_json
-from sanet.decoding import TransitionModel, decode_samples
+from sanet.decoding import DECODE_MODES, TransitionModel, decode_samples
 from sanet.training.config import RunConfig
 from sanet.training.metrics import HeadScore, summarize_folds
 from sanet.training.outdir import read_back_run
@@ -399,7 +399,7 @@ def run_cv(
     folds: list[Fold],
     out_dir: str | os.PathLike,
     only_folds: Sequence[int] | None = None,
-    decode: Sequence[str] = ("viterbi", "online"),
+    decode: Sequence[str] = DECODE_MODES[1:],
     split: str = "episode",
     seed: int = 0,
     end_to_end: dict[str, int] | None = None,
@@ -526,7 +526,7 @@ def cross_validate(
     label: str | None = None,
     only_folds: list[int] | None = None,
     split: str = "episode",
-    decode: Sequence[str] = ("viterbi", "online"),
+    decode: Sequence[str] = DECODE_MODES[1:],
 ) -> CVResult:
     """k-fold CV of SA-Net (``run``) on a data set: :func:`run_cv` with :class:`SANetMethod`."""
     cache = cache or SampleCache(build_cache(root, run.sample, progress=progress))
