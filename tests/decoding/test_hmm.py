@@ -59,9 +59,9 @@ def noisy_probs(track: dict[str, np.ndarray], flip: float, seed: int) -> dict[st
     return out
 
 
-def fitted(seeds=range(6)) -> TransitionModel:
+def fitted(seeds=range(6), config: DecoderConfig | None = None) -> TransitionModel:
     seqs = [patrol_track(seed=s) for s in seeds]
-    return TransitionModel.fit(PATROL, seqs, fps=3.0)
+    return TransitionModel.fit(PATROL, seqs, fps=3.0, config=config)
 
 
 def test_counted_transitions_encode_the_task_structure():
@@ -75,7 +75,30 @@ def test_counted_transitions_encode_the_task_structure():
     north = PATROL.orientations.index("N")
     assert np.argmax(m.log_heading[north, STOP]) == north
     probs = np.exp(m.log_action)
-    assert np.allclose(probs.sum(1), 1.0)
+    assert np.allclose(probs.sum(-1), 1.0)
+
+
+def test_action_transitions_are_counted_per_dwell_and_a_pooled_table_still_decodes():
+    m = fitted()
+    na = len(PATROL.actions)
+    assert m.log_action.shape == (m.min_dwell, 1, na, na)
+    p = np.exp(m.log_action)[:, 0]  # (dwell, a, a')
+    assert np.allclose(p.sum(-1), 1.0)
+    # the fixture's left turn goes on while the heading is old and stops the frame after
+    # its heading changed (dwell 0): the pooled table cannot tell these apart
+    assert p[-1, LEFT, LEFT] > p[-1, LEFT, STOP] + 0.2
+    assert p[0, LEFT, STOP] > p[0, LEFT, LEFT] + 0.2
+    pooled = fitted(config=DecoderConfig(dwell_actions=False))
+    assert pooled.log_action.shape == (na, na)  # what decoder files written before hold
+    back = TransitionModel.from_dict(json.loads(json.dumps(m.to_dict())))
+    assert np.allclose(back.log_action, m.log_action)
+    track = patrol_track(seed=9)
+    probs = noisy_probs(track, flip=0.3, seed=1)
+    for model in (m, pooled):
+        path = HMMDecoder(model).viterbi(probs, track["frame"])
+        assert np.mean(path["action"] == track["action"]) > 0.8
+        marg = HMMDecoder(model).marginals(probs, track["frame"])
+        assert np.allclose(marg["action"].sum(1), 1.0)
 
 
 def test_viterbi_beats_per_frame_argmax_on_noisy_evidence():
@@ -172,9 +195,9 @@ def test_decode_samples_groups_tracks_in_any_order_and_round_trips():
 
 
 def test_heading_changes_are_at_least_the_training_dwell_apart():
-    m = fitted()
-    assert m.min_dwell == 4  # one flip per synthetic track: the cap
-    m.min_dwell = 3
+    assert fitted().min_dwell == 4  # one flip per synthetic track: the cap
+    m = fitted(config=DecoderConfig(max_dwell=3))
+    assert m.min_dwell == 3
     dec = HMMDecoder(m)
     track = patrol_track(n=20, seed=0)
     probs = noisy_probs(track, flip=0.0, seed=0)

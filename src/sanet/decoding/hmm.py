@@ -6,7 +6,7 @@ at frame ``t`` is ``sum_h log p_h(s_h | frame t) - prior_weight * log prior_h(s_
 (posteriors turned into scaled likelihoods, as in hybrid HMM/ANN recognisers). The
 transition model factorises the task's structure::
 
-    P(s_t | s_t-1) = P(a_t | a_t-1) * P(theta_t | theta_t-1, a_t) * P(cell_t - cell_t-1 | theta_t-1, a_t)
+    P(s_t | s_t-1) = P(a_t | a_t-1, dwell_t-1) * P(theta_t | theta_t-1, a_t) * P(cell_t - cell_t-1 | theta_t-1, a_t)
 
 with the cell change restricted to the neighbourhood ``{-1, 0, 1}^ndim`` (a cell moves
 only to itself or a neighbour between frames) and the probabilities counted on the
@@ -15,7 +15,11 @@ turn" and "the action agrees with the state change" are learnt from the labels' 
 definition rather than written in by hand, and the same code serves the patrol and the
 manipulation task. Combinations the training labels never show back off to tables
 pooled over the previous heading (the chance that the heading stays, per action; the
-cell moves, per action), so an unseen (heading, action) pair still keeps its heading.
+cell moves, per action), so an unseen (heading, action) pair still keeps its heading. ``dwell`` counts the
+frames since the heading last changed (see :class:`HMMDecoder`); the action table per
+dwell (``DecoderConfig.dwell_actions``) lets a turn go on after its heading has changed
+where a pooled table would end it (on the patrol development set it found 6-9 points more
+of the turn frames).
 
 * :meth:`HMMDecoder.viterbi`: the MAP trajectory of a whole track (offline). A planar
   task's heading then changes at the counted point of each decoded turn (see
@@ -69,6 +73,10 @@ class DecoderConfig:
         place_flips: in offline decoding (Viterbi and posterior), move the heading change
             of every decoded one-class turn to the frame the training labels put it at for
             a turn of that length (:func:`place_turn_flips`).
+        dwell_actions: count the action transitions per dwell (frames since the heading
+            last changed, as the chain's dwell counter sees it), each dwell's rows backed
+            off to the pooled table with ``backoff``: a turn whose heading has just changed
+            goes on turning instead of the pooled table's odds (False: one pooled table).
     """
 
     smoothing: float = 0.5
@@ -78,6 +86,7 @@ class DecoderConfig:
     max_gap: int = 6
     max_dwell: int = 4
     place_flips: bool = True
+    dwell_actions: bool = True
 
     def __post_init__(self) -> None:
         if self.smoothing <= 0 or self.backoff <= 0:
@@ -94,7 +103,8 @@ class DecoderConfig:
 class TransitionModel:
     """Counted transition tables of one task at one frame rate (log probabilities).
 
-    ``log_action[a, a']``; ``log_heading[theta, a', theta']``;
+    ``log_action[a, a']``, or ``log_action[dwell, 1, a, a']`` per dwell (it broadcasts over
+    the heading axis of the chain's scores); ``log_heading[theta, a', theta']``;
     ``log_move[theta, a', k]`` over the neighbourhood offsets ``moves[k]``;
     ``log_prior[head]`` the training class frequencies.
     """
@@ -139,6 +149,13 @@ class TransitionModel:
         c_prior = {h: np.full(sizes[h], s) for h in (*coords, "theta", "action")}
         n = 0
         dwell = config.max_dwell
+        for seq in sequences:  # the fewest frames between two heading changes
+            frames = np.asarray(seq["frame"])
+            flips = frames[1:][np.diff(np.asarray(seq["theta"])) != 0]
+            if len(flips) > 1:
+                dwell = min(dwell, int(np.diff(flips).min()))
+        dwell = max(1, dwell)
+        c_dwell = np.zeros((dwell, na, na))  # (dwell at t-1, a, a')
         turns = turn_actions(task)
         flip_counts: dict[int, list[int]] = {}
         for seq in sequences:
@@ -149,14 +166,13 @@ class TransitionModel:
             frames = np.asarray(seq["frame"])
             for h in c_prior:
                 np.add.at(c_prior[h], np.asarray(seq[h]), 1)
-            flips = frames[1:][np.diff(np.asarray(seq["theta"])) != 0]
-            if len(flips) > 1:
-                dwell = min(dwell, int(np.diff(flips).min()))
+            ages = dwell_ages(frames, seq["theta"], dwell)
             for i in np.flatnonzero(np.diff(frames) == 1):
                 a0, a1 = int(seq["action"][i]), int(seq["action"][i + 1])
                 t0, t1 = int(seq["theta"][i]), int(seq["theta"][i + 1])
                 d = tuple(int(seq[c][i + 1]) - int(seq[c][i]) for c in coords)
                 c_action[a0, a1] += 1
+                c_dwell[ages[i], a0, a1] += 1
                 c_heading[t0, a1, t1] += 1
                 if d in move_index:
                     c_move[t0, a1, move_index[d]] += 1
@@ -190,17 +206,21 @@ class TransitionModel:
         heading = (c_heading + k * back_heading) / (c_heading.sum(-1, keepdims=True) + k)
         move = (c_move + k * back_move) / (c_move.sum(-1, keepdims=True) + k)
 
+        action = norm(c_action)
+        if config.dwell_actions and dwell > 1:
+            action = (c_dwell + k * action) / (c_dwell.sum(-1, keepdims=True) + k)
+            action = action[:, None]  # (dwell, 1, a, a'): broadcast over the heading axis
         return cls(
             task=task.to_dict(),
             fps=float(fps),
             moves=moves,
-            log_action=np.log(norm(c_action)),
+            log_action=np.log(action),
             log_heading=np.log(heading),
             log_move=np.log(move),
             log_prior={h: np.log(norm(v)) for h, v in c_prior.items()},
             config=config,
             transitions_counted=n,
-            min_dwell=max(1, dwell),
+            min_dwell=dwell,
             turn_flips=dict(sorted(flip_counts.items())),
         )
 
@@ -267,6 +287,11 @@ class HMMDecoder:
         self.dwell = max(1, model.min_dwell)
         self.nt, self.na = len(task.orientations), len(task.actions)
         self.shape = (*task.grid_shape, self.dwell, self.nt, self.na)
+        if model.log_action.ndim == 4 and model.log_action.shape[0] != self.dwell:
+            raise ValueError(
+                f"decoder's action table counts {model.log_action.shape[0]} dwells, its "
+                f"min_dwell is {self.dwell}: refit it rather than edit min_dwell"
+            )
         # axis of each head in ``shape`` (the dwell axis, nd, is no head)
         self.axes = {
             **{h: i for i, h in enumerate(self.coords)},
@@ -600,6 +625,20 @@ DECODE_MODES = ("none", "viterbi", "posterior", "online")
 #: and the action, within 0.3 on the cells; docs/results.md session 17). Trajectories
 #: handed on (``predict``, the IRL experiment) stay Viterbi paths, which the chain allows.
 REPORT_DECODE = "posterior"
+
+
+def dwell_ages(frames: np.ndarray, theta: np.ndarray, dwell: int) -> np.ndarray:
+    """Per frame, the frames since the heading last changed, saturating at ``dwell - 1``
+    (saturated before the first change): the dwell counter of :class:`HMMDecoder`."""
+    frames, theta = np.asarray(frames), np.asarray(theta)
+    out = np.full(len(frames), dwell - 1, np.int64)
+    last = None
+    for i in range(len(frames)):
+        if i > 0 and theta[i] != theta[i - 1]:
+            last = frames[i]
+        if last is not None:
+            out[i] = min(int(frames[i] - last), dwell - 1)
+    return out
 
 
 def turn_actions(task: TaskSpec) -> tuple[int, ...]:
