@@ -3,7 +3,8 @@
 # TurtleBot patrol data set (the lab hallway preset: one building, four vantage points
 # dealt out in turn, an observer parked at marked spots; 3 Hz frames), look at it, and
 # 5-fold cross-validate the sanet+ recogniser on it (split by episode), raw and
-# sequence-decoded, each fold trained for a wall-clock budget.
+# sequence-decoded, each fold trained for at most EPOCHS epochs (14: on the patrol
+# development set 14 epochs decoded better than 30, session 18) within a wall-clock budget.
 # About 12-15 minutes on 2 idle CPU cores: 11 min 41 s on an AMX Xeon, 15 min 11 s on an
 # AVX2-only AMD EPYC (measured: README, "Status and measured results").
 # OUT (default runs/main) holds everything; BUDGET_MIN sets the minutes per fold.
@@ -19,5 +20,6 @@ $S generate patrol --episodes "$EPISODES" --out "$OUT/data" --frames "$FRAMES" -
   --preset lab_hallway --workers 2 --resume --no-progress
 $S inspect "$OUT/data" --sheet "$OUT/contact_sheet.png"
 $S cv "$OUT/data" --folds 5 --size quick --arch sanet+ --budget-min "${BUDGET_MIN:-2.2}" \
+  --epochs "${EPOCHS:-14}" \
   --seed 0 --out "$OUT/cv" --resume --no-progress
 echo "report: $OUT/cv/report.md (learning curves: curves.png, confusion matrices: confusion.png), data: $OUT/data"

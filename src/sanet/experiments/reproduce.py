@@ -91,6 +91,9 @@ class ReproduceConfig:
     size: str = "quick"
     epochs: int = 40  # at most; patience and the budget end a training sooner
     patience: int = 6
+    # the share of each training part that validates (early stopping, best checkpoint):
+    # kept at the value the committed reproduction ran with, so its tables are this code's
+    val_fraction: float = 0.15
     budget_min: float | None = 3.5  # wall-clock minutes per training
     class_weights: str = "inverse"
     # the ablations run on the first ``ablation_folds`` folds of the same split (the paper ran
@@ -199,6 +202,7 @@ class Reproduction:
             plus=plus,
             epochs=c.epochs,
             patience=c.patience,
+            val_fraction=c.val_fraction,
             budget_min=c.budget_min,
             class_weights=c.class_weights,
             seed=c.seed,

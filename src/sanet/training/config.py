@@ -79,7 +79,14 @@ class TrainConfig:
             ``"inverse"`` (each head's classes weighted by inverse training frequency,
             as in the lab's public port).
         patience: epochs without validation improvement before stopping (0 = never stop early).
-        val_fraction: share of the training episodes held out for validation/early stopping.
+        val_fraction: share of the training episodes held out for validation: early
+            stopping (``patience``) and the best checkpoint by validation accuracy. 0 (the
+            default since session 18): every training episode trains, for the planned
+            epochs, and the last epoch is kept. A validation part of 15 % is 4-5 episodes
+            of a 30-episode set, too few to choose an epoch by (the folds kept epochs 2-10
+            of 14, at a high learning rate), and its episodes are lost to training: on the
+            patrol development set (5 folds, 14 epochs) 0 against 0.15 gave decoded theta
+            97.2 vs 96.9, action 95.5 vs 94.0, balanced action 81.3 vs 73.1 (``docs/results.md``).
         augment: RGB-D augmentation on the training samples.
         seed: seeds data order, augmentation and initialisation.
         threads: torch intra-op threads (0 = one per core the process may use).
@@ -104,7 +111,7 @@ class TrainConfig:
     budget_min: float | None = None
     class_weights: str = "none"
     patience: int = 6
-    val_fraction: float = 0.15
+    val_fraction: float = 0.0
     augment: bool = True
     seed: int = 0
     threads: int = 0

@@ -17,7 +17,8 @@
 
 Inside each training part a stratified ``val_fraction`` of the episodes (of the
 samples, for the frame split) is held out for validation (early stopping, best
-checkpoint); the test fold is never looked at during training.
+checkpoint) where the run asks for one (the default, 0, trains on all of it and keeps the
+last epoch); the test fold is never looked at during training.
 
 **Methods** plug in as a :class:`Method`: ``run_fold(fold, out_dir) -> FoldOutput``
 (class probabilities or hard labels for the fold's test samples). SA-Net is
