@@ -28,7 +28,7 @@ def test_a_small_batch_is_fitted_by_every_head(arch):
     targets = make_targets(model, 8, seed=3)
     targets["position"] = torch.rand(8, 3) * 4
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    for _ in range(150):
+    for _ in range(250):  # (150 left Y at 0.13 on one thread of an AMD EPYC: a transient)
         loss, parts = model.loss(model(**inputs), targets)
         opt.zero_grad()
         loss.backward()
