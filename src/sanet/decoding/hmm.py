@@ -15,11 +15,11 @@ turn" and "the action agrees with the state change" are learnt from the labels' 
 definition rather than written in by hand, and the same code serves the patrol and the
 manipulation task. Combinations the training labels never show back off to tables
 pooled over the previous heading (the chance that the heading stays, per action; the
-cell moves, per action), so an unseen (heading, action) pair still keeps its heading. ``dwell`` counts the
-frames since the heading last changed (see :class:`HMMDecoder`); the action table per
-dwell (``DecoderConfig.dwell_actions``) lets a turn go on after its heading has changed
-where a pooled table would end it (on the patrol development set it found 6-9 points more
-of the turn frames).
+cell moves, per action), so an unseen (heading, action) pair still keeps its heading.
+``dwell`` counts the frames since the heading last changed (see :class:`HMMDecoder`); the
+action table per dwell (``DecoderConfig.dwell_actions``) lets a turn go on after its
+heading has changed where a pooled table would end it (on the patrol development set
+Viterbi found 8-9 points more of each turn direction's frames, the posterior 3-6).
 
 * :meth:`HMMDecoder.viterbi`: the MAP trajectory of a whole track (offline). A planar
   task's heading then changes at the counted point of each decoded turn (see
