@@ -16,7 +16,7 @@ from sanet.decoding import (
     decode_samples,
     label_sequences,
 )
-from sanet.decoding.hmm import place_turn_flips, turn_runs
+from sanet.decoding.hmm import place_turn_flips, turn_direction_runs, turn_runs, turn_steps
 from sanet.tasks import MANIPULATION, PATROL
 
 E = PATROL.orientations.index("E")
@@ -333,3 +333,67 @@ def test_a_still_frame_s_action_evidence_is_none_and_the_chain_carries_the_last_
     p_probs = noisy_probs(p_track, flip=0.3, seed=2)
     with_flag = {**p_probs, "moving": np.tile([1.0, 0.0], (len(p_track["frame"]), 1))}
     assert np.array_equal(HMMDecoder(pm).emissions(with_flag), HMMDecoder(pm).emissions(p_probs))
+
+
+def test_unprior_heads_keep_their_posteriors_and_round_trip():
+    """A head trained with the logit-adjusted loss already has no prior in its posterior:
+    the decoder divides none out of it, and the others' stay as prior_weight says."""
+    probs = noisy_probs(patrol_track(n=12, seed=3), 0.2, 0)
+    plain = fitted()
+    cfg = dataclasses.replace(plain.config, unprior_heads=("theta",))
+    adjusted = dataclasses.replace(plain, config=cfg)
+    diff = HMMDecoder(adjusted).emissions(probs) - HMMDecoder(plain).emissions(probs)
+    # the difference is + prior_weight * log prior(theta), broadcast over the other axes
+    axis = 2 + len(PATROL.grid_shape)  # (T, *cells, dwell, theta, action)
+    lp = plain.config.prior_weight * plain.log_prior["theta"]
+    view = [1] * diff.ndim
+    view[axis] = len(lp)
+    assert np.allclose(diff, np.broadcast_to(lp.reshape(view), diff.shape))
+    back = TransitionModel.from_dict(json.loads(json.dumps(adjusted.to_dict())))
+    assert back.config.unprior_heads == ("theta",)
+    assert np.array_equal(HMMDecoder(back).emissions(probs), HMMDecoder(adjusted).emissions(probs))
+
+
+def test_a_tracks_first_frame_is_not_pulled_to_the_common_classes():
+    """start_prior 0 (the default): a track's first state is flat, so a one-frame track
+    decodes to the evidence's class, where the full class prior (start_prior 1, and the
+    decoder files written before the switch) turns a rare cell into the common one."""
+    m = fitted()
+    lp = m.log_prior["X"]
+    seen = np.flatnonzero(lp > lp.min() + 1e-9)  # cells of the fitted tracks
+    rare, common = seen[np.argmin(lp[seen])], int(np.argmax(lp))
+    assert lp[common] - lp[rare] > 1.5
+    probs = {h: np.full((1, n), 1e-3) for h, n in PATROL.head_sizes().items()}
+    probs["X"][0, [rare, common]] = [0.55, 0.45]
+    for h in ("Y", "theta", "action"):
+        probs[h][0, 0] = 1.0
+    probs = {h: p / p.sum(1, keepdims=True) for h, p in probs.items()}
+    frames, tracks = np.array([0]), np.array([0])
+    assert decode_samples(m, probs, tracks, frames, "viterbi")["X"][0] == rare
+    full = dataclasses.replace(m, config=dataclasses.replace(m.config, start_prior=1.0))
+    assert decode_samples(full, probs, tracks, frames, "viterbi")["X"][0] == common
+    old = m.to_dict()
+    del old["config"]["start_prior"]
+    assert TransitionModel.from_dict(old).config.start_prior == 1.0
+    with pytest.raises(ValueError, match="start_prior"):
+        DecoderConfig(start_prior=2.0)
+
+
+def test_a_turn_run_takes_the_direction_of_its_heading_change():
+    m = fitted()
+    turns = tuple(i for i, a in enumerate(PATROL.actions) if a in ("turn_left", "turn_right"))
+    steps = turn_steps(m, turns)
+    left, right = PATROL.actions.index("turn_left"), PATROL.actions.index("turn_right")
+    assert sorted(steps.values()) == sorted(turns) and steps[1] != steps[3]
+    fwd = PATROL.actions.index("forward")
+    frames = np.arange(8)
+    up = [k for k, a in steps.items() if a == right][0]  # the heading step a right turn makes
+    theta = np.array([0, 0, 0, up, up, up, up, up]) % 4
+    action = np.array([fwd, left, right, left, fwd, fwd, right, left])
+    got = turn_direction_runs(m, action, theta, frames, turns)
+    assert list(got[1:4]) == [right] * 3  # one step apart: the run turns right throughout
+    assert list(got[6:]) == [right, left]  # at the track's end: left alone
+    gap = np.array([0, 1, 2, 4, 5, 6, 7, 8])  # a gap before the heading after: left alone
+    assert list(turn_direction_runs(m, action, theta, gap, turns)[1:4]) == [left, right, left]
+    same = np.zeros(8, int)  # no heading change: left alone
+    assert list(turn_direction_runs(m, action, same, frames, turns)[1:4]) == [left, right, left]

@@ -80,3 +80,24 @@ def test_errors():
         multitask_loss(logits, TARGETS, class_weights={"X": torch.ones(3)})
     with pytest.raises(ValueError, match="unknown heads"):
         multitask_loss(logits, TARGETS, class_weights={"Z": torch.ones(3)})
+
+
+def test_logit_offsets_shift_only_the_loss():
+    """The logit-adjusted loss is the cross-entropy of logits + offsets; a rare class's
+    logit is then pushed up less by its samples and down less by the others'."""
+    logits = fake_logits()
+    prior = torch.tensor([0.9, 0.1])
+    off = {"action": prior.log()}
+    loss, parts = multitask_loss(logits, TARGETS, logit_offsets=off)
+    adjusted = F.cross_entropy(logits["action"] + prior.log(), TARGETS["action"]).item()
+    assert parts["action"] == pytest.approx(adjusted)
+    assert parts["X"] == pytest.approx(F.cross_entropy(logits["X"], TARGETS["X"]).item())
+    loss.backward()
+    plain = {h: v.detach().clone().requires_grad_() for h, v in fake_logits().items()}
+    multitask_loss(plain, TARGETS)[0].backward()
+    # class 1 (prior 0.1): the adjusted loss wants a larger raw logit for it than the plain one
+    assert logits["action"].grad[:, 1].sum() < plain["action"].grad[:, 1].sum()
+    with pytest.raises(ValueError, match="logit_offsets.*shape"):
+        multitask_loss(logits, TARGETS, logit_offsets={"X": torch.zeros(3)})
+    with pytest.raises(ValueError, match="logit_offsets for unknown heads"):
+        multitask_loss(logits, TARGETS, logit_offsets={"Z": torch.zeros(3)})

@@ -10,7 +10,14 @@ from sanet.model.io import load_checkpoint
 from sanet.training.checkpoint_io import load_tree, save_tree
 from sanet.training.config import RunConfig, TrainConfig, preset_frame_pool
 from sanet.training.cv import cross_validate, stratified_episode_folds
-from sanet.training.fit import _mallopt, fit, inverse_frequency_weights, predict
+from sanet.training.fit import (
+    _mallopt,
+    fit,
+    fit_decoder,
+    inverse_frequency_weights,
+    log_prior_offsets,
+    predict,
+)
 
 
 def tiny_run(**train):
@@ -142,6 +149,29 @@ def test_inverse_weights_balance_counts(synthetic_dataset):
     present = counts > 0
     assert np.allclose((w * counts)[present], (w * counts)[present][0])
     assert np.all(w[~present] == 0)
+
+
+def test_log_prior_offsets_and_the_decoder_they_imply(synthetic_dataset):
+    run = tiny_run()
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    off = log_prior_offsets(cache, idx, ("action", "theta"))
+    counts = np.bincount(cache.targets("action"), minlength=4)
+    expected = np.log((counts + 0.5) / (counts.sum() + 2.0))
+    assert np.allclose(off["action"].numpy(), expected, atol=1e-6)
+    assert np.all(np.isfinite(off["action"].numpy()))  # an absent class: finite, low
+    assert np.exp(off["theta"].numpy()).sum() == pytest.approx(1.0, abs=1e-5)
+    decoder = fit_decoder(cache, idx, logit_adjust=("theta", "dX"))  # dX: not decoded
+    assert decoder.config.unprior_heads == ("theta",)
+    assert decoder.config.prior_weight == 0.5
+
+
+def test_logit_adjust_config_errors():
+    with pytest.raises(ValueError, match="pick one"):
+        TrainConfig(logit_adjust=("theta",), class_weights="inverse")
+    with pytest.raises(ValueError, match="name heads"):
+        TrainConfig(logit_adjust=("",))
+    assert TrainConfig(logit_adjust=["X"]).logit_adjust == ("X",)
 
 
 class _Interrupt(Callback):

@@ -14,7 +14,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 from sanet.model.config import ARCHS, PlusConfig
-from sanet.training.config import ABLATIONS, DEFAULT_ARCH, SIZES, RunConfig, TrainConfig
+from sanet.training.config import (
+    ABLATIONS,
+    CLASS_WEIGHTS,
+    DEFAULT_ARCH,
+    SIZES,
+    RunConfig,
+    TrainConfig,
+)
 
 
 def int_at_least(lo: int) -> Callable[[str], int]:
@@ -59,6 +66,14 @@ def positive_number(text: str) -> float:
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return v
+
+
+def head_list(text: str) -> tuple[str, ...]:
+    """``"X,Y,theta"`` -> ``("X", "Y", "theta")``; ``""`` -> ``()``."""
+    heads = tuple(h.strip() for h in text.split(",") if h.strip())
+    if len(set(heads)) != len(heads):
+        raise argparse.ArgumentTypeError(f"a head is named twice in {text!r}")
+    return heads
 
 
 def out_dir(text: str) -> str:
@@ -124,7 +139,15 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--batch-size", type=int_at_least(1), default=d.batch_size)
     g.add_argument("--lr", type=positive_number, default=d.lr)
-    g.add_argument("--class-weights", choices=["none", "inverse"], default=d.class_weights)
+    g.add_argument("--class-weights", choices=CLASS_WEIGHTS, default=d.class_weights)
+    g.add_argument(
+        "--logit-adjust",
+        type=head_list,
+        default=",".join(d.logit_adjust),
+        metavar="HEADS",
+        help="comma-separated heads trained with the logit-adjusted loss (their class prior "
+        "offsets the logits inside the loss; the decoder then divides none out); '' for none",
+    )
     g.add_argument(
         "--patience",
         type=int_at_least(0),
@@ -186,6 +209,7 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         batch_size=a.batch_size,
         lr=a.lr,
         class_weights=a.class_weights,
+        logit_adjust=a.logit_adjust,
         patience=a.patience,
         val_fraction=a.val_fraction,
         augment=not a.no_augment,

@@ -66,6 +66,16 @@ class DecoderConfig:
             the pooled table.
         prior_weight: how much of the training class prior is divided out of the
             network's posteriors (1: scaled likelihoods, 0: posteriors as they are).
+        unprior_heads: heads whose posteriors carry no training prior (trained with the
+            logit-adjusted loss): none is divided out of them, whatever ``prior_weight``.
+        start_prior: the power of the training class priors in a track's first frame
+            (0: every state equally likely, the default since session 19; 1: the class
+            frequencies of all training frames, as before). A track starts where the
+            camera first sees the expert, often at the view's edge or after a gap, and the
+            frequencies over all frames pulled those first frames to the common classes (the
+            rare hallway rows decoded as their neighbours). Patrol development set, stored
+            posteriors re-decoded: balanced Y 92.3 -> 93.3, balanced action 81.3 -> 84.2,
+            accuracies within 0.05 (``docs/results.md``).
         floor: smallest probability any head's posterior is taken to be (no log 0).
         max_gap: longest run of missing frames bridged by the chain.
         max_dwell: the most frames between heading changes the decoder enforces (see
@@ -73,6 +83,13 @@ class DecoderConfig:
         place_flips: in offline decoding (Viterbi and posterior), move the heading change
             of every decoded one-class turn to the frame the training labels put it at for
             a turn of that length (:func:`place_turn_flips`).
+        turn_direction: in offline decoding, before the flips are placed, give every run of
+            decoded turn frames whose headings before and after are seen and one step apart
+            the direction of that step (:func:`turn_direction_runs`): the posterior mode
+            takes each head's marginal on its own, and a run's frames could be read as a
+            left turn while its heading turned right. Patrol development set, stored
+            posteriors re-decoded: posterior action 95.57 -> 95.70, turn right recall
+            78.1 -> 80.8; Viterbi 95.41 -> 95.59 (``docs/results.md``, session 19).
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
             off to the pooled table with ``backoff``: a turn whose heading has just changed
@@ -82,17 +99,23 @@ class DecoderConfig:
     smoothing: float = 0.5
     backoff: float = 2.0
     prior_weight: float = 0.5
+    unprior_heads: tuple[str, ...] = ()
+    start_prior: float = 0.0
     floor: float = 1e-4
     max_gap: int = 6
     max_dwell: int = 4
     place_flips: bool = True
+    turn_direction: bool = True
     dwell_actions: bool = True
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "unprior_heads", tuple(self.unprior_heads))
         if self.smoothing <= 0 or self.backoff <= 0:
             raise ValueError("smoothing and backoff must be positive")
         if not 0 <= self.prior_weight <= 1 or not 0 < self.floor < 0.1:
             raise ValueError("prior_weight in [0, 1] and floor in (0, 0.1) needed")
+        if not 0 <= self.start_prior <= 1:
+            raise ValueError(f"start_prior must be in [0, 1], got {self.start_prior}")
         if self.max_gap < 1 or self.max_dwell < 1:
             raise ValueError(
                 f"max_gap and max_dwell must be >= 1, got {self.max_gap}, {self.max_dwell}"
@@ -257,7 +280,10 @@ class TransitionModel:
                 log_heading=np.asarray(d["log_heading"]),
                 log_move=np.asarray(d["log_move"]),
                 log_prior={h: np.asarray(v) for h, v in d["log_prior"].items()},
-                config=DecoderConfig(**d.get("config", {})),
+                # written before start_prior and turn_direction existed: as they decoded
+                config=DecoderConfig(
+                    **{"start_prior": 1.0, "turn_direction": False, **d.get("config", {})}
+                ),
                 transitions_counted=int(d.get("transitions_counted", 0)),
                 min_dwell=int(d.get("min_dwell", 1)),
                 # written before flips were counted: the middle of every turn
@@ -314,29 +340,31 @@ class HMMDecoder:
         out = np.zeros((t_len, *shape))
         for h, axis in self.axes.items():
             p = np.asarray(probs[h], np.float64)
+            w = 0.0 if h in cfg.unprior_heads else cfg.prior_weight
             if h == "action" and "moving" in probs and self.task.stop_action is None:
                 # still since t-1: the label is the last motion's, which this frame's crops
                 # cannot show, so its evidence is none (a flat scaled likelihood), weighted
                 # by the probability that the frame is still
                 m = np.asarray(probs["moving"], np.float64)[:, 1:2]
-                flat = np.exp(cfg.prior_weight * self.model.log_prior[h])
+                flat = np.exp(w * self.model.log_prior[h])
                 p = m * p + (1 - m) * flat / flat.sum()
             lp = np.log(np.clip(p, cfg.floor, 1.0))
-            lp = lp - cfg.prior_weight * self.model.log_prior[h]
+            lp = lp - w * self.model.log_prior[h]
             view = [t_len] + [1] * len(shape)
             view[axis + 1] = lp.shape[1]
             out += lp.reshape(view)
         return out
 
     def _prior(self) -> np.ndarray:
-        """Start: the training class priors, the dwell saturated (a change may come at once)."""
+        """Start: the training class priors to the power ``start_prior`` (0: flat), the dwell
+        saturated (a change may come at once)."""
         out = np.full(self.shape, NEG)
         sat = np.zeros((*self.task.grid_shape, self.nt, self.na))
         for h, axis in self.axes.items():
             ax = axis if axis < self.nd else axis - 1
             view = [1] * sat.ndim
             view[ax] = len(self.model.log_prior[h])
-            sat = sat + self.model.log_prior[h].reshape(view)
+            sat = sat + self.model.config.start_prior * self.model.log_prior[h].reshape(view)
         out[(slice(None),) * self.nd + (self.dwell - 1,)] = sat
         return out
 
@@ -495,10 +523,18 @@ class HMMDecoder:
         return self._place_flips({h: v.argmax(1) for h, v in marg.items()}, frames)
 
     def _place_flips(self, out: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
-        """``out`` with :func:`place_turn_flips` applied per segment (if configured)."""
-        if self.model.config.place_flips and self.turns:
+        """``out`` with :func:`turn_direction_runs` and :func:`place_turn_flips` applied per
+        segment (as configured)."""
+        cfg = self.model.config
+        if (cfg.place_flips or cfg.turn_direction) and self.turns:
             frames = np.asarray(frames)
             for seg in self.segments(frames):
+                if cfg.turn_direction:
+                    out["action"][seg] = turn_direction_runs(
+                        self.model, out["action"][seg], out["theta"][seg], frames[seg], self.turns
+                    )
+                if not cfg.place_flips:
+                    continue
                 out["theta"][seg] = place_turn_flips(
                     self.model, out["action"][seg], out["theta"][seg], frames[seg], self.turns
                 )
@@ -672,6 +708,48 @@ def turn_runs(
             out.append((i, j, at))
         i = j
     return out
+
+
+def turn_steps(model: TransitionModel, turns: tuple[int, ...]) -> dict[int, int]:
+    """Heading step (classes, mod the orientation count) -> the turn action that makes it,
+    read off the counted heading table (its most probable non-zero step per turn)."""
+    nt = model.log_heading.shape[0]
+    p = np.exp(model.log_heading)  # (theta, action, theta')
+    out = {}
+    for a in turns:
+        odds = [sum(p[t, a, (t + k) % nt] for t in range(nt)) for k in range(1, nt)]
+        out[int(np.argmax(odds)) + 1] = a
+    return out
+
+
+def turn_direction_runs(
+    model: TransitionModel,
+    action: np.ndarray,
+    theta: np.ndarray,
+    frames: np.ndarray,
+    turns: tuple[int, ...],
+) -> np.ndarray:
+    """Decoded actions of one track with every run of turn frames (left, right or both)
+    whose headings before and after are seen and one step apart set to the turn that makes
+    that step. Runs at a track's end or gap, and runs without a change of one step (none, or
+    a reversal), are left alone."""
+    action, theta, frames = np.array(action, copy=True), np.asarray(theta), np.asarray(frames)
+    by_step = turn_steps(model, turns)
+    nt = model.log_heading.shape[0]
+    i, n = 0, len(action)
+    while i < n:
+        if action[i] not in turns:
+            i += 1
+            continue
+        j = i
+        while j < n and action[j] in turns:
+            j += 1
+        if i > 0 and j < n and np.all(np.diff(frames[i - 1 : j + 1]) == 1):
+            step = (int(theta[j]) - int(theta[i - 1])) % nt
+            if step in by_step:
+                action[i:j] = by_step[step]
+        i = j
+    return action
 
 
 def place_turn_flips(

@@ -130,9 +130,10 @@ class SANet(nn.Module):
         outputs: dict[str, Tensor],
         targets: dict[str, Tensor],
         class_weights: dict[str, Tensor] | None = None,
+        logit_offsets: dict[str, Tensor] | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """The paper's loss: the sum of per-head cross-entropies (:func:`multitask_loss`)."""
-        return multitask_loss(outputs, targets, class_weights)
+        return multitask_loss(outputs, targets, class_weights, logit_offsets=logit_offsets)
 
     def num_params(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -348,11 +348,12 @@ class SANetPlus(SANet):
         outputs: dict[str, Tensor],
         targets: dict[str, Tensor],
         class_weights: dict[str, Tensor] | None = None,
+        logit_offsets: dict[str, Tensor] | None = None,
     ) -> tuple[Tensor, dict[str, float]]:
         """The paper's summed cross-entropies plus the position regression (smooth L1) and
         the yaw regression (squared error of the heading vector)."""
         logits = {k: v for k, v in outputs.items() if k in self.heads}
-        total, parts = multitask_loss(logits, targets, class_weights)
+        total, parts = multitask_loss(logits, targets, class_weights, logit_offsets=logit_offsets)
         if "position" in outputs and "position" in targets:
             target = self.world.grid(targets["position"].float())[:, : self.task.ndim]
             reg = F.smooth_l1_loss(outputs["position"].float(), target)

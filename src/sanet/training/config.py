@@ -23,6 +23,7 @@ SIZES: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
 # scores the same at the same epochs (docs/results.md, session 12). Explicit frame sizes
 # keep PlusConfig's default, 1.
 PLUS_COORD_FRAME = (30, 40)
+CLASS_WEIGHTS = ("none", "inverse")  # TrainConfig.class_weights
 
 
 def preset_frame_pool(frame_size: tuple[int, int]) -> int:
@@ -78,6 +79,11 @@ class TrainConfig:
         class_weights: ``"none"`` (the paper's plain sum of cross-entropies) or
             ``"inverse"`` (each head's classes weighted by inverse training frequency,
             as in the lab's public port).
+        logit_adjust: heads trained with the logit-adjusted loss (Menon et al., ICLR 2021):
+            inside the loss only, each of their logits is offset by the log of its class's
+            training prior, so the network learns the balanced posterior (the class
+            likelihood up to a constant) and no prior pulls a rare class down; the sequence
+            decoder then divides no prior out of those heads (the transitions carry it).
         patience: epochs without validation improvement before stopping (0 = never stop early).
         val_fraction: share of the training episodes held out for validation: early
             stopping (``patience``) and the best checkpoint by validation accuracy. 0 (the
@@ -110,6 +116,7 @@ class TrainConfig:
     weight_decay: float = 1e-4
     budget_min: float | None = None
     class_weights: str = "none"
+    logit_adjust: tuple[str, ...] = ()
     patience: int = 6
     val_fraction: float = 0.0
     augment: bool = True
@@ -133,9 +140,16 @@ class TrainConfig:
             raise ValueError(f"lr must be positive, got {self.lr}")
         if self.budget_min is not None and self.budget_min <= 0:
             raise ValueError(f"budget_min must be positive minutes, got {self.budget_min}")
-        if self.class_weights not in ("none", "inverse"):
+        if self.class_weights not in CLASS_WEIGHTS:
             raise ValueError(
-                f"class_weights must be 'none' or 'inverse', got {self.class_weights!r}"
+                f"class_weights must be one of {CLASS_WEIGHTS}, got {self.class_weights!r}"
+            )
+        self.logit_adjust = tuple(self.logit_adjust)
+        if not all(isinstance(h, str) and h for h in self.logit_adjust):
+            raise ValueError(f"logit_adjust must name heads, got {self.logit_adjust!r}")
+        if self.logit_adjust and self.class_weights != "none":
+            raise ValueError(
+                "logit_adjust and class_weights 'inverse' both undo the prior: pick one"
             )
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")

@@ -55,13 +55,16 @@ class FitResult:
 
 
 def fit_decoder(
-    cache: SampleCache, indices: np.ndarray, class_weights: str = "none"
+    cache: SampleCache,
+    indices: np.ndarray,
+    class_weights: str = "none",
+    logit_adjust: tuple[str, ...] = (),
 ) -> TransitionModel:
     """The sequence decoder's transition model, counted on the labels of ``indices``.
 
     A network trained with inverse-frequency class weights already gives posteriors as if
     the classes were equally likely (scaled likelihoods), so the decoder divides out no
-    prior then; a plain one has the training prior in its posteriors, half of which the
+    prior then, nor from the heads trained with the logit-adjusted loss; a plain one has the training prior in its posteriors, half of which the
     decoder divides out (see :class:`~sanet.decoding.DecoderConfig`).
     """
     heads = [*(a.upper() for a in cache.task.axes), "theta", "action"]
@@ -74,7 +77,10 @@ def fit_decoder(
         raise ValueError(
             f"training episodes recorded at different rates {rates}: one model, one rate"
         )
-    config = DecoderConfig(prior_weight=0.0 if class_weights == "inverse" else 0.5)
+    config = DecoderConfig(
+        prior_weight=0.0 if class_weights == "inverse" else 0.5,
+        unprior_heads=tuple(h for h in logit_adjust if h in heads),
+    )
     return TransitionModel.fit(cache.task, seqs, rates[0] if rates else 0.0, config)
 
 
@@ -146,6 +152,23 @@ def inverse_frequency_weights(
     return out
 
 
+def log_prior_offsets(
+    cache: SampleCache, indices: np.ndarray, heads: tuple[str, ...], tau: float = 1.0
+) -> dict[str, torch.Tensor]:
+    """Per-head ``tau * log prior`` of the training samples' classes, for the
+    logit-adjusted loss (:func:`sanet.model.loss.multitask_loss`). Each class gets half a
+    pseudo-count, so a class absent from training is offset by about ``log(1 / 2N)``
+    instead of minus infinity: the loss then leaves its logit alone instead of driving it
+    down, and at prediction the calibrated evidence (the cell likelihood) can still name it."""
+    sizes = cache.task.head_sizes()
+    out = {}
+    for h in heads:
+        counts = np.bincount(cache.targets(h)[indices], minlength=sizes[h]).astype(np.float64)
+        prior = (counts + 0.5) / (counts.sum() + 0.5 * sizes[h])
+        out[h] = torch.tensor(tau * np.log(prior), dtype=torch.float32)
+    return out
+
+
 class _EpochSetter(Callback):
     """Tells the training data set the epoch, so augmentation is fresh yet reproducible."""
 
@@ -210,7 +233,13 @@ def fit(
         if cfg.class_weights == "inverse"
         else None
     )
-    module = SANetModule(task, run, weights, steps_per_epoch=len(train_dl))
+    unknown = set(cfg.logit_adjust) - set(probe.heads)
+    if unknown:
+        raise ValueError(
+            f"logit_adjust names unknown heads {sorted(unknown)}; heads: {probe.heads}"
+        )
+    offsets = log_prior_offsets(cache, train_idx, cfg.logit_adjust) if cfg.logit_adjust else None
+    module = SANetModule(task, run, weights, len(train_dl), offsets)
 
     ckpt_dir = out / "checkpoints"
     callbacks = [_EpochSetter(train_ds), *(callbacks or [])]
@@ -293,7 +322,7 @@ def fit(
         **(extra or {}),
     }
     model_dir = save_checkpoint(out / "model", model, extra=info)
-    decoder = fit_decoder(cache, train_idx, cfg.class_weights)
+    decoder = fit_decoder(cache, train_idx, cfg.class_weights, cfg.logit_adjust)
     atomic_write_json(model_dir / DECODER_NAME, decoder.to_dict())
     return FitResult(
         model, model_dir, trainer.current_epoch, info["best_val_acc_mean"], history, info, decoder

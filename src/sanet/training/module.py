@@ -37,6 +37,7 @@ class SANetModule(L.LightningModule):
         run: RunConfig,
         class_weights: dict[str, Tensor] | None = None,
         steps_per_epoch: int = 1,
+        logit_offsets: dict[str, Tensor] | None = None,
     ):
         super().__init__()
         self.task, self.run = task, run
@@ -44,7 +45,7 @@ class SANetModule(L.LightningModule):
         self.channels_last = run.train.channels_last
         if self.channels_last:
             self.model.to(memory_format=torch.channels_last)
-        self.class_weights = class_weights
+        self.class_weights, self.logit_offsets = class_weights, logit_offsets
         self.steps_per_epoch = steps_per_epoch
         self.schedule = OneCycle(steps_per_epoch, run.train.epochs * steps_per_epoch)
         self.scored = [h for h in (*task.state_heads, "action") if h in self.model.heads]
@@ -56,7 +57,9 @@ class SANetModule(L.LightningModule):
     def compute_loss(self, batch: dict) -> tuple[Tensor, dict[str, float], dict[str, Tensor]]:
         inputs = to_channels_last(batch["inputs"]) if self.channels_last else batch["inputs"]
         logits = self.model(**inputs)
-        loss, parts = self.model.loss(logits, batch["targets"], self.class_weights)
+        loss, parts = self.model.loss(
+            logits, batch["targets"], self.class_weights, self.logit_offsets
+        )
         return loss, parts, logits
 
     def training_step(self, batch: dict, batch_idx: int) -> Tensor:
