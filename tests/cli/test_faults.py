@@ -390,6 +390,7 @@ def test_cv_refuses_a_train_run_and_resume_runs_only_missing_folds(
         (["cv", "DS", "--out", "NEW", "--folds", "1"], ["--folds", "integer >= 2"]),
         (["train", "DS", "--out", "NEW", "--val-fraction", "1.5"], ["--val-fraction", "[0, 1)"]),
         (["train", "DS", "--out", "NEW", "--lr", "abc"], ["--lr", "expected a number", "'abc'"]),
+        (["train", "DS", "--out", "NEW", "--logit-adjust", "X,X"], ["--logit-adjust", "twice"]),
         (["generate", "patrol", "--out", "NEW", "--workers", "0"], ["--workers", "integer >= 1"]),
         (["train", "DS", "--out", "FILE"], ["--out", "FILE", "not a directory"]),
         (["generate", "patrol", "--out", "FILE"], ["--out", "not a directory"]),

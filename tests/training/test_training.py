@@ -166,6 +166,24 @@ def test_log_prior_offsets_and_the_decoder_they_imply(synthetic_dataset):
     assert decoder.config.prior_weight == 0.5
 
 
+def test_logit_adjust_trains_and_refuses_an_unknown_head(synthetic_dataset, tmp_path):
+    run = tiny_run(epochs=1, logit_adjust=("theta", "action"))
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    res = fit(cache, idx, None, run, tmp_path / "ok", progress=False)
+    assert res.decoder.config.unprior_heads == ("theta", "action")
+    assert np.isfinite(res.history[-1]["train/loss"])
+    with pytest.raises(ValueError, match=r"logit_adjust names unknown heads \['Q'\]"):
+        fit(
+            cache,
+            idx,
+            None,
+            tiny_run(epochs=1, logit_adjust=("Q",)),
+            tmp_path / "q",
+            progress=False,
+        )
+
+
 def test_logit_adjust_config_errors():
     with pytest.raises(ValueError, match="pick one"):
         TrainConfig(logit_adjust=("theta",), class_weights="inverse")

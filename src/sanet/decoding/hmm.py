@@ -89,7 +89,8 @@ class DecoderConfig:
             takes each head's marginal on its own, and a run's frames could be read as a
             left turn while its heading turned right. Patrol development set, stored
             posteriors re-decoded: posterior action 95.57 -> 95.70, turn right recall
-            78.1 -> 80.8; Viterbi 95.41 -> 95.59 (``docs/results.md``, session 19).
+            71.8 -> 75.6; on the reproduction's patrol set 93.62 -> 95.23, turn right 53 -> 85
+            (``docs/results.md``, session 19).
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
             off to the pooled table with ``backoff``: a turn whose heading has just changed
