@@ -45,6 +45,7 @@ transitions without evidence; a gap longer than ``max_gap`` starts a new segment
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -694,21 +695,29 @@ def turn_runs(
     the heading changes exactly once in the run (and not at the frame after it)."""
     action, theta, frames = (np.asarray(v) for v in (action, theta, frames))
     out = []
+    for i, j in _seen_runs(action, frames, turns, mixed=False):
+        changes = np.flatnonzero(theta[i:j] != theta[i - 1 : j - 1])
+        once = len(changes) == 1 and theta[j] == theta[j - 1]
+        out.append((i, j, int(changes[0]) if once else None))
+    return out
+
+
+def _seen_runs(
+    action: np.ndarray, frames: np.ndarray, turns: tuple[int, ...], mixed: bool
+) -> Iterator[tuple[int, int]]:
+    """``(start, stop)`` of every run of turn frames (of one turn action, or of any turns
+    if ``mixed``) whose frames ``start - 1 .. stop`` are consecutive."""
     i, n = 0, len(action)
     while i < n:
         if action[i] not in turns:
             i += 1
             continue
         j = i
-        while j < n and action[j] == action[i]:
+        while j < n and (action[j] in turns if mixed else action[j] == action[i]):
             j += 1
         if i > 0 and j < n and np.all(np.diff(frames[i - 1 : j + 1]) == 1):
-            changes = np.flatnonzero(theta[i:j] != theta[i - 1 : j - 1])
-            once = len(changes) == 1 and theta[j] == theta[j - 1]
-            at = int(changes[0]) if once else None
-            out.append((i, j, at))
+            yield i, j
         i = j
-    return out
 
 
 def turn_steps(model: TransitionModel, turns: tuple[int, ...]) -> dict[int, int]:
@@ -737,19 +746,10 @@ def turn_direction_runs(
     action, theta, frames = np.array(action, copy=True), np.asarray(theta), np.asarray(frames)
     by_step = turn_steps(model, turns)
     nt = model.log_heading.shape[0]
-    i, n = 0, len(action)
-    while i < n:
-        if action[i] not in turns:
-            i += 1
-            continue
-        j = i
-        while j < n and action[j] in turns:
-            j += 1
-        if i > 0 and j < n and np.all(np.diff(frames[i - 1 : j + 1]) == 1):
-            step = (int(theta[j]) - int(theta[i - 1])) % nt
-            if step in by_step:
-                action[i:j] = by_step[step]
-        i = j
+    for i, j in _seen_runs(action, frames, turns, mixed=True):
+        step = (int(theta[j]) - int(theta[i - 1])) % nt
+        if step in by_step:
+            action[i:j] = by_step[step]
     return action
 
 

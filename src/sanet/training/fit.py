@@ -64,8 +64,9 @@ def fit_decoder(
 
     A network trained with inverse-frequency class weights already gives posteriors as if
     the classes were equally likely (scaled likelihoods), so the decoder divides out no
-    prior then, nor from the heads trained with the logit-adjusted loss; a plain one has the training prior in its posteriors, half of which the
-    decoder divides out (see :class:`~sanet.decoding.DecoderConfig`).
+    prior then, nor from the heads trained with the logit-adjusted loss; a plain one has the
+    training prior in its posteriors, half of which the decoder divides out (see
+    :class:`~sanet.decoding.DecoderConfig`).
     """
     heads = [*(a.upper() for a in cache.task.axes), "theta", "action"]
     meta = cache.meta[indices]
@@ -137,14 +138,23 @@ def kept_heap(enabled: bool = True):
         mallopt(_M_MMAP_MAX, _DEFAULT_MMAP_MAX)
 
 
+def class_counts(
+    cache: SampleCache, indices: np.ndarray, heads: tuple[str, ...]
+) -> dict[str, np.ndarray]:
+    """Per head, how many of the samples ``indices`` have each class (float, every class)."""
+    sizes = cache.task.head_sizes()
+    return {
+        h: np.bincount(cache.targets(h)[indices], minlength=sizes[h]).astype(np.float64)
+        for h in heads
+    }
+
+
 def inverse_frequency_weights(
     cache: SampleCache, indices: np.ndarray, heads: tuple[str, ...]
 ) -> dict[str, torch.Tensor]:
     """Per-head class weights ``N / (K * count)`` on the training samples (absent classes: 0)."""
-    sizes = cache.task.head_sizes()
     out = {}
-    for h in heads:
-        counts = np.bincount(cache.targets(h)[indices], minlength=sizes[h]).astype(np.float64)
+    for h, counts in class_counts(cache, indices, heads).items():
         w = np.where(
             counts > 0, counts.sum() / (np.count_nonzero(counts) * np.maximum(counts, 1)), 0.0
         )
@@ -160,11 +170,9 @@ def log_prior_offsets(
     pseudo-count, so a class absent from training is offset by about ``log(1 / 2N)``
     instead of minus infinity: the loss then leaves its logit alone instead of driving it
     down, and at prediction the calibrated evidence (the cell likelihood) can still name it."""
-    sizes = cache.task.head_sizes()
     out = {}
-    for h in heads:
-        counts = np.bincount(cache.targets(h)[indices], minlength=sizes[h]).astype(np.float64)
-        prior = (counts + 0.5) / (counts.sum() + 0.5 * sizes[h])
+    for h, counts in class_counts(cache, indices, heads).items():
+        prior = (counts + 0.5) / (counts.sum() + 0.5 * len(counts))
         out[h] = torch.tensor(tau * np.log(prior), dtype=torch.float32)
     return out
 
