@@ -147,3 +147,20 @@ def test_calibrated_cache_keys_follow_the_geometry_the_samples_are_cut_with():
     assert cache_key(other, "gt", "f", PATROL) != cache_key(cal, "gt", "f", PATROL)
     # uncalibrated samples have no geometry: the task does not change their key
     assert cache_key(CFG, "gt", "f", PATROL) == cache_key(CFG, "gt", "f", MANIPULATION)
+
+
+def test_sanet_plus_samples_mask_by_depth_and_the_papers_keep_their_masking_and_keys():
+    import dataclasses
+
+    from sanet.data.dataset import cache_key
+    from sanet.training.config import RunConfig
+
+    plus, paper = RunConfig.make(arch="sanet+"), RunConfig.make(arch="paper")
+    assert plus.sample.mask_by_depth and not paper.sample.mask_by_depth
+    by_depth = dataclasses.replace(CFG, mask_by_depth=True)
+    assert cache_key(by_depth, "gt", "f") != cache_key(CFG, "gt", "f")
+    # a sample config written before the switch reads back with the paper's masking
+    old = CFG.to_dict()
+    del old["mask_by_depth"]
+    assert SampleConfig.from_dict(old) == CFG
+    assert RunConfig.from_dict(plus.to_dict()).sample.mask_by_depth

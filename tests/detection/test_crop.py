@@ -70,6 +70,29 @@ def test_mask_others_takes_background_pixels():
     assert r[0, 0, 0] == 200 and rgb[6, 6, 0] == 200  # untouched elsewhere, input not modified
 
 
+def test_mask_others_by_depth_keeps_the_experts_own_pixels_in_an_overlapping_box():
+    """A far expert (depth 5 m, box x 4-14) half hidden behind a near one (2 m, box x 8-20):
+    the paper's masking erases the far expert's pixels inside the near box; with its own
+    box given, those pixels (at its depth) stay and the near expert's are painted. For the
+    near expert, the far box's pixels at 2 m are its own and stay."""
+    bg = (np.full((20, 24, 3), 7, np.uint8), np.full((20, 24), 8000, np.uint16))
+    rgb, depth = bg[0].copy(), bg[1].copy()
+    rgb[4:16, 4:14], depth[4:16, 4:14] = 100, 5000  # far expert
+    rgb[6:18, 10:20], depth[6:18, 10:20] = 200, 2000  # near expert, in front
+    far, near = (4, 4, 14, 16), (8, 6, 20, 18)  # its box is wider than its pixels
+    r, d = mask_others(rgb, depth, [near], bg)
+    assert np.all(d[6:16, 8:14] != 5000)  # the paper's masking: the far expert's pixels gone
+    r, d = mask_others(rgb, depth, [near], bg, own_box=far)
+    assert np.all(d[6:16, 8:10] == 5000) and np.all(r[6:16, 8:10] == 100)  # own pixels kept
+    assert np.all(d[6:18, 10:20] == 8000) and np.all(r[6:18, 10:20] == 7)  # the other's gone
+    r, d = mask_others(rgb, depth, [far], bg, own_box=near)
+    assert np.all(d[6:16, 10:14] == 2000)  # the near expert's own pixels in the far box
+    assert np.all(d[4:16, 4:10] == 8000)  # the far expert's painted
+    inside = (9, 7, 13, 11)  # a box inside the other's: nothing of it outside, painted whole
+    r, d = mask_others(rgb, depth, [inside], bg, own_box=(8, 6, 20, 18))
+    assert np.all(d[7:11, 9:13] == 8000)
+
+
 def test_median_background_ignores_passing_object_and_dropouts():
     frames = []
     for i in range(5):

@@ -102,8 +102,11 @@ def cache_key(
     the cache layout version; for calibrated samples of ``task`` also the geometry settings
     they are cut with (the task's defaults where ``cfg.geometry`` is None, so a change of a
     default builds a new cache instead of reusing one cut with the old)."""
+    sample = cfg.to_dict()
+    if not sample["mask_by_depth"]:  # the paper's masking: the keys of caches cut before
+        del sample["mask_by_depth"]  # the switch existed
     key = {
-        "sample": cfg.to_dict(),
+        "sample": sample,
         "boxes": source_name,
         "data": fingerprint,
         "version": CACHE_VERSION,

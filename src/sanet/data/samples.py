@@ -61,6 +61,12 @@ class SampleConfig:
         use_detection: if False, the "crops" are the whole (masked) frames resized to the crop
             size (the paper's "without object detection" ablation).
         mask_others: paint other experts with the background (paper Section 3.5).
+        mask_by_depth: in the other experts' boxes, keep the foreground pixels nearer in
+            depth to this expert than to the other (see :func:`~sanet.detection.crop.
+            mask_others`): the paper's masking paints the whole box, and where two
+            experts' boxes overlap it erases the expert's own pixels. Off (the paper's
+            masking) unless the run config sets it; sample configs written before it
+            existed read back without it.
         boxes: which boxes cut the crops: ``"gt"`` (the labels' boxes), ``"mog2"``
             (background subtraction) or the folder of a trained detector (see
             :func:`sanet.detection.source.box_source`); train on what inference will see.
@@ -75,6 +81,7 @@ class SampleConfig:
     min_visible: float = 0.25
     use_detection: bool = True
     mask_others: bool = True
+    mask_by_depth: bool = False
     boxes: str = "gt"
     calibrated: bool = False
     geometry: GeometryConfig | None = None
@@ -142,8 +149,9 @@ def build_sample(
     if cfg.mask_others and any(len(o) for o in others):
         if background is None:
             raise ValueError("masking other experts needs a background image")
+        own = box if cfg.mask_by_depth else None
         frames = [
-            mask_others(rgb, depth, o, background)
+            mask_others(rgb, depth, o, background, own)
             for (rgb, depth), o in zip(frames, others, strict=True)
         ]
     h, w = cfg.frame_size

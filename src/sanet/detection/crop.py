@@ -7,8 +7,10 @@
   and invalid (0) values are never blended: a valid-weighted area average, and pixels
   whose source region was mostly invalid stay invalid.
 * Masking: to make one input per expert, the boxes of all other experts are replaced
-  by the stored background image (RGB and depth). Where no view of the empty scene
-  exists (a live stream, an imported recording), :func:`median_background` makes one.
+  by the stored background image (RGB and depth); ``sanet+`` keeps the pixels of the
+  other boxes that are at the expert's own depth (see :func:`mask_others`). Where no view
+  of the empty scene exists (a live stream, an imported recording),
+  :func:`median_background` makes one.
 """
 
 from __future__ import annotations
@@ -106,22 +108,65 @@ def mask_others(
     depth: np.ndarray,
     other_boxes: list[Box] | np.ndarray,
     background: tuple[np.ndarray, np.ndarray],
+    own_box: Box | None = None,
+    threshold_mm: float = 100.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Paint the boxes of the other experts with the background (RGB and depth); returns copies."""
+    """Paint the boxes of the other experts with the background (RGB and depth); returns copies.
+
+    With ``own_box`` (the expert the input is for), a pixel of another expert's box is
+    kept where it is foreground (its depth differs from the background's by more than
+    ``threshold_mm``) and nearer in depth to this expert than to the other: where two
+    boxes overlap, the paper's masking erases this expert's own pixels with the other's
+    box (a robot half hidden behind another keeps only the rows above it). Each expert's
+    depth is the median foreground depth of the part of its box outside the other's; a
+    box with no such part is painted whole, as in the paper.
+    """
     bg_rgb, bg_depth = background
     if bg_rgb.shape != rgb.shape or bg_depth.shape != depth.shape:
         raise ValueError(
             f"background {bg_rgb.shape}/{bg_depth.shape} does not match frame {rgb.shape}/{depth.shape}"
         )
-    rgb, depth = rgb.copy(), depth.copy()
     h, w = depth.shape
+    fg = None
+    if own_box is not None:
+        d, b = depth.astype(np.float32), bg_depth.astype(np.float32)
+        fg = (d > 0) & ((b == 0) | (np.abs(d - b) > threshold_mm))
+        own = _clamped(own_box, w, h)
+    out_rgb, out_depth = rgb.copy(), depth.copy()
     for box in other_boxes:
-        x1, y1, x2, y2 = (int(v) for v in box)
-        x1, y1, x2, y2 = max(x1, 0), max(y1, 0), min(x2, w), min(y2, h)
-        if x2 > x1 and y2 > y1:
-            rgb[y1:y2, x1:x2] = bg_rgb[y1:y2, x1:x2]
-            depth[y1:y2, x1:x2] = bg_depth[y1:y2, x1:x2]
-    return rgb, depth
+        x1, y1, x2, y2 = _clamped(box, w, h)
+        if x2 <= x1 or y2 <= y1:
+            continue
+        paint = np.ones((y2 - y1, x2 - x1), bool)
+        if fg is not None:
+            z_own = _median_fg_depth(depth, fg, own, exclude=(x1, y1, x2, y2))
+            z_other = _median_fg_depth(depth, fg, (x1, y1, x2, y2), exclude=own)
+            if z_own is not None and z_other is not None:
+                z = depth[y1:y2, x1:x2].astype(np.float32)
+                paint = ~(fg[y1:y2, x1:x2] & (np.abs(z - z_own) < np.abs(z - z_other)))
+        out_rgb[y1:y2, x1:x2][paint] = bg_rgb[y1:y2, x1:x2][paint]
+        out_depth[y1:y2, x1:x2][paint] = bg_depth[y1:y2, x1:x2][paint]
+    return out_rgb, out_depth
+
+
+def _clamped(box: Box, w: int, h: int) -> Box:
+    x1, y1, x2, y2 = (int(v) for v in box)
+    return max(x1, 0), max(y1, 0), min(x2, w), min(y2, h)
+
+
+def _median_fg_depth(depth: np.ndarray, fg: np.ndarray, box: Box, exclude: Box) -> float | None:
+    """Median depth of the foreground pixels of ``box`` outside ``exclude`` (None: none)."""
+    x1, y1, x2, y2 = box
+    if x2 <= x1 or y2 <= y1:
+        return None
+    sel = fg[y1:y2, x1:x2].copy()
+    ex1, ey1, ex2, ey2 = exclude
+    ix1, iy1, ix2, iy2 = max(x1, ex1), max(y1, ey1), min(x2, ex2), min(y2, ey2)
+    if ix2 > ix1 and iy2 > iy1:
+        sel[iy1 - y1 : iy2 - y1, ix1 - x1 : ix2 - x1] = False
+    if not sel.any():
+        return None
+    return float(np.median(depth[y1:y2, x1:x2][sel]))
 
 
 def median_background(frames: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:

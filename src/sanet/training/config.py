@@ -263,6 +263,7 @@ class RunConfig:
             use_detection=flags["use_detection"],
             boxes=boxes,
             calibrated=plus_cfg is not None,
+            mask_by_depth=plus_cfg is not None,
         )
         return cls(model=model, sample=sample, train=TrainConfig(**train))
 
