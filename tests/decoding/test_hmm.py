@@ -339,7 +339,7 @@ def test_unprior_heads_keep_their_posteriors_and_round_trip():
     """A head trained with the logit-adjusted loss already has no prior in its posterior:
     the decoder divides none out of it, and the others' stay as prior_weight says."""
     probs = noisy_probs(patrol_track(n=12, seed=3), 0.2, 0)
-    plain = fitted()
+    plain = fitted(config=DecoderConfig(still_theta=1.0))  # theta's evidence untempered
     cfg = dataclasses.replace(plain.config, unprior_heads=("theta",))
     adjusted = dataclasses.replace(plain, config=cfg)
     diff = HMMDecoder(adjusted).emissions(probs) - HMMDecoder(plain).emissions(probs)
@@ -397,3 +397,36 @@ def test_a_turn_run_takes_the_direction_of_its_heading_change():
     assert list(turn_direction_runs(m, action, theta, gap, turns)[1:4]) == [left, right, left]
     same = np.zeros(8, int)  # no heading change: left alone
     assert list(turn_direction_runs(m, action, same, frames, turns)[1:4]) == [left, right, left]
+
+
+def test_a_stops_repeated_heading_evidence_counts_as_one_look():
+    """still_theta 0.25 (the default): the heading evidence of a frame the network reads as
+    a stop is tempered, so a stop whose every frame reads the heading a step off keeps the
+    heading the robot stopped with; at 1 (and in decoder files written before the switch)
+    each of those frames counts in full and the decoded heading changes during the stop.
+    The evidence of frames the network reads as moving is untouched."""
+    m = fitted()
+    track = patrol_track(seed=3)
+    n = len(track["frame"])
+    probs = noisy_probs(track, flip=0.0, seed=0)
+    north, west = PATROL.orientations.index("N"), PATROL.orientations.index("W")
+    stop = np.arange(26, 34)  # facing north, standing still since frame 20
+    assert set(track["action"][stop]) == {STOP} and set(track["theta"][stop]) == {north}
+    probs["theta"][stop] = 0.01
+    probs["theta"][stop, west], probs["theta"][stop, north] = 0.85, 0.12
+    probs["theta"] = probs["theta"] / probs["theta"].sum(1, keepdims=True)
+    frames, tracks = track["frame"], np.zeros(n)
+    every = dataclasses.replace(m, config=dataclasses.replace(m.config, still_theta=1.0))
+    full = decode_samples(every, probs, tracks, frames, "posterior")["theta"]
+    assert np.all(full[stop] == west)  # eight looks of 0.85 outweigh the chain's memory
+    assert m.config.still_theta == 0.25  # the default
+    kept = decode_samples(m, probs, tracks, frames, "posterior")["theta"]
+    assert np.all(kept[stop] == north) and np.all(kept[34:] == north)
+    assert np.array_equal(kept[:26], full[:26])
+    moving = {**probs, "action": np.eye(len(PATROL.actions))[np.full(n, FWD)]}
+    assert np.array_equal(HMMDecoder(m).emissions(moving), HMMDecoder(every).emissions(moving))
+    old = m.to_dict()
+    del old["config"]["still_theta"]
+    assert TransitionModel.from_dict(old).config.still_theta == 1.0
+    with pytest.raises(ValueError, match="still_theta"):
+        DecoderConfig(still_theta=1.5)

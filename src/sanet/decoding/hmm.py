@@ -92,6 +92,17 @@ class DecoderConfig:
             posteriors re-decoded: posterior action 95.57 -> 95.70, turn right recall
             71.8 -> 75.6; on the reproduction's patrol set 93.62 -> 95.23, turn right 53 -> 85
             (``docs/results.md``, session 19).
+        still_theta: the weight of the heading evidence of a frame whose action is ``stop``
+            (taken from the network's action posterior: ``1 - p_stop + p_stop *
+            still_theta``). A robot standing still shows the same heading cues in frame
+            after frame, and the chain counted them as independent looks: a stop of eight
+            frames whose every crop read the heading 90 degrees off turned the decoded
+            heading in the middle of the stop. Below 1, the heading the robot had when it
+            stopped carries through the stop unless the evidence is strong. Tasks with a
+            stop action only (1: every frame's evidence at full weight, as before session
+            20; decoder files written before it read back with 1). Patrol development set,
+            two trainings' stored posteriors re-decoded: theta +0.25 and +0.39 at 0.25,
+            the action within 0.1 (``docs/results.md``, session 20).
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
             off to the pooled table with ``backoff``: a turn whose heading has just changed
@@ -109,6 +120,7 @@ class DecoderConfig:
     place_flips: bool = True
     turn_direction: bool = True
     dwell_actions: bool = True
+    still_theta: float = 0.25
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "unprior_heads", tuple(self.unprior_heads))
@@ -118,6 +130,8 @@ class DecoderConfig:
             raise ValueError("prior_weight in [0, 1] and floor in (0, 0.1) needed")
         if not 0 <= self.start_prior <= 1:
             raise ValueError(f"start_prior must be in [0, 1], got {self.start_prior}")
+        if not 0 <= self.still_theta <= 1:
+            raise ValueError(f"still_theta must be in [0, 1], got {self.still_theta}")
         if self.max_gap < 1 or self.max_dwell < 1:
             raise ValueError(
                 f"max_gap and max_dwell must be >= 1, got {self.max_gap}, {self.max_dwell}"
@@ -282,9 +296,15 @@ class TransitionModel:
                 log_heading=np.asarray(d["log_heading"]),
                 log_move=np.asarray(d["log_move"]),
                 log_prior={h: np.asarray(v) for h, v in d["log_prior"].items()},
-                # written before start_prior and turn_direction existed: as they decoded
+                # written before start_prior, turn_direction and still_theta existed: as
+                # they decoded
                 config=DecoderConfig(
-                    **{"start_prior": 1.0, "turn_direction": False, **d.get("config", {})}
+                    **{
+                        "start_prior": 1.0,
+                        "turn_direction": False,
+                        "still_theta": 1.0,
+                        **d.get("config", {}),
+                    }
                 ),
                 transitions_counted=int(d.get("transitions_counted", 0)),
                 min_dwell=int(d.get("min_dwell", 1)),
@@ -328,6 +348,7 @@ class HMMDecoder:
         }
         self.off_diag = ~np.eye(self.nt, dtype=bool)  # (theta, theta')
         self.turns = turn_actions(task)
+        self.stop = task.actions.index(task.stop_action) if task.stop_action else None
 
     # -- pieces -------------------------------------------------------------------------
     def emissions(self, probs: dict[str, np.ndarray]) -> np.ndarray:
@@ -352,6 +373,11 @@ class HMMDecoder:
                 p = m * p + (1 - m) * flat / flat.sum()
             lp = np.log(np.clip(p, cfg.floor, 1.0))
             lp = lp - w * self.model.log_prior[h]
+            if h == "theta" and cfg.still_theta < 1 and self.task.stop_action is not None:
+                # a robot standing still shows the same heading cues frame after frame: the
+                # frames are one look, not independent evidence (see DecoderConfig)
+                q = np.asarray(probs["action"], np.float64)[:, [self.stop]]
+                lp = lp * ((1 - q) + q * cfg.still_theta)
             view = [t_len] + [1] * len(shape)
             view[axis + 1] = lp.shape[1]
             out += lp.reshape(view)
