@@ -1,6 +1,7 @@
 import numpy as np
 import torch
 
+from sanet.data import dataset
 from sanet.data.dataset import Augment, SampleCache, SANetDataset, build_cache
 from sanet.data.samples import SampleConfig
 from sanet.detection.crop import CropConfig
@@ -149,7 +150,9 @@ def test_calibrated_cache_keys_follow_the_geometry_the_samples_are_cut_with():
     assert cache_key(CFG, "gt", "f", PATROL) == cache_key(CFG, "gt", "f", MANIPULATION)
 
 
-def test_sanet_plus_samples_mask_by_depth_and_the_papers_keep_their_masking_and_keys():
+def test_sanet_plus_samples_mask_by_depth_and_the_papers_keep_their_masking_and_keys(
+    monkeypatch,
+):
     import dataclasses
 
     from sanet.data.dataset import cache_key
@@ -159,6 +162,10 @@ def test_sanet_plus_samples_mask_by_depth_and_the_papers_keep_their_masking_and_
     assert plus.sample.mask_by_depth and not paper.sample.mask_by_depth
     by_depth = dataclasses.replace(CFG, mask_by_depth=True)
     assert cache_key(by_depth, "gt", "f") != cache_key(CFG, "gt", "f")
+    # a change of the depth rule builds new caches, and leaves the paper's keys alone
+    keys = cache_key(by_depth, "gt", "f"), cache_key(CFG, "gt", "f")
+    monkeypatch.setattr(dataset, "DEPTH_MASK_VERSION", dataset.DEPTH_MASK_VERSION + 1)
+    assert cache_key(by_depth, "gt", "f") != keys[0] and cache_key(CFG, "gt", "f") == keys[1]
     # a sample config written before the switch reads back with the paper's masking
     old = CFG.to_dict()
     del old["mask_by_depth"]

@@ -88,6 +88,13 @@ def test_mask_others_by_depth_keeps_the_experts_own_pixels_in_an_overlapping_box
     r, d = mask_others(rgb, depth, [far], bg, own_box=near)
     assert np.all(d[6:16, 10:14] == 2000)  # the near expert's own pixels in the far box
     assert np.all(d[4:16, 4:10] == 8000)  # the far expert's painted
+    # foreground at the near expert's depth but outside its box cannot be its own: painted
+    depth[4:6, 4:6] = 2100
+    r, d = mask_others(rgb, depth, [far], bg, own_box=near)
+    assert np.all(d[4:6, 4:6] == 8000) and np.all(d[6:16, 10:14] == 2000)
+    # boxes that do not overlap: the other's painted whole, as in the paper
+    r, d = mask_others(rgb, depth, [(0, 0, 6, 6)], bg, own_box=near)
+    assert np.all(d[0:6, 0:6] == 8000)
     inside = (9, 7, 13, 11)  # a box inside the other's: nothing of it outside, painted whole
     r, d = mask_others(rgb, depth, [inside], bg, own_box=(8, 6, 20, 18))
     assert np.all(d[7:11, 9:13] == 8000)

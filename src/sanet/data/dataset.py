@@ -47,6 +47,7 @@ ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
 CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
 CACHE_VERSION = 4  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy
 # (a change of how calibrated samples are cut shows in their key's resolved geometry)
+DEPTH_MASK_VERSION = 2  # the rule of `mask_others(own_box=...)`; 2: kept only in the own box
 
 
 # Ground-truth boxes from the labels (-1 rows where the expert is not visible): the box
@@ -111,6 +112,8 @@ def cache_key(
         "data": fingerprint,
         "version": CACHE_VERSION,
     }
+    if sample.get("mask_by_depth"):
+        key["depth_mask"] = DEPTH_MASK_VERSION
     if task is not None and cfg.calibrated:
         key["geometry"] = cfg.geometry_for(task).to_dict()
     return hashlib.sha256(dumps_json(key).encode()).hexdigest()[:12]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import partial
 
 import cv2
 import numpy as np
@@ -113,13 +114,15 @@ def mask_others(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Paint the boxes of the other experts with the background (RGB and depth); returns copies.
 
-    With ``own_box`` (the expert the input is for), a pixel of another expert's box is
-    kept where it is foreground (its depth differs from the background's by more than
-    ``threshold_mm``) and nearer in depth to this expert than to the other: where two
-    boxes overlap, the paper's masking erases this expert's own pixels with the other's
-    box (a robot half hidden behind another keeps only the rows above it). Each expert's
-    depth is the median foreground depth of the part of its box outside the other's; a
-    box with no such part is painted whole, as in the paper.
+    With ``own_box`` (the expert the input is for), a pixel where another expert's box
+    overlaps this expert's own box is kept where it is foreground (its depth differs from
+    the background's by more than ``threshold_mm``) and nearer in depth to this expert than
+    to the other: where two boxes overlap, the paper's masking erases this expert's own
+    pixels with the other's box (a robot half hidden behind another keeps only the rows
+    above it). Outside the own box none of this expert's pixels can be, so the rest of the
+    other's box is painted as in the paper. Each expert's depth is the median foreground
+    depth of the part of its box outside the other's; a box with no such part is painted
+    whole, as in the paper.
     """
     bg_rgb, bg_depth = background
     if bg_rgb.shape != rgb.shape or bg_depth.shape != depth.shape:
@@ -127,23 +130,23 @@ def mask_others(
             f"background {bg_rgb.shape}/{bg_depth.shape} does not match frame {rgb.shape}/{depth.shape}"
         )
     h, w = depth.shape
-    fg = None
-    if own_box is not None:
-        d, b = depth.astype(np.float32), bg_depth.astype(np.float32)
-        fg = (d > 0) & ((b == 0) | (np.abs(d - b) > threshold_mm))
-        own = _clamped(own_box, w, h)
+    own = None if own_box is None else _clamped(own_box, w, h)
     out_rgb, out_depth = rgb.copy(), depth.copy()
     for box in other_boxes:
-        x1, y1, x2, y2 = _clamped(box, w, h)
+        x1, y1, x2, y2 = other = _clamped(box, w, h)
         if x2 <= x1 or y2 <= y1:
             continue
         paint = np.ones((y2 - y1, x2 - x1), bool)
-        if fg is not None:
-            z_own = _median_fg_depth(depth, fg, own, exclude=(x1, y1, x2, y2))
-            z_other = _median_fg_depth(depth, fg, (x1, y1, x2, y2), exclude=own)
+        overlap = None if own is None else _intersection(own, other)
+        if overlap is not None:
+            fg = partial(_foreground, depth, bg_depth, threshold_mm=threshold_mm)
+            z_own = _median_depth(depth, fg, own, exclude=other)
+            z_other = _median_depth(depth, fg, other, exclude=own)
             if z_own is not None and z_other is not None:
-                z = depth[y1:y2, x1:x2].astype(np.float32)
-                paint = ~(fg[y1:y2, x1:x2] & (np.abs(z - z_own) < np.abs(z - z_other)))
+                ox1, oy1, ox2, oy2 = overlap
+                z = depth[oy1:oy2, ox1:ox2].astype(np.float32)
+                keep = fg(overlap) & (np.abs(z - z_own) < np.abs(z - z_other))
+                paint[oy1 - y1 : oy2 - y1, ox1 - x1 : ox2 - x1] = ~keep
         out_rgb[y1:y2, x1:x2][paint] = bg_rgb[y1:y2, x1:x2][paint]
         out_depth[y1:y2, x1:x2][paint] = bg_depth[y1:y2, x1:x2][paint]
     return out_rgb, out_depth
@@ -154,16 +157,30 @@ def _clamped(box: Box, w: int, h: int) -> Box:
     return max(x1, 0), max(y1, 0), min(x2, w), min(y2, h)
 
 
-def _median_fg_depth(depth: np.ndarray, fg: np.ndarray, box: Box, exclude: Box) -> float | None:
-    """Median depth of the foreground pixels of ``box`` outside ``exclude`` (None: none)."""
+def _intersection(a: Box, b: Box) -> Box | None:
+    x1, y1, x2, y2 = max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])
+    return (x1, y1, x2, y2) if x2 > x1 and y2 > y1 else None
+
+
+def _foreground(
+    depth: np.ndarray, bg_depth: np.ndarray, box: Box, threshold_mm: float
+) -> np.ndarray:
+    """Foreground mask of ``box``: valid depth more than ``threshold_mm`` off the background's."""
+    x1, y1, x2, y2 = box
+    d = depth[y1:y2, x1:x2].astype(np.float32)
+    b = bg_depth[y1:y2, x1:x2].astype(np.float32)
+    return (d > 0) & ((b == 0) | (np.abs(d - b) > threshold_mm))
+
+
+def _median_depth(depth: np.ndarray, fg, box: Box, exclude: Box) -> float | None:
+    """Median depth of the foreground pixels (``fg(box)``) of ``box`` outside ``exclude``."""
     x1, y1, x2, y2 = box
     if x2 <= x1 or y2 <= y1:
         return None
-    sel = fg[y1:y2, x1:x2].copy()
-    ex1, ey1, ex2, ey2 = exclude
-    ix1, iy1, ix2, iy2 = max(x1, ex1), max(y1, ey1), min(x2, ex2), min(y2, ey2)
-    if ix2 > ix1 and iy2 > iy1:
-        sel[iy1 - y1 : iy2 - y1, ix1 - x1 : ix2 - x1] = False
+    sel = fg(box)
+    ix = _intersection(box, exclude)
+    if ix is not None:
+        sel[ix[1] - y1 : ix[3] - y1, ix[0] - x1 : ix[2] - x1] = False
     if not sel.any():
         return None
     return float(np.median(depth[y1:y2, x1:x2][sel]))
