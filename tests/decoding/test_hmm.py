@@ -134,7 +134,7 @@ def test_marginals_are_distributions_and_online_with_full_lag_equals_offline():
 
 
 def test_posterior_decoding_takes_each_heads_most_probable_class_over_the_whole_track():
-    m = fitted()
+    m = fitted(config=DecoderConfig(evidence_power=1.0))  # these probabilities are calibrated
     dec = HMMDecoder(m)
     track = patrol_track(seed=9)
     probs = noisy_probs(track, flip=0.3, seed=1)
@@ -343,9 +343,10 @@ def test_unprior_heads_keep_their_posteriors_and_round_trip():
     cfg = dataclasses.replace(plain.config, unprior_heads=("theta",))
     adjusted = dataclasses.replace(plain, config=cfg)
     diff = HMMDecoder(adjusted).emissions(probs) - HMMDecoder(plain).emissions(probs)
-    # the difference is + prior_weight * log prior(theta), broadcast over the other axes
+    # the difference is + evidence_power * prior_weight * log prior(theta), broadcast over
+    # the other axes
     axis = 2 + len(PATROL.grid_shape)  # (T, *cells, dwell, theta, action)
-    lp = plain.config.prior_weight * plain.log_prior["theta"]
+    lp = plain.config.evidence_power * plain.config.prior_weight * plain.log_prior["theta"]
     view = [1] * diff.ndim
     view[axis] = len(lp)
     assert np.allclose(diff, np.broadcast_to(lp.reshape(view), diff.shape))
@@ -430,3 +431,43 @@ def test_a_stops_repeated_heading_evidence_counts_as_one_look():
     assert TransitionModel.from_dict(old).config.still_theta == 1.0
     with pytest.raises(ValueError, match="still_theta"):
         DecoderConfig(still_theta=1.5)
+
+
+def overconfident_probs(track: dict[str, np.ndarray], flip: float, seed: int) -> dict:
+    """Per-head probabilities of a network that is sure of itself when it is wrong: a
+    ``flip`` share of frames put 0.95 on a wrong class."""
+    rng = np.random.default_rng(seed)
+    out = {}
+    for h in ("X", "Y", "theta", "action"):
+        n, k = len(track[h]), PATROL.head_sizes()[h]
+        p = np.full((n, k), 0.02 / k)
+        cls = np.where(rng.random(n) < flip, (track[h] + rng.integers(1, k, n)) % k, track[h])
+        p[np.arange(n), cls] += 0.95
+        p[np.arange(n), track[h]] += 0.03
+        out[h] = p / p.sum(1, keepdims=True)
+    return out
+
+
+def test_tempered_evidence_lets_the_chain_overrule_confident_mistakes():
+    """evidence_power 0.7 (the default) scales every head's log evidence; against evidence
+    that is confidently wrong on a quarter of the frames it decodes more frames right than
+    the evidence at full weight (1, as decoder files written before it read back)."""
+    m = fitted()
+    assert m.config.evidence_power == 0.7
+    full = dataclasses.replace(m, config=dataclasses.replace(m.config, evidence_power=1.0))
+    track = patrol_track(seed=3)
+    probs = noisy_probs(track, flip=0.3, seed=0)
+    assert np.allclose(HMMDecoder(m).emissions(probs), 0.7 * HMMDecoder(full).emissions(probs))
+    right = {0.7: 0.0, 1.0: 0.0}
+    for s in range(20, 30):
+        t = patrol_track(seed=s)
+        p = overconfident_probs(t, flip=0.25, seed=s)
+        for w, model in ((0.7, m), (1.0, full)):
+            q = decode_samples(model, p, np.zeros(len(t["frame"])), t["frame"], "posterior")
+            right[w] += sum(np.mean(q[h] == t[h]) for h in ("X", "Y", "theta", "action"))
+    assert right[0.7] > right[1.0] + 0.3, right  # 10 tracks x 4 heads: 39.7 against 38.8
+    old = m.to_dict()
+    del old["config"]["evidence_power"]
+    assert TransitionModel.from_dict(old).config.evidence_power == 1.0
+    with pytest.raises(ValueError, match="evidence_power"):
+        DecoderConfig(evidence_power=0.0)

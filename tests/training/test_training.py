@@ -217,6 +217,59 @@ def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
     assert not (tmp_path / "r" / "logs" / "metrics.csv.before-resume").exists()
 
 
+class _Weights(Callback):
+    """Records one weight tensor of the trained network after every optimiser step."""
+
+    def __init__(self):
+        self.steps = []
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        self.steps.append(next(pl_module.model.parameters()).detach().clone())
+
+
+def test_ema_keeps_the_moving_average_of_the_weights_and_resumes(synthetic_dataset, tmp_path):
+    run = tiny_run(epochs=2, ema_decay=0.5)
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    seen = _Weights()
+    res = fit(cache, idx, None, run, tmp_path / "ema", progress=False, callbacks=[seen])
+
+    def average(steps):  # the first update copies the weights, then w <- .5 w + .5 p
+        w = steps[0]
+        for p in steps[1:]:
+            w = 0.5 * w + 0.5 * p
+        return w
+
+    kept = next(res.model.parameters()).detach()
+    assert torch.allclose(kept, average(seen.steps), atol=1e-6)
+    assert not torch.allclose(kept, seen.steps[-1], atol=1e-4)  # not the last step's weights
+    saved, *_ = load_checkpoint(res.model_dir)
+    assert torch.allclose(next(saved.parameters()), average(seen.steps), atol=1e-6)
+    # interrupted after the first epoch and resumed: the average goes on from the checkpoint
+    # (its weights, not the average, train on) over the steps of both parts
+    first, second = _Weights(), _Weights()
+    fit(cache, idx, None, run, tmp_path / "r", progress=False, callbacks=[_Interrupt(), first])
+    again = fit(
+        cache, idx, None, run, tmp_path / "r", resume=True, progress=False, callbacks=[second]
+    )
+    assert len(first.steps) + len(second.steps) == len(seen.steps)
+    kept = next(again.model.parameters()).detach()
+    assert torch.allclose(kept, average(first.steps + second.steps), atol=1e-6)
+    with pytest.raises(ValueError, match="ema_decay"):
+        TrainConfig(ema_decay=1.0)
+
+
+def test_sanet_plus_averages_its_weights_and_the_paper_trains_as_before():
+    from sanet.training.config import SANET_PLUS_EMA_DECAY
+
+    assert RunConfig.make(arch="sanet+").train.ema_decay == SANET_PLUS_EMA_DECAY > 0
+    assert RunConfig.make(arch="paper").train.ema_decay == 0
+    assert RunConfig.make(arch="sanet+", ema_decay=0.0).train.ema_decay == 0  # asked: off
+    old = RunConfig.make(arch="sanet+").to_dict()
+    del old["train"]["ema_decay"]  # a run config written before the switch: trained without
+    assert RunConfig.from_dict(old).train.ema_decay == 0
+
+
 class _Worsening(Callback):
     """Makes the monitored validation score fall every epoch, so the best epoch is the first."""
 

@@ -18,6 +18,7 @@ from sanet.training.config import (
     ABLATIONS,
     CLASS_WEIGHTS,
     DEFAULT_ARCH,
+    SANET_PLUS_EMA_DECAY,
     SIZES,
     RunConfig,
     TrainConfig,
@@ -155,6 +156,13 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         help=f"early-stopping patience in epochs (0: off; default {d.patience})",
     )
     g.add_argument("--val-fraction", type=number_in(0.0, 1.0, hi_open=True), default=d.val_fraction)
+    g.add_argument(
+        "--ema-decay",
+        type=number_in(0.0, 1.0, hi_open=True),
+        default=None,
+        help="per-step decay of a moving average of the weights, kept as the model "
+        f"(0: off; default {SANET_PLUS_EMA_DECAY:g} for sanet+, 0 for the paper's network)",
+    )
     g.add_argument("--no-augment", action="store_true")
     g.add_argument("--seed", type=int_at_least(0), default=d.seed)
     g.add_argument(
@@ -212,6 +220,7 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         logit_adjust=a.logit_adjust,
         patience=a.patience,
         val_fraction=a.val_fraction,
+        ema_decay=a.ema_decay,
         augment=not a.no_augment,
         seed=a.seed,
         threads=a.threads,

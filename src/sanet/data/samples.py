@@ -61,10 +61,10 @@ class SampleConfig:
         use_detection: if False, the "crops" are the whole (masked) frames resized to the crop
             size (the paper's "without object detection" ablation).
         mask_others: paint other experts with the background (paper Section 3.5).
-        mask_by_depth: in the other experts' boxes, keep the foreground pixels nearer in
-            depth to this expert than to the other (see :func:`~sanet.detection.crop.
-            mask_others`): the paper's masking paints the whole box, and where two
-            experts' boxes overlap it erases the expert's own pixels. Off (the paper's
+        mask_by_depth: where another expert's box overlaps this expert's, keep the
+            foreground pixels nearer in depth to this expert than to the other (see
+            :func:`~sanet.detection.crop.mask_others`): the paper's masking paints the
+            whole box, and so erases the expert's own pixels in the overlap. Off (the paper's
             masking) unless the run config sets it; sample configs written before it
             existed read back without it.
         boxes: which boxes cut the crops: ``"gt"`` (the labels' boxes), ``"mog2"``

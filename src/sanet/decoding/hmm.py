@@ -2,8 +2,9 @@
 
 A hidden Markov model over the joint state ``s = (cell, heading, action)`` of one expert
 track. The network's per-head posteriors are the evidence: the emission score of ``s``
-at frame ``t`` is ``sum_h log p_h(s_h | frame t) - prior_weight * log prior_h(s_h)``
-(posteriors turned into scaled likelihoods, as in hybrid HMM/ANN recognisers). The
+at frame ``t`` is ``evidence_power * sum_h [log p_h(s_h | frame t) - prior_weight * log
+prior_h(s_h)]`` (posteriors turned into scaled likelihoods, as in hybrid HMM/ANN
+recognisers, and tempered: an overfitted network is overconfident on new episodes). The
 transition model factorises the task's structure::
 
     P(s_t | s_t-1) = P(a_t | a_t-1, dwell_t-1) * P(theta_t | theta_t-1, a_t) * P(cell_t - cell_t-1 | theta_t-1, a_t)
@@ -103,6 +104,15 @@ class DecoderConfig:
             20; decoder files written before it read back with 1). Patrol development set,
             two trainings' stored posteriors re-decoded: theta +0.25 and +0.39 at 0.25,
             the action within 0.1 (``docs/results.md``, session 20).
+        evidence_power: the power of every head's evidence (its log posterior, the prior
+            divided out) against the chain's transitions. A network trained to fit its
+            training frames is overconfident on new episodes (a frame read wrong is read
+            wrong with 0.9 or more), and at 1 a few such frames overrule the chain. Patrol
+            development set, six trainings' stored posteriors re-decoded at 0.7 against 1:
+            theta +0.1 to +0.8, the action -0.05 to +0.45, its balanced accuracy +0.3 to
+            +1.4; the arm's three: X, Y, Z and the action +0.1 to +0.9, theta -0.5 to +0.2
+            (``docs/results.md``, session 21). Decoder files written before it read back
+            with 1.
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
             off to the pooled table with ``backoff``: a turn whose heading has just changed
@@ -121,6 +131,7 @@ class DecoderConfig:
     turn_direction: bool = True
     dwell_actions: bool = True
     still_theta: float = 0.25
+    evidence_power: float = 0.7
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "unprior_heads", tuple(self.unprior_heads))
@@ -132,6 +143,8 @@ class DecoderConfig:
             raise ValueError(f"start_prior must be in [0, 1], got {self.start_prior}")
         if not 0 <= self.still_theta <= 1:
             raise ValueError(f"still_theta must be in [0, 1], got {self.still_theta}")
+        if not 0 < self.evidence_power <= 1:
+            raise ValueError(f"evidence_power must be in (0, 1], got {self.evidence_power}")
         if self.max_gap < 1 or self.max_dwell < 1:
             raise ValueError(
                 f"max_gap and max_dwell must be >= 1, got {self.max_gap}, {self.max_dwell}"
@@ -296,13 +309,14 @@ class TransitionModel:
                 log_heading=np.asarray(d["log_heading"]),
                 log_move=np.asarray(d["log_move"]),
                 log_prior={h: np.asarray(v) for h, v in d["log_prior"].items()},
-                # written before start_prior, turn_direction and still_theta existed: as
-                # they decoded
+                # written before start_prior, turn_direction, still_theta and
+                # evidence_power existed: as they decoded
                 config=DecoderConfig(
                     **{
                         "start_prior": 1.0,
                         "turn_direction": False,
                         "still_theta": 1.0,
+                        "evidence_power": 1.0,
                         **d.get("config", {}),
                     }
                 ),
@@ -372,7 +386,7 @@ class HMMDecoder:
                 flat = np.exp(w * self.model.log_prior[h])
                 p = m * p + (1 - m) * flat / flat.sum()
             lp = np.log(np.clip(p, cfg.floor, 1.0))
-            lp = lp - w * self.model.log_prior[h]
+            lp = cfg.evidence_power * (lp - w * self.model.log_prior[h])
             if h == "theta" and cfg.still_theta < 1 and self.task.stop_action is not None:
                 # a robot standing still shows the same heading cues frame after frame: the
                 # frames are one look, not independent evidence (see DecoderConfig)

@@ -35,6 +35,14 @@ def preset_frame_pool(frame_size: tuple[int, int]) -> int:
 # motion cues (measured above the paper's network and the centroid method on every head,
 # docs/results.md). The reproduction asks for arch="paper" where it measures the paper's.
 DEFAULT_ARCH = "sanet+"
+# sanet+'s weight average: on the patrol development set (5 folds, 14 epochs of ~26 steps,
+# two training seeds), decoded, the mean of the two against none: 0.99 X +0.2, theta +0.3,
+# action +0.3, balanced action +1.3; 0.995 X +0.3, theta +0.6, action 0.0, balanced action
+# +5.3 (docs/results.md, session 21). Over a short run the average still holds a share of
+# the first steps' weights (0.995^364 = 16 %): its posteriors are softer (mean top
+# probability 0.87 against 0.91), and the raw accuracy is no higher; what it buys is
+# evidence the sequence decoder can weigh.
+SANET_PLUS_EMA_DECAY = 0.995
 
 
 @functools.cache
@@ -93,6 +101,11 @@ class TrainConfig:
             of 14, at a high learning rate), and its episodes are lost to training: on the
             patrol development set (5 folds, 14 epochs) 0 against 0.15 gave decoded theta
             97.2 vs 96.9, action 95.5 vs 94.0, balanced action 81.3 vs 73.1 (``docs/results.md``).
+        ema_decay: 0 (off) or the per-step decay of an exponential moving average of the
+            weights and batch-norm statistics (Lightning's ``EMAWeightAveraging``); the
+            average is what the run keeps, evaluates and saves as its model.
+            :meth:`RunConfig.make` sets :data:`SANET_PLUS_EMA_DECAY` for ``sanet+``
+            unless given (the paper's network trains as it did).
         augment: RGB-D augmentation on the training samples.
         seed: seeds data order, augmentation and initialisation.
         threads: torch intra-op threads (0 = one per core the process may use).
@@ -119,6 +132,7 @@ class TrainConfig:
     logit_adjust: tuple[str, ...] = ()
     patience: int = 6
     val_fraction: float = 0.0
+    ema_decay: float = 0.0
     augment: bool = True
     seed: int = 0
     threads: int = 0
@@ -153,6 +167,8 @@ class TrainConfig:
             )
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"ema_decay must be in [0, 1) (0: off), got {self.ema_decay}")
         if self.patience < 0:
             raise ValueError(f"patience must be >= 0, got {self.patience}")
         if self.threads < 0:
@@ -265,6 +281,8 @@ class RunConfig:
             calibrated=plus_cfg is not None,
             mask_by_depth=plus_cfg is not None,
         )
+        if train.get("ema_decay") is None:
+            train["ema_decay"] = SANET_PLUS_EMA_DECAY if plus_cfg is not None else 0.0
         return cls(model=model, sample=sample, train=TrainConfig(**train))
 
 

@@ -27,7 +27,12 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from lightning.pytorch.callbacks import Callback, EarlyStopping, ModelCheckpoint
+from lightning.pytorch.callbacks import (
+    Callback,
+    EarlyStopping,
+    EMAWeightAveraging,
+    ModelCheckpoint,
+)
 from lightning.pytorch.loggers import CSVLogger
 
 from sanet.data.dataset import Augment, SampleCache, SANetDataset, batch_loader
@@ -255,6 +260,8 @@ def fit(
     if cfg.budget_min is not None:
         budget = TimeBudget(cfg.budget_min, module.schedule, len(train_dl))
         callbacks.append(budget)
+    if cfg.ema_decay > 0:  # the checkpoints then hold the average as their weights
+        callbacks.append(EMAWeightAveraging(decay=cfg.ema_decay, use_buffers=True))
     early = None
     if has_val:
         best = ModelCheckpoint(
