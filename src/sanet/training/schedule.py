@@ -43,10 +43,12 @@ class TimeBudget(Callback):
 
     After epoch 1 the plan is the epochs that fit the budget at that epoch's pace (at least
     1, at most the trainer's ``max_epochs``); the first epoch carries the start-up (the
-    cache loaded into memory, oneDNN's kernels chosen, the first validation), so after
-    epoch 2 the plan is made once more from the time left at epoch 2's pace, and then
-    fixed. The schedule's end moves with the plan; the trainer stops after the planned
-    epochs.
+    cache loaded into memory, oneDNN's kernels chosen, the first validation), so from epoch
+    2 on the plan is made again after every epoch from the time left, at the mean pace of
+    the epochs since the first: a stretch of slow epochs (another job on the cores) costs
+    the epochs it took, not the rest of the run's (until session 21 the plan was fixed after
+    epoch 2). The schedule's end moves with the plan; the trainer stops after the planned
+    epochs, and a plan never ends before the epoch just finished.
     """
 
     def __init__(self, budget_min: float, schedule: OneCycle, steps_per_epoch: int) -> None:
@@ -54,7 +56,7 @@ class TimeBudget(Callback):
         self.schedule, self.steps_per_epoch = schedule, steps_per_epoch
         self.planned: int | None = None
         self.epoch_seconds: float | None = None
-        self._t0 = self._last = 0.0
+        self._t0 = self._t1 = 0.0
         self._final = False
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
@@ -65,20 +67,21 @@ class TimeBudget(Callback):
         done = trainer.current_epoch + 1
         now = time.perf_counter()
         ran = done - self._start_epoch
-        if self.planned is None or (ran == 2 and not self._final):
-            if self.planned is None:
-                self.epoch_seconds = (now - self._t0) / ran
-                fit = int(self.budget_s // max(self.epoch_seconds, 1e-6))
-            else:  # epoch 2's pace, for the time left
-                self.epoch_seconds = now - self._last
-                left = self.budget_s - (now - self._t0)
-                fit = done + int(max(0.0, left) // max(self.epoch_seconds, 1e-6))
-                self._final = True
-            self.planned = max(done, 1, min(trainer.max_epochs, fit))
-            self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)
-        self._last = now
+        if self.planned is None:
+            self.epoch_seconds = (now - self._t0) / ran
+            fit = int(self.budget_s // max(self.epoch_seconds, 1e-6))
+            self._t1 = now
+            self._plan(trainer, done, fit)
+        elif not self._final:  # the mean pace since the first epoch, for the time left
+            self.epoch_seconds = (now - self._t1) / (ran - 1)
+            left = self.budget_s - (now - self._t0)
+            self._plan(trainer, done, done + int(max(0.0, left) // max(self.epoch_seconds, 1e-6)))
         if done >= self.planned:
             trainer.should_stop = True
+
+    def _plan(self, trainer: L.Trainer, done: int, fit: int) -> None:
+        self.planned = max(done, 1, min(trainer.max_epochs, fit))
+        self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)
 
     def state_dict(self) -> dict:
         return {"planned": self.planned, "epoch_seconds": self.epoch_seconds, "final": True}
