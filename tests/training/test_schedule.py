@@ -20,14 +20,21 @@ def test_one_cycle_warms_up_then_decays_to_the_end():
     assert np.isclose(s(50), FINAL)
 
 
-def test_budget_plans_after_every_epoch_at_the_pace_since_the_first(monkeypatch):
-    # epoch 1: 30 s (start-up); epochs 2-3: 10 s; epoch 4: 2 s
-    clock = iter([0.0, 30.0, 40.0, 50.0, 52.0])
-    monkeypatch.setattr(schedule.time, "perf_counter", lambda: next(clock))
+def _budget(monkeypatch, minutes: float, clock: list[float]):
+    """A budget of ``minutes`` over a 5-step-epoch schedule, started, whose clock reads
+    ``clock`` (the start, then each epoch's end)."""
+    times = iter(clock)
+    monkeypatch.setattr(schedule.time, "perf_counter", lambda: next(times))
     sched = OneCycle(warmup=5, total=5 * 100)
-    budget = TimeBudget(budget_min=1.0, schedule=sched, steps_per_epoch=5)
+    budget = TimeBudget(budget_min=minutes, schedule=sched, steps_per_epoch=5)
     trainer = types.SimpleNamespace(current_epoch=0, max_epochs=100, should_stop=False)
     budget.on_train_start(trainer, None)
+    return budget, sched, trainer
+
+
+def test_budget_plans_after_every_epoch_at_the_pace_since_the_first(monkeypatch):
+    # epoch 1: 30 s (start-up); epochs 2-3: 10 s; epoch 4: 2 s
+    budget, sched, trainer = _budget(monkeypatch, 1.0, [0.0, 30.0, 40.0, 50.0, 52.0])
     budget.on_train_epoch_end(trainer, None)
     assert budget.planned == 2 and sched.total == 10  # 60 s at 30 s per epoch
     trainer.current_epoch = 1
@@ -44,12 +51,7 @@ def test_budget_plans_after_every_epoch_at_the_pace_since_the_first(monkeypatch)
 
 def test_budget_shrinks_the_plan_when_epochs_slow_down_and_keeps_it_on_resume(monkeypatch):
     # epoch 1: 10 s; epoch 2: 10 s; then another job shares the cores: 40 s an epoch
-    clock = iter([0.0, 10.0, 20.0, 60.0])
-    monkeypatch.setattr(schedule.time, "perf_counter", lambda: next(clock))
-    sched = OneCycle(warmup=5, total=5 * 100)
-    budget = TimeBudget(budget_min=2.0, schedule=sched, steps_per_epoch=5)
-    trainer = types.SimpleNamespace(current_epoch=0, max_epochs=100, should_stop=False)
-    budget.on_train_start(trainer, None)
+    budget, sched, trainer = _budget(monkeypatch, 2.0, [0.0, 10.0, 20.0, 60.0])
     budget.on_train_epoch_end(trainer, None)
     assert budget.planned == 12  # 120 s at 10 s
     trainer.current_epoch = 1

@@ -104,16 +104,16 @@ def cache_key(
     they are cut with (the task's defaults where ``cfg.geometry`` is None, so a change of a
     default builds a new cache instead of reusing one cut with the old)."""
     sample = cfg.to_dict()
-    if not sample["mask_by_depth"]:  # the paper's masking: the keys of caches cut before
-        del sample["mask_by_depth"]  # the switch existed
     key = {
         "sample": sample,
         "boxes": source_name,
         "data": fingerprint,
         "version": CACHE_VERSION,
     }
-    if sample.get("mask_by_depth"):
+    if sample["mask_by_depth"]:
         key["depth_mask"] = DEPTH_MASK_VERSION
+    else:  # the paper's masking: the keys of caches cut before the switch existed
+        del sample["mask_by_depth"]
     if task is not None and cfg.calibrated:
         key["geometry"] = cfg.geometry_for(task).to_dict()
     return hashlib.sha256(dumps_json(key).encode()).hexdigest()[:12]

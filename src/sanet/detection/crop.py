@@ -131,6 +131,7 @@ def mask_others(
         )
     h, w = depth.shape
     own = None if own_box is None else _clamped(own_box, w, h)
+    fg = partial(_foreground, depth, bg_depth, threshold_mm=threshold_mm)
     out_rgb, out_depth = rgb.copy(), depth.copy()
     for box in other_boxes:
         x1, y1, x2, y2 = other = _clamped(box, w, h)
@@ -139,7 +140,6 @@ def mask_others(
         paint = np.ones((y2 - y1, x2 - x1), bool)
         overlap = None if own is None else _intersection(own, other)
         if overlap is not None:
-            fg = partial(_foreground, depth, bg_depth, threshold_mm=threshold_mm)
             z_own = _median_depth(depth, fg, own, exclude=other)
             z_other = _median_depth(depth, fg, other, exclude=own)
             if z_own is not None and z_other is not None:
@@ -173,10 +173,9 @@ def _foreground(
 
 
 def _median_depth(depth: np.ndarray, fg, box: Box, exclude: Box) -> float | None:
-    """Median depth of the foreground pixels (``fg(box)``) of ``box`` outside ``exclude``."""
+    """Median depth of the foreground pixels (``fg(box)``) of the non-empty ``box`` outside
+    ``exclude`` (None: there are none)."""
     x1, y1, x2, y2 = box
-    if x2 <= x1 or y2 <= y1:
-        return None
     sel = fg(box)
     ix = _intersection(box, exclude)
     if ix is not None:

@@ -56,7 +56,7 @@ class TimeBudget(Callback):
         self.schedule, self.steps_per_epoch = schedule, steps_per_epoch
         self.planned: int | None = None
         self.epoch_seconds: float | None = None
-        self._t0 = self._t1 = 0.0
+        self._t0 = self._first_end = 0.0
         self._final = False
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
@@ -70,10 +70,10 @@ class TimeBudget(Callback):
         if self.planned is None:
             self.epoch_seconds = (now - self._t0) / ran
             fit = int(self.budget_s // max(self.epoch_seconds, 1e-6))
-            self._t1 = now
+            self._first_end = now
             self._plan(trainer, done, fit)
         elif not self._final:  # the mean pace since the first epoch, for the time left
-            self.epoch_seconds = (now - self._t1) / (ran - 1)
+            self.epoch_seconds = (now - self._first_end) / (ran - 1)
             left = self.budget_s - (now - self._t0)
             self._plan(trainer, done, done + int(max(0.0, left) // max(self.epoch_seconds, 1e-6)))
         if done >= self.planned:
@@ -81,6 +81,9 @@ class TimeBudget(Callback):
 
     def _plan(self, trainer: L.Trainer, done: int, fit: int) -> None:
         self.planned = max(done, 1, min(trainer.max_epochs, fit))
+        self._end_schedule()
+
+    def _end_schedule(self) -> None:  # the schedule ends with the planned epochs
         self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)
 
     def state_dict(self) -> dict:
@@ -90,4 +93,4 @@ class TimeBudget(Callback):
         self.planned, self.epoch_seconds = state.get("planned"), state.get("epoch_seconds")
         self._final = True
         if self.planned is not None:
-            self.schedule.total = max(self.planned * self.steps_per_epoch, self.schedule.warmup + 1)
+            self._end_schedule()
