@@ -113,5 +113,10 @@ def test_sanet_cv_report_has_balanced_decoded_recall_and_curves(synthetic_datase
     assert "balanced accuracy" in report and "decoded (viterbi)" in report
     assert "decoded (posterior)" in report
     assert "Per-class recall" in report and "forward" in report
+    assert set(cv["summary_segments"]) == {"raw", "viterbi", "posterior", "online"}
+    seg = cv["folds"][0]["segments"]["posterior"]
+    assert set(seg) == {"edit", "tolerant", "f1@10", "f1@25", "f1@50", "segments"}
+    assert 0 <= cv["summary_segments"]["raw"]["edit"]["mean"] <= 100
+    assert "Action segments" in report and "| posterior |" in report
     assert (tmp_path / "cv" / "curves.png").stat().st_size > 1000
     assert (tmp_path / "cv" / "fold0" / "model" / "decoder.json").exists()

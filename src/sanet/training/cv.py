@@ -47,7 +47,7 @@ from sanet.data.dataset import SampleCache, build_cache, gt_sample_counts
 from sanet.data.format import RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.decoding import DECODE_MODES, TransitionModel, decode_samples
 from sanet.training.config import RunConfig
-from sanet.training.metrics import HeadScore, summarize_folds
+from sanet.training.metrics import HeadScore, segment_scores, summarize_folds
 from sanet.training.outdir import read_back_run
 
 SPLITS = ("episode", "frame", "vantage", "appearance")
@@ -371,14 +371,20 @@ def score_fold(
         "info": output.info,
     }
     result["accuracy"] = {h: s["accuracy"] for h, s in result["scores"].items()}
+    tracks = cache.meta[fold.test][:, [0, 2]]
+    frames = cache.meta[fold.test, 1]
+    # the action's segments, raw and decoded (what a trajectory's consumer sees)
+    segments = {"raw": pred} if "action" in pred else {}
     if output.probs is not None and output.decoder is not None and decode:
-        tracks = cache.meta[fold.test][:, [0, 2]]
-        frames = cache.meta[fold.test, 1]
         result["decoded"] = {}
         for mode in decode:
             lab = decode_samples(output.decoder, output.probs, tracks, frames, mode, lag)
             s = score(task, y, lab, list(lab))
             result["decoded"][mode] = {h: asdict(v) for h, v in s.items()}
+            segments[mode] = lab
+    result["segments"] = {
+        m: segment_scores(y["action"], lab["action"], tracks, frames) for m, lab in segments.items()
+    }
     return result
 
 
@@ -504,6 +510,16 @@ def collect(out: Path, cache: SampleCache, label: str, split: str, known: list[i
         "summary_balanced": result.summary_balanced,
         "summary_decoded": result.summary_decoded,
         "summary_decoded_balanced": {m: summ("balanced", m) for m in modes},
+        "summary_segments": {
+            m: summarize_folds(
+                [
+                    {k: v for k, v in f["segments"][m].items() if k != "segments"}
+                    for f in folds
+                    if m in f.get("segments", {})
+                ]
+            )
+            for m in sorted({m for f in folds for m in f.get("segments", {})})
+        },
         "summary_end_to_end": summarize_folds(
             [f["accuracy_end_to_end"] for f in folds if "accuracy_end_to_end" in f]
         )

@@ -63,3 +63,95 @@ def summarize_folds(fold_accs: list[dict[str, float]]) -> dict[str, dict[str, fl
         if len(v):
             out[h] = {"mean": float(v.mean()), "std": float(v.std()), "folds": len(v)}
     return out
+
+
+# -- segments: what a trajectory's consumer sees ------------------------------------------
+SEGMENT_OVERLAPS = (0.10, 0.25, 0.50)
+
+
+def _runs(labels: np.ndarray) -> list[tuple[int, int, int]]:
+    """``(label, start, stop)`` of every run of equal labels (``stop`` exclusive)."""
+    cuts = np.flatnonzero(np.diff(labels) != 0) + 1
+    starts = np.r_[0, cuts]
+    stops = np.r_[cuts, len(labels)]
+    return [(int(labels[a]), int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+
+
+def _edit_distance(a: list[int], b: list[int]) -> int:
+    """Levenshtein distance between two label sequences."""
+    row = list(range(len(b) + 1))
+    for i, x in enumerate(a, 1):
+        prev, row[0] = row[0], i
+        for j, y in enumerate(b, 1):
+            prev, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, prev + (x != y))
+    return row[-1]
+
+
+def sequences(tracks: np.ndarray, frames: np.ndarray) -> list[np.ndarray]:
+    """Indices of every unbroken run of consecutive frames of one track, in frame order."""
+    n = len(frames)
+    frames = np.asarray(frames)
+    _, tid = np.unique(np.asarray(tracks).reshape(n, -1), axis=0, return_inverse=True)
+    out = []
+    for t in np.unique(tid):
+        sel = np.flatnonzero(tid.ravel() == t)
+        sel = sel[np.argsort(frames[sel], kind="stable")]
+        out += [s for s in np.split(sel, np.flatnonzero(np.diff(frames[sel]) != 1) + 1) if len(s)]
+    return out
+
+
+def segment_scores(
+    y: np.ndarray, pred: np.ndarray, tracks: np.ndarray, frames: np.ndarray, tolerance: int = 1
+) -> dict[str, float]:
+    """Segment-level scores of per-frame labels, as action segmentation reports them.
+
+    A trajectory's consumer (an IRL learner, a behaviour parser) sees segments (turn left,
+    drive, stop, ...), not frames; a frame score cannot tell a segment missed from one
+    decoded a frame late. Over every unbroken run of consecutive frames of a track:
+
+    * ``edit``: the segmental edit score, ``100 * (1 - d / max(len))`` with ``d`` the
+      Levenshtein distance between the true and the predicted segment label sequences,
+      averaged over the runs (Lea et al., CVPR 2017);
+    * ``f1@10`` / ``f1@25`` / ``f1@50``: a predicted segment is a hit when its
+      intersection over union with a true segment of the same label, not yet matched, is at
+      least 0.10 / 0.25 / 0.50; F1 of hits over predicted and true segments, pooled;
+    * ``tolerant``: the share of frames whose predicted label is the true label of a frame
+      at most ``tolerance`` frames away in the same run (errors only in the timing of an
+      action change are forgiven);
+    * ``segments``: the number of true segments.
+
+    Fractions in ``[0, 1]``, like the accuracies (the edit score too).
+    """
+    y, pred = np.asarray(y), np.asarray(pred)
+    hits = {k: 0 for k in SEGMENT_OVERLAPS}
+    n_true = n_pred = 0
+    edits, tolerant = [], 0
+    for sel in sequences(tracks, frames):
+        ys, ps = y[sel], pred[sel]
+        true, found = _runs(ys), _runs(ps)
+        n_true, n_pred = n_true + len(true), n_pred + len(found)
+        d = _edit_distance([r[0] for r in true], [r[0] for r in found])
+        edits.append(1.0 - d / max(len(true), len(found)))
+        for k in SEGMENT_OVERLAPS:
+            used = np.zeros(len(true), bool)
+            for lab, a, b in found:
+                iou = np.array(
+                    [
+                        (min(b, tb) - max(a, ta)) / (max(b, tb) - min(a, ta))
+                        if tl == lab and not used[i]
+                        else 0.0
+                        for i, (tl, ta, tb) in enumerate(true)
+                    ]
+                )
+                i = int(np.argmax(iou))
+                if iou[i] >= k:
+                    used[i] = True
+                    hits[k] += 1
+        for t in range(len(ys)):
+            near = ys[max(0, t - tolerance) : t + tolerance + 1]
+            tolerant += bool(np.any(near == ps[t]))
+    out = {f"f1@{round(100 * k)}": 2 * hits[k] / max(1, n_true + n_pred) for k in hits}
+    out["edit"] = float(np.mean(edits)) if edits else float("nan")
+    out["tolerant"] = tolerant / len(y) if len(y) else float("nan")
+    out["segments"] = float(n_true)
+    return out

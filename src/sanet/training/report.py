@@ -90,6 +90,8 @@ def cv_report(cv: dict[str, Any], task) -> str:
             "covers the folds present only.\n"
         )
     text.append("\n" + recall_table(folds, task))
+    if cv.get("summary_segments"):
+        text.append("\n" + segment_table(cv["summary_segments"]))
     rel = {h: v for h, v in cv["summary"].items() if h.startswith("d")}
     if rel:
         text.append(
@@ -115,6 +117,25 @@ def cv_report(cv: dict[str, Any], task) -> str:
             f"{info.get('train_seconds', 0) or 0:.0f} | {accs} |\n"
         )
     return "".join(text)
+
+
+SEGMENT_COLUMNS = ("tolerant", "edit", "f1@10", "f1@25", "f1@50")
+
+
+def segment_table(summary: dict[str, dict[str, dict[str, float]]]) -> str:
+    """The action's segment scores (:func:`~sanet.training.metrics.segment_scores`) per
+    mode (raw, and each decoding), fold mean ± std in percent."""
+    lines = [
+        "Action segments (tolerant: frames right within one frame of an action change; "
+        "segmental edit score; F1 at IoU 0.10 / 0.25 / 0.50):\n\n",
+        "| action | " + " | ".join(SEGMENT_COLUMNS) + " |\n",
+        "|---|" + "---|" * len(SEGMENT_COLUMNS) + "\n",
+    ]
+    for mode in sorted(summary, key=lambda m: (m != "raw", m)):
+        row = summary[mode]
+        lines.append(f"| {mode} | " + " | ".join(fmt_cell(row.get(c)) for c in SEGMENT_COLUMNS))
+        lines.append(" |\n")
+    return "".join(lines)
 
 
 def recall_table(folds: list[dict[str, Any]], task) -> str:
