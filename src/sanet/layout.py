@@ -30,5 +30,5 @@ REGRESSION_OUTPUTS = ("position", "yaw", "keypoint", "pointing")
 # Class outputs of a sanet+ model that are no task head (no label column, not scored):
 # ``moving`` (still, moving between t-1 and t), read by the sequence decoder. Exported and
 # returned as probabilities beside the heads.
-AUX_HEADS = ("moving",)
+AUX_HEADS = ("moving", "prev_action")
 MOVING_CLASSES = ("still", "moving")  # the ``moving`` output's classes, in index order

@@ -21,7 +21,7 @@ def test_cache_samples_shapes_and_labels(synthetic_dataset):
     frame, crops = s["inputs"]["frame"], s["inputs"]["crops"]
     assert frame.shape == (4, 48, 64) and crops.shape == (3, 4, 30, 45)
     assert frame.dtype == torch.float32 and float(frame.min()) >= 0 and float(frame.max()) <= 1
-    assert set(s["targets"]) == {*PATROL.heads, "position", "yaw", "moving"}
+    assert set(s["targets"]) == {*PATROL.heads, "position", "yaw", "moving", "prev_action"}
     # the yaw of every crop's frame: the sample's own at t, its predecessors' before it
     assert cache.yaws.shape == (len(cache), 3) and np.isfinite(cache.yaws).all()
     assert np.allclose(cache.yaws[:, -1], cache.positions[:, 3])
@@ -30,6 +30,20 @@ def test_cache_samples_shapes_and_labels(synthetic_dataset):
     assert cache.yaws[i, 1] == cache.positions[j, 3]
     # a second build finds the same cache instead of rebuilding
     assert build_cache(synthetic_dataset, CFG, progress=False) == path
+
+
+def test_previous_action_targets_are_the_tracks_label_at_t_minus_1(synthetic_dataset):
+    cache = SampleCache(build_cache(synthetic_dataset, CFG, progress=False))
+    t, action = cache.meta[:, 1], cache.targets("action")
+    assert (cache.prev_action[t == 2] == -1).all() and (cache.previous[t == 2] == -1).all()
+    key = {tuple(m): i for i, m in enumerate(cache.meta.tolist())}
+    for i, (ep, f, e) in enumerate(cache.meta.tolist()):
+        if f > 2:
+            j = key[(ep, f - 1, e)]
+            assert cache.previous[i] == j and cache.prev_action[i] == action[j]
+    assert (cache.prev_action[t > 2] >= 0).all()
+    targets = SANetDataset(cache).__getitems__(list(range(len(cache))))["targets"]
+    assert torch.equal(targets["prev_action"], torch.from_numpy(cache.prev_action))
 
 
 def test_moving_targets_follow_the_track_speed_and_are_unknown_without_a_predecessor(

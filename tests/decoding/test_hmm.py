@@ -471,3 +471,65 @@ def test_tempered_evidence_lets_the_chain_overrule_confident_mistakes():
     assert TransitionModel.from_dict(old).config.evidence_power == 1.0
     with pytest.raises(ValueError, match="evidence_power"):
         DecoderConfig(evidence_power=0.0)
+
+
+def prev_action_probs(track, flip: float, seed: int, noise=noisy_probs) -> np.ndarray:
+    """A ``prev_action`` output: row ``t`` reads the action of frame ``t-1`` (row 0 has none,
+    any guess), wrong on a ``flip`` share of frames, independently of the action head."""
+    shifted = {"action": np.r_[track["action"][:1], track["action"][:-1]]}
+    for h in ("X", "Y", "theta"):
+        shifted[h] = track[h]
+    return noise(shifted, flip, seed)["action"]
+
+
+def test_the_second_look_from_the_next_frame_is_added_where_that_frame_exists():
+    m = fitted()
+    dec = HMMDecoder(m)
+    frames = np.array([0, 1, 2, 5, 6])
+    prev = np.eye(len(PATROL.actions))[[0, 1, 2, 3, 0]] * 0.9 + 0.025
+    got = dec.with_next_look({"prev_action": prev}, frames)["action_next"]
+    assert np.allclose(got[[0, 1, 3]], prev[[1, 2, 4]])  # frames 1, 2 and 6 read 0, 1 and 5
+    w = m.config.prior_weight
+    flat = np.exp(w * m.log_prior["action"])
+    assert np.allclose(got[[2, 4]], flat / flat.sum())  # no frame 3; nothing after 6
+    term = dec.next_look_term(got)
+    assert np.allclose(np.ptp(term[[2, 4]], axis=tuple(range(1, term.ndim))), 0)  # no effect
+    off = dataclasses.replace(m, config=dataclasses.replace(m.config, next_look=0.0))
+    assert "action_next" not in HMMDecoder(off).with_next_look({"prev_action": prev}, frames)
+    old = m.to_dict()
+    del old["config"]["next_look"]
+    assert TransitionModel.from_dict(old).config.next_look == 1.0
+    with pytest.raises(ValueError, match="next_look"):
+        DecoderConfig(next_look=-0.5)
+
+
+def test_two_independent_looks_at_each_action_decode_more_frames_right_than_one():
+    m = fitted()
+    off = dataclasses.replace(m, config=dataclasses.replace(m.config, next_look=0.0))
+    right = {"one": 0, "two": 0}
+    for s in range(20, 30):
+        t = patrol_track(seed=s)
+        p = overconfident_probs(t, flip=0.3, seed=s)
+        p["prev_action"] = prev_action_probs(t, 0.3, 100 + s, overconfident_probs)
+        for name, model in (("two", m), ("one", off)):
+            q = decode_samples(model, p, np.zeros(len(t["frame"])), t["frame"], "posterior")
+            right[name] += int(np.sum(q["action"] == t["action"]))
+    assert right["two"] > right["one"] + 6, right  # of 400 frames: 399 against 388
+
+
+def test_online_decoding_takes_the_second_look_and_with_full_lag_equals_offline():
+    m = fitted()
+    dec = HMMDecoder(m)
+    track = patrol_track(n=12, seed=3)
+    probs = noisy_probs(track, flip=0.3, seed=2)
+    probs["prev_action"] = prev_action_probs(track, flip=0.3, seed=5)
+    marg = dec.marginals(probs, track["frame"])
+    without = dec.marginals({h: v for h, v in probs.items() if h != "prev_action"}, track["frame"])
+    assert not np.allclose(marg["action"], without["action"])
+    online = OnlineDecoder(m, lag=len(track["frame"]))
+    got = []
+    for i, f in enumerate(track["frame"]):
+        got += online.push(int(f), {h: p[i] for h, p in probs.items()})
+    got += online.flush()
+    for (_, lab), i in zip(got, range(12), strict=True):
+        assert all(lab[h] == int(marg[h][i].argmax()) for h in lab)

@@ -34,6 +34,7 @@ def targets(model, batch):
     t["yaw"] = (torch.rand(batch, model.config.seq_len) - 0.5) * 6.28
     t["yaw"][0, 0] = float("nan")  # no labelled pose at that crop's frame
     t["moving"] = torch.arange(batch) % 2
+    t["prev_action"] = torch.arange(batch) % len(model.task.actions)
     return t
 
 
@@ -84,6 +85,7 @@ def test_world_coordinates_back_project_the_depth():
         "yaw_head",
         "keypoint_head",
         "moving_head",
+        "prev_action",
         "cell_likelihood",
     ],
 )
@@ -96,6 +98,7 @@ def test_each_switch_builds_and_runs(switch, task):
             "yaw_head",
             "keypoint_head",
             "moving_head",
+            "prev_action",
             "cell_likelihood",
         ):
             changes[dependent] = False
@@ -271,10 +274,11 @@ def test_the_keypoint_conditioning_reads_the_orientation_stream_without_training
 def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_path):
     torch.manual_seed(0)
     cfg = PLUS  # on by default
-    assert build_model(PATROL, cfg).aux_heads == ()  # a stop action says it already
+    assert build_model(PATROL, cfg).aux_heads == ("prev_action",)  # a stop action says it
     model = build_model(ARM, cfg)
     off = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, moving_head=False))
-    assert model.aux_heads == ("moving",) and build_model(ARM, off).aux_heads == ()
+    assert model.aux_heads == ("moving", "prev_action")
+    assert build_model(ARM, off).aux_heads == ("prev_action",)
     out = model(**make_plus_inputs(cfg, ARM, batch=4))
     assert out["moving"].shape == (4, 2) and "moving" not in model.heads
     t = targets(model, 4)
@@ -291,9 +295,59 @@ def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_
     assert all(n.startswith("moving.") for n in others), others
     save_checkpoint(tmp_path / "mv", model.eval())
     back, _, back_cfg, _ = load_checkpoint(tmp_path / "mv")
-    assert back_cfg.plus.moving_head and back.aux_heads == ("moving",)
+    assert back_cfg.plus.moving_head and back.aux_heads == ("moving", "prev_action")
     with pytest.raises(ValueError, match="moving_head needs plus.box_geometry"):
-        PlusConfig(moving_head=True, box_geometry=False, position_head=False, keypoint_head=False)
+        PlusConfig(
+            moving_head=True,
+            prev_action=False,
+            box_geometry=False,
+            position_head=False,
+            keypoint_head=False,
+        )
+
+
+def test_the_previous_action_head_reads_the_fused_features_and_is_trained_where_known(tmp_path):
+    torch.manual_seed(0)
+    off = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, prev_action=False))
+    assert build_model(PATROL, off).aux_heads == ()
+    cfg = PLUS  # on by default
+    model = build_model(PATROL, cfg)
+    assert model.aux_heads == ("prev_action",) and build_model(ARM, cfg).aux_heads == (
+        "moving",
+        "prev_action",
+    )
+    out = model(**make_plus_inputs(cfg, PATROL, batch=4))
+    n_act = len(PATROL.actions)
+    assert out["prev_action"].shape == (4, n_act) and "prev_action" not in model.heads
+    t = targets(model, 4)
+    t["prev_action"] = torch.tensor([2, 0, -1, -1])  # -1: no sample of the track at t-1
+    loss, parts = model.loss(out, t)
+    want = torch.nn.functional.cross_entropy(out["prev_action"][:2], t["prev_action"][:2])
+    assert parts["prev_action"] == pytest.approx(want.item(), rel=1e-5)
+    without = {k: v for k, v in t.items() if k != "prev_action"}
+    assert loss.item() == pytest.approx(model.loss(out, without)[0].item() + want.item(), rel=1e-5)
+    model.zero_grad()
+    out["prev_action"].sum().backward()  # it trains the action's shared features too
+    assert model.action.fc[0].weight.grad.abs().sum() > 0
+    assert model.action.head.weight.grad is None  # but not the action's own read-out
+    save_checkpoint(tmp_path / "pa", model.eval())
+    back, _, back_cfg, _ = load_checkpoint(tmp_path / "pa")
+    assert back_cfg.plus.prev_action and back.aux_heads == ("prev_action",)
+    inputs = make_plus_inputs(cfg, PATROL, batch=2)
+    with torch.no_grad():
+        assert torch.equal(back(**inputs)["prev_action"], model(**inputs)["prev_action"])
+    # written before the switch existed: read back without the head
+    meta = json.loads((tmp_path / "pa" / CONFIG_NAME).read_text())
+    del meta["model"]["plus"]["prev_action"]
+    assert ModelConfig.from_dict(meta["model"]).plus.prev_action is False
+    with pytest.raises(ValueError, match="prev_action needs plus.box_geometry"):
+        PlusConfig(
+            prev_action=True,
+            moving_head=False,
+            box_geometry=False,
+            position_head=False,
+            keypoint_head=False,
+        )
 
 
 def test_frame_pool_shows_the_coordinate_stream_an_averaged_frame_and_old_configs_keep_it_whole():

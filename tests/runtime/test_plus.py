@@ -66,7 +66,7 @@ def test_an_arm_model_s_moving_head_comes_out_of_both_engines_as_probabilities(t
     )
     info = read_model_info(path)
     onnx, eager = make_engine(info, "onnx"), make_engine(info, "eager")
-    assert onnx.heads == eager.heads == (*info.heads, "moving")
+    assert onnx.heads == eager.heads == (*info.heads, "moving", "prev_action")
     rng = np.random.default_rng(0)
     (h, w), (ch, cw) = info.sample.frame_size, info.sample.crop.out_size
     K = np.array([[40.0, 40.0, (w - 1) / 2, (h - 1) / 2]] * 2, np.float32)
@@ -86,3 +86,6 @@ def test_an_arm_model_s_moving_head_comes_out_of_both_engines_as_probabilities(t
         np.testing.assert_allclose(got[head], want[head], atol=1e-3)
     assert got["moving"].shape == (2, 2) and np.allclose(got["moving"].sum(1), 1.0)
     assert [class_label(MANIPULATION, "moving", i) for i in (0, 1)] == ["still", "moving"]
+    n_act = len(MANIPULATION.actions)  # the previous frame's action, for the decoder
+    assert got["prev_action"].shape == (2, n_act) and np.allclose(got["prev_action"].sum(1), 1)
+    assert class_label(MANIPULATION, "prev_action", 0) == MANIPULATION.actions[0]

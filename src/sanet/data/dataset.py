@@ -353,16 +353,28 @@ class SampleCache:
         ``t-1`` (a track's first sample, a missed box) or its episode's frame rate is unknown.
         """
         out = np.full(len(self), -1, np.int64)
-        at = {tuple(m): i for i, m in enumerate(self.meta.tolist())}  # (episode, frame, expert)
         nd = self.task.ndim
-        for i, (ep, t, e) in enumerate(self.meta.tolist()):
-            j = at.get((ep, t - 1, e))
+        for i, ((ep, _, _), j) in enumerate(zip(self.meta.tolist(), self.previous, strict=True)):
             fps = self.fps.get(self.episode_names[ep], 0.0)
-            if j is None or fps <= 0:
+            if j < 0 or fps <= 0:
                 continue
             step = self.positions[i, :nd] - self.positions[j, :nd]
             out[i] = int(np.linalg.norm(step) * fps >= self.task.linear_threshold)
         return out
+
+    @functools.cached_property
+    def previous(self) -> np.ndarray:
+        """``(N,)`` int64: index of the same track's sample at ``t-1``, -1 where the cache has
+        none (a track's first sample, a missed box)."""
+        at = {tuple(m): i for i, m in enumerate(self.meta.tolist())}  # (episode, frame, expert)
+        return np.array([at.get((ep, t - 1, e), -1) for ep, t, e in self.meta.tolist()], np.int64)
+
+    @functools.cached_property
+    def prev_action(self) -> np.ndarray:
+        """``(N,)`` int64: the action label of the same track's sample at ``t-1`` (the
+        ``prev_action`` output's target), -1 where there is none."""
+        prev = self.previous
+        return np.where(prev >= 0, self.targets("action")[np.maximum(prev, 0)], -1)
 
     def compact(self, i: int | np.ndarray) -> dict[str, np.ndarray]:
         """Compact arrays of one sample, or of a batch when ``i`` is an index array."""
@@ -469,6 +481,7 @@ class SANetDataset(Dataset):
         targets["position"] = torch.from_numpy(self.cache.positions[idx, :3])
         targets["yaw"] = torch.from_numpy(self.cache.yaws[idx])
         targets["moving"] = torch.from_numpy(self.cache.moving[idx])
+        targets["prev_action"] = torch.from_numpy(self.cache.prev_action[idx])
         return {"inputs": inputs, "targets": targets, "index": torch.from_numpy(idx)}
 
 

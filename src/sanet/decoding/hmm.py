@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 from scipy.special import logsumexp
 
+from sanet.layout import AUX_HEADS
 from sanet.tasks.spec import TaskSpec
 
 NEG = -1e9  # log of "impossible" (finite, so that sums stay defined)
@@ -113,6 +114,13 @@ class DecoderConfig:
             +1.4; the arm's three: X, Y, Z and the action +0.1 to +0.9, theta -0.5 to +0.2
             (``docs/results.md``, session 21). Decoder files written before it read back
             with 1.
+        next_look: the weight of the second look at a frame's action, in offline decoding:
+            a model with a ``prev_action`` output reads, in the sample of frame ``t+1``, the
+            action of frame ``t`` (the motion between its first two crops); that evidence
+            is added to frame ``t``'s own (0: not used; frames without a sample at ``t+1``,
+            and the online decoder, which has not seen ``t+1`` yet, use their own look
+            only). Decoder files written before it read back with 1; a model without the
+            output decodes as before.
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
             off to the pooled table with ``backoff``: a turn whose heading has just changed
@@ -132,6 +140,7 @@ class DecoderConfig:
     dwell_actions: bool = True
     still_theta: float = 0.25
     evidence_power: float = 0.7
+    next_look: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "unprior_heads", tuple(self.unprior_heads))
@@ -143,6 +152,8 @@ class DecoderConfig:
             raise ValueError(f"start_prior must be in [0, 1], got {self.start_prior}")
         if not 0 <= self.still_theta <= 1:
             raise ValueError(f"still_theta must be in [0, 1], got {self.still_theta}")
+        if not 0 <= self.next_look <= 2:
+            raise ValueError(f"next_look must be in [0, 2], got {self.next_look}")
         if not 0 < self.evidence_power <= 1:
             raise ValueError(f"evidence_power must be in (0, 1], got {self.evidence_power}")
         if self.max_gap < 1 or self.max_dwell < 1:
@@ -395,7 +406,39 @@ class HMMDecoder:
             view = [t_len] + [1] * len(shape)
             view[axis + 1] = lp.shape[1]
             out += lp.reshape(view)
+        if "action_next" in probs:  # the look from frame t+1's sample
+            out += self.next_look_term(probs["action_next"])
         return out
+
+    def next_look_term(self, action_next: np.ndarray) -> np.ndarray:
+        """``(T, *shape)``-broadcastable emission term of the second look at the action
+        (``action_next`` ``(T, n_action)``, see :meth:`with_next_look`)."""
+        cfg = self.model.config
+        w = 0.0 if "action" in cfg.unprior_heads else cfg.prior_weight
+        lp = np.log(np.clip(np.asarray(action_next, np.float64), cfg.floor, 1.0))
+        lp = cfg.evidence_power * cfg.next_look * (lp - w * self.model.log_prior["action"])
+        view = [len(lp)] + [1] * len(self.shape)
+        view[self.axes["action"] + 1] = lp.shape[1]
+        return lp.reshape(view)
+
+    def with_next_look(self, probs: dict[str, np.ndarray], frames: np.ndarray):
+        """``probs`` plus ``action_next`` ``(T, n_action)``: each frame's action as the
+        sample of the next frame read it (its ``prev_action``), where the track has that
+        frame; elsewhere (and for a still frame of a task without a stop action, by the
+        probability that it is still) a flat scaled likelihood, which changes nothing."""
+        if "prev_action" not in probs or self.model.config.next_look == 0:
+            return probs
+        frames = np.asarray(frames)
+        w = 0.0 if "action" in self.model.config.unprior_heads else self.model.config.prior_weight
+        flat = np.exp(w * self.model.log_prior["action"])
+        flat = flat / flat.sum()
+        nxt = np.tile(flat, (len(frames), 1))
+        has = np.flatnonzero(np.diff(frames) == 1)
+        nxt[has] = np.asarray(probs["prev_action"], np.float64)[has + 1]
+        if "moving" in probs and self.task.stop_action is None:
+            m = np.asarray(probs["moving"], np.float64)[:, 1:2]
+            nxt = m * nxt + (1 - m) * flat
+        return {**probs, "action_next": nxt}
 
     def _prior(self) -> np.ndarray:
         """Start: the training class priors to the power ``start_prior`` (0: flat), the dwell
@@ -549,6 +592,7 @@ class HMMDecoder:
     def viterbi(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
         """MAP trajectory: head -> ``(T,)`` classes for the frames of one track."""
         out = {h: np.zeros(len(frames), np.int64) for h in (*self.coords, "theta", "action")}
+        probs = self.with_next_look(probs, frames)
         for seg in self.segments(frames):
             p = {h: v[seg] for h, v in probs.items()}
             path = self._viterbi(self.emissions(p), np.asarray(frames)[seg], self.action_steps(p))
@@ -619,6 +663,7 @@ class HMMDecoder:
         """Forward-backward posteriors: head -> ``(T, n)`` for the frames of one track."""
         out = {h: np.zeros((len(frames), self.shape[a])) for h, a in self.axes.items()}
         frames = np.asarray(frames)
+        probs = self.with_next_look(probs, frames)
         for seg in self.segments(frames):
             p = {h: v[seg] for h, v in probs.items()}
             em, acts = self.emissions(p), self.action_steps(p)
@@ -659,6 +704,22 @@ class OnlineDecoder:
         # (frame, alpha, emission, the action table of the step into it)
         self.window: list[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]] = []
         self.last_frame: int | None = None
+        self.last_moving: np.ndarray | None = None
+
+    def _second_look(self, probs: dict[str, np.ndarray]) -> None:
+        """Add this frame's ``prev_action`` to the evidence of the frame before it, still in
+        the window (see :meth:`HMMDecoder.with_next_look`): its forward message takes the
+        term as its emission would have, before the chain advances from it."""
+        frame, alpha, em, act = self.window[-1]
+        two = {"prev_action": np.stack([np.zeros_like(probs["prev_action"]), probs["prev_action"]])}
+        if "moving" in probs and self.last_moving is not None:
+            two["moving"] = np.stack([self.last_moving, probs["moving"]])
+        nxt = self.dec.with_next_look(two, np.array([frame, frame + 1]))
+        if "action_next" not in nxt:
+            return
+        term = self.dec.next_look_term(nxt["action_next"][:1])[0]
+        self.window[-1] = (frame, alpha + term, em + term, act)
+        self.alpha = self.alpha + term
 
     def push(self, frame: int, probs: dict[str, np.ndarray]) -> list[tuple[int, dict[str, int]]]:
         """Add frame ``frame``'s probabilities (head -> ``(n,)``); returns released frames."""
@@ -668,6 +729,10 @@ class OnlineDecoder:
         gap = None if self.last_frame is None else frame - self.last_frame
         if gap is not None and gap <= 0:
             raise ValueError(f"frames must increase: {frame} after {self.last_frame}")
+        if gap == 1 and "prev_action" in probs and self.window:
+            self._second_look(probs)
+        if "moving" in probs:
+            self.last_moving = np.asarray(probs["moving"])
         if gap is None or gap > self.dec.model.config.max_gap:
             released = self.flush()
             alpha = self.dec._prior() + em
@@ -844,7 +909,7 @@ def decode_samples(
         sel = np.flatnonzero(track_id.ravel() == tid)
         sel = sel[np.argsort(np.asarray(frames)[sel], kind="stable")]
         f = np.asarray(frames)[sel]
-        p = {h: np.asarray(probs[h])[sel] for h in (*heads, "moving") if h in probs}
+        p = {h: np.asarray(probs[h])[sel] for h in (*heads, *AUX_HEADS) if h in probs}
         if mode != "online":
             lab = (dec.viterbi if mode == "viterbi" else dec.posterior)(p, f)
             for h in heads:

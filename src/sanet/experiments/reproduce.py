@@ -55,12 +55,14 @@ PLUS_ABLATIONS = {
     "with_yaw_head": {"yaw_head": True},
     "no_keypoint_head": {"keypoint_head": False},
     "no_moving_head": {"moving_head": False},
+    "no_prev_action": {"prev_action": False},
     "no_box_geometry": {
         "box_geometry": False,
         "position_head": False,
         "keypoint_head": False,
         "cell_likelihood": False,
         "moving_head": False,
+        "prev_action": False,
     },
     "no_stream_dropout": {"stream_dropout": 0.0},
 }

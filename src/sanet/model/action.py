@@ -35,6 +35,9 @@ class ActionStream(nn.Module):
         x = self.lstm2(x)  # (B, C, h/4, w/4): last hidden state
         return x.flatten(1)  # (B, C*h*w)
 
+    def fused(self, feats: Tensor, coord_feats: Tensor, orient_feats: Tensor) -> Tensor:
+        """Motion and state features through the stream's FC: ``(B, fc_dim)``."""
+        return self.fc(torch.cat([feats, coord_feats, orient_feats], dim=1))
+
     def forward_head(self, feats: Tensor, coord_feats: Tensor, orient_feats: Tensor) -> Tensor:
-        x = self.fc(torch.cat([feats, coord_feats, orient_feats], dim=1))  # (B, fc_dim)
-        return self.head(x)  # (B, N_action)
+        return self.head(self.fused(feats, coord_feats, orient_feats))  # (B, N_action)

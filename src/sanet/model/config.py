@@ -104,6 +104,18 @@ class PlusConfig:
             the decoded action rose 4.3-6.8 points a fold with the other heads unchanged
             (``docs/results.md``). Needs ``box_geometry``. Checkpoint configs written
             before it existed read back without it.
+        prev_action: an output ``prev_action``: the action of frame ``t-1`` (the motion
+            ``t-2 -> t-1``, the middle of the sample's three crops), read from the same fused
+            features and motion cues as the action. The label of frame ``t-1`` is the motion
+            into it; the sample of ``t-1`` sees that motion at the end of its crops, the sample
+            of ``t`` sees it between a crop before and a crop after, so an action that has just
+            begun or ended is told from the frames on both sides. The sequence decoder adds
+            it to the evidence of frame ``t-1`` (offline, and live with a lag). Trained where the
+            cache has the same track's sample at ``t-1``. Needs ``box_geometry`` and three
+            crops. On by default since session 22: on the patrol development set (two
+            trainings) the decoded action rose 95.56 -> 96.01 and 95.48 -> 95.79, its
+            one-frame timing errors 56 -> 51 and 56 -> 42 (``docs/results.md``). Checkpoint
+            configs written before it existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
@@ -141,6 +153,7 @@ class PlusConfig:
     keypoint_stem: str = "half"
     keypoint_film: bool = True
     moving_head: bool = True
+    prev_action: bool = True
     cell_likelihood: bool = True
     stream_dropout: float = 0.5
     geo_dim: int = 64
@@ -163,6 +176,7 @@ class PlusConfig:
             "keypoint_head",
             "keypoint_film",
             "moving_head",
+            "prev_action",
             "cell_likelihood",
         ):
             if not isinstance(getattr(self, name), bool):
@@ -173,6 +187,8 @@ class PlusConfig:
             raise ValueError("plus.yaw_head needs plus.box_geometry")
         if self.keypoint_head and not self.box_geometry:
             raise ValueError("plus.keypoint_head needs plus.box_geometry")
+        if self.prev_action and not self.box_geometry:
+            raise ValueError("plus.prev_action needs plus.box_geometry")
         if self.moving_head and not self.box_geometry:
             raise ValueError("plus.moving_head needs plus.box_geometry")
         if self.keypoint_stem not in KEYPOINT_STEMS:
@@ -382,6 +398,7 @@ class ModelConfig:
                 "keypoint_stem": "full",
                 "keypoint_film": False,
                 "moving_head": False,
+                "prev_action": False,
             }
             d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):

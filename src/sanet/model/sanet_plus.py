@@ -34,6 +34,8 @@ changes is what they see and what the heads are told::
          position (trained on the labelled class's axis, 1 - cosine)
     the motion cues (speeds, flow, look change, keypoint steps) -> [moving head (tasks
       without a stop action): still / moving since t-1, for the sequence decoder]
+    the action's fused features + the motion cues -> [previous-action head: the action of
+      t-1 (the motion between the first two crops), the decoder's second look at t-1]
 
 Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
 measured by ablation. The model's extra outputs (``position``, ``yaw``, ``keypoint``,
@@ -101,6 +103,7 @@ class SANetPlus(SANet):
         self.use_keypoint = plus.keypoint_head and task.motion == "cartesian"
         self.use_cell_likelihood = plus.cell_likelihood and task.motion == "planar"
         self.use_moving = plus.moving_head and task.stop_action is None  # (needs box_geometry)
+        self.use_prev = plus.prev_action and config.time_steps >= 3  # (needs box_geometry)
         geo = plus.geo_dim if plus.box_geometry else 0
         rbf = sum(coord.values()) if plus.position_head else 0
         self.coordinate = CoordinateStream(config, coord, relative, frame_chans, geo + rbf)
@@ -160,10 +163,16 @@ class SANetPlus(SANet):
         # still or moving since t-1, from the same cues: where the task has no stop action
         # a still frame's action label is the last motion's, which the decoder must carry
         if self.use_moving:
-            self.aux_heads = ("moving",)
             self.moving = nn.Sequential(
                 nn.BatchNorm1d(n_in), nn.Linear(n_in, 32), nn.ReLU(), nn.Linear(32, 2)
             )
+        # the action of t-1 (the motion between the first two crops), for the decoder
+        if self.use_prev:
+            self.prev_action = nn.Linear(config.fc_dim, sizes["action"])
+            self.prev_activity = nn.Linear(n_in, sizes["action"])
+            nn.init.zeros_(self.prev_activity.weight)
+            nn.init.zeros_(self.prev_activity.bias)
+        self.aux_heads = ("moving",) * self.use_moving + ("prev_action",) * self.use_prev
 
     # -- inputs -----------------------------------------------------------------------
     def _channels(self, x: Tensor, K: Tensor, pose: Tensor, world: Tensor | None = None) -> Tensor:
@@ -311,7 +320,10 @@ class SANetPlus(SANet):
             agree = feats["yaw"][:, -1] @ self.class_headings.T  # (B, n_theta)
             logits["theta"] = logits["theta"] + self.yaw_scale * agree.to(logits["theta"].dtype)
         state = torch.cat([f_coord, *geo], 1)
-        logits["action"] = self.action.forward_head(feats["motion"], state, f_orient)
+        fused = self.action.fused(feats["motion"], state, f_orient)  # (B, fc_dim)
+        logits["action"] = self.action.head(fused)
+        if self.use_prev:  # the same features and cues, read for the motion t-2 -> t-1
+            out["prev_action"] = self.prev_action(fused) + self.prev_activity(feats["activity"])
         if "motion_evidence" in feats:  # heading (planar) or action (cartesian) from the motion
             logits["action"] = logits["action"] + self.activity(feats["activity"])
             if "keypoint_evidence" in feats:
@@ -373,11 +385,12 @@ class SANetPlus(SANet):
             total = total + self.plus.position_weight * reg
             parts["pointing"] = reg.item()
             parts["loss"] = total.item()
-        if "moving" in outputs and "moving" in targets:  # -1: no sample at t-1 to tell
-            part, _ = multitask_loss({"moving": outputs["moving"]}, targets, ignore_index=-1)
-            total = total + part
-            parts["moving"] = part.item()
-            parts["loss"] = total.item()
+        for aux in self.aux_heads:  # -1: no sample of the track at t-1 to tell
+            if aux in outputs and aux in targets:
+                part, _ = multitask_loss({aux: outputs[aux]}, targets, ignore_index=-1)
+                total = total + part
+                parts[aux] = part.item()
+                parts["loss"] = total.item()
         if "yaw" in outputs and "yaw" in targets:  # (B, T) radians, NaN where unknown
             target = targets["yaw"].float()[:, -outputs["yaw"].shape[1] :]
             valid = torch.isfinite(target)

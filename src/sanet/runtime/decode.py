@@ -16,6 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from sanet.decoding import OnlineDecoder, TransitionModel, load_decoder
+from sanet.layout import AUX_HEADS
 from sanet.runtime.schema import Decoded
 from sanet.tasks.spec import TaskSpec
 
@@ -36,8 +37,9 @@ class OnlineTrackDecoder:
         self.steps += 1
         self.frames[step] = frame
         p = {h: np.asarray(probs[h]) for h in self.heads}
-        if "moving" in probs:  # (a model with a moving head: read by the decoder)
-            p["moving"] = np.asarray(probs["moving"])
+        for aux in AUX_HEADS:  # (a model's moving / previous-action heads: decoder input)
+            if aux in probs:
+                p[aux] = np.asarray(probs[aux])
         released = self.online.push(step, p)
         if not released:
             return None

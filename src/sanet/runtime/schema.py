@@ -108,7 +108,7 @@ def class_label(task: TaskSpec, head: str, index: int) -> Any:
     """The human reading of a class: a name (theta, action), a cell or a signed offset."""
     if head == "theta":
         return task.orientations[index]
-    if head == "action":
+    if head in ("action", "prev_action"):
         return task.actions[index]
     if head == "moving":
         return MOVING_CLASSES[index]

@@ -151,7 +151,12 @@ def write_predictions(
     """Per-sample predictions with class probabilities, as CSV or JSON lines (written
     atomically); ``decoded`` adds a ``<head>_decoded`` column per decoded head."""
     task = cache.task
-    names = {"theta": task.orientations, "action": task.actions, "moving": MOVING_CLASSES}
+    names = {
+        "theta": task.orientations,
+        "action": task.actions,
+        "prev_action": task.actions,
+        "moving": MOVING_CLASSES,
+    }
     heads = list(probs)
     rows = []
     for k, i in enumerate(idx):
