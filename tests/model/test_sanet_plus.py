@@ -277,8 +277,7 @@ def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_
     assert build_model(PATROL, cfg).aux_heads == ("prev_action",)  # a stop action says it
     model = build_model(ARM, cfg)
     off = dataclasses.replace(PLUS, plus=PlusConfig(geo_dim=16, moving_head=False))
-    assert model.aux_heads == ("moving", "prev_action")
-    assert build_model(ARM, off).aux_heads == ("prev_action",)
+    assert model.aux_heads == ("moving",) and build_model(ARM, off).aux_heads == ()
     out = model(**make_plus_inputs(cfg, ARM, batch=4))
     assert out["moving"].shape == (4, 2) and "moving" not in model.heads
     t = targets(model, 4)
@@ -295,7 +294,7 @@ def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_
     assert all(n.startswith("moving.") for n in others), others
     save_checkpoint(tmp_path / "mv", model.eval())
     back, _, back_cfg, _ = load_checkpoint(tmp_path / "mv")
-    assert back_cfg.plus.moving_head and back.aux_heads == ("moving", "prev_action")
+    assert back_cfg.plus.moving_head and back.aux_heads == ("moving",)
     with pytest.raises(ValueError, match="moving_head needs plus.box_geometry"):
         PlusConfig(
             moving_head=True,
@@ -312,10 +311,8 @@ def test_the_previous_action_head_reads_the_fused_features_and_is_trained_where_
     assert build_model(PATROL, off).aux_heads == ()
     cfg = PLUS  # on by default
     model = build_model(PATROL, cfg)
-    assert model.aux_heads == ("prev_action",) and build_model(ARM, cfg).aux_heads == (
-        "moving",
-        "prev_action",
-    )
+    # for tasks with a stop action only: an arm's still frame carries the last motion's label
+    assert model.aux_heads == ("prev_action",) and build_model(ARM, cfg).aux_heads == ("moving",)
     out = model(**make_plus_inputs(cfg, PATROL, batch=4))
     n_act = len(PATROL.actions)
     assert out["prev_action"].shape == (4, n_act) and "prev_action" not in model.heads

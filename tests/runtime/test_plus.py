@@ -14,7 +14,7 @@ from sanet.runtime import RuntimeConfig, StreamRuntime
 from sanet.runtime.checkpoint import read_model_info
 from sanet.runtime.engines import make_engine
 from sanet.runtime.schema import class_label
-from sanet.tasks import MANIPULATION
+from sanet.tasks import MANIPULATION, PATROL
 
 from .helpers import make_model
 
@@ -46,6 +46,9 @@ def test_sanet_plus_onnx_matches_eager_and_decodes_online(plus_model, episode):
                 np.testing.assert_allclose(ea.probs[h], eb.probs[h], atol=1e-4)
     last = runs["onnx"][-1].experts
     assert len(last) == 2
+    # the patrol model's second look at the previous frame's action comes out of both engines
+    n_act = len(PATROL.actions)
+    assert all(e.probs["prev_action"].shape == (n_act,) for e in last)
     # lag 1: frame 5's call settles frame 4 of each track, with class names for the heading
     assert all(e.decoded is not None and e.decoded.frame == 4 for e in last)
     assert set(last[0].decoded.labels) == {"X", "Y", "theta", "action"}
@@ -66,7 +69,7 @@ def test_an_arm_model_s_moving_head_comes_out_of_both_engines_as_probabilities(t
     )
     info = read_model_info(path)
     onnx, eager = make_engine(info, "onnx"), make_engine(info, "eager")
-    assert onnx.heads == eager.heads == (*info.heads, "moving", "prev_action")
+    assert onnx.heads == eager.heads == (*info.heads, "moving")
     rng = np.random.default_rng(0)
     (h, w), (ch, cw) = info.sample.frame_size, info.sample.crop.out_size
     K = np.array([[40.0, 40.0, (w - 1) / 2, (h - 1) / 2]] * 2, np.float32)
@@ -86,6 +89,4 @@ def test_an_arm_model_s_moving_head_comes_out_of_both_engines_as_probabilities(t
         np.testing.assert_allclose(got[head], want[head], atol=1e-3)
     assert got["moving"].shape == (2, 2) and np.allclose(got["moving"].sum(1), 1.0)
     assert [class_label(MANIPULATION, "moving", i) for i in (0, 1)] == ["still", "moving"]
-    n_act = len(MANIPULATION.actions)  # the previous frame's action, for the decoder
-    assert got["prev_action"].shape == (2, n_act) and np.allclose(got["prev_action"].sum(1), 1)
     assert class_label(MANIPULATION, "prev_action", 0) == MANIPULATION.actions[0]

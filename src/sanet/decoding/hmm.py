@@ -33,6 +33,11 @@ Viterbi found 8-9 points more of each turn direction's frames, the posterior 3-6
   released ``lag`` frames later, from the forward messages and a backward pass over the
   last ``lag`` frames.
 
+A model with a ``prev_action`` output gives each frame a second look at its action: the
+next frame's sample reads the motion into it between a crop before and one after it, where
+the frame's own sample sees it at the end of its crops; the decoder adds that evidence to the
+frame's own (:meth:`HMMDecoder.with_next_look`, ``DecoderConfig.next_look``).
+
 A task without a stop action (the arm) labels a still frame with the last motion's
 action, which that frame's crops cannot show; a model with a moving head says how likely
 each frame is still, and by that probability the frame keeps the action of the frame
@@ -114,12 +119,15 @@ class DecoderConfig:
             +1.4; the arm's three: X, Y, Z and the action +0.1 to +0.9, theta -0.5 to +0.2
             (``docs/results.md``, session 21). Decoder files written before it read back
             with 1.
-        next_look: the weight of the second look at a frame's action, in offline decoding:
-            a model with a ``prev_action`` output reads, in the sample of frame ``t+1``, the
-            action of frame ``t`` (the motion between its first two crops); that evidence
-            is added to frame ``t``'s own (0: not used; frames without a sample at ``t+1``,
-            and the online decoder, which has not seen ``t+1`` yet, use their own look
-            only). Decoder files written before it read back with 1; a model without the
+        next_look: the weight (0 to 2) of the second look at a frame's action: a model
+            with a ``prev_action`` output reads, in the sample of frame ``t+1``, the action
+            of frame ``t`` (the motion between its first two crops); that evidence is added
+            to frame ``t``'s own, offline and in :class:`OnlineDecoder` when ``t+1`` arrives
+            while ``t`` is still held (a lag of 1 or more). 0: not used; a frame without a
+            sample at ``t+1`` has its own look only. Patrol development sets, three
+            trainings: the decoded action +0.45 / +0.31 / +0.21 at 1 (the same trainings at
+            0: 1.5 points under; 0.5, 1.5 and 2 no better, ``docs/results.md``, session
+            22). Decoder files written before it read back with 1; a model without the
             output decodes as before.
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
@@ -424,8 +432,7 @@ class HMMDecoder:
     def with_next_look(self, probs: dict[str, np.ndarray], frames: np.ndarray):
         """``probs`` plus ``action_next`` ``(T, n_action)``: each frame's action as the
         sample of the next frame read it (its ``prev_action``), where the track has that
-        frame; elsewhere (and for a still frame of a task without a stop action, by the
-        probability that it is still) a flat scaled likelihood, which changes nothing."""
+        frame; elsewhere a flat scaled likelihood, which changes nothing."""
         if "prev_action" not in probs or self.model.config.next_look == 0:
             return probs
         frames = np.asarray(frames)
@@ -435,9 +442,6 @@ class HMMDecoder:
         nxt = np.tile(flat, (len(frames), 1))
         has = np.flatnonzero(np.diff(frames) == 1)
         nxt[has] = np.asarray(probs["prev_action"], np.float64)[has + 1]
-        if "moving" in probs and self.task.stop_action is None:
-            m = np.asarray(probs["moving"], np.float64)[:, 1:2]
-            nxt = m * nxt + (1 - m) * flat
         return {**probs, "action_next": nxt}
 
     def _prior(self) -> np.ndarray:
@@ -704,7 +708,6 @@ class OnlineDecoder:
         # (frame, alpha, emission, the action table of the step into it)
         self.window: list[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]] = []
         self.last_frame: int | None = None
-        self.last_moving: np.ndarray | None = None
 
     def _second_look(self, probs: dict[str, np.ndarray]) -> None:
         """Add this frame's ``prev_action`` to the evidence of the frame before it, still in
@@ -712,8 +715,6 @@ class OnlineDecoder:
         term as its emission would have, before the chain advances from it."""
         frame, alpha, em, act = self.window[-1]
         two = {"prev_action": np.stack([np.zeros_like(probs["prev_action"]), probs["prev_action"]])}
-        if "moving" in probs and self.last_moving is not None:
-            two["moving"] = np.stack([self.last_moving, probs["moving"]])
         nxt = self.dec.with_next_look(two, np.array([frame, frame + 1]))
         if "action_next" not in nxt:
             return
@@ -731,8 +732,6 @@ class OnlineDecoder:
             raise ValueError(f"frames must increase: {frame} after {self.last_frame}")
         if gap == 1 and "prev_action" in probs and self.window:
             self._second_look(probs)
-        if "moving" in probs:
-            self.last_moving = np.asarray(probs["moving"])
         if gap is None or gap > self.dec.model.config.max_gap:
             released = self.flush()
             alpha = self.dec._prior() + em

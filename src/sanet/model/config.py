@@ -112,10 +112,15 @@ class PlusConfig:
             begun or ended is told from the frames on both sides. The sequence decoder adds
             it to the evidence of frame ``t-1`` (offline, and live with a lag). Trained where the
             cache has the same track's sample at ``t-1``. Needs ``box_geometry`` and three
-            crops. On by default since session 22: on the patrol development set (two
-            trainings) the decoded action rose 95.56 -> 96.01 and 95.48 -> 95.79, its
-            one-frame timing errors 56 -> 51 and 56 -> 42 (``docs/results.md``). Checkpoint
-            configs written before it existed read back without it.
+            crops. For tasks with a stop action only: a task without one (the arm) labels a
+            still frame with the last motion's action, which no crop shows, and the switch
+            does nothing there (on the arm's development set the output cost the decoded
+            action 87.35 -> 85.33, 86.60 decoded without the second look). On by default
+            since session 22: on the patrol
+            development sets (three trainings) the decoded action rose 95.56 -> 96.01, 95.48
+            -> 95.79 and 94.82 -> 95.03, its one-frame timing errors 56 -> 51 and 56 -> 42 in
+            the first two (``docs/results.md``). Checkpoint configs written before it
+            existed read back without it.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the

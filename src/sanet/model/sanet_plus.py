@@ -103,7 +103,11 @@ class SANetPlus(SANet):
         self.use_keypoint = plus.keypoint_head and task.motion == "cartesian"
         self.use_cell_likelihood = plus.cell_likelihood and task.motion == "planar"
         self.use_moving = plus.moving_head and task.stop_action is None  # (needs box_geometry)
-        self.use_prev = plus.prev_action and config.time_steps >= 3  # (needs box_geometry)
+        # the action of t-1 as the motion between the first two crops: a task without a stop
+        # action labels a still frame with the last motion's action, which no crop shows
+        self.use_prev = (  # (needs box_geometry)
+            plus.prev_action and task.stop_action is not None and config.time_steps >= 3
+        )
         geo = plus.geo_dim if plus.box_geometry else 0
         rbf = sum(coord.values()) if plus.position_head else 0
         self.coordinate = CoordinateStream(config, coord, relative, frame_chans, geo + rbf)
