@@ -41,7 +41,15 @@ def test_train_evaluate_predict(synthetic_dataset, tmp_path, capsys, monkeypatch
     assert ev["samples"] == 144 and set(ev["accuracy"]) >= {"X", "Y", "theta", "action"}
     assert set(ev["balanced"]) >= {"X", "theta", "action"} and ev["decode"] == "posterior"
     assert set(ev["decoded"]) == {"X", "Y", "theta", "action"}
-    assert "posterior:" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "posterior:" in out and "action segments (posterior): edit" in out
+    assert set(ev["segments"]) == {"raw", "posterior"} and ev["decoder_settings"] == {}
+    ev2 = ["evaluate", str(run / "model"), str(synthetic_dataset), "--decoder-set"]
+    assert main([*ev2, "evidence_power=1", "--out", str(tmp_path / "ev2")]) == 0
+    ev = json.loads((tmp_path / "ev2" / "evaluation.json").read_text())
+    assert ev["decoder_settings"] == {"evidence_power": 1}
+    assert main([*ev2, "max_dwell=2"]) != 0
+    assert "max_dwell" in capsys.readouterr().err
     pred = tmp_path / "p.jsonl"
     assert main(["predict", str(run / "model"), str(synthetic_dataset), "--out", str(pred)]) == 0
     lines = [json.loads(x) for x in pred.read_text().splitlines()]

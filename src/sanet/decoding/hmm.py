@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -294,6 +294,25 @@ class TransitionModel:
             min_dwell=dwell,
             turn_flips=dict(sorted(flip_counts.items())),
         )
+
+    #: settings the counted tables were made with: changing them needs a refit
+    FIT_SETTINGS = ("smoothing", "backoff", "max_dwell", "dwell_actions")
+
+    def with_settings(self, **changes: Any) -> TransitionModel:
+        """The same counted tables decoded with other :class:`DecoderConfig` settings (e.g.
+        ``evidence_power``, ``next_look``: how ``sanet evaluate --decoder-set`` measures a
+        setting without retraining). Settings the tables were counted with are refused."""
+        known = {f.name for f in fields(DecoderConfig)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise ValueError(f"unknown decoder settings {unknown}; known: {sorted(known)}")
+        fixed = sorted(set(changes) & set(self.FIT_SETTINGS))
+        if fixed:
+            raise ValueError(
+                f"decoder settings {fixed} were used to count the transition tables; "
+                "changing them needs a refit (retrain, or fit a TransitionModel anew)"
+            )
+        return replace(self, config=replace(self.config, **changes))
 
     def flip_offset(self, length: int) -> int:
         """Where in a turn of ``length`` frames the heading changes: the offset the training

@@ -20,6 +20,7 @@ from sanet.model.io import load_checkpoint
 from sanet.training.config import RunConfig
 from sanet.training.cv import cache_episodes, episode_indices, score, stratified_episode_folds
 from sanet.training.fit import FitResult, fit, predict
+from sanet.training.metrics import segment_scores
 from sanet.training.report import plot_confusions
 
 
@@ -85,8 +86,11 @@ def decode_dataset(
     idx: np.ndarray,
     probs: dict[str, np.ndarray],
     mode: str,
+    decoder_settings: dict[str, Any] | None = None,
 ) -> dict[str, np.ndarray] | None:
-    """Sequence-decoded classes of a data set's samples (None for ``mode="none"``)."""
+    """Sequence-decoded classes of a data set's samples (None for ``mode="none"``), with the
+    model's decoder or, given ``decoder_settings``, its tables decoded with those settings
+    (:meth:`~sanet.decoding.TransitionModel.with_settings`)."""
     if mode == "none":
         return None
     decoder = load_decoder(model_dir)
@@ -95,6 +99,8 @@ def decode_dataset(
             f"{model_dir}/decoder.json: the model has no decoder (trained before decoding "
             "existed); use --decode none or retrain"
         )
+    if decoder_settings:
+        decoder = decoder.with_settings(**decoder_settings)
     meta = cache.meta[idx]
     return decode_samples(decoder, probs, meta[:, [0, 2]], meta[:, 1], mode)
 
@@ -105,14 +111,20 @@ def evaluate_model(
     out_dir: str | os.PathLike | None = None,
     progress: bool = True,
     decode: str = REPORT_DECODE,
+    decoder_settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Per-head accuracy, balanced accuracy, per-class recall and confusion matrices of a
-    trained model on a data set, raw and (``decode``) sequence-decoded."""
+    trained model on a data set, raw and (``decode``) sequence-decoded (with the decoder's
+    settings changed by ``decoder_settings``, recorded), and the action's segment scores
+    (:func:`~sanet.training.metrics.segment_scores`)."""
+    if decoder_settings and decode == "none":
+        raise ValueError("decoder settings were given but --decode none decodes nothing")
     cache, idx, probs = predict_dataset(model_dir, root, progress)
     task = cache.task
     heads = [h for h in probs if h in cache.heads]  # (not an auxiliary head such as moving)
     y = {h: cache.targets(h)[idx] for h in heads}
     raw = score(task, y, {h: probs[h].argmax(1) for h in heads}, heads)
+    raw_action = probs["action"].argmax(1) if "action" in probs else None
     result: dict[str, Any] = {
         "model": str(model_dir),
         "data": str(root),
@@ -122,11 +134,19 @@ def evaluate_model(
         "scores": {h: asdict(s) for h, s in raw.items()},
         "confusion": {h: s.confusion for h, s in raw.items()},
     }
-    decoded = decode_dataset(model_dir, cache, idx, probs, decode)
+    decoded = decode_dataset(model_dir, cache, idx, probs, decode, decoder_settings)
+    tracks, frames = cache.meta[idx][:, [0, 2]], cache.meta[idx, 1]
+    if "action" in y:
+        result["segments"] = {"raw": segment_scores(y["action"], raw_action, tracks, frames)}
     if decoded is not None:
         dec = score(task, y, decoded, list(decoded))
         result["decode"] = decode
+        result["decoder_settings"] = dict(decoder_settings or {})
         result["decoded"] = {h: asdict(s) for h, s in dec.items()}
+        if "action" in y:
+            result["segments"][decode] = segment_scores(
+                y["action"], decoded["action"], tracks, frames
+            )
     if out_dir is not None:
         out = Path(out_dir)
         atomic_write_json(out / "evaluation.json", result)
