@@ -180,13 +180,21 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-progress", action="store_true")
 
 
+def key_value(item: str, flag: str) -> tuple[str, str]:
+    """``KEY=VALUE`` -> ``(KEY, VALUE)``; a clear error naming ``flag`` otherwise."""
+    key, sep, value = item.partition("=")
+    if not sep or not key:
+        raise ValueError(f"{flag} {item!r}: expected KEY=VALUE")
+    return key, value
+
+
 def plus_settings(items: list[str]) -> dict[str, object]:
     """``KEY=VALUE`` strings -> PlusConfig overrides, typed like the field's default."""
     defaults = PlusConfig()
     out: dict[str, object] = {}
     for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not hasattr(defaults, key):
+        key, value = key_value(item, "--plus")
+        if not hasattr(defaults, key):
             known = ", ".join(PlusConfig.__dataclass_fields__)
             raise ValueError(f"--plus {item!r}: expected KEY=VALUE with KEY one of {known}")
         kind = type(getattr(defaults, key))

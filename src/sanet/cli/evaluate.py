@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from sanet.cli.common import out_dir
+from sanet.cli.common import key_value, out_dir
 from sanet.decoding import DECODE_MODES, REPORT_DECODE
 
 
@@ -35,9 +35,7 @@ def decoder_settings(items: list[str]) -> dict[str, object]:
     """``KEY=VALUE`` strings -> decoder setting overrides (values read as JSON)."""
     out: dict[str, object] = {}
     for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--decoder-set {item!r}: expected KEY=VALUE")
+        key, value = key_value(item, "--decoder-set")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError as e:

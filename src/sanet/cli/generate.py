@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from sanet.cli.common import int_at_least, out_dir, positive_number
+from sanet.cli.common import int_at_least, key_value, out_dir, positive_number
 from sanet.sim.generator import (
     WORLDS,
     GeneratorConfig,
@@ -97,9 +97,7 @@ def parse_overrides(items: list[str]) -> dict:
     item as JSON when it parses, e.g. ``0.6,0.9``) or a string."""
     out = {}
     for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        key, value = key_value(item, "--set")
         try:
             out[key] = json.loads(value)
         except json.JSONDecodeError:

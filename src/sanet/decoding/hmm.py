@@ -732,12 +732,10 @@ class OnlineDecoder:
         """Add this frame's ``prev_action`` to the evidence of the frame before it, still in
         the window (see :meth:`HMMDecoder.with_next_look`): its forward message takes the
         term as its emission would have, before the chain advances from it."""
-        frame, alpha, em, act = self.window[-1]
-        two = {"prev_action": np.stack([np.zeros_like(probs["prev_action"]), probs["prev_action"]])}
-        nxt = self.dec.with_next_look(two, np.array([frame, frame + 1]))
-        if "action_next" not in nxt:
+        if self.dec.model.config.next_look == 0:
             return
-        term = self.dec.next_look_term(nxt["action_next"][:1])[0]
+        frame, alpha, em, act = self.window[-1]
+        term = self.dec.next_look_term(np.asarray(probs["prev_action"])[None])[0]
         self.window[-1] = (frame, alpha + term, em + term, act)
         self.alpha = self.alpha + term
 

@@ -123,8 +123,8 @@ def evaluate_model(
     task = cache.task
     heads = [h for h in probs if h in cache.heads]  # (not an auxiliary head such as moving)
     y = {h: cache.targets(h)[idx] for h in heads}
-    raw = score(task, y, {h: probs[h].argmax(1) for h in heads}, heads)
-    raw_action = probs["action"].argmax(1) if "action" in probs else None
+    raw_pred = {h: probs[h].argmax(1) for h in heads}
+    raw = score(task, y, raw_pred, heads)
     result: dict[str, Any] = {
         "model": str(model_dir),
         "data": str(root),
@@ -137,7 +137,9 @@ def evaluate_model(
     decoded = decode_dataset(model_dir, cache, idx, probs, decode, decoder_settings)
     tracks, frames = cache.meta[idx][:, [0, 2]], cache.meta[idx, 1]
     if "action" in y:
-        result["segments"] = {"raw": segment_scores(y["action"], raw_action, tracks, frames)}
+        result["segments"] = {
+            "raw": segment_scores(y["action"], raw_pred["action"], tracks, frames)
+        }
     if decoded is not None:
         dec = score(task, y, decoded, list(decoded))
         result["decode"] = decode
