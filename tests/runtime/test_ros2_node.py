@@ -175,7 +175,36 @@ def test_a_silent_depth_topic_is_reported_and_recognition_recovers(ros, tiny_mod
     # depth was published for frames 0-2 and 13 of each loop: results for those only. A
     # gap longer than max_gap restarts the tracks, and three frames are needed again
     assert [m["found"] for m in got] == [False, False, True, False, False, True, True, False]
-    assert got[-1]["reason"] == "history" and ros.procs["node"][0].returncode == 0
+    assert got[-1]["reason"] == "history"
+    assert ros.procs["node"][0].returncode == 0, log  # a hung teardown prints its stacks
+
+
+HUNG_TEARDOWN = """
+import sys, time
+import rclpy
+import sanet.runtime.ros2.node as n
+
+class Hung:  # a node whose teardown never ends
+    pairs = processed = dropped = 0
+    def stop(self):
+        time.sleep(60)
+
+n.SHUTDOWN_S, n.make_node = 0.5, lambda cfg: Hung()
+rclpy.spin = lambda node: (_ for _ in ()).throw(KeyboardInterrupt)
+sys.exit(n.run_node(n.NodeConfig(model="unused")))
+"""
+
+
+def test_a_hung_teardown_prints_its_stacks_and_exits_1(tmp_path):
+    p = subprocess.run(
+        [sys.executable, "-c", HUNG_TEARDOWN],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=dict(os.environ, ROS_LOG_DIR=str(tmp_path)),
+    )
+    assert p.returncode == 1, p.stderr
+    assert "Timeout (0:00:00.500000)!" in p.stderr and "in stop" in p.stderr, p.stderr
 
 
 def test_wrong_encodings_are_named_and_good_frames_go_on(ros, tiny_model, episode):

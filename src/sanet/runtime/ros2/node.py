@@ -23,6 +23,7 @@ the ``calibration`` JSON file (a camera.json, or an object with that key).
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import sys
 import threading
@@ -284,8 +285,18 @@ def _qos_fields(q) -> dict:
     }
 
 
+SHUTDOWN_S = 10.0  # s: a teardown longer than this prints every thread's stack and exits 1
+
+
 def run_node(cfg: NodeConfig, ros_args: list[str] | None = None) -> int:
-    """Initialise rclpy, spin the node until Ctrl-C / SIGTERM, shut down cleanly."""
+    """Initialise rclpy, spin the node until Ctrl-C / SIGTERM, shut down cleanly.
+
+    A process's main loop (rclpy's init and shutdown are the process's). Its teardown is
+    bounded: should stopping, destroying the node, shutting rclpy down and the interpreter's
+    exit take over ``SHUTDOWN_S`` together (the DDS layer has had rare teardown deadlocks,
+    ros2/rclpy#456), every thread's stack goes to stderr and the process exits with status 1
+    instead of hanging the launcher that stopped it.
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -296,6 +307,7 @@ def run_node(cfg: NodeConfig, ros_args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        faulthandler.dump_traceback_later(SHUTDOWN_S, exit=True)
         node.stop()
         print(
             f"sanet node stopped: {node.pairs} pairs, {node.processed} processed, "
