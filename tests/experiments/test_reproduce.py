@@ -14,6 +14,7 @@ TINY = ReproduceConfig(
     manipulation_episodes=0,
     folds=2,
     epochs=1,
+    plus_epochs=1,
     budget_min=None,
     ablation_folds=1,
     two_stream_epochs=1,
@@ -43,6 +44,7 @@ def test_reproduce_end_to_end_and_resume(tmp_path):
         "decoded (viterbi)",
         "Frame split vs episode split",
         "where its validation",
+        "sanet+ at most 1 epochs, no validation share, the last epoch kept, loss weights `none`",
     ):
         assert title in report, title
     results = json.loads((out / "results.json").read_text())
@@ -85,3 +87,15 @@ def test_config_validation():
         ReproduceConfig(ablations=("no_wheels",))
     with pytest.raises(ValueError, match="unknown plus_ablations"):
         ReproduceConfig(plus_ablations=("no_wheels",))
+
+
+def test_each_network_trains_with_its_own_recipe(tmp_path):
+    # the paper's network as the committed reproduction trained it; sanet+ as the recogniser
+    # users train (sanet cv --arch sanet+ at the main job's epochs), so its rows are theirs
+    rep = Reproduction(tmp_path / "rep", ReproduceConfig())
+    paper, plus = rep.run_config("paper").train, rep.run_config("sanet+").train
+    assert (paper.epochs, paper.val_fraction, paper.class_weights) == (40, 0.15, "inverse")
+    assert (plus.epochs, plus.val_fraction, plus.class_weights) == (14, 0.0, "none")
+    assert paper.budget_min == plus.budget_min == 3.5
+    ablated = rep.run_config("sanet+", plus={"motion": False}).train
+    assert (ablated.epochs, ablated.val_fraction) == (14, 0.0)

@@ -28,11 +28,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=int,
         help="run the ablations on the first N folds only (default 2; quick 2)",
     )
-    p.add_argument("--epochs", type=int, help="most epochs per training (default 40; quick 1)")
+    p.add_argument(
+        "--epochs",
+        type=int_at_least(1),
+        help="the paper's network: most epochs per training, early stopping may end it sooner "
+        "(default 40; quick 1)",
+    )
+    p.add_argument(
+        "--plus-epochs",
+        type=int_at_least(1),
+        help="sanet+: epochs per training, the last one kept (default 14, the main job's; quick 1)",
+    )
     p.add_argument(
         "--budget-min",
         type=float,
-        help="wall-clock minutes per training (default 4: the epochs are planned to fit)",
+        help="wall-clock minutes per training (default 3.5: the epochs are planned to fit)",
     )
     p.add_argument("--manipulation-episodes", type=int, help="0 skips the manipulation task")
     p.add_argument("--workers", type=int_at_least(1), default=2, help="generator worker processes")
@@ -54,6 +64,7 @@ def run(a: argparse.Namespace) -> int:
         "frames": a.frames,
         "folds": a.folds,
         "epochs": a.epochs,
+        "plus_epochs": a.plus_epochs,
         "budget_min": a.budget_min,
         "fps": a.fps,
         "ablation_folds": a.ablation_folds,

@@ -195,6 +195,17 @@ def _ablation_table(
     return lines
 
 
+def _plus_recipe(cfg: dict[str, Any]) -> str:
+    """sanet+'s training recipe in words (runs made before it had its own: the paper's)."""
+    if "plus_epochs" not in cfg:
+        return "with the same recipe"
+    val = cfg["plus_val_fraction"]
+    kept = f"validation share {val}" if val else "no validation share, the last epoch kept"
+    return (
+        f"at most {cfg['plus_epochs']} epochs, {kept}, loss weights `{cfg['plus_class_weights']}`"
+    )
+
+
 def render_report(r: dict[str, Any], out: Path) -> str:
     cfg = r["config"]
     quick = cfg["patrol_episodes"] <= 6
@@ -202,8 +213,9 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         "# SA-Net reproduction on the simulated worlds\n",
         f"Made by `sanet reproduce{' --quick' if quick else ''}`, seed {cfg['seed']}; "
         f"{cfg['folds']}-fold CV, input size preset `{cfg['size']}`; every training at most "
-        f"{cfg['epochs']} epochs, {cfg['budget_min']} min of wall clock and patience "
-        f"{cfg['patience']}, loss weights `{cfg['class_weights']}`. Ours are mean ± std over "
+        f"{cfg['budget_min']} min of wall clock; the paper's network at most {cfg['epochs']} "
+        f"epochs, validation share {cfg['val_fraction']} and patience {cfg['patience']}, loss "
+        f"weights `{cfg['class_weights']}`; sanet+ {_plus_recipe(cfg)}. Ours are mean ± std over "
         "folds (Tables 2-4) or over held-out episodes (Table 5); the paper's numbers come from "
         "its physical robots, a reference, not a target to match digit for digit. "
         "*SA-Net (paper's network)* is the network exactly as the paper describes it; "

@@ -21,8 +21,13 @@ an interrupted run resumes where it stopped; CV steps also keep their finished f
 8. ``report.md`` + ``results.json``.
 
 Every training is bounded by ``budget_min`` minutes of wall clock (the epochs are planned
-after the first one) and stops early when validation stops improving for ``patience``
-epochs; the report says, per fold, how long it trained and where its curve peaked.
+after the first one). Each network trains with its own recipe: the paper's network at most
+``epochs`` epochs, stopping early when validation (``val_fraction`` of the training
+episodes) stops improving for ``patience`` epochs, with ``class_weights``; sanet+ with the
+recogniser's recipe, the one ``sanet cv --arch sanet+`` and the main job use (``plus_epochs``,
+``plus_val_fraction``, ``plus_class_weights``: by default 14 epochs, no validation share, no
+class weights, the last epoch kept), so that its rows are the recogniser users train. The
+report says, per fold, how long it trained and where its curve peaked.
 """
 
 from __future__ import annotations
@@ -91,13 +96,17 @@ class ReproduceConfig:
     manipulation_episodes: int = 20
     folds: int = 5
     size: str = "quick"
-    epochs: int = 40  # at most; patience and the budget end a training sooner
+    # the paper's network: at most ``epochs``, patience and the budget end a training sooner
+    epochs: int = 40
     patience: int = 6
-    # the share of each training part that validates (early stopping, best checkpoint):
-    # kept at the value the committed reproduction ran with, so its tables are this code's
+    # the share of each training part that validates (early stopping, best checkpoint)
     val_fraction: float = 0.15
-    budget_min: float | None = 3.5  # wall-clock minutes per training
+    budget_min: float | None = 3.5  # wall-clock minutes per training (both networks)
     class_weights: str = "inverse"
+    # sanet+: the recogniser's own recipe (TrainConfig's defaults at the main job's epochs)
+    plus_epochs: int = 14
+    plus_val_fraction: float = 0.0
+    plus_class_weights: str = "none"
     # the ablations run on the first ``ablation_folds`` folds of the same split (the paper ran
     # them "on a smaller data set") and are compared with the full model on those same folds
     ablation_folds: int | None = 2
@@ -150,6 +159,7 @@ class ReproduceConfig:
             manipulation_episodes=3,
             folds=3,
             epochs=1,
+            plus_epochs=1,
             budget_min=None,
             ablation_folds=2,
             two_stream_epochs=1,
@@ -197,16 +207,17 @@ class Reproduction:
         self, arch: str = "paper", ablation: str | None = None, plus: dict | None = None
     ) -> RunConfig:
         c = self.cfg
+        paper = arch == "paper"
         return RunConfig.make(
             size=c.size,
             arch=arch,
             ablation=ablation,
             plus=plus,
-            epochs=c.epochs,
+            epochs=c.epochs if paper else c.plus_epochs,
             patience=c.patience,
-            val_fraction=c.val_fraction,
+            val_fraction=c.val_fraction if paper else c.plus_val_fraction,
             budget_min=c.budget_min,
-            class_weights=c.class_weights,
+            class_weights=c.class_weights if paper else c.plus_class_weights,
             seed=c.seed,
             threads=self.threads,
         )
