@@ -179,8 +179,11 @@ class Reproduction:
         progress: bool = False,
         threads: int = 0,
     ):
-        """``threads``: torch threads per training (0 = one per core); results do not
-        depend on it, so it is not part of the configuration."""
+        """``threads``: torch threads per training (0 = one per core). Not part of the
+        configuration, but not free of effect: another thread count sums floats in another
+        order, so a training is repeatable at one count only (the reproduction's patrol CV
+        at one thread a job against two threads: decoded action 95.17 both, X 98.25 vs
+        98.40, theta 97.18 vs 97.13)."""
         self.out, self.cfg, self.progress, self.threads = Path(out), cfg, progress, threads
         self.out.mkdir(parents=True, exist_ok=True)
         cfg_path = self.out / "reproduce_config.json"
