@@ -120,3 +120,22 @@ def test_sanet_cv_report_has_balanced_decoded_recall_and_curves(synthetic_datase
     assert "Action segments" in report and "| posterior |" in report
     assert (tmp_path / "cv" / "curves.png").stat().st_size > 1000
     assert (tmp_path / "cv" / "fold0" / "model" / "decoder.json").exists()
+
+
+def test_recall_table_gives_each_class_its_held_out_samples():
+    from sanet.training.report import recall_table
+
+    def fold(confusion):  # rows: true class; the action head only
+        c = np.asarray(confusion)
+        with np.errstate(invalid="ignore"):
+            recall = (np.diag(c) / c.sum(1)).tolist()
+        return {"scores": {"action": {"confusion": c.tolist(), "recall": recall}}}
+
+    folds = [
+        fold([[8, 0, 0, 0], [1, 1, 0, 0], [0, 0, 2, 0], [0, 0, 0, 0]]),
+        fold([[9, 1, 0, 0], [0, 0, 0, 0], [0, 0, 1, 1], [0, 0, 0, 1]]),
+    ]
+    table = recall_table(folds, PATROL)
+    # turn_right was held out once (in fold 1): its recall rests on that one sample
+    assert "| action | samples | forward 18, stop 2, turn_left 4, turn_right 1 |" in table
+    assert "| action | raw | forward 95, stop 50, turn_left 75, turn_right 100 |" in table

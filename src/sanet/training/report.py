@@ -139,11 +139,25 @@ def segment_table(summary: dict[str, dict[str, dict[str, float]]]) -> str:
 
 
 def recall_table(folds: list[dict[str, Any]], task) -> str:
-    """Per-class recall (%), mean over folds, raw and decoded, one row per head."""
+    """Per-class recall (%), mean over folds, raw and decoded, one row per head; and each
+    class's held-out samples over all folds, which say how much a class's recall (and the
+    balanced accuracy, which weighs every class alike) rests on."""
     names = {"theta": list(task.orientations), "action": list(task.actions)}
-    lines = ["Per-class recall (%, mean over folds):\n\n| head | | classes |\n|---|---|---|\n"]
+    lines = [
+        "Per-class recall (%, mean over the folds holding the class; `samples`: the class's "
+        "held-out samples over all folds):\n\n| head | | classes |\n|---|---|---|\n"
+    ]
     modes = [None] + sorted({m for f in folds for m in f.get("decoded", {})})
     for h in (*task.state_heads, "action"):
+        support = [
+            np.asarray(f["scores"][h]["confusion"]).sum(1) for f in folds if h in f["scores"]
+        ]
+        if support:
+            labels = names.get(h, [str(i) for i in range(len(support[0]))])
+            cells = ", ".join(
+                f"{n} {int(c)}" for n, c in zip(labels, np.sum(support, 0), strict=True) if c
+            )
+            lines.append(f"| {NAMES.get(h, h)} | samples | {cells} |\n")
         for mode in modes:
             rec = [
                 f["scores"][h]["recall"] if mode is None else f["decoded"][mode][h]["recall"]
