@@ -217,6 +217,20 @@ def test_resume_continues_from_last_checkpoint(synthetic_dataset, tmp_path):
     assert not (tmp_path / "r" / "logs" / "metrics.csv.before-resume").exists()
 
 
+def test_a_resumed_training_is_the_one_run_in_one_go(synthetic_dataset, tmp_path):
+    # the shuffle and the dropout draw from streams Lightning does not checkpoint: before they
+    # were kept, the resumed epoch saw another order and the weights drifted (up to 0.016)
+    run = tiny_run(epochs=3, ema_decay=0.5)
+    cache = SampleCache(build_cache(synthetic_dataset, run.sample, progress=False))
+    idx = np.arange(len(cache))
+    whole = fit(cache, idx, None, run, tmp_path / "whole", progress=False)
+    fit(cache, idx, None, run, tmp_path / "r", progress=False, callbacks=[_Interrupt(after=1)])
+    resumed = fit(cache, idx, None, run, tmp_path / "r", resume=True, progress=False)
+    assert resumed.epochs_run == whole.epochs_run == 3
+    one, two = whole.model.state_dict(), resumed.model.state_dict()
+    assert one.keys() == two.keys() and all(torch.equal(one[k], two[k]) for k in one)
+
+
 class _Weights(Callback):
     """Records one weight tensor of the trained network after every optimiser step."""
 

@@ -18,6 +18,7 @@ import functools
 import logging
 import os
 import platform
+import random
 import time
 import warnings
 from dataclasses import dataclass
@@ -183,13 +184,43 @@ def log_prior_offsets(
 
 
 class _EpochSetter(Callback):
-    """Tells the training data set the epoch, so augmentation is fresh yet reproducible."""
+    """Tells the training data set the epoch, so augmentation is fresh yet reproducible, and
+    keeps the random streams a training draws from in its checkpoints: the shuffling
+    generator of the training loader and the global torch, NumPy and Python generators
+    (dropout), so that a resumed training is the one run in one go (Lightning restores the
+    weights, optimiser and loops, not these; lerobot saves them the same way)."""
 
-    def __init__(self, ds: SANetDataset):
-        self.ds = ds
+    def __init__(self, ds: SANetDataset, loader: torch.utils.data.DataLoader):
+        self.ds, self.loader = ds, loader
 
     def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         self.ds.epoch = trainer.current_epoch
+
+    def state_dict(self) -> dict[str, Any]:
+        kind, keys, pos, has_gauss, gauss = np.random.get_state()
+        return {
+            "loader": self.loader.generator.get_state(),
+            "torch": torch.get_rng_state(),
+            "numpy": {
+                "kind": kind,
+                "keys": torch.from_numpy(keys.astype(np.int64)),
+                "pos": int(pos),
+                "has_gauss": int(has_gauss),
+                "gauss": float(gauss),
+            },
+            "python": [list(x) if isinstance(x, tuple) else x for x in random.getstate()],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if not state:  # a checkpoint written before the streams were kept
+            return
+        self.loader.generator.set_state(state["loader"])
+        torch.set_rng_state(state["torch"])
+        n = state["numpy"]
+        keys = n["keys"].numpy().astype(np.uint32)
+        np.random.set_state((n["kind"], keys, n["pos"], n["has_gauss"], n["gauss"]))
+        version, internal, gauss = state["python"]
+        random.setstate((version, tuple(internal), gauss))
 
 
 def _quiet_lightning() -> None:
@@ -255,7 +286,7 @@ def fit(
     module = SANetModule(task, run, weights, len(train_dl), offsets)
 
     ckpt_dir = out / "checkpoints"
-    callbacks = [_EpochSetter(train_ds), *(callbacks or [])]
+    callbacks = [_EpochSetter(train_ds, train_dl), *(callbacks or [])]
     budget = None
     if cfg.budget_min is not None:
         budget = TimeBudget(cfg.budget_min, module.schedule, len(train_dl))
