@@ -167,6 +167,16 @@ def test_sanet_recognizer_with_a_tiny_trained_model(gt_run, tmp_path):
     s = res["recognizers"]["sanet"]
     assert set(res["recognizers"]) == {"gt", "sanet"}  # gt's results are kept beside
     assert 0.0 <= s["accuracy"]["recognised"]["mean"] <= 100.0 and len(s["runs"]) == 2
-    assert (
-        s["tag"]["model"].endswith("model") and "63.3 ± 8.2" in (gt_run / "report.md").read_text()
-    )
+    report = (gt_run / "report.md").read_text()
+    assert s["tag"]["model"].endswith("model") and "63.3 ± 8.2" in report
+    # the learnt row is named by its network (sanet train's default), not as the paper's
+    assert s["arch"] == "sanet+" and "| sanet+ (learnt) |" in report and "| SA-Net |" not in report
+
+
+def test_the_learnt_recognizer_is_named_by_its_network():
+    from sanet.experiments.penetrate_report import recognizer_label
+
+    assert recognizer_label("sanet", {"arch": "paper"}) == "SA-Net, the paper's network (learnt)"
+    assert recognizer_label("sanet", {"arch": "sanet+"}) == "sanet+ (learnt)"
+    assert recognizer_label("sanet", {}) == "learnt recogniser"  # results from before the name
+    assert recognizer_label("centroid") == "centroid method"

@@ -52,6 +52,7 @@ from sanet.lfo.game import (
 from sanet.lfo.irl import IRLConfig, OnlineIRL, fit_irl, pair_counts, policy_agreement
 from sanet.lfo.mdp import MDPConfig, PatrolMDP, route_policy
 from sanet.lfo.primitives import ObserveConfig, observe
+from sanet.runtime.checkpoint import read_model_info
 
 RECOGNIZERS = ("gt", "centroid", "sanet")
 
@@ -363,6 +364,8 @@ def run_penetration(
         per_run = sorted((r for part in parts for r in part), key=lambda r: r["run"])
         agg = aggregate_runs(per_run, cfg.sets, tag, seconds, time.time() - t0)
         agg["recognition_wall_s"] = rec_wall
+        if model is not None:  # which network the report names
+            agg["arch"] = read_model_info(model).arch
         results["recognizers"][name] = agg
     results["random"] = {
         "success": summarize_sets([float(np.mean(safe[n])) for n in names], cfg.sets)

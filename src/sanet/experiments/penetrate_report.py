@@ -28,11 +28,18 @@ from sanet.training.report import _pyplot, save_figure
 PAPER_SUCCESS = {"sanet": (63.3, 8.2), "centroid": (43.9, 7.2)}
 LABELS = {
     "gt": "ground truth (upper bound)",
-    "sanet": "SA-Net",
+    "sanet": "learnt recogniser",  # results written before the network was recorded
     "centroid": "centroid method",
     "random": "random start (lower bound)",
     "feasible": "some start time is safe (ceiling)",
 }
+ARCH_LABELS = {"sanet+": "sanet+ (learnt)", "paper": "SA-Net, the paper's network (learnt)"}
+
+
+def recognizer_label(name: str, entry: dict[str, Any] | None = None) -> str:
+    """A recogniser's name in the reports: the learnt one named by its network."""
+    arch = (entry or {}).get("arch")
+    return ARCH_LABELS.get(arch, LABELS[name]) if name == "sanet" else LABELS.get(name, name)
 
 
 # -- summaries ------------------------------------------------------------------------------
@@ -137,19 +144,23 @@ def render_markdown(results: dict[str, Any]) -> str:
         s = r["success"]
         ci = f"{s['successes']}/{s['runs']} ({s['ci95'][0]:.0f}-{s['ci95'][1]:.0f})"
         lines.append(
-            f"| {LABELS[name]} | {_pm(s)} | {ci} | {_pm(r.get('success_replayed'))} | "
+            f"| {recognizer_label(name, rec.get(name))} | {_pm(s)} | {ci} | {_pm(r.get('success_replayed'))} | "
             f"{_pm(paper.get(name))} | "
             f"{_pm(r['policy_agreement'])} | {_pm(r['accuracy']['state_action'])} | "
             f"{_pm(r['accuracy']['recognised'])} | {_pm(r['trajectories_per_patroller'])} |"
         )
     for name in ("random", "feasible"):
         lines.append(
-            f"| {LABELS[name]} | {_pm(results[name]['success'])} | --- | --- | --- | --- | --- | --- "
+            f"| {recognizer_label(name, rec.get(name))} | {_pm(results[name]['success'])} | --- | --- | --- | --- | --- | --- "
             "| --- |"
         )
     if "sanet" in rec:
         tag = rec["sanet"]["tag"]
-        lines += ["", f"SA-Net: model `{tag['model']}`, detector `{tag['detector']}`."]
+        lines += [
+            "",
+            f"{recognizer_label('sanet', rec['sanet'])}: model `{tag['model']}`, detector "
+            f"`{tag['detector']}`; the paper's column is its SA-Net's.",
+        ]
     lines += [
         "",
         "Recognition on the observed frames (%, mean ± std over runs): accuracy per head, and "
@@ -162,13 +173,17 @@ def render_markdown(results: dict[str, Any]) -> str:
     for name in ("gt", "sanet", "centroid"):
         if name in rec:
             a = rec[name]["accuracy"]
-            lines.append(f"| {LABELS[name]} | " + " | ".join(_pm(a.get(h)) for h in heads) + " |")
+            lines.append(
+                f"| {recognizer_label(name, rec.get(name))} | "
+                + " | ".join(_pm(a.get(h)) for h in heads)
+                + " |"
+            )
     lines += ["", *accuracy_vs_success(rec)]
     lines += ["", "![success and recognition](penetration.png)", "", "Per set (success %):", ""]
     for name in ("gt", "sanet", "centroid"):
         if name in rec:
             sets = ", ".join(f"{v:.0f}" for v in rec[name]["success"]["per_set"])
-            lines.append(f"- {LABELS[name]}: {sets}")
+            lines.append(f"- {recognizer_label(name, rec.get(name))}: {sets}")
     t = results.get("timings", {})
     lines += [
         "",
@@ -242,7 +257,8 @@ def plot(results: dict[str, Any], path: str | Path) -> None:
         hatch="//",
         label="paper",
     )
-    ax.set_xticks(x, [LABELS[n].split(" (")[0] for n in names], rotation=20, ha="right")
+    ticks = [recognizer_label(n, rec.get(n)).split(" (")[0] for n in names]
+    ax.set_xticks(x, ticks, rotation=20, ha="right")
     ax.set_ylabel("success % (mean ± std over sets)")
     ax.set_ylim(0, 105)
     ax.legend(loc="upper center")

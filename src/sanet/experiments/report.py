@@ -373,7 +373,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
         for k, v in pen.get("success", {}).items():
             paper = PENETRATION.get(k)
             lines.append(
-                f"| {k} | {v['mean']:.1f} ± {v['std']:.1f} | "
+                f"| {pen.get('labels', {}).get(k, k)} | {v['mean']:.1f} ± {v['std']:.1f} | "
                 f"{'' if paper is None else f'{paper[0]:.1f} ± {paper[1]:.1f}'} |"
             )
         if pen.get("report"):

@@ -425,6 +425,7 @@ class Reproduction:
     def penetration(self) -> dict[str, Any]:
         """Section 4.6 with the sanet+ model trained on every typical episode (robustness)."""
         from sanet.experiments.penetrate import PenetrationConfig, run_penetration
+        from sanet.experiments.penetrate_report import recognizer_label
 
         def run():
             c = self.cfg
@@ -446,6 +447,7 @@ class Reproduction:
             )
             out = {
                 "success": {n: r["success"] for n, r in res["recognizers"].items()},
+                "labels": {n: recognizer_label(n, r) for n, r in res["recognizers"].items()},
                 "random": res.get("random"),
                 "report": "penetration/report.md",
             }

@@ -39,6 +39,7 @@ class ModelInfo:
         sample: how inputs are cut (frame and crop sizes, masking, frames per sequence).
         heads: the network's output heads, in the model's order.
         digest: hash of the weights and config.json bytes; names the cached ONNX export.
+        arch: ``"sanet+"`` (calibrated inputs) or ``"paper"`` (the paper's network).
     """
 
     path: Path
@@ -46,6 +47,7 @@ class ModelInfo:
     sample: SampleConfig
     heads: tuple[str, ...]
     digest: str
+    arch: str = "paper"
 
 
 def checkpoint_digest(path_dir: str | os.PathLike) -> str:
@@ -124,7 +126,8 @@ def read_model_info(model_dir: str | os.PathLike) -> ModelInfo:
         )
     use_relative = bool(model.get("use_relative", True))
     heads = tuple(h for h in task.heads if use_relative or h not in task.relative_heads)
-    return ModelInfo(path, task, sample, heads, checkpoint_digest(path))
+    arch = "sanet+" if model.get("plus") else "paper"
+    return ModelInfo(path, task, sample, heads, checkpoint_digest(path), arch)
 
 
 def detector_digest(det_dir: str | os.PathLike) -> str:
