@@ -206,6 +206,9 @@ def _plus_recipe(cfg: dict[str, Any]) -> str:
     )
 
 
+PEN_ORDER = {"gt": 0, "sanet": 1, "centroid": 2}  # Section 4.6's rows, as the paper's
+
+
 def render_report(r: dict[str, Any], out: Path) -> str:
     cfg = r["config"]
     quick = cfg["patrol_episodes"] <= 6
@@ -225,7 +228,12 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     gen = r["generate"]
     lines.append("## Data\n")
     lines.append("| set | episodes | frames (this run) | generation s |\n|---|---|---|---|")
-    for name, g in gen.items():
+    from sanet.experiments.reproduce import ROBUSTNESS
+
+    # the generator's order (patrol, its held-out sets, manipulation), also after a resume
+    # read them back from JSON in key order
+    order = ["patrol", *(f"patrol_{x}" for x in (*ROBUSTNESS, "new_hallway")), "manipulation"]
+    for name, g in sorted(gen.items(), key=lambda kv: (order + [kv[0]]).index(kv[0])):
         if isinstance(g, dict) and "written" in g:
             lines.append(
                 f"| {name} | {g['written'] + g['skipped']} | {g['frames']} | {g['seconds']:.0f} |"
@@ -370,7 +378,8 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     if pen and "skipped" not in pen:
         lines.append("## Section 4.6: penetrating the patrol by IRL\n")
         lines.append("| recogniser | success % (ours) | paper |\n|---|---|---|")
-        for k, v in pen.get("success", {}).items():
+        rows = sorted(pen.get("success", {}).items(), key=lambda kv: PEN_ORDER.get(kv[0], 9))
+        for k, v in rows:
             paper = PENETRATION.get(k)
             lines.append(
                 f"| {pen.get('labels', {}).get(k, k)} | {v['mean']:.1f} ± {v['std']:.1f} | "
