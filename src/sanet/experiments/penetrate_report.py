@@ -33,6 +33,7 @@ LABELS = {
     "random": "random start (lower bound)",
     "feasible": "some start time is safe (ceiling)",
 }
+RECOGNIZERS = ("gt", "sanet", "centroid")  # the order every table and plot lists them in
 ARCH_LABELS = {"sanet+": "sanet+ (learnt)", "paper": "SA-Net, the paper's network (learnt)"}
 
 
@@ -137,7 +138,7 @@ def render_markdown(results: dict[str, Any]) -> str:
         "| Policy agreement % | State-action acc. % | Recognised % | Trajectories / patroller |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name in ("gt", "sanet", "centroid"):
+    for name in RECOGNIZERS:
         if name not in rec:
             continue
         r = rec[name]
@@ -170,7 +171,7 @@ def render_markdown(results: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     heads = ("X", "Y", "theta", "action", *(f"recall_{a}" for a in ACTIONS))
-    for name in ("gt", "sanet", "centroid"):
+    for name in RECOGNIZERS:
         if name in rec:
             a = rec[name]["accuracy"]
             lines.append(
@@ -180,7 +181,7 @@ def render_markdown(results: dict[str, Any]) -> str:
             )
     lines += ["", *accuracy_vs_success(rec)]
     lines += ["", "![success and recognition](penetration.png)", "", "Per set (success %):", ""]
-    for name in ("gt", "sanet", "centroid"):
+    for name in RECOGNIZERS:
         if name in rec:
             sets = ", ".join(f"{v:.0f}" for v in rec[name]["success"]["per_set"])
             lines.append(f"- {recognizer_label(name, rec.get(name))}: {sets}")
@@ -236,7 +237,7 @@ def plot(results: dict[str, Any], path: str | Path) -> None:
     plt = _pyplot()
     rec = results["recognizers"]
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
-    names = [n for n in ("gt", "sanet", "centroid") if n in rec] + ["random", "feasible"]
+    names = [n for n in RECOGNIZERS if n in rec] + ["random", "feasible"]
     ours = [rec[n]["success"] if n in rec else results[n]["success"] for n in names]
     x = np.arange(len(names))
     ax.bar(

@@ -206,7 +206,9 @@ def _plus_recipe(cfg: dict[str, Any]) -> str:
     )
 
 
-PEN_ORDER = {"gt": 0, "sanet": 1, "centroid": 2}  # Section 4.6's rows, as the paper's
+def _rank(order, key) -> int:
+    """``key``'s place in ``order``; keys it does not name go last."""
+    return order.index(key) if key in order else len(order)
 
 
 def render_report(r: dict[str, Any], out: Path) -> str:
@@ -233,7 +235,7 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     # the generator's order (patrol, its held-out sets, manipulation), also after a resume
     # read them back from JSON in key order
     order = ["patrol", *(f"patrol_{x}" for x in (*ROBUSTNESS, "new_hallway")), "manipulation"]
-    for name, g in sorted(gen.items(), key=lambda kv: (order + [kv[0]]).index(kv[0])):
+    for name, g in sorted(gen.items(), key=lambda kv: _rank(order, kv[0])):
         if isinstance(g, dict) and "written" in g:
             lines.append(
                 f"| {name} | {g['written'] + g['skipped']} | {g['frames']} | {g['seconds']:.0f} |"
@@ -378,8 +380,11 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     if pen and "skipped" not in pen:
         lines.append("## Section 4.6: penetrating the patrol by IRL\n")
         lines.append("| recogniser | success % (ours) | paper |\n|---|---|---|")
-        rows = sorted(pen.get("success", {}).items(), key=lambda kv: PEN_ORDER.get(kv[0], 9))
-        for k, v in rows:
+        from sanet.experiments.penetrate_report import RECOGNIZERS
+
+        success = pen.get("success", {})
+        for k in sorted(success, key=lambda k: _rank(RECOGNIZERS, k)):
+            v = success[k]
             paper = PENETRATION.get(k)
             lines.append(
                 f"| {pen.get('labels', {}).get(k, k)} | {v['mean']:.1f} ± {v['std']:.1f} | "

@@ -152,12 +152,13 @@ def recall_table(folds: list[dict[str, Any]], task) -> str:
         support = [
             np.asarray(f["scores"][h]["confusion"]).sum(1) for f in folds if h in f["scores"]
         ]
-        if support:
-            labels = names.get(h, [str(i) for i in range(len(support[0]))])
-            cells = ", ".join(
-                f"{n} {int(c)}" for n, c in zip(labels, np.sum(support, 0), strict=True) if c
-            )
-            lines.append(f"| {NAMES.get(h, h)} | samples | {cells} |\n")
+        if not support:  # no fold scored this head
+            continue
+        labels = names.get(h, [str(i) for i in range(len(support[0]))])
+        cells = ", ".join(
+            f"{n} {int(c)}" for n, c in zip(labels, np.sum(support, 0), strict=True) if c
+        )
+        lines.append(f"| {NAMES.get(h, h)} | samples | {cells} |\n")
         for mode in modes:
             rec = [
                 f["scores"][h]["recall"] if mode is None else f["decoded"][mode][h]["recall"]
@@ -172,7 +173,6 @@ def recall_table(folds: list[dict[str, Any]], task) -> str:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)
                     mean = np.nanmean(np.asarray(rec, dtype=float), axis=0)
-            labels = names.get(h, [str(i) for i in range(len(mean))])
             cells = ", ".join(
                 f"{n} {100 * v:.0f}" for n, v in zip(labels, mean, strict=True) if np.isfinite(v)
             )
