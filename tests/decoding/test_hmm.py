@@ -355,6 +355,32 @@ def test_unprior_heads_keep_their_posteriors_and_round_trip():
     assert np.array_equal(HMMDecoder(back).emissions(probs), HMMDecoder(adjusted).emissions(probs))
 
 
+def test_a_heads_own_prior_weight_divides_its_prior_and_round_trips():
+    """head_prior_weight gives one head its own prior_weight: only that head's emission term
+    changes, by evidence_power * (its weight - prior_weight) * log prior; unprior_heads still
+    win; a decoder file written without the setting reads back with none."""
+    probs = noisy_probs(patrol_track(n=12, seed=3), 0.2, 0)
+    plain = fitted(config=DecoderConfig(still_theta=1.0))
+    cfg = dataclasses.replace(plain.config, head_prior_weight={"Y": 1.0})
+    full = dataclasses.replace(plain, config=cfg)
+    assert (cfg.weight("Y"), cfg.weight("X"), cfg.weight("action")) == (1.0, 0.5, 0.5)
+    assert dataclasses.replace(cfg, unprior_heads=("Y",)).weight("Y") == 0.0
+    diff = HMMDecoder(full).emissions(probs) - HMMDecoder(plain).emissions(probs)
+    lp = -plain.config.evidence_power * (1.0 - plain.config.prior_weight) * plain.log_prior["Y"]
+    view = [1] * diff.ndim
+    view[2] = len(lp)  # (T, X, Y, dwell, theta, action)
+    assert np.allclose(diff, np.broadcast_to(lp.reshape(view), diff.shape))
+    back = TransitionModel.from_dict(json.loads(json.dumps(full.to_dict())))
+    assert back.config.head_prior_weight == {"Y": 1.0}
+    assert np.array_equal(HMMDecoder(back).emissions(probs), HMMDecoder(full).emissions(probs))
+    old = full.to_dict()
+    del old["config"]["head_prior_weight"]
+    assert TransitionModel.from_dict(old).config.head_prior_weight == {}
+    for bad in ({"Y": 1.5}, {"Y": "1"}, [("Y", 1.0)]):
+        with pytest.raises(ValueError, match="head_prior_weight must map head names"):
+            DecoderConfig(head_prior_weight=bad)
+
+
 def test_a_tracks_first_frame_is_not_pulled_to_the_common_classes():
     """start_prior 0 (the default): a track's first state is flat, so a one-frame track
     decodes to the evidence's class, where the full class prior (start_prior 1, and the

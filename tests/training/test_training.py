@@ -164,6 +164,9 @@ def test_log_prior_offsets_and_the_decoder_they_imply(synthetic_dataset):
     decoder = fit_decoder(cache, idx, logit_adjust=("theta", "dX"))  # dX: not decoded
     assert decoder.config.unprior_heads == ("theta",)
     assert decoder.config.prior_weight == 0.5
+    assert decoder.config.head_prior_weight == {"Y": 1.0}  # the rows across the hallway
+    weighted = fit_decoder(cache, idx, class_weights="inverse")
+    assert weighted.config.prior_weight == 0.0 and weighted.config.head_prior_weight == {}
 
 
 def test_logit_adjust_trains_and_refuses_an_unknown_head(synthetic_dataset, tmp_path):

@@ -76,6 +76,11 @@ class DecoderConfig:
             network's posteriors (1: scaled likelihoods, 0: posteriors as they are).
         unprior_heads: heads whose posteriors carry no training prior (trained with the
             logit-adjusted loss): none is divided out of them, whatever ``prior_weight``.
+        head_prior_weight: ``prior_weight`` of single heads (head -> weight in [0, 1]);
+            the heads not named take ``prior_weight`` (see :meth:`weight`). A training with
+            the plain loss sets the patrol's rows across the hallway, ``Y``, to 1 (see
+            :func:`sanet.training.fit.fit_decoder`). Decoder files written before it read
+            back without any.
         start_prior: the power of the training class priors in a track's first frame
             (0: every state equally likely, the default since session 19; 1: the class
             frequencies of all training frames, as before). A track starts where the
@@ -139,6 +144,7 @@ class DecoderConfig:
     backoff: float = 2.0
     prior_weight: float = 0.5
     unprior_heads: tuple[str, ...] = ()
+    head_prior_weight: dict[str, float] = field(default_factory=dict)
     start_prior: float = 0.0
     floor: float = 1e-4
     max_gap: int = 6
@@ -152,6 +158,17 @@ class DecoderConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "unprior_heads", tuple(self.unprior_heads))
+        if not isinstance(self.head_prior_weight, dict) or not all(
+            isinstance(h, str) and isinstance(w, (int, float)) and 0 <= w <= 1
+            for h, w in self.head_prior_weight.items()
+        ):
+            raise ValueError(
+                "head_prior_weight must map head names to weights in [0, 1], got "
+                f"{self.head_prior_weight!r}"
+            )
+        object.__setattr__(
+            self, "head_prior_weight", {h: float(w) for h, w in self.head_prior_weight.items()}
+        )
         if self.smoothing <= 0 or self.backoff <= 0:
             raise ValueError("smoothing and backoff must be positive")
         if not 0 <= self.prior_weight <= 1 or not 0 < self.floor < 0.1:
@@ -168,6 +185,12 @@ class DecoderConfig:
             raise ValueError(
                 f"max_gap and max_dwell must be >= 1, got {self.max_gap}, {self.max_dwell}"
             )
+
+    def weight(self, head: str) -> float:
+        """How much of ``head``'s training prior the decoder divides out of its posteriors."""
+        if head in self.unprior_heads:
+            return 0.0
+        return self.head_prior_weight.get(head, self.prior_weight)
 
 
 @dataclass
@@ -415,7 +438,7 @@ class HMMDecoder:
         out = np.zeros((t_len, *shape))
         for h, axis in self.axes.items():
             p = np.asarray(probs[h], np.float64)
-            w = 0.0 if h in cfg.unprior_heads else cfg.prior_weight
+            w = cfg.weight(h)
             if h == "action" and "moving" in probs and self.task.stop_action is None:
                 # still since t-1: the label is the last motion's, which this frame's crops
                 # cannot show, so its evidence is none (a flat scaled likelihood), weighted
@@ -441,7 +464,7 @@ class HMMDecoder:
         """``(T, *shape)``-broadcastable emission term of the second look at the action
         (``action_next`` ``(T, n_action)``, see :meth:`with_next_look`)."""
         cfg = self.model.config
-        w = 0.0 if "action" in cfg.unprior_heads else cfg.prior_weight
+        w = cfg.weight("action")
         lp = np.log(np.clip(np.asarray(action_next, np.float64), cfg.floor, 1.0))
         lp = cfg.evidence_power * cfg.next_look * (lp - w * self.model.log_prior["action"])
         view = [len(lp)] + [1] * len(self.shape)
@@ -455,7 +478,7 @@ class HMMDecoder:
         if "prev_action" not in probs or self.model.config.next_look == 0:
             return probs
         frames = np.asarray(frames)
-        w = 0.0 if "action" in self.model.config.unprior_heads else self.model.config.prior_weight
+        w = self.model.config.weight("action")
         flat = np.exp(w * self.model.log_prior["action"])
         flat = flat / flat.sum()
         nxt = np.tile(flat, (len(frames), 1))

@@ -60,6 +60,17 @@ class FitResult:
     decoder: TransitionModel | None = None  # fitted on the training labels, saved beside
 
 
+#: heads whose whole training prior the decoder divides out of a plain network's posteriors
+#: (the others: half). The rows across the patrol's hallway are the most uneven classes of any
+#: head (rows 1-3 hold 97 % of the frames, the side corridors' rows 0, 4 and 5 the rest), and
+#: half the prior kept the rare rows' frames near a row boundary in the common row beside
+#: them. Patrol development sets, stored posteriors re-decoded, Y at 1 against 0.5: balanced
+#: Y +2.9, +2.3, +0.1 for Y -0.29, -0.25, -0.15, every other head the same or better; the
+#: arm's development set: no change (Y -0.02, the action +0.11); X at 1 on the patrol: X
+#: -0.3, balanced -0.4, so X keeps half (docs/results.md, session 24).
+PLAIN_HEAD_PRIOR_WEIGHT = {"Y": 1.0}
+
+
 def fit_decoder(
     cache: SampleCache,
     indices: np.ndarray,
@@ -71,8 +82,8 @@ def fit_decoder(
     A network trained with inverse-frequency class weights already gives posteriors as if
     the classes were equally likely (scaled likelihoods), so the decoder divides out no
     prior then, nor from the heads trained with the logit-adjusted loss; a plain one has the
-    training prior in its posteriors, half of which the decoder divides out (see
-    :class:`~sanet.decoding.DecoderConfig`).
+    training prior in its posteriors, half of which the decoder divides out (all of it for
+    the heads of :data:`PLAIN_HEAD_PRIOR_WEIGHT`; see :class:`~sanet.decoding.DecoderConfig`).
     """
     heads = [*(a.upper() for a in cache.task.axes), "theta", "action"]
     meta = cache.meta[indices]
@@ -84,9 +95,13 @@ def fit_decoder(
         raise ValueError(
             f"training episodes recorded at different rates {rates}: one model, one rate"
         )
+    plain = class_weights != "inverse"
     config = DecoderConfig(
-        prior_weight=0.0 if class_weights == "inverse" else 0.5,
+        prior_weight=0.5 if plain else 0.0,
         unprior_heads=tuple(h for h in logit_adjust if h in heads),
+        head_prior_weight={h: w for h, w in PLAIN_HEAD_PRIOR_WEIGHT.items() if h in heads}
+        if plain
+        else {},
     )
     return TransitionModel.fit(cache.task, seqs, rates[0] if rates else 0.0, config)
 
