@@ -368,7 +368,7 @@ def test_a_heads_own_prior_weight_divides_its_prior_and_round_trips():
     diff = HMMDecoder(full).emissions(probs) - HMMDecoder(plain).emissions(probs)
     lp = -plain.config.evidence_power * (1.0 - plain.config.prior_weight) * plain.log_prior["Y"]
     view = [1] * diff.ndim
-    view[2] = len(lp)  # (T, X, Y, dwell, theta, action)
+    view[1 + HMMDecoder(plain).axes["Y"]] = len(lp)  # (T, *cells, dwell, theta, action)
     assert np.allclose(diff, np.broadcast_to(lp.reshape(view), diff.shape))
     back = TransitionModel.from_dict(json.loads(json.dumps(full.to_dict())))
     assert back.config.head_prior_weight == {"Y": 1.0}
