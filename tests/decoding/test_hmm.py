@@ -559,3 +559,105 @@ def test_online_decoding_takes_the_second_look_and_with_full_lag_equals_offline(
     got += online.flush()
     for (_, lab), i in zip(got, range(12), strict=True):
         assert all(lab[h] == int(marg[h][i].argmax()) for h in lab)
+
+
+def mirrored(track: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The same track turning right where it turned left (N after E becomes S)."""
+    out = dict(track)
+    n, s = PATROL.orientations.index("N"), PATROL.orientations.index("S")
+    out["theta"] = np.where(track["theta"] == n, s, track["theta"])
+    out["action"] = np.where(
+        track["action"] == LEFT, PATROL.actions.index("turn_right"), track["action"]
+    )
+    return out
+
+
+def test_turn_senses_are_counted_per_track_and_round_trip():
+    seqs = [patrol_track(seed=s) for s in range(3)] + [mirrored(patrol_track(seed=3))]
+    both = patrol_track(seed=4)
+    both["action"] = both["action"].copy()
+    both["action"][30] = PATROL.actions.index("turn_right")
+    still = {k: (v if k == "frame" else np.full_like(v, v[0])) for k, v in patrol_track().items()}
+    m = TransitionModel.fit(PATROL, [*seqs, both, still], fps=3.0)
+    # both ways, then the turns in the task's order (left, right); no count for no turns
+    assert m.turn_senses == [1, 3, 1]
+    back = TransitionModel.from_dict(json.loads(json.dumps(m.to_dict())))
+    assert back.turn_senses == [1, 3, 1] and len(HMMDecoder(back).chains) == 3
+    old = m.to_dict()
+    del old["turn_senses"]
+    assert len(HMMDecoder(TransitionModel.from_dict(old)).chains) == 1
+    assert len(HMMDecoder(m.with_settings(turn_sense=False)).chains) == 1
+    assert TransitionModel.fit(MANIPULATION, [], fps=3.0).turn_senses == []
+
+
+def loop_track(n: int, left: bool, start: int = 0) -> dict[str, np.ndarray]:
+    """An expert going round a 3 x 3 cell loop (counter-clockwise if ``left``): 8 frames
+    forward (a cell every 4), then a 4-frame turn on the spot whose heading flips at its
+    third frame; ``start``: the first frame's offset into the 12-frame cycle."""
+    turn, step = (LEFT, 3) if left else (PATROL.actions.index("turn_right"), 1)
+    moves = {"N": (0, 1), "E": (1, 0), "S": (0, -1), "W": (-1, 0)}
+    x, y, heading, rows = 3, (1 if left else 4), E, []
+    for t in range(start + n):
+        phase = t % 12
+        if phase >= 8:
+            action = turn
+            if phase == 10:
+                heading = (heading + step) % 4
+        else:
+            action = FWD
+            if phase in (3, 7):
+                dx, dy = moves[PATROL.orientations[heading]]
+                x, y = x + dx, y + dy
+        rows.append((x, y, heading, action))
+    a = np.array(rows[start:])
+    return {"frame": np.arange(n), "X": a[:, 0], "Y": a[:, 1], "theta": a[:, 2], "action": a[:, 3]}
+
+
+def sense_model() -> TransitionModel:
+    """Counted on loops of both senses, each track turning one way."""
+    seqs = [loop_track(40, left, start) for left in (True, False) for start in range(0, 12, 2)]
+    return TransitionModel.fit(PATROL, seqs, fps=3.0)
+
+
+def sensed_track(left: bool = True) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """A loop track whose turns' heading changes it shows but the last one's (its last two
+    frames turn before the flip), which the evidence reads as the other turn, a little more
+    than as the true one."""
+    track = loop_track(34, left)  # frames 0..33: the last turn's flip would be at 34
+    probs = noisy_probs(track, flip=0.0, seed=0)
+    other = PATROL.actions.index("turn_right") if left else LEFT
+    probs["action"][-2:] = 0.05
+    probs["action"][-2:, [int(track["action"][-1]), other]] = [0.42, 0.48]
+    return track, probs
+
+
+def test_a_turn_whose_heading_change_is_unseen_takes_the_sense_of_its_tracks_turns():
+    """turn_sense (the default): training tracks turn one way each, so a track's turn at its
+    end, whose evidence leans the wrong way, takes the way of the turns the track shows."""
+    m = sense_model()
+    assert m.turn_senses == [0, 6, 6]
+    right = PATROL.actions.index("turn_right")
+    for left, true, other in ((True, LEFT, right), (False, right, LEFT)):
+        track, probs = sensed_track(left)
+        frames, tracks = track["frame"], np.zeros(len(track["frame"]))
+        for mode in ("viterbi", "posterior"):
+            got = decode_samples(m, probs, tracks, frames, mode)["action"]
+            assert list(got[-2:]) == [true, true], (left, mode)
+            assert np.array_equal(got[:-2], track["action"][:-2]), (left, mode)
+            one = decode_samples(m.with_settings(turn_sense=False), probs, tracks, frames, mode)
+            assert list(one["action"][-2:]) == [other, other], (left, mode)
+
+
+def test_online_decoding_mixes_the_senses_and_with_full_lag_equals_offline():
+    m = sense_model()
+    track, probs = sensed_track()
+    marg = HMMDecoder(m).marginals(probs, track["frame"])
+    n = len(track["frame"])
+    online = OnlineDecoder(m, lag=n)
+    got = []
+    for i, f in enumerate(track["frame"]):
+        got += online.push(int(f), {h: p[i] for h, p in probs.items()})
+    got += online.flush()
+    for (_, lab), i in zip(got, range(n), strict=True):
+        assert all(lab[h] == int(marg[h][i].argmax()) for h in lab)
+    assert got[-1][1]["action"] == LEFT

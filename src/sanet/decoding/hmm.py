@@ -134,6 +134,18 @@ class DecoderConfig:
             0: 1.5 points under; 0.5, 1.5 and 2 no better, ``docs/results.md``, session
             22). Decoder files written before it read back with 1; a model without the
             output decodes as before.
+        turn_sense: decode a planar task's track as a mixture of chains, one that turns
+            both ways and one per turn action that turns only that way, each weighted by
+            its share of the training tracks (``TransitionModel.turn_senses``) and by how
+            well it explains the whole track. A patroller goes round its loop, and reverses
+            on its shuttle, the same way every time, and the crops hardly show which way a
+            robot rotates (``docs/results.md``, session 22): a turn whose heading change the
+            track does not show (at its first or last frame) takes the sense of the track's
+            other turns. Patrol development sets, three trainings' stored posteriors
+            re-decoded: the action +0.13 / +0.20 / -0.04, its balanced accuracy +0.7 / +1.7 / -0.2
+            (session 25). A training set whose tracks turn both ways counts a large share
+            for the mixed chain, which then decodes as before; decoder files written before
+            it have no counts and decode as before.
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
             off to the pooled table with ``backoff``: a turn whose heading has just changed
@@ -155,6 +167,7 @@ class DecoderConfig:
     still_theta: float = 0.25
     evidence_power: float = 0.7
     next_look: float = 1.0
+    turn_sense: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "unprior_heads", tuple(self.unprior_heads))
@@ -215,6 +228,8 @@ class TransitionModel:
     min_dwell: int = 1  # fewest frames between two heading changes in the training labels
     # turn length (frames) -> counts of the heading change's offset in the turn (planar)
     turn_flips: dict[int, list[int]] = field(default_factory=dict)
+    # training tracks with turns that turn both ways, then only by each turn action (planar)
+    turn_senses: list[int] = field(default_factory=list)
 
     @property
     def spec(self) -> TaskSpec:
@@ -252,7 +267,11 @@ class TransitionModel:
         c_dwell = np.zeros((dwell, na, na))  # (dwell at t-1, a, a')
         turns = turn_actions(task)
         flip_counts: dict[int, list[int]] = {}
+        senses = [0] * (1 + len(turns)) if turns else []
         for seq in sequences:
+            used = [a for a in turns if np.any(np.asarray(seq["action"]) == a)]
+            if used:
+                senses[0 if len(used) > 1 else 1 + turns.index(used[0])] += 1
             for start, stop, at in turn_runs(seq["action"], seq["theta"], seq["frame"], turns):
                 if at is not None:
                     counts = flip_counts.setdefault(stop - start, [0] * (stop - start))
@@ -316,6 +335,7 @@ class TransitionModel:
             transitions_counted=n,
             min_dwell=dwell,
             turn_flips=dict(sorted(flip_counts.items())),
+            turn_senses=senses,
         )
 
     #: settings the counted tables were made with: changing them needs a refit
@@ -357,6 +377,7 @@ class TransitionModel:
             "transitions_counted": self.transitions_counted,
             "min_dwell": self.min_dwell,
             "turn_flips": {str(k): v for k, v in self.turn_flips.items()},
+            "turn_senses": list(self.turn_senses),
         }
 
     @classmethod
@@ -385,6 +406,8 @@ class TransitionModel:
                 min_dwell=int(d.get("min_dwell", 1)),
                 # written before flips were counted: the middle of every turn
                 turn_flips={int(k): list(v) for k, v in d.get("turn_flips", {}).items()},
+                # written before the senses were counted: one chain, as they decoded
+                turn_senses=[int(v) for v in d.get("turn_senses", [])],
             )
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"invalid decoder file: {e}") from None
@@ -424,6 +447,31 @@ class HMMDecoder:
         self.off_diag = ~np.eye(self.nt, dtype=bool)  # (theta, theta')
         self.turns = turn_actions(task)
         self.stop = task.actions.index(task.stop_action) if task.stop_action else None
+        self.chains = self._sense_chains()
+
+    def _sense_chains(self) -> list[tuple[float, np.ndarray | None]]:
+        """``(log prior, emission mask)`` of each chain a track is decoded with (see
+        ``DecoderConfig.turn_sense``): the chain that turns both ways (no mask), then one
+        per turn action whose mask rules the other turns out; one chain if off or unknown."""
+        m = self.model
+        if not (m.config.turn_sense and self.turns and len(m.turn_senses) == 1 + len(self.turns)):
+            return [(0.0, None)]
+        counts = np.asarray(m.turn_senses, np.float64) + m.config.smoothing
+        logp = np.log(counts / counts.sum())
+        chains: list[tuple[float, np.ndarray | None]] = [(float(logp[0]), None)]
+        shape = [1] * len(self.shape)
+        shape[self.axes["action"]] = self.na
+        for k, a in enumerate(self.turns):
+            mask = np.zeros(self.na)
+            mask[[b for b in self.turns if b != a]] = NEG
+            chains.append((float(logp[1 + k]), mask.reshape(shape)))
+        return chains
+
+    @staticmethod
+    def chain_weights(scores: list[float]) -> np.ndarray:
+        """Posterior weights of the chains from their log prior + log likelihood."""
+        s = np.asarray(scores, np.float64)
+        return np.exp(s - logsumexp(s))
 
     # -- pieces -------------------------------------------------------------------------
     def emissions(self, probs: dict[str, np.ndarray]) -> np.ndarray:
@@ -636,12 +684,27 @@ class HMMDecoder:
 
     # -- decoders -----------------------------------------------------------------------
     def viterbi(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
-        """MAP trajectory: head -> ``(T,)`` classes for the frames of one track."""
+        """MAP trajectory: head -> ``(T,)`` classes for the frames of one track (of the
+        chain whose best path, with its prior, scores highest over the whole track)."""
         out = {h: np.zeros(len(frames), np.int64) for h in (*self.coords, "theta", "action")}
         probs = self.with_next_look(probs, frames)
+        best: tuple[float, list] | None = None
+        pieces = []
         for seg in self.segments(frames):
             p = {h: v[seg] for h, v in probs.items()}
-            path = self._viterbi(self.emissions(p), np.asarray(frames)[seg], self.action_steps(p))
+            pieces.append((seg, self.emissions(p), self.action_steps(p)))
+        for log_prior, mask in self.chains:
+            score, paths = log_prior, []
+            for seg, em, acts in pieces:
+                path, s = self._viterbi(
+                    em if mask is None else em + mask, np.asarray(frames)[seg], acts
+                )
+                score += s
+                paths.append(path)
+            if best is None or score > best[0]:
+                best = (score, paths)
+        assert best is not None
+        for (seg, _, _), path in zip(pieces, best[1], strict=True):
             for i, state in zip(seg, path, strict=True):
                 for j, h in enumerate(out):
                     out[h][i] = self.labels_of(state)[j]
@@ -674,20 +737,21 @@ class HMMDecoder:
 
     def _viterbi(
         self, em: np.ndarray, frames: np.ndarray, acts: list[np.ndarray | None]
-    ) -> list[tuple[int, ...]]:
+    ) -> tuple[list[tuple[int, ...]], float]:
         score = self._prior() + em[0]
         history = []
         for t in range(1, len(em)):
             score, ptrs = self._advance(score, int(frames[t] - frames[t - 1]), "max", acts[t])
             score = score + em[t]
             history.append(ptrs)
-        state = tuple(int(v) for v in np.unravel_index(int(np.argmax(score)), self.shape))
+        best = int(np.argmax(score))
+        state = tuple(int(v) for v in np.unravel_index(best, self.shape))
         path = [state]
         for ptrs in reversed(history):
             for ptr_a, ptr_m, ptr_t in reversed(ptrs):
                 state = self._back(state, ptr_a, ptr_m, ptr_t)
             path.append(state)
-        return path[::-1]
+        return path[::-1], float(score.reshape(-1)[best])
 
     def _back(self, state, ptr_a, ptr_m, ptr_t) -> tuple[int, ...]:
         cell, (k1, th1, a1) = state[: self.nd], state[self.nd :]
@@ -706,28 +770,52 @@ class HMMDecoder:
         return out
 
     def marginals(self, probs: dict[str, np.ndarray], frames: np.ndarray) -> dict[str, np.ndarray]:
-        """Forward-backward posteriors: head -> ``(T, n)`` for the frames of one track."""
+        """Forward-backward posteriors: head -> ``(T, n)`` for the frames of one track,
+        mixed over the chains by their posterior weights over the whole track."""
         out = {h: np.zeros((len(frames), self.shape[a])) for h, a in self.axes.items()}
         frames = np.asarray(frames)
         probs = self.with_next_look(probs, frames)
+        pieces = []
         for seg in self.segments(frames):
             p = {h: v[seg] for h, v in probs.items()}
-            em, acts = self.emissions(p), self.action_steps(p)
-            f = frames[seg]
-            alpha = [self._prior() + em[0]]
-            for t in range(1, len(em)):
-                a, _ = self._advance(alpha[-1], int(f[t] - f[t - 1]), "sum", acts[t])
-                alpha.append(a + em[t])
-            beta = np.zeros(self.shape)
-            for t in range(len(em) - 1, -1, -1):
-                for h, v in self.head_marginals(alpha[t] + beta).items():
-                    out[h][seg[t]] = v
-                if t > 0:
-                    nxt = em[t] + beta
-                    for i in range(int(f[t] - f[t - 1])):  # the step into t first
-                        nxt = self.back_step(nxt, acts[t] if i == 0 else None)
-                    beta = nxt
+            pieces.append((seg, self.emissions(p), self.action_steps(p)))
+        scores, margs = [], []
+        for log_prior, mask in self.chains:
+            score, marg = log_prior, {h: np.zeros_like(v) for h, v in out.items()}
+            for seg, em, acts in pieces:
+                score += self._forward_backward(
+                    em if mask is None else em + mask, acts, frames[seg], seg, marg
+                )
+            scores.append(score)
+            margs.append(marg)
+        for w, marg in zip(self.chain_weights(scores), margs, strict=True):
+            for h in out:
+                out[h] += w * marg[h]
         return out
+
+    def _forward_backward(
+        self,
+        em: np.ndarray,
+        acts: list[np.ndarray | None],
+        f: np.ndarray,
+        seg: np.ndarray,
+        out: dict[str, np.ndarray],
+    ) -> float:
+        """Per-head posteriors of one segment into ``out[h][seg]``; returns its log likelihood."""
+        alpha = [self._prior() + em[0]]
+        for t in range(1, len(em)):
+            a, _ = self._advance(alpha[-1], int(f[t] - f[t - 1]), "sum", acts[t])
+            alpha.append(a + em[t])
+        beta = np.zeros(self.shape)
+        for t in range(len(em) - 1, -1, -1):
+            for h, v in self.head_marginals(alpha[t] + beta).items():
+                out[h][seg[t]] = v
+            if t > 0:
+                nxt = em[t] + beta
+                for i in range(int(f[t] - f[t - 1])):  # the step into t first
+                    nxt = self.back_step(nxt, acts[t] if i == 0 else None)
+                beta = nxt
+        return float(logsumexp(alpha[-1]))
 
 
 class OnlineDecoder:
@@ -746,9 +834,12 @@ class OnlineDecoder:
         self.reset()
 
     def reset(self) -> None:
-        self.alpha: np.ndarray | None = None
-        # (frame, alpha, emission, the action table of the step into it)
-        self.window: list[tuple[int, np.ndarray, np.ndarray, np.ndarray | None]] = []
+        # per chain (see HMMDecoder.chains): the forward message of the newest frame, and
+        # the log likelihood of the track's segments already released
+        self.alpha: list[np.ndarray] | None = None
+        self.done = [log_prior for log_prior, _ in self.dec.chains]
+        # (frame, each chain's alpha, emission, the action table of the step into it)
+        self.window: list[tuple[int, list[np.ndarray], np.ndarray, np.ndarray | None]] = []
         self.last_frame: int | None = None
 
     def _second_look(self, probs: dict[str, np.ndarray]) -> None:
@@ -757,10 +848,10 @@ class OnlineDecoder:
         term as its emission would have, before the chain advances from it."""
         if self.dec.model.config.next_look == 0:
             return
-        frame, alpha, em, act = self.window[-1]
+        frame, alphas, em, act = self.window[-1]
         term = self.dec.next_look_term(np.asarray(probs["prev_action"])[None])[0]
-        self.window[-1] = (frame, alpha + term, em + term, act)
-        self.alpha = self.alpha + term
+        self.window[-1] = (frame, [a + term for a in alphas], em + term, act)
+        self.alpha = [a + term for a in alphas]
 
     def push(self, frame: int, probs: dict[str, np.ndarray]) -> list[tuple[int, dict[str, int]]]:
         """Add frame ``frame``'s probabilities (head -> ``(n,)``); returns released frames."""
@@ -774,10 +865,16 @@ class OnlineDecoder:
             self._second_look(probs)
         if gap is None or gap > self.dec.model.config.max_gap:
             released = self.flush()
-            alpha = self.dec._prior() + em
+            if self.alpha is not None:  # a new segment: the last one's likelihood is known
+                self.done = [
+                    d + float(logsumexp(a)) for d, a in zip(self.done, self.alpha, strict=True)
+                ]
+            alpha = [self.dec._prior() + self._em(em, c) for c in range(len(self.dec.chains))]
         else:
-            alpha, _ = self.dec._advance(self.alpha, gap, "sum", act)
-            alpha = alpha + em
+            alpha = [
+                self.dec._advance(a, gap, "sum", act)[0] + self._em(em, c)
+                for c, a in enumerate(self.alpha)
+            ]
         self.alpha, self.last_frame = alpha, frame
         self.window.append((frame, alpha, em, act))
         if len(self.window) > self.lag:
@@ -785,19 +882,32 @@ class OnlineDecoder:
             self.window.pop(0)
         return released
 
+    def _em(self, em: np.ndarray, chain: int) -> np.ndarray:
+        mask = self.dec.chains[chain][1]
+        return em if mask is None else em + mask
+
     def flush(self) -> list[tuple[int, dict[str, int]]]:
         out = [self._release(i) for i in range(len(self.window))]
         self.window = []
         return out
 
     def _release(self, i: int) -> tuple[int, dict[str, int]]:
-        beta = np.zeros(self.dec.shape)
-        for j in range(len(self.window) - 1, i, -1):
-            nxt = self.window[j][2] + beta
-            for k in range(self.window[j][0] - self.window[j - 1][0]):
-                nxt = self.dec.back_step(nxt, self.window[j][3] if k == 0 else None)
-            beta = nxt
-        marg = self.dec.head_marginals(self.window[i][1] + beta)
+        """The labels of window frame ``i``: per chain the smoothed posterior from the
+        window's later frames, mixed by the chains' weights on everything seen."""
+        assert self.alpha is not None
+        weights = self.dec.chain_weights(
+            [d + float(logsumexp(a)) for d, a in zip(self.done, self.alpha, strict=True)]
+        )
+        marg: dict[str, np.ndarray] = {}
+        for c, w in enumerate(weights):
+            beta = np.zeros(self.dec.shape)
+            for j in range(len(self.window) - 1, i, -1):
+                nxt = self._em(self.window[j][2], c) + beta
+                for k in range(self.window[j][0] - self.window[j - 1][0]):
+                    nxt = self.dec.back_step(nxt, self.window[j][3] if k == 0 else None)
+                beta = nxt
+            for h, v in self.dec.head_marginals(self.window[i][1][c] + beta).items():
+                marg[h] = marg.get(h, 0) + w * v
         return self.window[i][0], {h: int(np.argmax(v)) for h, v in marg.items()}
 
 
