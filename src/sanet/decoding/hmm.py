@@ -449,18 +449,20 @@ class HMMDecoder:
         self.stop = task.actions.index(task.stop_action) if task.stop_action else None
         self.chains = self._sense_chains()
 
-    def _sense_chains(self) -> list[tuple[float, np.ndarray | None]]:
+    def _sense_chains(self) -> list[tuple[float, np.ndarray]]:
         """``(log prior, emission mask)`` of each chain a track is decoded with (see
-        ``DecoderConfig.turn_sense``): the chain that turns both ways (no mask), then one
-        per turn action whose mask rules the other turns out; one chain if off or unknown."""
+        ``DecoderConfig.turn_sense``; a chain's emissions are ``em + mask``): the chain that
+        turns both ways (a mask of zeros), then one per turn action whose mask rules the
+        other turns out; that first chain alone if off or unknown."""
         m = self.model
-        if not (m.config.turn_sense and self.turns and len(m.turn_senses) == 1 + len(self.turns)):
-            return [(0.0, None)]
-        counts = np.asarray(m.turn_senses, np.float64) + m.config.smoothing
-        logp = np.log(counts / counts.sum())
-        chains: list[tuple[float, np.ndarray | None]] = [(float(logp[0]), None)]
         shape = [1] * len(self.shape)
         shape[self.axes["action"]] = self.na
+        both = np.zeros(shape)
+        if not (m.config.turn_sense and self.turns and len(m.turn_senses) == 1 + len(self.turns)):
+            return [(0.0, both)]
+        counts = np.asarray(m.turn_senses, np.float64) + m.config.smoothing
+        logp = np.log(counts / counts.sum())
+        chains = [(float(logp[0]), both)]
         for k, a in enumerate(self.turns):
             mask = np.zeros(self.na)
             mask[[b for b in self.turns if b != a]] = NEG
@@ -696,9 +698,7 @@ class HMMDecoder:
         for log_prior, mask in self.chains:
             score, paths = log_prior, []
             for seg, em, acts in pieces:
-                path, s = self._viterbi(
-                    em if mask is None else em + mask, np.asarray(frames)[seg], acts
-                )
+                path, s = self._viterbi(em + mask, np.asarray(frames)[seg], acts)
                 score += s
                 paths.append(path)
             if best is None or score > best[0]:
@@ -783,9 +783,7 @@ class HMMDecoder:
         for log_prior, mask in self.chains:
             score, marg = log_prior, {h: np.zeros_like(v) for h, v in out.items()}
             for seg, em, acts in pieces:
-                score += self._forward_backward(
-                    em if mask is None else em + mask, acts, frames[seg], seg, marg
-                )
+                score += self._forward_backward(em + mask, acts, frames[seg], seg, marg)
             scores.append(score)
             margs.append(marg)
         for w, marg in zip(self.chain_weights(scores), margs, strict=True):
@@ -869,11 +867,11 @@ class OnlineDecoder:
                 self.done = [
                     d + float(logsumexp(a)) for d, a in zip(self.done, self.alpha, strict=True)
                 ]
-            alpha = [self.dec._prior() + self._em(em, c) for c in range(len(self.dec.chains))]
+            alpha = [self.dec._prior() + em + mask for _, mask in self.dec.chains]
         else:
             alpha = [
-                self.dec._advance(a, gap, "sum", act)[0] + self._em(em, c)
-                for c, a in enumerate(self.alpha)
+                self.dec._advance(a, gap, "sum", act)[0] + em + mask
+                for a, (_, mask) in zip(self.alpha, self.dec.chains, strict=True)
             ]
         self.alpha, self.last_frame = alpha, frame
         self.window.append((frame, alpha, em, act))
@@ -881,10 +879,6 @@ class OnlineDecoder:
             released.append(self._release(0))
             self.window.pop(0)
         return released
-
-    def _em(self, em: np.ndarray, chain: int) -> np.ndarray:
-        mask = self.dec.chains[chain][1]
-        return em if mask is None else em + mask
 
     def flush(self) -> list[tuple[int, dict[str, int]]]:
         out = [self._release(i) for i in range(len(self.window))]
@@ -899,10 +893,10 @@ class OnlineDecoder:
             [d + float(logsumexp(a)) for d, a in zip(self.done, self.alpha, strict=True)]
         )
         marg: dict[str, np.ndarray] = {}
-        for c, w in enumerate(weights):
+        for c, (w, (_, mask)) in enumerate(zip(weights, self.dec.chains, strict=True)):
             beta = np.zeros(self.dec.shape)
             for j in range(len(self.window) - 1, i, -1):
-                nxt = self._em(self.window[j][2], c) + beta
+                nxt = self.window[j][2] + mask + beta
                 for k in range(self.window[j][0] - self.window[j - 1][0]):
                     nxt = self.dec.back_step(nxt, self.window[j][3] if k == 0 else None)
                 beta = nxt
