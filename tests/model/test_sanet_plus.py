@@ -16,6 +16,7 @@ from sanet.model.geometry import (
     WorldCoordinates,
     cell_log_likelihood,
     rotation_between,
+    shape_moments,
     to_world_heading,
 )
 from sanet.model.io import CONFIG_NAME
@@ -24,7 +25,8 @@ from sanet.tasks import PATROL
 from .helpers import ARM, TINY, make_plus_inputs, make_targets
 
 PLUS = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16))
-PLUS_YAW = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16, yaw_head=True))
+PLUS_YAW = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16, yaw_from="crops"))
+PLUS_SHAPE = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16, shape_bands=6))
 PLUS_POOL = dataclasses.replace(TINY, plus=PlusConfig(geo_dim=16, frame_pool=2))
 
 
@@ -38,14 +40,18 @@ def targets(model, batch):
     return t
 
 
-@pytest.mark.parametrize("task", [PATROL, ARM], ids=["patrol2d", "arm3d"])
-def test_heads_position_and_every_parameter_learns(task):
+@pytest.mark.parametrize(
+    ("task", "base"),
+    [(PATROL, PLUS_YAW), (PATROL, PLUS_SHAPE), (ARM, PLUS_YAW)],
+    ids=["patrol2d_yaw_from_crops", "patrol2d_yaw_from_shape", "arm3d"],
+)
+def test_heads_position_and_every_parameter_learns(task, base):
     torch.manual_seed(0)
     # no stream dropout: on 3 samples it may zero the image streams of all of them
-    cfg = dataclasses.replace(PLUS_YAW, plus=dataclasses.replace(PLUS_YAW.plus, stream_dropout=0.0))
+    cfg = dataclasses.replace(base, plus=dataclasses.replace(base.plus, stream_dropout=0.0))
     model = build_model(task, cfg)
     assert isinstance(model, SANetPlus) and cfg.arch == "sanet+"
-    inputs = make_plus_inputs(PLUS_YAW, task, batch=3)
+    inputs = make_plus_inputs(base, task, batch=3)
     out = model(**inputs)
     sizes = task.head_sizes()
     assert out["position"].shape == (3, task.ndim)
@@ -111,15 +117,17 @@ def test_each_switch_builds_and_runs(switch, task):
     with pytest.raises(ValueError, match="needs plus.box_geometry"):
         PlusConfig(box_geometry=False, position_head=True)
     with pytest.raises(ValueError, match="needs plus.box_geometry"):
-        PlusConfig(box_geometry=False, position_head=False, keypoint_head=True)
+        PlusConfig(box_geometry=False, position_head=False, keypoint_head=True, yaw_head=False)
+    with pytest.raises(ValueError, match="yaw_head needs plus.box_geometry"):
+        PlusConfig(box_geometry=False, position_head=False, keypoint_head=False)
     with pytest.raises(ValueError, match="needs plus.position_head"):
         PlusConfig(position_head=False, cell_likelihood=True)
 
 
 @pytest.mark.parametrize(
     ("config", "task"),
-    [(PLUS, PATROL), (PLUS_YAW, PATROL), (PLUS, ARM), (PLUS_POOL, PATROL)],
-    ids=["default", "yaw_head", "arm_keypoint", "frame_pool"],
+    [(PLUS, PATROL), (PLUS_YAW, PATROL), (PLUS_SHAPE, PATROL), (PLUS, ARM), (PLUS_POOL, PATROL)],
+    ids=["default", "yaw_head", "yaw_from_shape", "arm_keypoint", "frame_pool"],
 )
 def test_save_load_and_onnx_match_eager(tmp_path, config, task):
     torch.manual_seed(1)
@@ -157,6 +165,50 @@ def test_yaw_head_geometry_turns_relative_headings_into_world_rotations():
     assert (rotation_between(heading.flip(1))[0, :2] < -0.3).all()
 
 
+def _robot(yaw: float, bearing: float, n: int = 40) -> tuple[torch.Tensor, torch.Tensor]:
+    """World coordinates (1, 1, 3, n, n) of a round robot at (5, 2) facing ``yaw``: a disc of
+    pixels up to 0.2 m and a bar 0.3 m up, 0.1 m toward its front; seen along ``bearing``."""
+    g = torch.Generator().manual_seed(0)
+    r, a = 0.15 * torch.rand(n, n, generator=g).sqrt(), 6.283 * torch.rand(n, n, generator=g)
+    x, y = r * a.cos(), r * a.sin()
+    z = 0.2 * torch.rand(n, n, generator=g)
+    bar = torch.zeros(n, n, dtype=torch.bool)
+    bar[: n // 4] = True  # a quarter of the pixels: the bar across the robot's front
+    x = torch.where(bar, 0.1 + 0.02 * (torch.rand(n, n, generator=g) - 0.5), x)
+    y = torch.where(bar, 0.3 * (torch.rand(n, n, generator=g) - 0.5), y)
+    z = torch.where(bar, torch.full((n, n), 0.3), z)
+    c, s = math.cos(yaw), math.sin(yaw)
+    world = torch.stack([5 + c * x - s * y, 2 + s * x + c * y, z])[None, None]
+    ray = torch.tensor([[[math.cos(bearing), math.sin(bearing)]]])
+    return world, ray
+
+
+def test_shape_moments_point_to_the_robots_front_in_the_line_of_sights_frame():
+    scale, weight = torch.ones(3), torch.ones(1, 1, 40, 40)
+    k = 6  # bands of 0.1 m up to 0.6 m: the bar's pixels (0.3 m) fall in bands 2 and 3
+    looking_north = math.pi / 2
+    away, _ = _robot(math.pi / 2, looking_north)  # facing away from the camera
+    left, ray = _robot(math.pi, looking_north)  # facing west: the camera's left
+    m_away = shape_moments(away, weight, ray, scale, k, 0.6)[0, 0]
+    m_left = shape_moments(left, weight, ray, scale, k, 0.6)[0, 0]
+    share, along, across = m_away[:k], m_away[k : 2 * k], m_away[2 * k :]
+    assert share.sum() == pytest.approx(1.0, abs=1e-5) and share[4:].sum() < 1e-6
+    assert along[2] > 0.5 and abs(float(across[2])) < 0.1  # ~0.75 dm farther, not sideways
+    assert along[0] < 0 and m_left[2 * k + 2] > 0.5 and abs(float(m_left[k + 2])) < 0.1
+    # the same look from another vantage point gives the same moments (the frame turns with
+    # the line of sight), whatever the pixels' grid units
+    turned, east = _robot(0.0, 0.0)
+    m = shape_moments(turned, weight, east, scale, k, 0.6)[0, 0]
+    torch.testing.assert_close(m, m_away, atol=1e-4, rtol=1e-4)
+    halved = turned.clone()
+    halved[:, :, :2] = halved[:, :, :2] / 0.5
+    half = shape_moments(halved, weight, east, torch.tensor([0.5, 0.5, 1.0]), k, 0.6)
+    torch.testing.assert_close(half[0, 0], m_away, atol=1e-4, rtol=1e-4)
+    # pixels that are not the expert's do not count
+    none = shape_moments(away, torch.zeros_like(weight), ray, scale, k, 0.6)
+    assert torch.equal(none, torch.zeros_like(none))
+
+
 def test_yaw_loss_ignores_unlabelled_crops_and_old_configs_have_no_yaw_head():
     torch.manual_seed(0)
     model = build_model(PATROL, PLUS_YAW)
@@ -174,6 +226,13 @@ def test_yaw_loss_ignores_unlabelled_crops_and_old_configs_have_no_yaw_head():
     del d["plus"]["yaw_head"]
     old = ModelConfig.from_dict(d)
     assert old.plus.yaw_head is False and not build_model(PATROL, old).use_yaw
+    # one written before the yaw head could read the shape reads the crops, as it did
+    d = PLUS_SHAPE.to_dict()
+    del d["plus"]["yaw_from"]
+    old = ModelConfig.from_dict(d)
+    assert old.plus.yaw_from == "crops" and build_model(PATROL, old).yaw_crops
+    with pytest.raises(ValueError, match="yaw_from"):
+        PlusConfig(yaw_from="lidar")
 
 
 def test_cell_log_likelihood_is_a_distribution_over_cells_that_the_position_decides():
@@ -302,6 +361,7 @@ def test_the_moving_head_is_an_arm_output_trained_where_the_target_is_known(tmp_
             box_geometry=False,
             position_head=False,
             keypoint_head=False,
+            yaw_head=False,
         )
 
 
@@ -344,6 +404,7 @@ def test_the_previous_action_head_reads_the_fused_features_and_is_trained_where_
             box_geometry=False,
             position_head=False,
             keypoint_head=False,
+            yaw_head=False,
         )
 
 

@@ -50,14 +50,15 @@ from sanet.training.config import ABLATIONS, RunConfig
 ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
 # sanet+ additions switched off one at a time (PlusConfig fields; box_geometry takes the
 # position head and what needs it with it, the position head the cell likelihood; the yaw
-# head is off by default, so it is switched on)
+# head reads the shape moments by default, and can read the crops' features instead)
 PLUS_ABLATIONS = {
     "no_world_coords": {"world_coords": False},
     "no_foreground": {"foreground": False},
     "no_motion": {"motion": False},
     "no_position_head": {"position_head": False, "cell_likelihood": False},
     "no_cell_likelihood": {"cell_likelihood": False},
-    "with_yaw_head": {"yaw_head": True},
+    "no_yaw_head": {"yaw_head": False},
+    "yaw_from_crops": {"yaw_from": "crops"},
     "no_keypoint_head": {"keypoint_head": False},
     "no_moving_head": {"moving_head": False},
     "no_prev_action": {"prev_action": False},
@@ -68,6 +69,7 @@ PLUS_ABLATIONS = {
         "cell_likelihood": False,
         "moving_head": False,
         "prev_action": False,
+        "yaw_head": False,
     },
     "no_stream_dropout": {"stream_dropout": 0.0},
 }
@@ -118,6 +120,7 @@ class ReproduceConfig:
         "no_motion",
         "no_box_geometry",
         "no_stream_dropout",
+        "no_yaw_head",
     )
     vantage_split: bool = True
     penetration_runs: int = 30

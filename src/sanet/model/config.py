@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 KEYPOINT_STEMS = ("half", "full")  # PlusConfig.keypoint_stem, see sanet.model.keypoint
+YAW_INPUTS = ("crops", "shape", "both")  # PlusConfig.yaw_from
 
 
 def conv_out(n: int, kernel: int, stride: int = 1, padding: int = 0) -> int:
@@ -61,9 +62,22 @@ class PlusConfig:
             each class heading is added to the theta logits, and the rotation between
             consecutive crops (their cross and dot products) to the action's activity
             evidence. Trained on every crop's labelled yaw (squared error of the vector).
-            Needs ``box_geometry``. Off by default: on the development set it raised raw
-            theta (+3.7 points, 3 folds) but not the decoded trajectories (see
-            ``docs/results.md``, session 7).
+            Needs ``box_geometry``. Read from the crops' features (session 7) it raised raw
+            theta (+3.7 points, 3 folds) but not the decoded trajectories; read from the
+            shape moments (``yaw_from``) it is on by default since session 26: on the patrol
+            development sets (three trainings) the decoded balanced action rose 88.7 ->
+            92.1, 87.0 -> 89.6 and 86.1 -> 93.1 (the turns' sense, which no reading of
+            the crops told, session 22; ``docs/results.md``). Checkpoint configs written
+            before it existed read back without it.
+        yaw_from: what the yaw head reads: ``"crops"`` (the orientation stream's per-crop
+            features, session 7's head), ``"shape"`` (the expert's back-projected pixels'
+            height-band moments, :func:`~sanet.model.geometry.shape_moments`: where its
+            parts sit about its centre, along and across the line of sight; the default)
+            or ``"both"``. Checkpoint configs written before it existed read back with
+            ``"crops"``.
+        shape_bands: height bands of the shape moments.
+        shape_height: metres from the floor the shape moments' bands span (a TurtleBot 2
+            with its marker is 0.53 m tall).
         keypoint_head: find the labelled point in every crop with a learnt spatial
             soft-argmax over the expert's pixels, read in the crop's world coordinates
             (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the central foreground
@@ -153,7 +167,10 @@ class PlusConfig:
     motion: bool = True
     box_geometry: bool = True
     position_head: bool = True
-    yaw_head: bool = False
+    yaw_head: bool = True
+    yaw_from: str = "shape"
+    shape_bands: int = 12
+    shape_height: float = 0.6
     keypoint_head: bool = True
     keypoint_stem: str = "half"
     keypoint_film: bool = True
@@ -199,6 +216,13 @@ class PlusConfig:
         if self.keypoint_stem not in KEYPOINT_STEMS:
             raise ValueError(
                 f"plus.keypoint_stem must be one of {KEYPOINT_STEMS}, got {self.keypoint_stem!r}"
+            )
+        if self.yaw_from not in YAW_INPUTS:
+            raise ValueError(f"plus.yaw_from must be one of {YAW_INPUTS}, got {self.yaw_from!r}")
+        if self.shape_bands < 1 or self.shape_height <= 0:
+            raise ValueError(
+                f"plus.shape_bands must be >= 1 and plus.shape_height > 0 m, got "
+                f"{self.shape_bands} and {self.shape_height}"
             )
         if self.cell_likelihood and not self.position_head:
             raise ValueError("plus.cell_likelihood needs plus.position_head")
@@ -397,6 +421,7 @@ class ModelConfig:
             # written before the keypoint head, the cell likelihood, the frame pooling, the
             # keypoint head's half-size stem or its conditioning existed: as they were then
             legacy = {
+                "yaw_head": False,
                 "keypoint_head": False,
                 "cell_likelihood": False,
                 "frame_pool": 1,
@@ -404,6 +429,7 @@ class ModelConfig:
                 "keypoint_film": False,
                 "moving_head": False,
                 "prev_action": False,
+                "yaw_from": "crops",
             }
             d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from sanet.layout import GEOMETRY_FEATURES, NUM_GEOMETRY  # noqa: F401 (re-exported)
@@ -241,6 +242,49 @@ def appearance_change(crops: Tensor, max_depth: float) -> Tensor:
     rgb_change = (d_rgb * mask).sum((2, 3)) / mask.sum((2, 3)).clamp_min(1.0)
     depth_change = (d_depth * both).sum((2, 3)) / both.sum((2, 3)).clamp_min(1.0)
     return torch.cat([20 * rgb_change, depth_change.clamp_max(10.0)], dim=1)
+
+
+def shape_moments(
+    world: Tensor, weight: Tensor, bearing: Tensor, scale: Tensor, bands: int, height: float
+) -> Tensor:
+    """The expert's 3D shape seen from the camera, per crop: ``(B, T, 3 bands)``.
+
+    ``world`` ``(B, T, 3, h, w)`` are the crops' world coordinates (grid units; a planar
+    task's z in metres), ``weight`` ``(B, T, h, w)`` the expert's pixels (foreground with a
+    depth reading), ``bearing`` ``(B, T, 2)`` the unit line of sight to the expert in the x-y
+    plane, ``scale`` ``(3,)`` the grid's metres per unit. The pixels are spread over
+    ``bands`` height bands from the floor to ``height`` metres (triangular weights, so a
+    pixel counts in the two nearest bands; one below the lowest band's centre or above the
+    highest's counts in that band only); per band: its share of the pixels, and the mean
+    x-y offset (decimetres) of its pixels from the mean of all of them, along the line of
+    sight and across it (positive to the left). A TurtleBot is nearly round, but its Kinect
+    sits toward the front between the middle and the top plate: that band's offset points
+    to the robot's front, which a crop of 23 x 34 pixels hardly shows, while the
+    back-projected pixels place it to a few centimetres (the near side's visibility adds
+    the same offset along the line of sight whatever the heading). Plain tensor arithmetic,
+    so it exports to ONNX.
+    """
+    b, t, _, h, w_ = world.shape
+    w = weight.float().reshape(b * t, 1, h, w_)
+    p = world.float().reshape(b * t, 3, h, w_) * scale.view(1, 3, 1, 1)  # metres (x, y); z
+    # 2 x 2 pixels pooled (weighted; an odd last row or column dropped): a quarter of the
+    # cost, the moments nearly the same (the crops are upsampled from smaller boxes)
+    p, w = F.avg_pool2d(p * w, 2), F.avg_pool2d(w, 2)
+    p = p / w.clamp_min(1e-6)
+    w, p = w.flatten(1), p.flatten(2)  # (N, hw), (N, 3, hw)
+    n = w.sum(1).clamp_min(1e-6)  # (N,)
+    mean = (p[:, :2] * w.unsqueeze(1)).sum(2) / n.unsqueeze(1)  # (N, 2)
+    z = (p[:, 2] / height * bands - 0.5).clamp(0.0, bands - 1.0)  # (N, hw) band coordinate
+    centres = torch.arange(bands, device=z.device, dtype=z.dtype).view(1, bands, 1)
+    member = (1 - (z.unsqueeze(1) - centres).abs()).clamp_min(0.0) * w.unsqueeze(1)  # (N,K,hw)
+    nk = member.sum(2)  # (N, K)
+    moment = torch.bmm(member, p[:, :2].transpose(1, 2))  # (N, K, 2)
+    off = (moment - nk.unsqueeze(-1) * mean.unsqueeze(1)) / (nk.unsqueeze(-1) + 0.25)
+    ray = bearing.float().reshape(b * t, 1, 2)
+    along = (off * ray).sum(-1)  # (N, K) metres
+    across = ray[..., 0] * off[..., 1] - ray[..., 1] * off[..., 0]
+    out = torch.cat([nk / n.unsqueeze(1), 10 * along, 10 * across], dim=-1)
+    return out.reshape(b, t, 3 * bands)
 
 
 def to_world_heading(relative: Tensor, bearing: Tensor) -> Tensor:

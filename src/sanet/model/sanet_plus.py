@@ -19,7 +19,9 @@ changes is what they see and what the heads are told::
            -> soft one-hot per axis -> X, Y[, Z] fusion and a direct, learned-scale logit term
       -> motion evidence (direction of the central point's motion, t-2 -> t) -> a direct,
          learned-scale logit term of theta (planar tasks) or of the action (cartesian)
-    orientation stream's per-step maps -> yaw head (planar tasks): each crop's yaw relative
+    orientation stream's per-step maps [and/or the crop's shape moments: where the expert's
+      back-projected pixels sit per height band, along and across the line of sight]
+      -> yaw head (planar tasks): each crop's yaw relative
       to the line of sight (cos, sin; regressed) -> rotated by the calibrated bearing of that
       line = world heading per crop -> its agreement with each class heading, a direct
       logit term of theta; the rotation between consecutive crops -> the action's evidence
@@ -61,6 +63,7 @@ from sanet.model.geometry import (
     direction_evidence,
     pixel_coordinates,
     rotation_between,
+    shape_moments,
     signed_axes,
     soft_one_hot,
     to_world_heading,
@@ -130,9 +133,12 @@ class SANetPlus(SANet):
             self.rbf_scale = nn.Parameter(torch.full((len(coord),), 4.0))
         if self.use_yaw:  # each crop's yaw relative to the line of sight, (cos, sin)
             c, h, w = config.feature_shapes()["orientation"]
-            self.yaw = nn.Sequential(
-                fc(c * h * w, config.fc_dim // 4, 0.0), nn.Linear(config.fc_dim // 4, 2)
-            )
+            self.yaw_crops, self.yaw_shape = plus.yaw_from != "shape", plus.yaw_from != "crops"
+            n_yaw = c * h * w * self.yaw_crops + 3 * plus.shape_bands * self.yaw_shape
+            hidden = config.fc_dim // 4
+            deep = [fc(hidden, hidden, 0.0)] if self.yaw_shape else []  # moments: not linear
+            self.yaw = nn.Sequential(fc(n_yaw, hidden, 0.0), *deep, nn.Linear(hidden, 2))
+            self.shape = (plus.shape_bands, plus.shape_height)
             self.yaw_scale = nn.Parameter(torch.tensor(2.0))
             heading = torch.tensor(task.orientation_yaws, dtype=torch.float32)
             self.register_buffer(
@@ -208,8 +214,8 @@ class SANetPlus(SANet):
         if not self.config.use_temporal:
             crops, geometry = crops[:, -1:], geometry[:, -1:]
         frame_in = self._channels(frame, frame_K, pose)  # (B, C', H, W)
-        crop_world = None  # (B, T, 3, h, w) grid units, for the channels and the keypoints
-        if self.use_keypoint:
+        crop_world = None  # (B, T, 3, h, w) grid units, for the channels, keypoints, shape
+        if self.use_keypoint or (self.use_yaw and self.yaw_shape):
             crop_world = self.world(crops[:, :, 3], crop_K, pose)
         crops_in = self._channels(crops, crop_K, pose, crop_world)  # (B, T, C', h, w)
         if self.plus.motion:
@@ -231,8 +237,14 @@ class SANetPlus(SANet):
             speeds = self.geometry.speeds(geometry)  # (B, pairs)
             activity = [speeds, self.geometry.flow(geometry)]  # (B, pairs), (B, 3 (T-1))
             if self.use_yaw:  # the world heading of every crop (B, T, 2), and its rotation
-                relative = self.yaw(steps.flatten(2)).float()
-                feats["yaw"] = to_world_heading(relative, self.geometry.bearings(geometry))
+                bearings = self.geometry.bearings(geometry)  # (B, T, 2)
+                reads = [steps.flatten(2).float()] if self.yaw_crops else []
+                if self.yaw_shape:  # where the expert's parts sit, per crop (B, T, 3 bands)
+                    weight = crops[:, :, 4] * (crops[:, :, 3] > 0)
+                    scale = self.world.grid.scale
+                    reads.append(shape_moments(crop_world, weight, bearings, scale, *self.shape))
+                relative = self.yaw(torch.cat(reads, -1)).float()
+                feats["yaw"] = to_world_heading(relative, bearings)
                 activity.append(rotation_between(feats["yaw"]))  # (B, 2 (T-1))
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
