@@ -45,3 +45,20 @@ def test_sources_carry_their_camera_background_and_times(synthetic_dataset, epis
     assert [r.name for r in open_source(synthetic_dataset)] == [f"ep_0000{i}" for i in range(6)]
     with pytest.raises(ValueError, match=r"no episodes \['ep_9'\]"):
         open_source(synthetic_dataset, episodes=["ep_9"])
+
+
+def test_a_folder_without_background_gets_the_frames_median_in_millimetres(
+    tiny_model, episode, tmp_path
+):
+    from sanet.runtime.pipeline import predict_folder
+
+    from .helpers import frame_folder
+
+    folder = frame_folder(episode, tmp_path / "raw", background=False)
+    (rec,) = open_source(folder)
+    rgb, depth = rec.background
+    want = Episode(episode).depth_mm(0)
+    assert depth.dtype == np.uint16 and rgb.dtype == np.uint8  # the frames' own units
+    assert abs(float(np.median(depth[depth > 0])) - float(np.median(want[want > 0]))) < 50
+    rows = predict_folder(tiny_model, folder)  # runs, where the median once read as metres
+    assert len({r["frame"] for r in rows}) == len(rec)

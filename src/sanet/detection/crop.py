@@ -188,16 +188,20 @@ def _median_depth(depth: np.ndarray, fg, box: Box, exclude: Box) -> float | None
 def median_background(frames: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
     """A background from frames of a static camera: the per-pixel temporal median.
 
-    Depth takes the median of the valid values only, so dropouts do not erase it. Used
+    Depth takes the median of the valid values only, so dropouts do not erase it, and keeps
+    the frames' type (uint16 millimetres stay uint16 millimetres). Used
     where no view of the empty scene exists: MOG2 and the live stream seed themselves with
     it, and imported recordings store it as their ``background/``
     (:mod:`sanet.data.recordings.writing`).
     """
     rgbs = np.stack([f[0] for f in frames])
+    dtype = np.asarray(frames[0][1]).dtype  # the frames' own unit: uint16 mm or float metres
     depths = np.stack([f[1] for f in frames]).astype(np.float32)
     rgb = np.median(rgbs, axis=0).astype(np.uint8)
     d = np.where(depths > 0, depths, np.nan)
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        dm = np.nanmedian(d, axis=0)
-    return rgb, np.nan_to_num(dm, nan=0.0).astype(depths.dtype)
+        dm = np.nan_to_num(np.nanmedian(d, axis=0), nan=0.0)
+    if dtype.kind in "iu":
+        return rgb, np.rint(dm).astype(dtype)
+    return rgb, dm.astype(dtype)
