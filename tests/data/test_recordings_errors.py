@@ -39,6 +39,7 @@ def _write(
     depth_size=None,
     pose_stamps=None,
     corrupt_rgb=None,
+    nan_pose=None,
 ):
     """A small recording with one robot (PoseStamped) and knobs for what can go wrong."""
     lay = layout or BagLayout(pose_kinds=("pose",))
@@ -62,7 +63,8 @@ def _write(
                 wr.write(RGB + "/broken", "sensor_msgs/msg/CompressedImage", msg, t_ns)
         for i, t in enumerate(pose_stamps):
             r = None if recv is None else BASE_NS + round(recv[i] * 1e9)
-            wr.pose(0, BASE_NS + round(t * 1e9), [1.0 + 0.1 * i, 1.0, 0.0], [0, 0, 0, 1], recv_ns=r)
+            x = np.nan if i == nan_pose else 1.0 + 0.1 * i  # an estimator's glitch
+            wr.pose(0, BASE_NS + round(t * 1e9), [x, 1.0, 0.0], [0, 0, 0, 1], recv_ns=r)
     cal = path.parent / "cal.json"
     cal.write_text(json.dumps(cam.to_dict()))
     return cal
@@ -145,6 +147,27 @@ def test_no_camera_info_is_an_error_or_a_warning_with_calibration_intrinsics(tmp
         import_recording(
             tmp_path / "r.bag", tmp_path / "o2", _cfg(calibration=str(cal), camera_info="/cam/info")
         )
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_a_nan_pose_is_left_out_and_its_frame_interpolated_or_unlabelled(tmp_path):
+    # 10 Hz poses under 3 Hz frames: the NaN sample at 1.3 s is bridged (1.2 -> 1.4 s)
+    cal = _write(tmp_path / "r.bag", frames=8, pose_stamps=np.arange(25) / 10, nan_pose=13)
+    s = import_recording(
+        tmp_path / "r.bag", tmp_path / "out", _cfg(calibration=str(cal)), progress=False
+    )
+    assert any("/robot0/pose: 1 message(s) with a non-finite pose" in n for n in s["notes"])
+    text = (tmp_path / "out" / "episodes" / "ep_00000" / "labels.csv").read_text()
+    assert "nan" not in text.lower()
+    r = Episode(tmp_path / "out" / "episodes" / "ep_00000").rows(0)
+    np.testing.assert_allclose(r["x"][4], 1.0 + 0.1 * (13 + 1 / 3), atol=1e-6)  # (6 decimals)
+    assert r["X"][4] >= 0 and r["theta"][4] >= 0
+    # 3 Hz poses: nothing bridges the gap, so that frame has no pose and no label at all
+    cal = _write(tmp_path / "q.bag", frames=8, nan_pose=4)
+    import_recording(tmp_path / "q.bag", tmp_path / "o2", _cfg(calibration=str(cal)), progress=False)
+    r = Episode(tmp_path / "o2" / "episodes" / "ep_00000").rows(0)
+    assert all(r[h][4] == -1 for h in ("X", "Y", "theta", "action", "dX", "dY"))
+    assert all(r[h][3] >= 0 for h in ("X", "Y", "theta"))
 
 
 @pytest.mark.parametrize("storage", ["rosbag1", "sqlite3", "mcap-file"])

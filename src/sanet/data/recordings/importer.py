@@ -180,6 +180,12 @@ def import_recording(
         topic_poses = [p for p in cfg.poses if not p.startswith("tf:")]
         origin = bag.start_ns
         sc = scan(bag, cfg.rgb, cfg.depth, info_topic, topic_poses, origin)
+        for topic, n in sc.bad_poses.items():
+            notes.append(
+                f"{topic}: {n} message(s) with a non-finite pose (NaN or inf) left out; "
+                "their frames take the pose interpolated between the neighbouring ones (within "
+                f"max_pose_gap {cfg.max_pose_gap} s; otherwise they are not labelled)"
+            )
         if any(p.startswith("tf:") for p in cfg.poses) and not sc.has_tf:
             raise DataFormatError(
                 f"{bag_path}: pose source tf:... needs /tf or /tf_static, the bag has neither"

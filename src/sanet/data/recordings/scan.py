@@ -59,6 +59,8 @@ class Scan:
     poses: dict[str, PoseSamples]
     tf: TfBuffer
     has_tf: bool
+    # pose topic -> messages left out for a non-finite position or orientation (NaN, inf)
+    bad_poses: dict[str, int] = field(default_factory=dict)
 
 
 def default_camera_info(bag: Bag, rgb: str) -> str | None:
@@ -91,6 +93,7 @@ def scan(
     rgb_frame = ""
     info = None
     poses = {t: PoseSamples(t, topics[t].msgtype) for t in pose_topics}
+    bad: dict[str, int] = {}
     tf = TfBuffer()
     wanted = list(dict.fromkeys([rgb, depth, *pose_topics, *tf_topics]))
     if camera_info is not None:
@@ -117,6 +120,9 @@ def scan(
         if topic in poses:
             p = poses[topic]
             frame, pos, quat = pose_of(msg, p.msgtype)
+            if not np.all(np.isfinite([*pos, *quat])):  # a glitch of the estimator: no pose
+                bad[topic] = bad.get(topic, 0) + 1
+                continue
             p.stamps.append(stamp_ns(msg))
             p.frames.append(frame)
             p.positions.append(pos)
@@ -141,6 +147,7 @@ def scan(
         poses=poses,
         tf=tf,
         has_tf=bool(tf_topics),
+        bad_poses=bad,
     )
 
 
