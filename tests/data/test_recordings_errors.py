@@ -164,7 +164,9 @@ def test_a_nan_pose_is_left_out_and_its_frame_interpolated_or_unlabelled(tmp_pat
     assert r["X"][4] >= 0 and r["theta"][4] >= 0
     # 3 Hz poses: nothing bridges the gap, so that frame has no pose and no label at all
     cal = _write(tmp_path / "q.bag", frames=8, nan_pose=4)
-    import_recording(tmp_path / "q.bag", tmp_path / "o2", _cfg(calibration=str(cal)), progress=False)
+    import_recording(
+        tmp_path / "q.bag", tmp_path / "o2", _cfg(calibration=str(cal)), progress=False
+    )
     r = Episode(tmp_path / "o2" / "episodes" / "ep_00000").rows(0)
     assert all(r[h][4] == -1 for h in ("X", "Y", "theta", "action", "dX", "dY"))
     assert all(r[h][3] >= 0 for h in ("X", "Y", "theta"))
