@@ -56,7 +56,6 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
-from scipy.special import logsumexp
 
 from sanet.layout import AUX_HEADS
 from sanet.tasks.spec import TaskSpec
@@ -448,6 +447,8 @@ class HMMDecoder:
         self.turns = turn_actions(task)
         self.stop = task.actions.index(task.stop_action) if task.stop_action else None
         self.chains = self._sense_chains()
+        self._lin: tuple[np.ndarray, ...] | None = None  # see _tables
+        self._slices: dict[str, list] = {}  # see _move_slices
 
     def _sense_chains(self) -> list[tuple[float, np.ndarray]]:
         """``(log prior, emission mask)`` of each chain a track is decoded with (see
@@ -473,7 +474,7 @@ class HMMDecoder:
     def chain_weights(scores: list[float]) -> np.ndarray:
         """Posterior weights of the chains from their log prior + log likelihood."""
         s = np.asarray(scores, np.float64)
-        return np.exp(s - logsumexp(s))
+        return np.exp(s - _lse(s))
 
     # -- pieces -------------------------------------------------------------------------
     def emissions(self, probs: dict[str, np.ndarray]) -> np.ndarray:
@@ -568,86 +569,129 @@ class HMMDecoder:
     def _k(self, x: np.ndarray, k: int) -> np.ndarray:
         return x[(slice(None),) * self.nd + (k,)]
 
-    def step(
-        self, prev: np.ndarray, reduce: str, log_action: np.ndarray | None = None
-    ) -> tuple[np.ndarray, tuple | None]:
-        """One transition of scores ``prev`` (max-product or sum-product); ``log_action``:
-        this step's action table instead of the counted one (see :meth:`action_steps`).
-
-        Returns the new scores and, for ``max``, the back-pointers (action, move, heading).
-        """
+    def step(self, prev: np.ndarray, reduce: str, log_action: np.ndarray | None = None):
+        """One transition of log scores ``prev``: ``"max"`` (max-product, with the
+        back-pointers (action, move, heading)) or ``"sum"`` (sum-product, no pointers);
+        ``log_action``: this step's action table instead of the counted one (see
+        :meth:`action_steps`)."""
+        if reduce == "sum":
+            return self.forward_step(prev, log_action), None
         m = self.model
-        is_max = reduce == "max"
-        red = np.max if is_max else logsumexp
         nd, D = self.nd, self.dwell
         # 1. a -> a': (..., theta, a, 1) + (a, a')
         s1 = prev[..., :, None] + (m.log_action if log_action is None else log_action)
-        ptr_a = np.argmax(s1, axis=-2) if is_max else None
-        s1 = red(s1, axis=-2)  # (cells, D, theta, a')
+        ptr_a = np.argmax(s1, axis=-2)
+        s1 = np.max(s1, axis=-2)  # (cells, D, theta, a')
         # 2. cell move, given the previous heading and a'
         cands = np.stack(
             [self._shift(s1, d, True) + m.log_move[:, :, k] for k, d in enumerate(m.moves)]
         )
-        ptr_m = np.argmax(cands, axis=0) if is_max else None
-        s2 = red(cands, axis=0)  # (cells', D, theta, a')
+        ptr_m = np.argmax(cands, axis=0)
+        s2 = np.max(cands, axis=0)  # (cells', D, theta, a')
         # 3. heading and dwell: flips only from a saturated dwell, to dwell 0
         H = m.log_heading  # (theta, a', theta')
         sat = self._k(s2, D - 1)[..., None] + H  # (cells', theta, a', theta')
         stay_h = np.swapaxes(np.diagonal(H, axis1=0, axis2=2), 0, 1)  # (theta, a')
         new = np.full_like(s2, NEG)
-        ptr_t = np.zeros(s2.shape, np.int64) if is_max else None  # prev (dwell * nt + theta)
+        ptr_t = np.zeros(s2.shape, np.int64)  # prev (dwell * nt + theta)
         theta = np.arange(self.nt)[:, None]  # (theta, 1): the heading kept by a stay
         if D == 1:  # no dwell constraint: every heading change allowed
             flip = np.moveaxis(sat, nd, -1)  # (cells', a', theta', theta)
-            new[..., 0, :, :] = np.swapaxes(red(flip, axis=-1), -1, -2)
-            if is_max:
-                ptr_t[..., 0, :, :] = np.swapaxes(np.argmax(flip, axis=-1), -1, -2)
-            return new, (ptr_a, ptr_m, ptr_t) if is_max else None
+            new[..., 0, :, :] = np.swapaxes(np.max(flip, axis=-1), -1, -2)
+            ptr_t[..., 0, :, :] = np.swapaxes(np.argmax(flip, axis=-1), -1, -2)
+            return new, (ptr_a, ptr_m, ptr_t)
         flip = np.where(self.off_diag[:, None, :], sat, NEG)  # no stay among the flips
         flip = np.moveaxis(flip, nd, -1)  # (cells', a', theta', theta_prev)
-        new[(slice(None),) * nd + (0,)] = np.swapaxes(red(flip, axis=-1), -1, -2)
-        if is_max:
-            ptr_t[(slice(None),) * nd + (0,)] = (D - 1) * self.nt + np.swapaxes(
-                np.argmax(flip, axis=-1), -1, -2
-            )
+        new[(slice(None),) * nd + (0,)] = np.swapaxes(np.max(flip, axis=-1), -1, -2)
+        ptr_t[(slice(None),) * nd + (0,)] = (D - 1) * self.nt + np.swapaxes(
+            np.argmax(flip, axis=-1), -1, -2
+        )
         for j in range(1, D - 1):  # forced stays while the dwell grows
             new[(slice(None),) * nd + (j,)] = self._k(s2, j - 1)
-            if is_max:
-                ptr_t[(slice(None),) * nd + (j,)] = (j - 1) * self.nt + theta
+            ptr_t[(slice(None),) * nd + (j,)] = (j - 1) * self.nt + theta
         grow = self._k(s2, D - 2)  # reaching saturation (a forced stay)
         keep = self._k(s2, D - 1) + stay_h  # staying saturated (a stay the table allows)
-        new[(slice(None),) * nd + (D - 1,)] = red(np.stack([grow, keep]), axis=0)
-        if is_max:
-            ptr_t[(slice(None),) * nd + (D - 1,)] = np.where(
-                keep > grow, (D - 1) * self.nt + theta, (D - 2) * self.nt + theta
-            )
-        return new, (ptr_a, ptr_m, ptr_t) if is_max else None
+        new[(slice(None),) * nd + (D - 1,)] = np.maximum(grow, keep)
+        ptr_t[(slice(None),) * nd + (D - 1,)] = np.where(
+            keep > grow, (D - 1) * self.nt + theta, (D - 2) * self.nt + theta
+        )
+        return new, (ptr_a, ptr_m, ptr_t)
+
+    # -- sum-product in linear space ----------------------------------------------------
+    # Forward-backward and the online decoder pass log messages; inside a step a message
+    # is scaled by its maximum and advanced as probabilities: the action and heading
+    # factors are small matrix products and the cell move one multiply-add per neighbour
+    # offset, with no log-sum-exp over stacked candidates.
+    def _tables(self, log_action: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """The transition's factors as probabilities: actions ``(a, a')`` or per dwell
+        ``(D, a, a')``, moves ``(k, theta, a')``, heading changes ``(theta, a', theta')``
+        (the stays left out where a dwell counter rules them) and stays ``(theta, a')``."""
+        if self._lin is None:
+            m = self.model
+            heading = np.exp(m.log_heading)
+            stay = np.swapaxes(np.diagonal(heading, axis1=0, axis2=2), 0, 1).copy()
+            flip = heading if self.dwell == 1 else heading * self.off_diag[:, None, :]
+            moves = np.moveaxis(np.exp(m.log_move), -1, 0).copy()
+            self._lin = (_linear_actions(m.log_action), moves, flip, stay)
+        if log_action is None:
+            return self._lin
+        return (_linear_actions(log_action), *self._lin[1:])
+
+    def _move_slices(self, forward: bool) -> list[tuple[tuple[slice, ...], tuple[slice, ...]]]:
+        """Per neighbour offset ``d``, the (source, destination) cell slices of ``y[c] +=
+        x[c - d]`` (forward) or ``y[c] += x[c + d]`` (backward); nothing from outside."""
+        key = "fwd" if forward else "bwd"
+        if key not in self._slices:
+            n, pairs = self.task.grid_shape, []
+            for d in self.model.moves:
+                offs = [off if forward else -off for off in d]
+                src = tuple(slice(max(0, -o), n[a] - max(0, o)) for a, o in enumerate(offs))
+                dst = tuple(slice(max(0, o), n[a] - max(0, -o)) for a, o in enumerate(offs))
+                pairs.append((src, dst))
+            self._slices[key] = pairs
+        return self._slices[key]
+
+    def _move_sum(self, x: np.ndarray, forward: bool, moves: np.ndarray) -> np.ndarray:
+        """``sum_k shift(x, d_k) * moves[k]`` over the neighbour offsets (see
+        :meth:`_move_slices`), ``moves`` ``(k, theta, a')``."""
+        y = np.zeros_like(x)
+        for (src, dst), mk in zip(self._move_slices(forward), moves, strict=True):
+            y[dst] += x[src] * mk
+        return y
+
+    def forward_step(self, prev: np.ndarray, log_action: np.ndarray | None = None) -> np.ndarray:
+        """Forward message: log scores at t-1 -> at t, before t's evidence (sum-product)."""
+        act, moves, flip, stay = self._tables(log_action)
+        nd, D = self.nd, self.dwell
+        top = float(prev.max())
+        p = np.exp(prev - top)  # (cells, D, theta, a)
+        s1 = p @ act  # a -> a' (per dwell: batched over the dwell axis)
+        s2 = self._move_sum(s1, True, moves)  # (cells', D, theta, a')
+        new = np.empty_like(s2)
+        sat = self._k(s2, D - 1)  # (cells', theta, a')
+        new[(slice(None),) * nd + (0,)] = np.einsum("...ta,tau->...ua", sat, flip)
+        if D > 1:
+            for j in range(1, D - 1):  # forced stays while the dwell grows
+                new[(slice(None),) * nd + (j,)] = self._k(s2, j - 1)
+            new[(slice(None),) * nd + (D - 1,)] = self._k(s2, D - 2) + sat * stay
+        return _log(new) + top
 
     def back_step(self, nxt: np.ndarray, log_action: np.ndarray | None = None) -> np.ndarray:
         """Backward message: ``nxt`` = emission + beta at t -> beta at t-1 (sum-product)."""
-        m = self.model
+        act, moves, flip, stay = self._tables(log_action)
         nd, D = self.nd, self.dwell
-        H = m.log_heading  # (theta, a', theta')
-        # 3'. heading/dwell: b2[c', k, theta, a'] from nxt[c', k', theta', a']
-        b2 = np.full_like(nxt, NEG)
-        t0 = np.swapaxes(self._k(nxt, 0), -1, -2)  # (cells', a', theta')
+        top = float(nxt.max())
+        q = np.exp(nxt - top)  # (cells', D, theta', a')
+        b2 = np.empty_like(q)
+        to_flip = np.einsum("...ua,tau->...ta", self._k(q, 0), flip)  # (cells', theta, a')
         if D == 1:
-            b2[..., 0, :, :] = logsumexp(np.expand_dims(t0, nd) + H, axis=-1)
+            b2[(slice(None),) * nd + (0,)] = to_flip
         else:
-            flips = np.where(self.off_diag[:, None, :], H, NEG)
-            to_flip = logsumexp(np.expand_dims(t0, nd) + flips, axis=-1)  # (cells', theta, a')
-            stay_h = np.swapaxes(np.diagonal(H, axis1=0, axis2=2), 0, 1)  # (theta, a')
-            keep = self._k(nxt, D - 1) + stay_h
-            b2[(slice(None),) * nd + (D - 1,)] = np.logaddexp(to_flip, keep)
+            b2[(slice(None),) * nd + (D - 1,)] = to_flip + self._k(q, D - 1) * stay
             for k in range(D - 1):  # forced stays: dwell k -> k + 1, same heading
-                b2[(slice(None),) * nd + (k,)] = self._k(nxt, k + 1)
-        # 2'. cell moves, 1'. actions
-        cands = np.stack(
-            [self._shift(b2, d, False) + m.log_move[:, :, k] for k, d in enumerate(m.moves)]
-        )
-        b3 = logsumexp(cands, axis=0)  # (cells, D, theta, a')
-        la = m.log_action if log_action is None else log_action
-        return logsumexp(b3[..., None, :] + la, axis=-1)  # (cells, D, theta, a)
+                b2[(slice(None),) * nd + (k,)] = self._k(q, k + 1)
+        b3 = self._move_sum(b2, False, moves)  # (cells, D, theta, a')
+        return _log(b3 @ np.swapaxes(act, -1, -2)) + top  # (cells, D, theta, a)
 
     def action_steps(self, probs: dict[str, np.ndarray]) -> list[np.ndarray | None]:
         """Per frame, the action table of the transition into it (None: the counted one).
@@ -763,7 +807,7 @@ class HMMDecoder:
 
     def head_marginals(self, log_post: np.ndarray) -> dict[str, np.ndarray]:
         """Per-head marginals of one frame's log posterior over the full state."""
-        p = np.exp(log_post - logsumexp(log_post))
+        p = np.exp(log_post - _lse(log_post))
         out = {}
         for h, axis in self.axes.items():
             out[h] = p.sum(axis=tuple(a for a in range(p.ndim) if a != axis))
@@ -813,7 +857,7 @@ class HMMDecoder:
                 for i in range(int(f[t] - f[t - 1])):  # the step into t first
                     nxt = self.back_step(nxt, acts[t] if i == 0 else None)
                 beta = nxt
-        return float(logsumexp(alpha[-1]))
+        return _lse(alpha[-1])
 
 
 class OnlineDecoder:
@@ -864,9 +908,7 @@ class OnlineDecoder:
         if gap is None or gap > self.dec.model.config.max_gap:
             released = self.flush()
             if self.alpha is not None:  # a new segment: the last one's likelihood is known
-                self.done = [
-                    d + float(logsumexp(a)) for d, a in zip(self.done, self.alpha, strict=True)
-                ]
+                self.done = [d + _lse(a) for d, a in zip(self.done, self.alpha, strict=True)]
             alpha = [self.dec._prior() + em + mask for _, mask in self.dec.chains]
         else:
             alpha = [
@@ -890,7 +932,7 @@ class OnlineDecoder:
         window's later frames, mixed by the chains' weights on everything seen."""
         assert self.alpha is not None
         weights = self.dec.chain_weights(
-            [d + float(logsumexp(a)) for d, a in zip(self.done, self.alpha, strict=True)]
+            [d + _lse(a) for d, a in zip(self.done, self.alpha, strict=True)]
         )
         marg: dict[str, np.ndarray] = {}
         for c, (w, (_, mask)) in enumerate(zip(weights, self.dec.chains, strict=True)):
@@ -911,6 +953,25 @@ DECODE_MODES = ("none", "viterbi", "posterior", "online")
 #: and the action, within 0.3 on the cells; docs/results.md session 17). Trajectories
 #: handed on (``predict``, the IRL experiment) stay Viterbi paths, which the chain allows.
 REPORT_DECODE = "posterior"
+
+
+def _linear_actions(log_action: np.ndarray) -> np.ndarray:
+    """An action table as probabilities: ``(a, a')``, or ``(D, a, a')`` from the per-dwell
+    ``(D, 1, a, a')`` (whose batch axis then lines up with a message's dwell axis)."""
+    act = np.exp(log_action)
+    return act[:, 0] if act.ndim == 4 else act
+
+
+def _lse(x: np.ndarray) -> float:
+    """``log sum exp`` over every element of ``x``."""
+    top = float(np.max(x))
+    return top + float(np.log(np.sum(np.exp(x - top))))
+
+
+def _log(p: np.ndarray) -> np.ndarray:
+    """``log p`` with ``NEG`` for zeros (impossible states stay finite)."""
+    with np.errstate(divide="ignore"):
+        return np.maximum(np.log(p), NEG)
 
 
 def dwell_ages(frames: np.ndarray, theta: np.ndarray, dwell: int) -> np.ndarray:
