@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from sanet.data.format import Episode
 from sanet.runtime import Decoded, FrameError, RuntimeConfig, StreamRuntime
+from sanet.tasks import PATROL
 
 
 def run_episode(rt: StreamRuntime, ep: Episode, frames=None):
@@ -56,11 +59,12 @@ class CountingDecoder:
 
     def update(self, frame, stamp, probs):
         assert set(probs) >= {"X", "theta", "action"} and probs["action"].ndim == 1
-        self.n += 1
-        return Decoded(frame - 1, {"action": int(probs["action"].argmax()), "n": self.n})
+        self.n, self.last = self.n + 1, frame
+        return [Decoded(frame - 1, {"action": int(probs["action"].argmax()), "n": self.n})]
 
     def close(self):
         CountingDecoder.closed.append(self.track_id)
+        return [Decoded(self.last, {"n": self.n})]  # the frame it held back
 
 
 def test_decoder_hook_gets_each_tracks_probabilities(tiny_model, episode):
@@ -72,10 +76,52 @@ def test_decoder_hook_gets_each_tracks_probabilities(tiny_model, episode):
     assert [e.decoded.labels["n"] for e in last] == [4, 4] and last[0].decoded.frame == 4
     rec = jsonl_records(rt.task, results[-1])[0]
     assert rec["decoded"] == {"frame": 4, "labels": last[0].decoded.labels}
-    rt.start("next")  # a new stream closes every track's decoder
-    assert sorted(CountingDecoder.closed) == [0, 1]
+    end = rt.finish()  # the stream's end closes every track's decoder: its held frames out
+    assert sorted(CountingDecoder.closed) == [0, 1] and end.reason == "end_of_stream"
+    assert sorted((x.track_id, x.decoded.frame) for x in end.released) == [(0, 5), (1, 5)]
+    (line,) = jsonl_records(rt.task, end)
+    assert line["frame"] == 5 and not line["found"] and len(line["released"]) == 2
     plain = StreamRuntime(RuntimeConfig(str(tiny_model)))
     assert run_episode(plain, Episode(episode), range(3))[-1].experts[0].decoded is None
+
+
+def test_every_frame_of_every_track_is_decoded_once_with_the_trained_decoder(
+    tiny_model, episode, tmp_path
+):
+    """The online decoder's held frames come out when a track ends and when the stream
+    does: each tracked frame has one decoded label, as offline decoding of the same
+    probabilities at the same lag gives it."""
+    import shutil
+
+    from sanet.decoding import DECODER_NAME, TransitionModel, decode_samples, label_sequences
+
+    model = tmp_path / "model"
+    shutil.copytree(tiny_model, model)
+    ep = Episode(episode)
+    labels = {h: ep.labels[h] for h in ("X", "Y", "theta", "action")}
+    seqs = label_sequences(labels, np.c_[ep.labels["expert"]], ep.labels["frame"])
+    fitted = TransitionModel.fit(PATROL, seqs, 10.0)
+    (model / DECODER_NAME).write_text(json.dumps(fitted.to_dict()))
+    rt = StreamRuntime(RuntimeConfig(str(model), lag=2))
+    results = run_episode(rt, ep)
+    results.append(rt.finish())
+    got: dict[tuple[int, int], dict] = {}
+    probs: dict[int, list] = {}
+    for r in results:
+        settled = [(e.track_id, e.decoded) for e in r.experts if e.decoded is not None]
+        for tid, d in settled + [(x.track_id, x.decoded) for x in r.released]:
+            assert (tid, d.frame) not in got, "a frame decoded twice"
+            got[tid, d.frame] = d.labels
+        for e in r.experts:
+            probs.setdefault(e.track_id, []).append((r.frame, e.probs))
+    assert set(got) == {(t, f) for t, fs in probs.items() for f, _ in fs}
+    for tid, rows in probs.items():  # the same labels as the offline fixed-lag decoding
+        frames = np.array([f for f, _ in rows])
+        p = {h: np.stack([q[h] for _, q in rows]) for h in rows[0][1]}
+        want = decode_samples(fitted, p, np.zeros(len(frames)), frames, "online", 2)
+        for i, f in enumerate(frames):
+            assert got[tid, f]["action"] == rt.task.actions[want["action"][i]]
+            assert got[tid, f]["X"] == want["X"][i]
 
 
 def test_bad_frames_are_refused_and_the_stream_goes_on(tiny_model, episode):

@@ -5,7 +5,9 @@ beside the checkpoint (``decoder.json``, counted on the training labels). It ste
 per *processed* frame (the model's rate: with ``--every 10`` a 30 Hz source steps every
 10th frame), so the chain's transitions are the ones it was counted at, and returns the
 labels of the frame ``lag`` steps back (bounded latency: ``lag`` frames at the model's
-rate). Torch-free: it runs on the ONNX Runtime path.
+rate). When the track ends (the tracker drops it, or the stream ends) :meth:`close
+<OnlineTrackDecoder.close>` settles the frames it still holds, so every frame of a track
+gets its decoded labels once. Torch-free: it runs on the ONNX Runtime path.
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ class OnlineTrackDecoder:
         self.steps = 0
         self.frames: dict[int, int] = {}  # decoder step -> the source's frame index
 
-    def update(self, frame: int, stamp: float, probs: dict[str, np.ndarray]) -> Decoded | None:
+    def update(self, frame: int, stamp: float, probs: dict[str, np.ndarray]) -> list[Decoded]:
+        """Step with one frame's head probabilities; returns the frames it settles, oldest
+        first (one once the lag is full; more after a gap the chain does not bridge)."""
         step = self.steps
         self.steps += 1
         self.frames[step] = frame
@@ -40,20 +44,21 @@ class OnlineTrackDecoder:
         for aux in AUX_HEADS:  # (a model's moving / previous-action heads: decoder input)
             if aux in probs:
                 p[aux] = np.asarray(probs[aux])
-        released = self.online.push(step, p)
-        if not released:
-            return None
-        k, labels = released[-1]  # more than one only after a flush; the newest is what counts
-        for old in [s for s in self.frames if s <= k]:
-            frame_of = self.frames.pop(old)
-            if old == k:
-                out_frame = frame_of
-        named = {h: self.names[h][c] if h in self.names else int(c) for h, c in labels.items()}
-        return Decoded(out_frame, named)
+        return self._named(self.online.push(step, p))
 
-    def close(self) -> None:
+    def close(self) -> list[Decoded]:
+        """The track has ended: its frames still held, settled with everything seen."""
+        out = self._named(self.online.flush())
         self.online.reset()
         self.frames.clear()
+        return out
+
+    def _named(self, released: list[tuple[int, dict[str, int]]]) -> list[Decoded]:
+        out = []
+        for step, labels in released:
+            named = {h: self.names[h][c] if h in self.names else int(c) for h, c in labels.items()}
+            out.append(Decoded(self.frames.pop(step), named))
+        return out
 
 
 def decoder_factory(

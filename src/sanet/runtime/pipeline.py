@@ -23,7 +23,9 @@ from sanet.runtime.schema import FrameResult, jsonl_records
 from sanet.runtime.sources import Recording, SourceFrame, open_source
 from sanet.runtime.stream import RuntimeConfig, StreamRuntime
 
-OnResult = Callable[[Recording, SourceFrame, FrameResult], None]
+#: called with each frame's result, and with ``None`` for the frame of a recording's closing
+#: ``end_of_stream`` result (the decoded labels its tracks still held)
+OnResult = Callable[[Recording, SourceFrame | None, FrameResult], None]
 
 
 @dataclass
@@ -84,6 +86,7 @@ def run_recordings(
             summary.experts += len(result.experts)
             summary.latencies_ms.append(result.latency_ms)
             on_result(rec, f, result)
+        on_result(rec, None, runtime.finish())
     return summary
 
 
@@ -112,9 +115,9 @@ def stream_to_files(
             ]
             vid = VideoWriter(video, (rates[0] if rates else fps) / every, overwrite)
 
-        def on_result(rec: Recording, f: SourceFrame, r: FrameResult) -> None:
+        def on_result(rec: Recording, f: SourceFrame | None, r: FrameResult) -> None:
             writer.write(jsonl_records(runtime.task, r))
-            if vid is not None:
+            if vid is not None and f is not None:
                 vid.write(annotate(f.rgb, r, runtime.task))
 
         summary = run_recordings(runtime, recordings, on_result, every, realtime)
@@ -153,7 +156,9 @@ def predict_folder(
     names = {"theta": runtime.task.orientations, "action": runtime.task.actions}
     rows: list[dict] = []
 
-    def on_result(rec: Recording, f: SourceFrame, r: FrameResult) -> None:
+    def on_result(rec: Recording, f: SourceFrame | None, r: FrameResult) -> None:
+        if f is None:  # the closing record: decoded labels only, which predict's rows omit
+            return
         if not r.found:
             rows.append({"frame": f.index, "file": f.name, "found": False})
         for e in r.experts:

@@ -15,7 +15,17 @@ Frame fields (on every JSONL line, and at the top of a ROS message):
 ``stamp``          seconds: the recording's time of the frame, or the ROS header stamp.
 ``found``          whether any expert was recognised in the frame.
 ``reason``         when ``found`` is false: ``"history"`` (fewer than T frames seen),
-                   ``"background"`` (still learning the empty scene) or ``"no_expert"``.
+                   ``"background"`` (still learning the empty scene), ``"no_expert"``, or
+                   ``"end_of_stream"`` (no frame: the stream's closing record, with the
+                   last frame's ``frame`` and ``stamp``, that carries ``released``).
+``released``       (only where there are any) decoded labels settled in this frame for
+                   frames of tracks that ended: ``[{"track_id": t, "frame": f, "labels":
+                   {head: label}}, ...]``. A track that leaves the view (or a gap that
+                   restarts the tracks) releases the frames its decoder still held; the
+                   last line of a stream, with ``reason`` ``"end_of_stream"``, releases
+                   every track's. JSONL: on the first line of its frame. Every decoded
+                   frame of a track appears exactly once, in an expert's ``decoded`` or
+                   in a ``released`` entry.
 ``latency_ms``     time from the frame entering the runtime to its results (detection,
                    tracking, crops/masks, SA-Net); ROS messages add ``age_ms``, the time
                    from the header stamp to publishing, and ``dropped``, the frames
@@ -56,7 +66,7 @@ from sanet.tasks.spec import TaskSpec
 SCHEMA = "sanet.result"
 SCHEMA_VERSION = 1
 SCHEMA_ID = f"{SCHEMA}/{SCHEMA_VERSION}"
-REASONS = ("history", "background", "no_expert")
+REASONS = ("history", "background", "no_expert", "end_of_stream")
 
 
 @dataclass
@@ -68,6 +78,17 @@ class Decoded:
 
     def to_dict(self) -> dict[str, Any]:
         return {"frame": int(self.frame), "labels": dict(self.labels)}
+
+
+@dataclass
+class Released:
+    """Decoded labels of a frame of a track that has ended (see ``released`` above)."""
+
+    track_id: int | None
+    decoded: Decoded
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"track_id": self.track_id, **self.decoded.to_dict()}
 
 
 @dataclass
@@ -96,6 +117,7 @@ class FrameResult:
     stamp: float
     experts: list[ExpertResult] = field(default_factory=list)
     reason: str | None = None  # why nothing was found (see REASONS)
+    released: list[Released] = field(default_factory=list)  # ended tracks' settled frames
     latency_ms: float = 0.0
     timings_ms: dict[str, float] = field(default_factory=dict)  # per stage, not serialised
 
@@ -148,16 +170,20 @@ def _frame_fields(r: FrameResult) -> dict[str, Any]:
     }
     if not r.found:
         d["reason"] = r.reason or "no_expert"
+    if r.released:
+        d["released"] = [x.to_dict() for x in r.released]
     d["latency_ms"] = round(float(r.latency_ms), 3)
     return d
 
 
 def jsonl_records(task: TaskSpec, r: FrameResult) -> list[dict[str, Any]]:
-    """The JSONL lines of a frame: one per expert, or one ``found: false`` line."""
+    """The JSONL lines of a frame: one per expert, or one ``found: false`` line
+    (``released``, if any, on the first)."""
     base = _frame_fields(r)
     if not r.found:
         return [base]
-    return [{**base, **expert_record(task, e)} for e in r.experts]
+    rest = {k: v for k, v in base.items() if k != "released"}
+    return [{**(rest if i else base), **expert_record(task, e)} for i, e in enumerate(r.experts)]
 
 
 def frame_message(task: TaskSpec, r: FrameResult, **extra: Any) -> dict[str, Any]:
@@ -178,6 +204,9 @@ def check_record(d: dict[str, Any]) -> None:
     experts = d["experts"] if "experts" in d else ([d] if d["found"] else [])
     if not d["found"] and d.get("reason") not in REASONS:
         raise ValueError(f"reason: expected one of {REASONS}, got {d.get('reason')!r}")
+    for x in d.get("released", []):
+        if not (isinstance(x.get("frame"), int) and isinstance(x.get("labels"), dict)):
+            raise ValueError(f"released: expected {{track_id, frame, labels}} entries, got {x!r}")
     for e in experts:
         box = e.get("box")
         if not (isinstance(box, list) and len(box) == 4 and box[2] > box[0] and box[3] > box[1]):

@@ -16,9 +16,10 @@ its :class:`~sanet.data.format.CameraInfo` (intrinsics + ``T_world_camera``), ha
 
 Sequence decoding is a per-track hook: give ``decoder=`` a factory ``track_id ->
 TrackDecoder``; each frame's head probabilities of that track go to its ``update``,
-whose :class:`~sanet.runtime.schema.Decoded` return value becomes the result's
-``decoded`` field (``None`` without a decoder). A decoder is closed when the tracker
-drops its track or the stream restarts.
+whose newest :class:`~sanet.runtime.schema.Decoded` becomes the expert's ``decoded``
+field (``None`` without a decoder). A decoder is closed when the tracker drops its track,
+a gap restarts the tracks or the stream ends (:meth:`StreamRuntime.finish`); the frames
+it settles then go to the result's ``released`` list, so no track loses its last frames.
 
 With ``backend="onnx"`` (the default) nothing here imports torch.
 """
@@ -38,7 +39,7 @@ from sanet.detection.base import Detection, Detector, Frame
 from sanet.runtime.checkpoint import read_model_info
 from sanet.runtime.engines import BACKENDS, detector_frame_size, make_detector, make_engine
 from sanet.runtime.front import ExpertInput, ExpertStream
-from sanet.runtime.schema import Decoded, ExpertResult, FrameResult
+from sanet.runtime.schema import Decoded, ExpertResult, FrameResult, Released
 
 
 class FrameError(ValueError):
@@ -88,11 +89,12 @@ class RuntimeConfig:
 
 
 class TrackDecoder(Protocol):
-    """A sequence decoder for one track (e.g. forward-backward / bounded-lag Viterbi)."""
+    """A sequence decoder for one track (e.g. fixed-lag smoothing): ``update`` returns the
+    frames a new one settles (oldest first), ``close`` those still held when the track ends."""
 
-    def update(self, frame: int, stamp: float, probs: dict[str, np.ndarray]) -> Decoded | None: ...
+    def update(self, frame: int, stamp: float, probs: dict[str, np.ndarray]) -> list[Decoded]: ...
 
-    def close(self) -> None: ...
+    def close(self) -> list[Decoded]: ...
 
 
 DecoderFactory = Callable[[int | None], TrackDecoder]
@@ -205,23 +207,43 @@ class StreamRuntime:
             size = self.detector_size
         if background is not None:
             background = check_frame(*background, size, f"{source}: background")
-        self.source, self.camera, self.size = source, camera, size
-        self.stream.camera, self.stream.task = camera, self.task
+        self.source, self.size = source, size
+        self.set_camera(camera)
+        self.stream.task = self.task
         self.stream.background = None  # reset(None) would keep the last stream's
         self.stream.reset(background)
-        self._close_decoders()
+        self._close_decoders()  # (a caller that wants a stream's last frames calls finish)
         self._last_stamp: float | None = None
+        self._last_frame: int | None = None
         self._count = 0
 
-    def restart_tracks(self) -> None:
-        """Forget tracks and frame history but keep the background (a gap in the stream)."""
-        self.stream.reset()
-        self._close_decoders()
+    def set_camera(self, camera: CameraInfo | None) -> None:
+        """The stream's calibration (intrinsics + ``T_world_camera``) from now on; a live
+        source hands it over when its camera_info arrives."""
+        self.camera = camera
+        self.stream.camera = camera
 
-    def _close_decoders(self, keep: set | None = None) -> None:
+    def restart_tracks(self) -> list[Released]:
+        """Forget tracks and frame history but keep the background (a gap in the stream);
+        returns the frames the closed tracks' decoders settle."""
+        self.stream.reset()
+        return self._close_decoders()
+
+    def finish(self) -> FrameResult:
+        """End the stream: close every track's decoder. The returned result (reason
+        ``end_of_stream``, the last frame's index and stamp) carries the frames they settle."""
+        frame = self._last_frame if self._last_frame is not None else -1
+        result = FrameResult(self.source, frame, self._last_stamp or 0.0, reason="end_of_stream")
+        result.released = self._close_decoders()
+        self.stream.reset()
+        return result
+
+    def _close_decoders(self, keep: set | None = None) -> list[Released]:
+        released = []
         for tid in list(self._decoders):
             if keep is None or tid not in keep:
-                self._decoders.pop(tid).close()
+                released += [Released(tid, d) for d in self._decoders.pop(tid).close()]
+        return released
 
     # -- frames --------------------------------------------------------------------------
     def model_inputs(
@@ -254,14 +276,15 @@ class StreamRuntime:
         if self.size is None:
             self.size = rgb.shape[:2]
         gap = self.config.max_gap_s
+        released: list[Released] = []
         if self._last_stamp is not None and gap and not 0 <= stamp - self._last_stamp <= gap:
             dt = stamp - self._last_stamp
             self.log(f"{self.source}: {dt:+.2f} s since the last frame; restarting tracks")
-            self.restart_tracks()
-        self._last_stamp, self._count = stamp, self._count + 1
+            released = self.restart_tracks()
+        self._last_stamp, self._last_frame, self._count = stamp, index, self._count + 1
         front = self.stream.step(rgb, depth)
         t1 = time.perf_counter()
-        result = FrameResult(self.source, index, stamp)
+        result = FrameResult(self.source, index, stamp, released=released)
         model_ms = 0.0
         if not front.found:
             if self.stream.needs_background:
@@ -294,5 +317,8 @@ class StreamRuntime:
         for e in result.experts:
             if e.track_id not in self._decoders:
                 self._decoders[e.track_id] = self.decoder(e.track_id)
-            e.decoded = self._decoders[e.track_id].update(result.frame, result.stamp, e.probs)
-        self._close_decoders({t.track_id for t in self.stream.tracker.tracks})
+            settled = self._decoders[e.track_id].update(result.frame, result.stamp, e.probs)
+            if settled:  # more than one after a gap the chain does not bridge
+                e.decoded = settled[-1]
+                result.released += [Released(e.track_id, d) for d in settled[:-1]]
+        result.released += self._close_decoders({t.track_id for t in self.stream.tracker.tracks})
