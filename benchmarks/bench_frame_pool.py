@@ -2,9 +2,9 @@
 
 Run: ``python benchmarks/bench_frame_pool.py`` (1-3 minutes on 2 cores). Every variant is
 built, timed and exported in the same run; the ratios are to ``frame_pool=1`` (the
-coordinate stream at the frame's own 120 x 160, as before session 12): parameters, eager
-and ONNX Runtime batch-1 latency, training samples/s (batch 64, bf16 autocast where the
-CPU computes bf16 natively). What each variant learns: ``docs/results.md``, session 12.
+coordinate stream at the frame's own 120 x 160): parameters, eager and ONNX Runtime batch-1
+latency, training samples/s (batch 64, bf16 autocast where the CPU computes bf16 natively).
+What each variant learns: ``docs/design/sanet_plus.md``.
 """
 
 from __future__ import annotations

@@ -1,14 +1,14 @@
 """What the keypoint head costs: sanet+ on the manipulation task without it, with its
-full-size stem (sessions 8-13), with its half-size stem (the default since session 14) and
-with that stem's heat maps modulated by the orientation stream's features (``keypoint_film``,
-measured in session 15 and off by default).
+full-size stem (``keypoint_stem="full"``), with its half-size stem (the default) and with
+that stem's heat maps modulated by the orientation stream's features (``keypoint_film``, on
+by default).
 
-Run: ``python benchmarks/bench_keypoint.py`` (about a minute on 2 cores: 54 s in session 14). Every variant
-is built, timed and exported in the same run, at the ``quick`` preset's sizes (the coordinate
+Run: ``python benchmarks/bench_keypoint.py`` (about a minute on 2 cores). Every variant is
+built, timed and exported in the same run, at the ``quick`` preset's sizes (the coordinate
 stream's frame pooled as that preset pools it), so the ratios compare like with like:
 parameters, eager and ONNX Runtime batch-1 latency, training samples/s (batch 64, bf16
 autocast where the CPU computes bf16 natively, as ``precision="auto"`` trains). What each
-learns: ``docs/results.md``, sessions 14 and 15.
+learns: ``docs/design/keypoint.md``.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """What the yaw head costs, read from the crops' features or from the expert's shape moments.
 
 Run: ``python benchmarks/bench_yaw_shape.py`` (1-3 minutes on 2 cores). Every variant is
-built, timed and exported in the same run; the ratios are to sanet+ without a yaw head (the
-default before session 26): parameters, eager and ONNX Runtime batch-1 latency, training
-samples/s (batch 64, bf16 autocast where the CPU computes bf16 natively). What each variant
-learns: ``docs/results.md``, session 26.
+built, timed and exported in the same run; the ratios are to sanet+ without a yaw head
+(``yaw_head=False``): parameters, eager and ONNX Runtime batch-1 latency, training samples/s
+(batch 64, bf16 autocast where the CPU computes bf16 natively). What each variant learns:
+``docs/design/sanet_plus.md``.
 """
 
 from __future__ import annotations

@@ -4,10 +4,9 @@
 # dealt out in turn, an observer parked at marked spots; 3 Hz frames), look at it, and
 # 5-fold cross-validate the sanet+ recogniser on it (split by episode), raw and
 # sequence-decoded, each fold trained for at most EPOCHS epochs (14: on the patrol
-# development set 14 epochs decoded better than 30, session 18) within a wall-clock budget.
-# About 7-15 minutes on 2 idle CPU cores: 6 min 15 s on a bf16 AMD EPYC (session 22),
-# 11 min 41 s on an AMX Xeon, 15 min 11 s on an AVX2-only AMD EPYC (measured: README,
-# "Status and measured results").
+# development set 14 epochs decode better than 30; docs/design/training.md) within a
+# wall-clock budget. About 14 minutes on a 2-core AMD EPYC with bf16 (README, "Results");
+# longer on a CPU without native bf16, which trains in fp32.
 # OUT (default runs/main) holds everything; BUDGET_MIN sets the minutes per fold.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -62,7 +62,7 @@ def test_foreground_by_depth_and_by_colour_where_depth_is_missing():
     fg = foreground(rgb, depth, (bg_rgb, bg_depth), GeometryConfig())
     assert fg.dtype == np.uint8
     assert {tuple(v) for v in np.argwhere(fg)} == {(0, 0), (2, 2), (2, 3)}
-    # the rule before session 9: any difference, any reading over a background hole
+    # nearer_only=False: any difference, any reading over a background hole
     old = foreground(rgb, depth, (bg_rgb, bg_depth), GeometryConfig(nearer_only=False))
     assert {tuple(v) for v in np.argwhere(old)} == {(0, 0), (2, 2), (0, 3), (1, 3), (2, 3)}
     assert foreground(rgb, depth, None, GeometryConfig()).all()
@@ -116,8 +116,8 @@ def test_geometry_config_read_back_keeps_the_foreground_it_was_made_with():
               "floor_z": 0.0, "min_pixels": 4}  # fmt: skip
     old = GeometryConfig.from_dict(legacy)
     assert old.nearer_only is False and old.depth_gate == 0.0 and old.point_estimate == "median"
-    session9 = {**legacy, "nearer_only": True, "depth_gate": 0.3, "surface_offset": 0.09}
-    assert GeometryConfig.from_dict(session9).point_estimate == "median"
+    no_estimate = {**legacy, "nearer_only": True, "depth_gate": 0.3, "surface_offset": 0.09}
+    assert GeometryConfig.from_dict(no_estimate).point_estimate == "median"
     new = GeometryConfig()
     assert new.point_estimate == "trimmed_mean"
     assert GeometryConfig.from_dict(new.to_dict()) == new

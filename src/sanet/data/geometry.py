@@ -55,25 +55,26 @@ class GeometryConfig:
             pixels without a depth reading (in the frame or in the background) to be
             foreground.
         nearer_only: count by depth only pixels *nearer* than the background, and judge
-            pixels whose background has no depth by colour. ``False`` is the rule before
-            session 9: any depth difference, and any reading where the background has none
-            (at the hallway's far end the quantised depth's noise and the background's
-            holes made a third of a box's foreground pixels lie metres behind the robot).
-        depth_gate: half-width (m) of the depth band about the median depth of the box's
-            foreground pixels that :func:`depth_gate` keeps (about the expert's size;
+            pixels whose background has no depth by colour. ``False``: any depth difference,
+            and any reading where the background has none, is foreground (at the hallway's
+            far end the quantised depth's noise and the background's holes then put a third
+            of a box's foreground pixels metres behind the robot; see
+            ``docs/design/foreground.md``).
+        depth_gate: half-width (m, >= 0) of the depth band about the median depth of the
+            box's foreground pixels that :func:`depth_gate` keeps (about the expert's size;
             0: off).
-        surface_offset: metres added along the horizontal viewing ray to the median
-            foreground point (0.09 m for a TurtleBot's 0.18 m radius base: with the
-            depth-gated foreground, the median lands in the right cell most often at
-            0.08-0.10 m on the patrol development set; 0.12 m before the gate).
+        surface_offset: metres (>= 0) added along the horizontal viewing ray to the
+            central foreground point (0.09 m for a TurtleBot's 0.18 m radius base: with the
+            depth-gated foreground, the point lands in the right cell most often at
+            0.08-0.10 m on the patrol development set).
         floor_z: world height of the floor for the floor-contact estimate, ``None`` when
             the expert does not stand on a floor (an arm's end effector).
-        min_pixels: foreground pixels needed for a central point.
+        min_pixels: foreground pixels (>= 1) needed for a central point.
         point_estimate: how the box's foreground points become one point per axis:
-            ``"median"`` (before session 10) or ``"trimmed_mean"`` (the mean of the middle
-            half). The depth is quantised in disparity steps that grow with the square of
-            the distance (16 cm at 7 m), so the median snaps to one step; the trimmed mean
-            of many noisy pixels falls between steps.
+            ``"median"`` or ``"trimmed_mean"`` (the mean of the middle half, the default).
+            The depth is quantised in disparity steps that grow with the square of the
+            distance (16 cm at 7 m), so the median snaps to one step; the trimmed mean of
+            many noisy pixels falls between steps.
     """
 
     depth_threshold: float = 0.08
@@ -102,9 +103,9 @@ class GeometryConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> GeometryConfig:
-        """Read a stored config; one written before ``nearer_only`` and ``depth_gate``
-        existed keeps the foreground (and the offset) it was made with, one written before
-        ``point_estimate`` the median."""
+        """Read a stored config; one without ``nearer_only`` and ``depth_gate`` keeps the
+        foreground (and the offset) it was made with, one without ``point_estimate`` the
+        median."""
         old = {"nearer_only": False, "depth_gate": 0.0, "surface_offset": 0.12}
         return cls(**{**old, "point_estimate": "median", **d})
 

@@ -35,7 +35,8 @@ def conv_out(n: int, kernel: int, stride: int = 1, padding: int = 0) -> int:
 @dataclass
 class PlusConfig:
     """What the ``sanet+`` recogniser adds to the paper's streams; each part can be switched
-    off, so its contribution is measured by ablation (see ``docs/results.md``).
+    off, so its contribution is measured by ablation. Why each part is there:
+    ``docs/design/sanet_plus.md`` and, for the arm's heads, ``docs/design/keypoint.md``.
 
     Attributes:
         world_coords: per-pixel world coordinates (grid units; back-projected from depth
@@ -48,11 +49,11 @@ class PlusConfig:
         position_head: regress the expert's continuous position (grid units) from the
             geometry and coordinate features; a soft one-hot of it per axis feeds the
             coordinate heads. Needs ``box_geometry``.
-        stream_dropout: in training, the share of samples whose image-state features (the
-            coordinate and orientation streams) are zeroed before fusion, so that every head
-            also learns to work from the calibrated evidence alone: on 30 episodes the image
-            streams memorise the training hallway views and, unchecked, overrule the geometry
-            on new episodes and vantage points.
+        stream_dropout: in training, the share of samples, in [0, 1), whose image-state
+            features (the coordinate and orientation streams) are zeroed before fusion, so
+            that every head also learns to work from the calibrated evidence alone (the image
+            streams otherwise memorise the training views and overrule the geometry on new
+            episodes).
         yaw_head: regress the expert's continuous yaw in every crop (planar tasks; other
             tasks' orientation is not a yaw, and the switch does nothing there). The crop
             features give the yaw relative to the camera's line of sight to the expert (what
@@ -62,22 +63,17 @@ class PlusConfig:
             each class heading is added to the theta logits, and the rotation between
             consecutive crops (their cross and dot products) to the action's activity
             evidence. Trained on every crop's labelled yaw (squared error of the vector).
-            Needs ``box_geometry``. Read from the crops' features (session 7) it raised raw
-            theta (+3.7 points, 3 folds) but not the decoded trajectories; read from the
-            shape moments (``yaw_from``) it is on by default since session 26: on the patrol
-            development sets (three trainings) the decoded balanced action rose 88.7 ->
-            92.1, 87.0 -> 89.6 and 86.1 -> 93.1 (the turns' sense, which no reading of
-            the crops told, session 22; ``docs/results.md``). Checkpoint configs written
-            before it existed read back without it.
+            Needs ``box_geometry``. On by default, reading the shape moments (``yaw_from``);
+            why: ``docs/design/sanet_plus.md``. A checkpoint config without the key reads
+            back with it off.
         yaw_from: what the yaw head reads: ``"crops"`` (the orientation stream's per-crop
-            features, session 7's head), ``"shape"`` (the expert's back-projected pixels'
-            height-band moments, :func:`~sanet.model.geometry.shape_moments`: where its
-            parts sit about its centre, along and across the line of sight; the default)
-            or ``"both"``. Checkpoint configs written before it existed read back with
-            ``"crops"``.
-        shape_bands: height bands of the shape moments.
-        shape_height: metres from the floor the shape moments' bands span (a TurtleBot 2
-            with its marker is 0.53 m tall).
+            features), ``"shape"`` (the expert's back-projected pixels' height-band moments,
+            :func:`~sanet.model.geometry.shape_moments`: where its parts sit about its
+            centre, along and across the line of sight; the default) or ``"both"``. A
+            checkpoint config without the key reads back with ``"crops"``.
+        shape_bands: height bands of the shape moments (>= 1).
+        shape_height: metres from the floor the shape moments' bands span (> 0; a TurtleBot
+            2 with its marker is 0.53 m tall).
         keypoint_head: find the labelled point in every crop with a learnt spatial
             soft-argmax over the expert's pixels, read in the crop's world coordinates
             (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the central foreground
@@ -88,36 +84,28 @@ class PlusConfig:
             arm's tool centre point is at the end of the arm, far from its median pixel); a
             planar robot's centre is what the central point, pushed by the surface offset,
             already finds (to 3 cm), and the switch does nothing there. Needs
-            ``box_geometry``. Checkpoint configs written before it existed read back
-            without it.
+            ``box_geometry``. A checkpoint config without the key reads back with it off.
         keypoint_stem: the keypoint head's first layers (:class:`~sanet.model.keypoint.
-            KeypointHead`): ``"half"`` halves the crop in its first conv, ``"full"`` (the
-            layout before session 14; checkpoint configs without the key read back with
-            it) convolves the crop at its own size first, at three times the cost: half of
-            the arm's training step on an AVX2 CPU (``docs/results.md``, session 14).
+            KeypointHead`): ``"half"`` (the default) halves the crop in its first conv,
+            ``"full"`` convolves the crop at its own size first, at three times the cost
+            (``docs/design/keypoint.md``). A checkpoint config without the key reads back
+            with ``"full"``.
         keypoint_film: modulate the keypoint head's last hidden features per channel by the
             orientation stream's features (FiLM), so that which end of the expert its heat
             maps follow can depend on the whole sample, not on the ~6 cm its layers see
             (without it, an arm's gripper pointing up is read at its bottom, 10 cm below
             the tool centre point, on training samples too). The features are read
             detached: the keypoint's loss trains the modulation, not the orientation
-            stream (attached, it pulled the features theta shares and lost the up-pointing
-            class on one development fold of three). On by default since session 16: on the
-            arm's development set (3 folds, 14 epochs) Z rose 82.7 -> 85.1 / 87.6 (two
-            runs) and the up-pointing class was no longer lost; theta moved within the
-            noise (``docs/results.md``). Checkpoint configs written before it
-            existed read back without it.
+            stream. On by default (``docs/design/keypoint.md``). A checkpoint config
+            without the key reads back with it off.
         moving_head: for tasks without a stop action (the arm), an output ``moving`` (two
             classes, still and moving between ``t-1`` and ``t`` at the action labels' speed
             threshold) read from the motion cues that feed the action head; the sequence
             decoder keeps the previous action on a still frame and takes its action
             evidence as none (such a frame's label is the last motion's, which its three
-            crops cannot show). It reads the
-            cues detached: a read-out for the decoder trains nothing it reads. On by
-            default since session 16: on the arm's development set (3 folds, 14 epochs)
-            the decoded action rose 4.3-6.8 points a fold with the other heads unchanged
-            (``docs/results.md``). Needs ``box_geometry``. Checkpoint configs written
-            before it existed read back without it.
+            crops cannot show). It reads the cues detached: a read-out for the decoder
+            trains nothing it reads. On by default (``docs/design/keypoint.md``). Needs
+            ``box_geometry``. A checkpoint config without the key reads back with it off.
         prev_action: an output ``prev_action``: the action of frame ``t-1`` (the motion
             ``t-2 -> t-1``, the middle of the sample's three crops), read from the same fused
             features and motion cues as the action. The label of frame ``t-1`` is the motion
@@ -128,36 +116,28 @@ class PlusConfig:
             cache has the same track's sample at ``t-1``. Needs ``box_geometry`` and three
             crops. For tasks with a stop action only: a task without one (the arm) labels a
             still frame with the last motion's action, which no crop shows, and the switch
-            does nothing there (on the arm's development set the output cost the decoded
-            action 87.35 -> 85.33, 86.60 decoded without the second look). On by default
-            since session 22: on the patrol
-            development sets (three trainings) the decoded action rose 95.56 -> 96.01, 95.48
-            -> 95.79 and 94.82 -> 95.03, its one-frame timing errors 56 -> 51 and 56 -> 42 in
-            the first two (``docs/results.md``). Checkpoint configs written before it
-            existed read back without it.
+            does nothing there. On by default (``docs/design/sanet_plus.md``). A checkpoint
+            config without the key reads back with it off.
         cell_likelihood: add to each coordinate head's logits the log-probability that the
             regressed position (detached: the regression is trained by its own loss only),
             with a Gaussian error of ``cell_sigma`` cells, lies in each cell, so that the
             position decides the cell unless it is near a boundary, where the head's learnt
-            evidence can tip it. For planar tasks only: on the patrol development set the
-            floor of the regressed position is the better cell (X 96.5 vs the head's 95.3, Y
-            99.2 vs 98.5, 5 folds), on the arm's it is not (X 86.7 vs 87.8, Z 69.9 vs 73.3),
-            and the switch does nothing there. Needs ``position_head``. Checkpoint configs
-            written before it existed read back without it.
-        cell_sigma: the position's error (cells) that ``cell_likelihood`` assumes.
+            evidence can tip it. For planar tasks only (an arm's regressed position is a
+            worse cell than its heads, ``docs/design/sanet_plus.md``); the switch does
+            nothing elsewhere. Needs ``position_head``. A checkpoint config without the key
+            reads back with it off.
+        cell_sigma: the position's error (cells, > 0) that ``cell_likelihood`` assumes.
         frame_pool: the coordinate stream sees the frame's input channels average-pooled by
-            this factor (1: at the frame's size, as the paper's network does). Its
-            convolutions at the ``quick`` frame's full 120 x 160 are four fifths of a CPU
-            training step; in ``sanet+`` the position comes from the calibrated geometry and
-            the stream's image features are a correction, so a coarser frame costs it
-            little: at 30 x 40 (pool 4) the patrol development set scores the same at the
-            same epochs, each epoch 5-7x cheaper on an AVX2 CPU (``docs/results.md``,
-            session 12). The size presets set it (``sanet.training.config.preset_frame_pool``);
-            checkpoint configs written before it existed read back with 1.
-        geo_dim: width of the geometry features.
-        rbf_sigma: width (cells) of the soft one-hot of the regressed position.
-        position_weight: weight of the position regression loss (smooth L1, grid units).
-        yaw_weight: weight of the yaw regression loss.
+            this integer factor (>= 1; 1: at the frame's size, as the paper's network does).
+            The size presets set it so that the stream sees about 30 x 40
+            (``sanet.training.config.preset_frame_pool``; why:
+            ``docs/design/sanet_plus.md``); a checkpoint config without the key reads back
+            with 1.
+        geo_dim: width of the geometry features (>= 1).
+        rbf_sigma: width (cells, > 0) of the soft one-hot of the regressed position.
+        position_weight: weight (>= 0) of the position regression loss (smooth L1, grid
+            units).
+        yaw_weight: weight (>= 0) of the yaw regression loss.
         max_depth: metres the depth channel's 1.0 stands for (the samples' ``max_depth``).
     """
 
@@ -269,8 +249,8 @@ class ModelConfig:
         fc_dim: width of every fully connected layer.
         dropout: dropout probability after every hidden FC layer.
         batch_norm: batch normalisation after every conv of the coordinate stream and the
-            crop encoder. Not in the paper; measured here to make training converge in a
-            few CPU epochs instead of stalling on the majority classes (see the README).
+            crop encoder. Not in the paper; it makes training converge in a few CPU epochs
+            instead of stalling on the majority classes (``docs/design/training.md``).
         depth_mask: append a depth-validity channel (1 where depth > 0) to every input,
             so the net can tell "no reading" (depth 0) from "very near".
         use_relative: ablation switch; False removes the relative-distance heads
@@ -418,8 +398,8 @@ class ModelConfig:
             plus_known = {f.name for f in fields(PlusConfig)}
             if set(d["plus"]) - plus_known:
                 raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
-            # written before the keypoint head, the cell likelihood, the frame pooling, the
-            # keypoint head's half-size stem or its conditioning existed: as they were then
+            # a key a stored config lacks takes the value that rebuilds the model it was
+            # written for (the part off, the full stem, the unpooled frame, the crops' yaw)
             legacy = {
                 "yaw_head": False,
                 "keypoint_head": False,

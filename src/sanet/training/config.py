@@ -18,10 +18,8 @@ SIZES: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
     "quick": ((120, 160), (50, 75)),
 }
 # sanet+'s coordinate stream sees a preset's frame average-pooled to about 30 x 40
-# (``PlusConfig.frame_pool``: 4 for "quick", 8 for "paper"): its convolutions at the frame's
-# own size were four fifths of a CPU training step, and at 30 x 40 the patrol development set
-# scores the same at the same epochs (docs/results.md, session 12). Explicit frame sizes
-# keep PlusConfig's default, 1.
+# (``PlusConfig.frame_pool``: 4 for "quick", 8 for "paper"; why: docs/design/sanet_plus.md).
+# Explicit frame sizes keep PlusConfig's default, 1.
 PLUS_COORD_FRAME = (30, 40)
 CLASS_WEIGHTS = ("none", "inverse")  # TrainConfig.class_weights
 
@@ -32,16 +30,11 @@ def preset_frame_pool(frame_size: tuple[int, int]) -> int:
 
 
 # The recogniser sanet users run: the paper's streams given the calibration, foreground and
-# motion cues (measured above the paper's network and the centroid method on every head,
-# docs/results.md). The reproduction asks for arch="paper" where it measures the paper's.
+# motion cues (docs/design/sanet_plus.md; figures: the README's Results). The reproduction
+# asks for arch="paper" where it measures the paper's.
 DEFAULT_ARCH = "sanet+"
-# sanet+'s weight average: on the patrol development set (5 folds, 14 epochs of ~26 steps,
-# two training seeds), decoded, the mean of the two against none: 0.99 X +0.2, theta +0.3,
-# action +0.3, balanced action +1.3; 0.995 X +0.3, theta +0.6, action 0.0, balanced action
-# +5.3 (docs/results.md, session 21). Over a short run the average still holds a share of
-# the first steps' weights (0.995^364 = 16 %): its posteriors are softer (mean top
-# probability 0.87 against 0.91), and the raw accuracy is no higher; what it buys is
-# evidence the sequence decoder can weigh.
+# sanet+'s per-step weight-average decay (TrainConfig.ema_decay): softer posteriors, which
+# the sequence decoder weighs better (docs/design/training.md).
 SANET_PLUS_EMA_DECAY = 0.995
 
 
@@ -93,19 +86,15 @@ class TrainConfig:
             likelihood up to a constant) and no prior pulls a rare class down; the sequence
             decoder then divides no prior out of those heads (the transitions carry it).
         patience: epochs without validation improvement before stopping (0 = never stop early).
-        val_fraction: share of the training episodes held out for validation: early
-            stopping (``patience``) and the best checkpoint by validation accuracy. 0 (the
-            default since session 18): every training episode trains, for the planned
-            epochs, and the last epoch is kept. A validation part of 15 % is 4-5 episodes
-            of a 30-episode set, too few to choose an epoch by (the folds kept epochs 2-10
-            of 14, at a high learning rate), and its episodes are lost to training: on the
-            patrol development set (5 folds, 14 epochs) 0 against 0.15 gave decoded theta
-            97.2 vs 96.9, action 95.5 vs 94.0, balanced action 81.3 vs 73.1 (``docs/results.md``).
+        val_fraction: share of the training episodes, in [0, 1), held out for validation:
+            early stopping (``patience``) and the best checkpoint by validation accuracy. 0
+            (the default): every training episode trains, for the planned epochs, and the
+            last epoch is kept (why: ``docs/design/training.md``).
         ema_decay: 0 (off) or the per-step decay of an exponential moving average of the
             weights and batch-norm statistics (Lightning's ``EMAWeightAveraging``); the
             average is what the run keeps, evaluates and saves as its model.
             :meth:`RunConfig.make` sets :data:`SANET_PLUS_EMA_DECAY` for ``sanet+``
-            unless given (the paper's network trains as it did).
+            unless given; the paper's network trains without (``docs/design/training.md``).
         augment: RGB-D augmentation on the training samples.
         seed: seeds data order, augmentation and initialisation.
         threads: torch intra-op threads (0 = one per core the process may use).

@@ -62,12 +62,9 @@ class FitResult:
 
 #: heads whose whole training prior the decoder divides out of a plain network's posteriors
 #: (the others: half). The rows across the patrol's hallway are the most uneven classes of any
-#: head (rows 1-3 hold 97 % of the frames, the side corridors' rows 0, 4 and 5 the rest), and
-#: half the prior kept the rare rows' frames near a row boundary in the common row beside
-#: them. Patrol development sets, stored posteriors re-decoded, Y at 1 against 0.5: balanced
-#: Y +2.9, +2.3, +0.1 for Y -0.29, -0.25, -0.15, every other head the same or better; the
-#: arm's development set: no change (Y -0.02, the action +0.11); X at 1 on the patrol: X
-#: -0.3, balanced -0.4, so X keeps half (docs/results.md, session 24).
+#: head (rows 1-3 hold 97 % of the frames, the side corridors' rows 0, 4 and 5 the rest); with
+#: half their prior kept, the rare rows' frames near a row boundary go to the common row beside
+#: them (measurements: docs/design/decoder.md).
 PLAIN_HEAD_PRIOR_WEIGHT = {"Y": 1.0}
 
 
@@ -227,7 +224,7 @@ class _EpochSetter(Callback):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        if not state:  # a checkpoint written before the streams were kept
+        if not state:  # a checkpoint written without the random streams
             return
         self.loader.generator.set_state(state["loader"])
         torch.set_rng_state(state["torch"])

@@ -46,9 +46,9 @@ class TimeBudget(Callback):
     cache loaded into memory, oneDNN's kernels chosen, the first validation), so from epoch
     2 on the plan is made again after every epoch from the time left, at the mean pace of
     the epochs since the first: a stretch of slow epochs (another job on the cores) costs
-    the epochs it took, not the rest of the run's (until session 21 the plan was fixed after
-    epoch 2). The schedule's end moves with the plan; the trainer stops after the planned
-    epochs, and a plan never ends before the epoch just finished.
+    the epochs it took, not the rest of the run's (``docs/design/training.md``). The
+    schedule's end moves with the plan; the trainer stops after the planned epochs, and a
+    plan never ends before the epoch just finished.
     """
 
     def __init__(self, budget_min: float, schedule: OneCycle, steps_per_epoch: int) -> None:
