@@ -90,3 +90,42 @@ def test_config_validation():
         MOG2Config(learning_rate=2.0)
     with pytest.raises(ValueError, match="var_threshold"):
         MOG2Config(var_threshold=0)
+
+
+def test_with_a_calibration_the_floor_is_never_an_expert():
+    """A camera 5 m up looking straight down: every pixel's height is 5 m - depth. A patch
+    0.3 m above the floor is floor at floor_height 0.5; one 1 m up is an expert; so is the
+    first without the calibration."""
+    from sanet.data.format import CameraInfo
+
+    rng = np.random.default_rng(4)
+    T = [[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 5.0], [0, 0, 0, 1]]
+    cam = CameraInfo(80, 60, 50.0, 50.0, 39.5, 29.5, T, [0, 0])
+    bg = scene(0, rng, objects=())
+    objs = ((10, 20, 0, 4700, (200, 40, 40)), (50, 20, 0, 4000, (40, 200, 40)))
+    rgb, depth, _ = scene(0, rng, objects=objs)
+    det = BackgroundSubtractionDetector(MOG2Config(min_area=20, floor_height=0.5))
+    det.reset(bg[:2])
+    assert len(det.detect(rgb, depth)) == 2
+    det.set_camera(cam)
+    assert [d.box for d in det.detect(rgb, depth)] == [(50, 20, 64, 34)]
+    det.set_camera(None)
+    assert len(det.detect(rgb, depth)) == 2
+
+
+def test_colour_without_depth_counts_only_beside_depth_backed_foreground():
+    """A colour change where the frame has no depth reading (a shadow on a far wall, beyond
+    the sensor's range) is no expert; an expert's own dropout pixels stay part of it."""
+    rng = np.random.default_rng(5)
+    bg = scene(0, rng, objects=())
+    rgb, depth, _ = scene(0, rng, objects=((10, 20, 0, 2000, (200, 40, 40)),))
+    rgb[20:34, 50:64] = (150, 110, 60)  # a lighting change, no depth there
+    depth[20:34, 50:64] = 0
+    holes = rng.random((14, 14)) < 0.4  # the expert loses 40 % of its depth readings
+    depth[20:34, 10:24][holes] = 0
+    det = BackgroundSubtractionDetector(MOG2Config(min_area=20))
+    det.reset(bg[:2])
+    assert [d.box for d in det.detect(rgb, depth)] == [(10, 20, 24, 34)]
+    plain = BackgroundSubtractionDetector(MOG2Config(min_area=20, colour_reach=0))
+    plain.reset(bg[:2])
+    assert len(plain.detect(rgb, depth)) == 2

@@ -80,11 +80,22 @@ class Detector(Protocol):
     ``detect`` returns an empty list when no expert is found (never a made-up box).
     ``reset`` starts a new recording; ``background`` is the scene without experts, if
     stored, which a background model may use instead of learning from warm-up frames.
+    A detector that reads the camera's calibration also has ``set_camera(camera)``
+    (MOG2: the floor is never an expert); the runtime calls it when a stream's
+    calibration is known.
     """
 
     def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]: ...
 
     def reset(self, background: Frame | None = None) -> None: ...
+
+
+def set_detector_camera(detector: Detector, camera) -> None:
+    """Hand ``camera`` (a ``CameraInfo`` or None) to a detector that reads the calibration
+    (the optional ``set_camera`` of :class:`Detector`); others ignore it."""
+    setter = getattr(detector, "set_camera", None)
+    if setter is not None:
+        setter(camera)
 
 
 # -- box arithmetic --------------------------------------------------------------------

@@ -34,7 +34,15 @@ from typing import Any
 import cv2
 import numpy as np
 
-from sanet.detection.base import Detection, Detector, as_boxes, box_iou, cover, valid_box
+from sanet.detection.base import (
+    Detection,
+    Detector,
+    as_boxes,
+    box_iou,
+    cover,
+    set_detector_camera,
+    valid_box,
+)
 
 # (name, min height, max height) in pixels, min inclusive, max exclusive
 SIZE_BUCKETS: tuple[tuple[str, float, float], ...] = (
@@ -283,7 +291,9 @@ def episode_truth(episode, min_visible: float = 0.25) -> list[FrameTruth]:
 def run_detector(
     detector: Detector, episode, use_background: bool = True
 ) -> tuple[list[list[Detection]], float]:
-    """Run ``detector`` over every frame of an episode; returns detections and seconds spent."""
+    """Run ``detector`` over every frame of an episode (given the episode's calibration, as
+    the live runtime gives it its stream's); returns detections and seconds spent."""
+    set_detector_camera(detector, episode.camera)
     detector.reset(episode.background() if use_background else None)
     out, spent = [], 0.0
     for t in range(episode.num_frames):

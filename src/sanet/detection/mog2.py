@@ -20,6 +20,19 @@ Two things make it better than plain MOG2:
   are dropped. Two experts whose blobs touch in the image while one passes behind
   the other are split when their depths differ by at least ``split_depth_mm``.
 
+* **The floor.** Given the camera's calibration (:meth:`set_camera`: intrinsics and
+  ``T_world_camera``, the world's z axis up from the floor), a foreground pixel whose
+  back-projected point lies less than ``floor_height`` above the floor is dropped (a
+  robot's shadow, and the floor beside a far robot whose depth noise at 6-7 m leaves the
+  depth band), and so is one with a valid depth that is not in front of the background's
+  (a robot occludes what is behind it; a colour change at the background's depth is a
+  shadow or a reflection).
+* **Colour only where depth agrees nearby.** A pixel the colour model flags but the frame
+  has no depth for (dropouts grow with distance) counts only within ``colour_reach``
+  pixels of one that is in front of the background by depth: a far robot keeps its
+  dropout pixels, a shadow or a lighting change beside it, flagged by colour alone,
+  goes.
+
 Foreground parts stacked above one another are joined into one expert (a TurtleBot
 is a stack of plates, and the background shows between them).
 
@@ -60,6 +73,8 @@ class MOG2Config:
     depth_diff_rel: float = 0.05  # and at least this fraction of the background depth
     split_depth_mm: float = 300.0
     min_score: float = 0.2
+    floor_height: float = 0.03  # m: with a calibration, nearer the floor than this is floor
+    colour_reach: int = 4  # px: colour-only pixels count this near depth-backed ones (0: any)
 
     def __post_init__(self) -> None:
         if self.history < 1 or self.warmup_frames < 0 or self.seed_repeats < 1:
@@ -79,6 +94,8 @@ class MOG2Config:
             raise ValueError(f"absorb must be in (0, 1], got {self.absorb}")
         if not 0.0 <= self.min_score <= 1.0:
             raise ValueError(f"min_score must be in [0, 1], got {self.min_score}")
+        if self.floor_height < 0 or self.colour_reach < 0:
+            raise ValueError("floor_height and colour_reach must be >= 0")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -95,7 +112,22 @@ class BackgroundSubtractionDetector:
         self.config = config or MOG2Config()
         self._open = _kernel(self.config.open_kernel)
         self._close = _kernel(self.config.close_kernel)
+        self._height: tuple[np.ndarray, float] | None = None  # see set_camera
         self.reset()
+
+    def set_camera(self, camera) -> None:
+        """The stream's calibration (a ``CameraInfo``, or None): with it, pixels on the
+        floor are not foreground (module docstring). A pixel's height above the floor is
+        ``ray_z * depth_m + camera_z``, with ``ray_z`` the world z of its ray per metre of
+        depth, computed here once per camera."""
+        if camera is None:
+            self._height = None
+            return
+        T = np.asarray(camera.T_world_camera, np.float64)
+        v, u = np.mgrid[0 : int(camera.height), 0 : int(camera.width)].astype(np.float64)
+        rays = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)])
+        ray_z = np.tensordot(T[2, :3], rays, axes=1)  # (H, W): world z per metre of depth
+        self._height = ((ray_z * 1e-3).astype(np.float32), float(T[2, 3]))  # (depth in mm)
 
     def reset(self, background: Frame | None = None) -> None:
         """Start a new recording, seeded from ``background`` (rgb, depth mm) if given."""
@@ -160,6 +192,16 @@ class BackgroundSubtractionDetector:
             same = both & ~differs
             mask = (mask & ~same) | differs
             front = valid & (~self._bg_valid | nearer)
+            if self._height is not None:
+                ray_z, cam_z = self._height
+                if ray_z.shape == d.shape:
+                    floor = valid & (ray_z * d + cam_z < self.config.floor_height)
+                    mask &= ~(floor | (both & ~nearer))  # floor, or not in front: no robot
+                    front &= ~floor
+            reach = self.config.colour_reach
+            if reach:  # colour-only pixels (no depth) near depth-backed foreground only
+                near = cv2.dilate((mask & front).astype(np.uint8), _kernel(2 * reach + 1))
+                mask &= valid | near.astype(bool)
         m = mask.astype(np.uint8)
         if self._open is not None:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)

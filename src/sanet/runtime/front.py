@@ -17,7 +17,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sanet.data.samples import SampleConfig, build_sample
-from sanet.detection.base import Detection, Detector, Frame, as_boxes, box_iou
+from sanet.detection.base import (
+    Detection,
+    Detector,
+    Frame,
+    as_boxes,
+    box_iou,
+    set_detector_camera,
+)
 from sanet.detection.crop import Box, median_background
 from sanet.detection.tracking import (
     IoUTracker,
@@ -128,6 +135,12 @@ class ExpertStream:
         self._threshold = enable_candidates(detector, self.tracker.config)
         self.warmup_frames = warmup_frames
         self.reset(background)
+
+    def set_camera(self, camera) -> None:
+        """The stream's calibration (a ``CameraInfo`` or None), for calibrated inputs and for
+        a detector that reads it (one with ``set_camera``: MOG2 drops the floor by it)."""
+        self.camera = camera
+        set_detector_camera(self.detector, camera)
 
     def reset(self, background: Frame | None = None) -> None:
         """Start a new recording (``background``: the scene without experts, for masking)."""

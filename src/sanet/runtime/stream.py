@@ -35,7 +35,7 @@ import numpy as np
 
 from sanet.data.format import CameraInfo, depth_to_mm
 from sanet.data.samples import to_arrays
-from sanet.detection.base import Detection, Detector, Frame
+from sanet.detection.base import Detection, Detector, Frame, set_detector_camera
 from sanet.runtime.checkpoint import read_model_info
 from sanet.runtime.engines import BACKENDS, detector_frame_size, make_detector, make_engine
 from sanet.runtime.front import ExpertInput, ExpertStream
@@ -117,6 +117,9 @@ class _FrontDetector:
 
     def reset(self, background: Frame | None = None) -> None:
         self.detector.reset(background)
+
+    def set_camera(self, camera) -> None:
+        set_detector_camera(self.detector, camera)
 
     def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]:
         t0 = time.perf_counter()
@@ -221,7 +224,7 @@ class StreamRuntime:
         """The stream's calibration (intrinsics + ``T_world_camera``) from now on; a live
         source hands it over when its camera_info arrives."""
         self.camera = camera
-        self.stream.camera = camera
+        self.stream.set_camera(camera)
 
     def restart_tracks(self) -> list[Released]:
         """Forget tracks and frame history but keep the background (a gap in the stream);
