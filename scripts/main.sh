@@ -3,7 +3,8 @@
 # TurtleBot patrol data set (the lab hallway preset: one building, four vantage points
 # dealt out in turn, an observer parked at marked spots; 3 Hz frames), look at it, and
 # 5-fold cross-validate the sanet+ recogniser on it (split by episode), raw and
-# sequence-decoded, each fold trained for at most EPOCHS epochs (14: on the patrol
+# sequence-decoded, and live (each fold's held-out episodes streamed through the runtime
+# `sanet stream` runs: MOG2, tracker, online decoder; misses counted wrong), each fold trained for at most EPOCHS epochs (14: on the patrol
 # development set 14 epochs decode better than 30; docs/design/training.md) within a
 # wall-clock budget. About 14 minutes on a 2-core AMD EPYC with bf16 (README, "Results");
 # longer on a CPU without native bf16, which trains in fp32.

@@ -15,9 +15,10 @@ from sanet.training.cv import (
     cross_validate,
     plan_folds,
     run_cv,
-    score,
     stratified_sample_folds,
 )
+from sanet.training.live import LiveConfig
+from sanet.training.metrics import score
 from sanet.training.report import write_cv_outputs
 
 
@@ -101,8 +102,10 @@ def test_no_answer_is_wrong_and_balanced_accuracy_is_mean_recall():
     assert np.array(s.confusion).shape == (4, 4)
 
 
-def test_sanet_cv_report_has_balanced_decoded_recall_and_curves(synthetic_dataset, tmp_path):
-    res = cross_validate(synthetic_dataset, tiny_run(), tmp_path / "cv", folds=3, progress=False)
+def test_sanet_cv_report_has_balanced_decoded_recall_curves_and_live(synthetic_dataset, tmp_path):
+    res = cross_validate(
+        synthetic_dataset, tiny_run(), tmp_path / "cv", folds=3, progress=False, live=LiveConfig()
+    )
     assert set(res.summary) >= {"X", "Y", "theta", "action"}
     assert set(res.summary_decoded) == {"viterbi", "posterior", "online"}
     cv = json.loads((tmp_path / "cv" / "cv.json").read_text())
@@ -120,6 +123,16 @@ def test_sanet_cv_report_has_balanced_decoded_recall_and_curves(synthetic_datase
     assert "Action segments" in report and "| posterior |" in report
     assert (tmp_path / "cv" / "curves.png").stat().st_size > 1000
     assert (tmp_path / "cv" / "fold0" / "model" / "decoder.json").exists()
+    live = cv["summary_live"]  # every fold's held-out episodes streamed and scored
+    assert live["folds"] == 3 and live["robot_frames"] == sum(
+        f["test_samples"] for f in cv["folds"]
+    )
+    assert 0 < live["recall"] <= 1 and set(live["decoded"]["accuracy"]) == set(HEADS4)
+    assert "live (mog2, tracker, online decoder; misses wrong): accuracy" in report
+    assert "Live, end to end" in report
+
+
+HEADS4 = ("X", "Y", "theta", "action")
 
 
 def test_recall_table_gives_each_class_its_held_out_samples():

@@ -44,6 +44,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         f"{' '.join(DECODE_MODES[1:])})",
     )
     p.add_argument(
+        "--live-detector",
+        default="mog2",
+        help="the live rows' detector: each fold's held-out episodes streamed through the "
+        "runtime as `sanet stream` runs them and scored end to end (default mog2; 'none': "
+        "no live rows)",
+    )
+    p.add_argument(
         "--resume", action="store_true", help="run the folds of the CV in OUT that are not finished"
     )
     p.add_argument(
@@ -59,6 +66,7 @@ def run(a: argparse.Namespace) -> int:
 
     from sanet.data.format import RecordingSet
     from sanet.training.cv import cross_validate
+    from sanet.training.live import LiveConfig
     from sanet.training.outdir import finished_folds, run_dir, run_identity
     from sanet.training.report import write_cv_outputs
 
@@ -93,6 +101,7 @@ def run(a: argparse.Namespace) -> int:
             only_folds=only,
             split=a.split,
             decode=decode,
+            live=None if a.live_detector == "none" else LiveConfig(detector=a.live_detector),
         )
     cv = json.loads(res.path.read_text())
     report = write_cv_outputs(cv, RecordingSet(a.data).task, a.out)

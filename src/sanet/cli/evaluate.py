@@ -1,9 +1,11 @@
-"""``sanet evaluate MODEL DATA``: per-head accuracy, balanced accuracy and confusion matrices."""
+"""``sanet evaluate MODEL DATA``: per-head accuracy, balanced accuracy and confusion matrices;
+``--live``: the episodes streamed through the runtime and scored end to end."""
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from sanet.cli.common import key_value, out_dir
 from sanet.decoding import DECODE_MODES, REPORT_DECODE
@@ -29,6 +31,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "e.g. next_look=0 or evidence_power=1); repeatable; recorded in evaluation.json. "
         "Measure settings on a development set, not on the data you report",
     )
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="stream each episode through the runtime as `sanet stream` runs it (detector, "
+        "tracker, online decoder) and score it end to end: robots found, false experts, "
+        "per-head accuracy with misses counted wrong, latency (writes live.json with --out)",
+    )
+    p.add_argument("--detector", default="mog2", help="--live: mog2 or a detector folder")
+    p.add_argument("--episodes", nargs="+", help="--live: only these episodes (names)")
+    p.add_argument("--max-experts", type=int, default=0, help="--live: observed-robot count")
 
 
 def decoder_settings(items: list[str]) -> dict[str, object]:
@@ -43,8 +55,30 @@ def decoder_settings(items: list[str]) -> dict[str, object]:
     return out
 
 
+def run_live(a: argparse.Namespace) -> int:
+    from sanet.data.format import atomic_write_json
+    from sanet.training.live import LiveConfig, evaluate_live, live_line
+
+    cfg = LiveConfig(detector=a.detector, max_experts=a.max_experts)
+    res = evaluate_live(a.model, a.data, a.episodes, cfg)
+    print(live_line(res))
+    for kind in ("raw", "decoded"):
+        for h, s in res[kind].items():
+            rec = " ".join(f"{100 * r:.0f}" if r == r else "-" for r in s["recall"])
+            print(
+                f"  {kind:>7} {h:>6}: {100 * s['accuracy']:6.2f} / {100 * s['balanced']:6.2f}"
+                f"  recall {rec}"
+            )
+    if a.out is not None:
+        atomic_write_json(Path(a.out) / "live.json", res)
+    return 0
+
+
 def run(a: argparse.Namespace) -> int:
     from sanet.training.api import evaluate_model
+
+    if a.live:
+        return run_live(a)
 
     res = evaluate_model(
         a.model, a.data, a.out, decode=a.decode, decoder_settings=decoder_settings(a.decoder_set)

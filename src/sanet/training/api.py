@@ -18,9 +18,9 @@ from sanet.decoding import REPORT_DECODE, decode_samples, load_decoder
 from sanet.layout import MOVING_CLASSES
 from sanet.model.io import load_checkpoint
 from sanet.training.config import RunConfig
-from sanet.training.cv import cache_episodes, episode_indices, score, stratified_episode_folds
+from sanet.training.cv import cache_episodes, episode_indices, stratified_episode_folds
 from sanet.training.fit import FitResult, fit, predict
-from sanet.training.metrics import segment_scores
+from sanet.training.metrics import score, segment_scores
 from sanet.training.report import plot_confusions
 
 

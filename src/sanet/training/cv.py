@@ -47,7 +47,8 @@ from sanet.data.dataset import SampleCache, build_cache, gt_sample_counts
 from sanet.data.format import RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.decoding import DECODE_MODES, TransitionModel, decode_samples
 from sanet.training.config import RunConfig
-from sanet.training.metrics import HeadScore, segment_scores, summarize_folds
+from sanet.training.live import LiveConfig, evaluate_live
+from sanet.training.metrics import score, segment_scores, summarize_folds
 from sanet.training.outdir import read_back_run
 
 SPLITS = ("episode", "frame", "vantage", "appearance")
@@ -254,6 +255,7 @@ class FoldOutput:
     labels: dict[str, np.ndarray] | None = None
     decoder: TransitionModel | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    model_dir: Path | None = None  # a trained model the runtime can run (the live row)
 
     def predicted(self) -> dict[str, np.ndarray]:
         if self.labels is not None:
@@ -317,7 +319,7 @@ class SANetMethod:
             )
         }
         info["curves"] = learning_curves(fr.history)
-        return FoldOutput(probs=probs, decoder=fr.decoder, info=info)
+        return FoldOutput(probs=probs, decoder=fr.decoder, info=info, model_dir=fr.model_dir)
 
 
 def learning_curves(history: list[dict[str, float]]) -> dict[str, list[float | None]]:
@@ -331,24 +333,6 @@ def learning_curves(history: list[dict[str, float]]) -> dict[str, list[float | N
     keys = sorted({k for r in by_epoch.values() for k in r})
     epochs = sorted(by_epoch)
     return {"epoch": epochs, **{k: [by_epoch[e].get(k) for e in epochs] for k in keys}}
-
-
-def score(
-    task, y: dict[str, np.ndarray], pred: dict[str, np.ndarray], heads: Sequence[str]
-) -> dict[str, HeadScore]:
-    """:class:`HeadScore` per head; a prediction of -1 ("no answer") is wrong."""
-    sizes = task.head_sizes()
-    out = {}
-    for h in heads:
-        if h not in pred:
-            continue
-        n = sizes[h]
-        p = np.asarray(pred[h])
-        s = HeadScore.of(y[h], np.where(p < 0, n, p), n + 1)  # class n: "no answer"
-        s.recall = s.recall[:n]
-        s.confusion = [row[:n] for row in s.confusion[:n]]
-        out[h] = s
-    return out
 
 
 def score_fold(
@@ -410,11 +394,15 @@ def run_cv(
     split: str = "episode",
     seed: int = 0,
     end_to_end: dict[str, int] | None = None,
+    live: LiveConfig | None = None,
 ) -> CVResult:
     """Train and test ``method`` on ``folds`` (or ``only_folds`` of them) into ``out_dir``.
 
     ``end_to_end``: test samples each episode would have with ground-truth boxes (detector
     boxes make no sample for a missed expert; the end-to-end rows count those wrong).
+    ``live``: also stream each fold's test episodes through the runtime with the fold's
+    model and score them end to end (:func:`~sanet.training.live.evaluate_live`; splits
+    that hold whole episodes out, for methods that leave a model the runtime runs).
     """
     out = Path(out_dir)
     known = [f.index for f in folds]
@@ -443,6 +431,10 @@ def run_cv(
         output = method.run_fold(cache, fold, out / f"fold{fold.index}")
         result = score_fold(cache, fold, output, decode)
         result["seconds"] = time.time() - t0
+        if live is not None and output.model_dir is not None and split != "frame":
+            t1 = time.time()
+            result["live"] = evaluate_live(output.model_dir, root, fold.test_episodes, live)
+            result["live"]["seconds"] = time.time() - t1
         if end_to_end is not None:
             n_gt = sum(end_to_end.get(e, 0) for e in fold.test_episodes)
             result["gt_test_samples"] = n_gt
@@ -524,6 +516,7 @@ def collect(out: Path, cache: SampleCache, label: str, split: str, known: list[i
             [f["accuracy_end_to_end"] for f in folds if "accuracy_end_to_end" in f]
         )
         or None,
+        "summary_live": live_summary(folds),
         "num_samples": len(cache),
         "num_episodes": len(cache.episode_names),
         "seconds": float(sum(f.get("seconds", 0.0) for f in folds)),
@@ -531,6 +524,29 @@ def collect(out: Path, cache: SampleCache, label: str, split: str, known: list[i
     }
     atomic_write_json(result.path, doc)
     return result
+
+
+def live_summary(folds: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """Mean and std over the folds of the live rows (see :func:`run_cv`), or None."""
+    rows = [f["live"] for f in folds if "live" in f]
+    if not rows:
+        return None
+    out: dict[str, Any] = {
+        kind: {
+            key: summarize_folds([{h: s[key] for h, s in r[kind].items()} for r in rows])
+            for key in ("accuracy", "balanced")
+        }
+        for kind in ("raw", "decoded")
+    }
+    counts = ("robot_frames", "found", "false_experts", "frames")
+    out.update({k: int(sum(r[k] for r in rows)) for k in counts})
+    out["recall"] = out["found"] / out["robot_frames"] if out["robot_frames"] else float("nan")
+    out["false_per_100_frames"] = 100 * out["false_experts"] / max(out["frames"], 1)
+    out["latency_ms_median"] = float(np.median([r["latency_ms"]["median"] for r in rows]))
+    out["latency_ms_p99"] = float(np.max([r["latency_ms"]["p99"] for r in rows]))
+    out["detector"] = rows[0]["config"]["detector"]
+    out["folds"] = len(rows)
+    return out
 
 
 def cross_validate(
@@ -544,12 +560,14 @@ def cross_validate(
     only_folds: list[int] | None = None,
     split: str = "episode",
     decode: Sequence[str] = DECODE_MODES[1:],
+    live: LiveConfig | None = None,
 ) -> CVResult:
-    """k-fold CV of SA-Net (``run``) on a data set: :func:`run_cv` with :class:`SANetMethod`."""
+    """k-fold CV of SA-Net (``run``) on a data set: :func:`run_cv` with :class:`SANetMethod`
+    (``live``: with the live rows, see :func:`run_cv`)."""
     cache = cache or SampleCache(build_cache(root, run.sample, progress=progress))
     plan = plan_folds(root, cache, split, folds, run.train.seed, run.train.val_fraction)
     e2e = gt_sample_counts(root, run.sample) if run.sample.boxes != "gt" else None
     method = SANetMethod(run, label, progress)
     return run_cv(
-        root, cache, method, plan, out_dir, only_folds, decode, split, run.train.seed, e2e
+        root, cache, method, plan, out_dir, only_folds, decode, split, run.train.seed, e2e, live
     )

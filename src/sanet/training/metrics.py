@@ -7,6 +7,7 @@ classes present) is 25 %. Every report shows both.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,24 @@ class HeadScore:
         rec = per_class_recall(conf)
         bal = float(np.nanmean(rec)) if np.any(np.isfinite(rec)) else float("nan")
         return cls(acc, bal, [float(r) for r in rec], conf.tolist())
+
+
+def score(
+    task, y: dict[str, np.ndarray], pred: dict[str, np.ndarray], heads: Sequence[str]
+) -> dict[str, HeadScore]:
+    """:class:`HeadScore` per head; a prediction of -1 ("no answer") is wrong."""
+    sizes = task.head_sizes()
+    out = {}
+    for h in heads:
+        if h not in pred:
+            continue
+        n = sizes[h]
+        p = np.asarray(pred[h])
+        s = HeadScore.of(y[h], np.where(p < 0, n, p), n + 1)  # class n: "no answer"
+        s.recall = s.recall[:n]
+        s.confusion = [row[:n] for row in s.confusion[:n]]
+        out[h] = s
+    return out
 
 
 def summarize_folds(fold_accs: list[dict[str, float]]) -> dict[str, dict[str, float]]:

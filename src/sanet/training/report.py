@@ -69,6 +69,12 @@ def cv_report(cv: dict[str, Any], task) -> str:
         rows.append(
             (task_name, "... end to end (missed detections count wrong)", cv["summary_end_to_end"])
         )
+    live = cv.get("summary_live")
+    if live:
+        what = f"... live ({live['detector']}, tracker, online decoder; misses wrong)"
+        rows.append((task_name, f"{what}: accuracy", live["decoded"]["accuracy"]))
+        rows.append((task_name, "... live: balanced", live["decoded"]["balanced"]))
+        rows.append((task_name, "... live raw: accuracy", live["raw"]["accuracy"]))
     if task_name in TABLE2_SANET:
         rows.append(
             (
@@ -84,6 +90,15 @@ def cv_report(cv: dict[str, Any], task) -> str:
         f"{cv.get('num_episodes', '?')} episodes, {cv.get('num_samples', '?')} samples; "
         f"seed {cv.get('seed', '?')}; {cv.get('seconds', 0):.0f} s of training and testing.\n"
     )
+    if live:
+        text.append(
+            f"\nLive, end to end (`sanet stream`'s runtime on each fold's held-out episodes, "
+            f"{live['folds']} folds): robots found in {100 * live['recall']:.2f} % of the "
+            f"{live['robot_frames']} scored robot-frames, {live['false_experts']} false experts "
+            f"({live['false_per_100_frames']:.2f} per 100 frames); latency per frame median "
+            f"{live['latency_ms_median']:.1f} ms (median of the folds' medians), p99 "
+            f"{live['latency_ms_p99']:.1f} ms (the worst fold's).\n"
+        )
     if cv.get("missing_folds"):
         text.append(
             f"\n**Missing folds** (not run yet): {cv['missing_folds']}; the summary "
