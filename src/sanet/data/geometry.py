@@ -35,7 +35,6 @@ from typing import Any
 
 import cv2
 import numpy as np
-from scipy.stats import trim_mean
 
 from sanet.data.format import CameraInfo
 from sanet.layout import GEOMETRY_FEATURES, NUM_GEOMETRY
@@ -255,7 +254,12 @@ def point_estimate(points: np.ndarray, how: str) -> np.ndarray:
     """One point from ``(N, 3)`` points: the per-axis median or trimmed mean (middle half)."""
     if how == "median":
         return np.median(points, axis=0)
-    return trim_mean(points, 0.25, axis=0)
+    # the trimmed mean as scipy.stats.trim_mean computes it, without its per-call checks
+    # (a third of the live path's geometry cost)
+    n = len(points)
+    lo = int(0.25 * n)
+    part = np.partition(points, (lo, n - lo - 1), axis=0)
+    return np.mean(part[lo : n - lo], axis=0)
 
 
 def crop_flow(crops_rgb: np.ndarray, crops_fg: np.ndarray) -> np.ndarray:
