@@ -5,9 +5,9 @@ is counted on patrol label tracks from the simulator's own route planner (no ren
 ``patrol_routes``, ``plan_route``, ``label_track``, 3 Hz), and the decoders read per-head
 probabilities that put most mass on each frame's label. The cost depends on the state
 space (the hallway's 18 x 6 cells, the dwell counter, 4 headings, 4 actions) and on how many
-chains a track is decoded with, not on the values: one chain (``turn_sense`` off, as before
-session 25) is the baseline, measured in the same run, against the turn-sense mixture (a
-chain that turns both ways and one per turn direction, the default).
+chains a track is decoded with, not on the values: one chain (``turn_sense`` off) is the
+baseline, measured in the same run, against the turn-sense mixture (a chain that turns both
+ways and one per turn direction, the default).
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ often the tracker's identity agreed with the per-frame match). The load average 
 printed before and after: the machine is shared, and timings are only comparable within
 one run.
 
-The figures in docs/results.md ("Detection") came from this script; the target is <= 15
-ms per 320 x 240 frame in ONNX Runtime with 2 threads.
+``sanet detector evaluate`` prints the same table (the README's Results table quotes its
+detector figures); the target is <= 15 ms per 320 x 240 frame in ONNX Runtime with 2 threads.
 """
 
 from __future__ import annotations

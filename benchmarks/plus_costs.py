@@ -1,11 +1,11 @@
 """What a sanet+ configuration costs, measured the same way for every variant of a run.
 
-Shared by ``bench_keypoint.py`` and ``bench_frame_pool.py`` (:func:`compare`): parameters, eager and ONNX
-Runtime batch-1 latency and training samples/s (batch 64, bf16 autocast where the CPU
-computes bf16 natively, as ``precision="auto"`` trains) of one network on calibrated
-inputs of the right shapes. A training step's cost does not depend on the pixel values,
-so the inputs are random; what each variant learns is measured by cross-validation
-(``docs/results.md``).
+Shared by ``bench_keypoint.py`` and ``bench_frame_pool.py`` (:func:`compare`): parameters,
+eager and ONNX Runtime batch-1 latency and training samples/s (batch 64, bf16 autocast where
+the CPU computes bf16 natively, as ``precision="auto"`` trains) of one network on calibrated
+inputs of the right shapes. A training step's cost does not depend on the pixel values, so
+the inputs are random; what each variant learns is measured by cross-validation (``sanet
+cv``; the reasons for each variant are in ``docs/design/``).
 """
 
 from __future__ import annotations

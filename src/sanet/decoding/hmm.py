@@ -67,27 +67,25 @@ NEG = -1e9  # log of "impossible" (finite, so that sums stay defined)
 class DecoderConfig:
     """Smoothing of the counted transitions and the weight of the class priors.
 
+    The reasons for the defaults, with what they gain on the development sets, are in
+    ``docs/design/decoder.md``.
+
     Attributes:
         smoothing: pseudo-count added to every outcome of the pooled tables and priors.
         backoff: pseudo-counts with which each (heading, action) row is pulled toward
             the pooled table.
         prior_weight: how much of the training class prior is divided out of the
-            network's posteriors (1: scaled likelihoods, 0: posteriors as they are).
+            network's posteriors (0 to 1; 1: scaled likelihoods, 0: posteriors as they are).
         unprior_heads: heads whose posteriors carry no training prior (trained with the
             logit-adjusted loss): none is divided out of them, whatever ``prior_weight``.
         head_prior_weight: ``prior_weight`` of single heads (head -> weight in [0, 1]);
             the heads not named take ``prior_weight`` (see :meth:`weight`). A training with
             the plain loss sets the patrol's rows across the hallway, ``Y``, to 1 (see
-            :func:`sanet.training.fit.fit_decoder`). Decoder files written before it read
-            back without any.
-        start_prior: the power of the training class priors in a track's first frame
-            (0: every state equally likely, the default since session 19; 1: the class
-            frequencies of all training frames, as before). A track starts where the
-            camera first sees the expert, often at the view's edge or after a gap, and the
-            frequencies over all frames pulled those first frames to the common classes (the
-            rare hallway rows decoded as their neighbours). Patrol development set, stored
-            posteriors re-decoded: balanced Y 92.3 -> 93.3, balanced action 81.3 -> 84.2,
-            accuracies within 0.05 (``docs/results.md``).
+            :func:`sanet.training.fit.fit_decoder`). Decoder files without it read back
+            with none.
+        start_prior: the power (0 to 1) of the training class priors in a track's first
+            frame: 0 (the default) makes every state equally likely, 1 takes the class
+            frequencies of all training frames. Decoder files without it read back with 1.
         floor: smallest probability any head's posterior is taken to be (no log 0).
         max_gap: longest run of missing frames bridged by the chain.
         max_dwell: the most frames between heading changes the decoder enforces (see
@@ -97,54 +95,36 @@ class DecoderConfig:
             a turn of that length (:func:`place_turn_flips`).
         turn_direction: in offline decoding, before the flips are placed, give every run of
             decoded turn frames whose headings before and after are seen and one step apart
-            the direction of that step (:func:`turn_direction_runs`): the posterior mode
-            takes each head's marginal on its own, and a run's frames could be read as a
-            left turn while its heading turned right. Patrol development set, stored
-            posteriors re-decoded: posterior action 95.57 -> 95.70, turn right recall
-            71.8 -> 75.6; on the reproduction's patrol set 93.62 -> 95.23, turn right 53 -> 85
-            (``docs/results.md``, session 19).
-        still_theta: the weight of the heading evidence of a frame whose action is ``stop``
-            (taken from the network's action posterior: ``1 - p_stop + p_stop *
-            still_theta``). A robot standing still shows the same heading cues in frame
-            after frame, and the chain counted them as independent looks: a stop of eight
-            frames whose every crop read the heading 90 degrees off turned the decoded
-            heading in the middle of the stop. Below 1, the heading the robot had when it
-            stopped carries through the stop unless the evidence is strong. Tasks with a
-            stop action only (1: every frame's evidence at full weight, as before session
-            20; decoder files written before it read back with 1). Patrol development set,
-            two trainings' stored posteriors re-decoded: theta +0.25 and +0.39 at 0.25,
-            the action within 0.1 (``docs/results.md``, session 20).
-        evidence_power: the power of every head's evidence (its log posterior, the prior
-            divided out) against the chain's transitions. A network trained to fit its
-            training frames is overconfident on new episodes (a frame read wrong is read
-            wrong with 0.9 or more), and at 1 a few such frames overrule the chain. Patrol
-            development set, six trainings' stored posteriors re-decoded at 0.7 against 1:
-            theta +0.1 to +0.8, the action -0.05 to +0.45, its balanced accuracy +0.3 to
-            +1.4; the arm's three: X, Y, Z and the action +0.1 to +0.9, theta -0.5 to +0.2
-            (``docs/results.md``, session 21). Decoder files written before it read back
-            with 1.
+            the direction of that step (:func:`turn_direction_runs`), so that a run's
+            action agrees with its heading's turn (the posterior mode takes each head's
+            marginal on its own). Decoder files without it read back with False.
+        still_theta: the weight (0 to 1) of the heading evidence of a frame whose action is
+            ``stop``, taken from the network's action posterior: the heading evidence is
+            multiplied by ``1 - p_stop + p_stop * still_theta``. Below 1, the heading the
+            robot had when it stopped carries through the stop unless the evidence is
+            strong; 1 weighs every frame's evidence in full. Tasks with a stop action only;
+            decoder files without it read back with 1.
+        evidence_power: the power (above 0, at most 1) of every head's evidence (its log
+            posterior, the prior divided out) against the chain's transitions: 1 takes the
+            network's posteriors at face value, lower values give the chain more say.
+            Decoder files without it read back with 1.
         next_look: the weight (0 to 2) of the second look at a frame's action: a model
             with a ``prev_action`` output reads, in the sample of frame ``t+1``, the action
             of frame ``t`` (the motion between its first two crops); that evidence is added
             to frame ``t``'s own, offline and in :class:`OnlineDecoder` when ``t+1`` arrives
-            while ``t`` is still held (a lag of 1 or more). 0: not used; a frame without a
-            sample at ``t+1`` has its own look only. Patrol development sets, three
-            trainings: the decoded action +0.45 / +0.31 / +0.21 at 1 (the same trainings at
-            0: 1.5 points under; 0.5, 1.5 and 2 no better, ``docs/results.md``, session
-            22). Decoder files written before it read back with 1; a model without the
-            output decodes as before.
+            while ``t`` is still held (a lag of 1 or more). 0: not used; 1: the two looks
+            weigh the same; a frame without a sample at ``t+1`` has its own look only.
+            Decoder files without it read back with 1; a model without the output decodes
+            with its own look only, whatever the weight.
         turn_sense: decode a planar task's track as a mixture of chains, one that turns
             both ways and one per turn action that turns only that way, each weighted by
             its share of the training tracks (``TransitionModel.turn_senses``) and by how
-            well it explains the whole track. A patroller goes round its loop, and reverses
-            on its shuttle, the same way every time, and the crops hardly show which way a
-            robot rotates (``docs/results.md``, session 22): a turn whose heading change the
-            track does not show (at its first or last frame) takes the sense of the track's
-            other turns. Patrol development sets, three trainings' stored posteriors
-            re-decoded: the action +0.13 / +0.20 / -0.04, its balanced accuracy +0.7 / +1.7 / -0.2
-            (session 25). A training set whose tracks turn both ways counts a large share
-            for the mixed chain, which then decodes as before; decoder files written before
-            it have no counts and decode as before.
+            well it explains the whole track: a turn whose heading change the track does
+            not show (at its first or last frame) takes the sense of the track's other
+            turns. The posterior mixes the chains' marginals by those weights, Viterbi takes
+            the best chain's path. A training set whose tracks turn both ways counts a large
+            share for the mixed chain, which then decodes as one chain does; decoder files
+            without the counts decode with one chain (False: one chain).
         dwell_actions: count the action transitions per dwell (frames since the heading
             last changed, as the chain's dwell counter sees it), each dwell's rows backed
             off to the pooled table with ``backoff``: a turn whose heading has just changed
@@ -949,9 +929,8 @@ class OnlineDecoder:
 
 DECODE_MODES = ("none", "viterbi", "posterior", "online")
 #: the decoded row the reports lead with and ``sanet evaluate`` scores by default: per frame
-#: the most probable class (on the patrol and arm development sets ahead of Viterbi on θ
-#: and the action, within 0.3 on the cells; docs/results.md session 17). Trajectories
-#: handed on (``predict``, the IRL experiment) stay Viterbi paths, which the chain allows.
+#: the most probable class (why: ``docs/design/decoder.md``). Trajectories handed on
+#: (``predict``, the IRL experiment) stay Viterbi paths, which the chain allows.
 REPORT_DECODE = "posterior"
 
 

@@ -2,8 +2,8 @@
 
 No pretrained weights can be downloaded here, so every network is built with
 ``weights=None, weights_backbone=None`` and trained on the data set's own label boxes
-(one class, "expert"). Three architectures are offered, chosen by measurement (see
-``benchmarks/bench_detection.py`` and docs/results.md, "Detection"):
+(one class, "expert"). Three architectures are offered, chosen by measurement (``sanet
+detector evaluate``, also ``benchmarks/bench_detection.py``; the README's Results table):
 
 * ``centernet`` (the default) — a centre heatmap at stride 4 on a small residual
   backbone (:mod:`sanet.detection.centernet`), for the far patrollers a stride-16 map
@@ -18,9 +18,9 @@ Measured on the lab-hallway patrol sets of issue 17 (trained on 1,200 frames of 
 episodes: typical, human and boxes scenarios; held-out test: 8 new episodes, 320 frames;
 the same ~4-8 min of one CPU core each): CenterNet stride 4 RGB AP50 0.995 (0.999 for
 robots under 30 px tall), stride 8 0.992 (0.994), stride 4 RGB-D 0.989 (0.964), SSDlite
-RGB 0.930 (0.880, recall 0.53 at its operating point). Earlier, on a smaller set
-(160 frames of 6 episodes), SSDlite reached 0.64 and FCOS 0.01 (its box regression had
-not converged in the same budget).
+RGB 0.930 (0.880, recall 0.53 at its operating point). On a smaller set (160 frames of
+6 episodes) SSDlite reaches 0.64 and FCOS 0.01 (its box regression does not converge in
+the same budget).
 ``in_chans = 3`` feeds RGB (the paper's YOLO detector used RGB only); ``in_chans = 4``
 adds depth as a fourth channel (metres / ``max_depth``), replacing the first
 convolution, which is free when training from scratch.
