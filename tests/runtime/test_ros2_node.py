@@ -35,6 +35,7 @@ pytestmark = [
     ),
 ]
 LISTENER = Path(__file__).with_name("ros2_listener.py")
+CAMERA = Path(__file__).with_name("ros2_camera.py")  # an rclpy camera sharing no sanet code
 _domains = itertools.count(os.getpid() % 50 * 2 + 1)  # a domain per test: no cross-talk
 DEPTH = "/camera/depth/image_raw"
 
@@ -159,6 +160,57 @@ def test_node_publishes_the_labels_of_sanet_predict(ros, tiny_model, episode, fr
     assert len(markers) == 14 and all(m["actions"][0] == 3 for m in markers)  # DELETEALL first
     assert sorted(markers[-1]["types"][1:]) == [0, 0, 1, 1, 9, 9]  # arrow, cube, text per expert
     assert any(t.startswith(("#0 ", "#1 ")) for m in markers for t in m["texts"])
+
+
+def test_a_calibrated_model_without_a_calibration_refuses_to_start(trained_tiny_model, tmp_path):
+    p = subprocess.run(
+        [sys.executable, "-m", "sanet.cli.main", "ros2", "run", str(trained_tiny_model)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ, ROS_LOG_DIR=str(tmp_path)),
+    )
+    assert p.returncode == 2, p.stderr
+    assert "is a calibrated (sanet+) model: pass --calibration FILE" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_the_default_recogniser_on_an_independent_camera_gives_sanet_streams_labels(
+    ros, trained_tiny_model, episode, tmp_path
+):
+    """sanet+ (what `sanet train` makes) in the node, driven at 3 Hz by a camera process
+    that shares no sanet code: a result for every frame, and per frame and track the raw
+    and decoded labels `sanet stream` gives on the same episode."""
+    stream = tmp_path / "stream.jsonl"
+    assert main(["stream", str(trained_tiny_model), str(episode), "--out", str(stream)]) == 0
+    want = {}
+    for line in stream.read_text().splitlines():
+        r = json.loads(line)
+        if r["found"]:
+            want[r["frame"], r["track_id"]] = r
+    start_node(ros, trained_tiny_model, episode, "--calibration", str(episode / "camera.json"))
+    camera = ros.start("camera", str(CAMERA), str(episode), "--rate", "3")
+    assert camera.wait(120) == 0, ros.log("camera")
+    time.sleep(1.0)
+    ros.stop()
+    got = [r["msg"] for r in ros.results()]
+    n = len(list((episode / "rgb").glob("*.png")))
+    assert len(got) >= 0.95 * n, ros.log("node")
+    assert "recognition failed" not in ros.log("node")
+    compared = decoded = 0
+    for m in got:
+        check_record(m)
+        for e in m["experts"]:
+            w = want[m["frame"], e["track_id"]]
+            assert e["box"] == w["box"]
+            for h, v in e["heads"].items():
+                assert v["label"] == w["heads"][h]["label"], (m["frame"], h)
+                assert abs(v["p"] - w["heads"][h]["p"]) < 1e-5
+            if e["decoded"] is not None:
+                assert e["decoded"] == w["decoded"]
+                decoded += 1
+            compared += 1
+    assert compared >= 0.9 * len(want) and decoded > 0
 
 
 def test_a_silent_depth_topic_is_reported_and_recognition_recovers(ros, tiny_model, episode):

@@ -18,7 +18,9 @@ topic silent for ``silence`` seconds is reported once and again when it comes ba
 after a gap longer than ``max_gap`` the tracks restart, so t-2, t-1, t never span it.
 Parameters are ROS parameters (``--ros-args -p frame_stride:=10``) with the CLI's values
 as defaults. The camera's calibration is K from camera_info plus ``T_world_camera`` from
-the ``calibration`` JSON file (a camera.json, or an object with that key).
+the ``calibration`` JSON file (a camera.json, or an object with that key). A calibrated
+model (sanet+, the default of ``sanet train``) needs both: the node refuses to start
+without ``calibration``, and skips frames (saying so) until the first camera_info.
 """
 
 from __future__ import annotations
@@ -69,6 +71,17 @@ class NodeConfig:
             raise ValueError("slop, silence and warn_period must be > 0, max_gap >= 0")
 
 
+def check_calibration(cfg: NodeConfig) -> None:
+    """Refuse, in one line, a calibrated model started without ``calibration``."""
+    from sanet.runtime.checkpoint import read_model_info
+
+    if read_model_info(cfg.model).sample.calibrated and not cfg.calibration:
+        raise ValueError(
+            f"{cfg.model} is a calibrated (sanet+) model: pass --calibration FILE, a JSON with "
+            "the camera's T_world_camera (an episode's camera.json); K comes from camera_info"
+        )
+
+
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
@@ -90,6 +103,7 @@ def make_node(cfg: NodeConfig, node_name: str = "sanet"):
             for k, v in asdict(cfg).items():
                 self.declare_parameter(k, v)
             p = NodeConfig(**{k: self.get_parameter(k).value for k in asdict(cfg)})
+            check_calibration(p)
             self.cfg, log = p, self.get_logger()
             self.runtime = StreamRuntime(
                 RuntimeConfig(p.model, p.detector, p.backend, p.threads, p.max_experts, p.max_gap),
@@ -216,7 +230,15 @@ def make_node(cfg: NodeConfig, node_name: str = "sanet"):
                     f"images are {rgb.shape[1]}x{rgb.shape[0]}: ignoring camera_info",
                 )
                 cam = None
-            self.runtime.camera = cam
+            if cam is not self.runtime.camera:
+                self.runtime.set_camera(cam)
+            if cam is None and self.runtime.info.sample.calibrated:
+                self._warn(
+                    "no-info",
+                    f"skipping frames until the first {self.cfg.camera_info_topic} message: "
+                    "the model needs the camera's intrinsics",
+                )
+                return
             result = self.runtime.process(rgb, dep, _stamp(color), index)
             self.processed += 1
             age = (self.get_clock().now().nanoseconds * 1e-9 - _stamp(color)) * 1e3
@@ -301,7 +323,11 @@ def run_node(cfg: NodeConfig, ros_args: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=["sanet", *(ros_args or [])])
-    node = make_node(cfg)
+    try:
+        node = make_node(cfg)
+    except BaseException:  # a refused configuration: one line from the CLI, a clean exit
+        rclpy.shutdown()
+        raise
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
