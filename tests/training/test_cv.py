@@ -129,7 +129,7 @@ def test_sanet_cv_report_has_balanced_decoded_recall_curves_and_live(synthetic_d
     )
     assert 0 < live["recall"] <= 1 and set(live["decoded"]["accuracy"]) == set(HEADS4)
     assert "live (mog2, tracker, online decoder; misses wrong): accuracy" in report
-    assert "Live, end to end" in report
+    assert "Live, end to end" in report and "| action | live |" in report
 
 
 HEADS4 = ("X", "Y", "theta", "action")

@@ -163,6 +163,7 @@ def recall_table(folds: list[dict[str, Any]], task) -> str:
         "held-out samples over all folds):\n\n| head | | classes |\n|---|---|---|\n"
     ]
     modes = [None] + sorted({m for f in folds for m in f.get("decoded", {})})
+    modes += [m for m in ("live raw", "live") if any("live" in f for f in folds)]
     for h in (*task.state_heads, "action"):
         support = [
             np.asarray(f["scores"][h]["confusion"]).sum(1) for f in folds if h in f["scores"]
@@ -175,11 +176,8 @@ def recall_table(folds: list[dict[str, Any]], task) -> str:
         )
         lines.append(f"| {NAMES.get(h, h)} | samples | {cells} |\n")
         for mode in modes:
-            rec = [
-                f["scores"][h]["recall"] if mode is None else f["decoded"][mode][h]["recall"]
-                for f in folds
-                if h in f["scores"] and (mode is None or mode in f.get("decoded", {}))
-            ]
+            rec = [_recall(f, mode, h) for f in folds]
+            rec = [r for r in rec if r is not None]
             if not rec:
                 continue
             with np.errstate(all="ignore"):
@@ -193,6 +191,16 @@ def recall_table(folds: list[dict[str, Any]], task) -> str:
             )
             lines.append(f"| {NAMES.get(h, h)} | {mode or 'raw'} | {cells} |\n")
     return "".join(lines)
+
+
+def _recall(fold: dict[str, Any], mode: str | None, head: str) -> list[float] | None:
+    """A fold's per-class recall of ``head``: raw (``None``), decoded by ``mode``, or of the
+    live rows (``"live raw"``, ``"live"``: decoded); None where the fold has none."""
+    if mode in ("live raw", "live"):
+        live = fold.get("live", {}).get("raw" if mode == "live raw" else "decoded", {})
+        return live[head]["recall"] if head in live else None
+    src = fold["scores"] if mode is None else fold.get("decoded", {}).get(mode, {})
+    return src[head]["recall"] if head in src else None
 
 
 def plot_learning_curves(folds: list[dict[str, Any]], heads: tuple[str, ...], path) -> bool:
