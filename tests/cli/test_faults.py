@@ -1,4 +1,4 @@
-"""Fault injection against the real CLI on tiny data: the contract of issue 12.
+"""Fault injection against the real CLI on tiny data: bad input is one clear line and exit 2.
 
 Every case runs a real ``sanet`` command on a tiny synthetic data set (or a tiny
 generation) and asserts two things: the message (one line naming the file, field or flag;

@@ -14,7 +14,7 @@ detector evaluate``, also ``benchmarks/bench_detection.py``; the README's Result
 * ``fcos`` — FCOS (anchor-free) over a MobileNetV3-Large FPN at strides 8-64 with a
   2-conv head, at the input's own resolution.
 
-Measured on the lab-hallway patrol sets of issue 17 (trained on 1,200 frames of 30
+Measured on the lab-hallway patrol sets (trained on 1,200 frames of 30
 episodes: typical, human and boxes scenarios; held-out test: 8 new episodes, 320 frames;
 the same ~4-8 min of one CPU core each): CenterNet stride 4 RGB AP50 0.995 (0.999 for
 robots under 30 px tall), stride 8 0.992 (0.994), stride 4 RGB-D 0.989 (0.964), SSDlite

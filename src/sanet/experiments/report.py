@@ -24,7 +24,7 @@ MARGIN = 1.0  # percentage points: a difference smaller than this is "no change"
 HEADS4 = ("X", "Y", "theta", "action")  # the patrol heads every table shows
 HEADS5 = ("X", "Y", "Z", "theta", "action")
 NOISE = ("boxes", "human", "dim")  # the scenarios of the paper's noise test
-TARGETS = {"X": 97.0, "Y": 97.0, "theta": 97.0, "action": 95.0}  # sanet+, decoded (issue 11)
+TARGETS = {"X": 97.0, "Y": 97.0, "theta": 97.0, "action": 95.0}  # sanet+ decoded, checked
 
 
 def episodes_summary(per_episode: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
