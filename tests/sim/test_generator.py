@@ -125,6 +125,58 @@ def test_background_is_the_scene_without_experts(dataset):
 
 
 @pytest.mark.slow
+def test_shards_into_one_folder_or_merged_are_one_runs_bytes(dataset, tmp_path):
+    from sanet.data.merge import merge_shards
+
+    one = tmp_path / "one"  # one after another into the same folder, the second shard first
+    assert make(one, shard=(1, 2))["written"] == 1
+    assert make(one, shard=(0, 2))["written"] == 1
+    assert digest(one) == digest(dataset)
+    assert make(one, shard=(0, 2))["written"] == 0  # a shard run again finds its episodes
+    parts = [tmp_path / "s0", tmp_path / "s1"]
+    for i, part in enumerate(parts):
+        make(part, shard=(i, 2))
+    merged = tmp_path / "merged"
+    assert merge_shards(merged, parts) == {"copied": 2, "already_there": 0}
+    assert digest(merged) == digest(dataset)
+    assert merge_shards(merged, parts) == {"copied": 0, "already_there": 2}
+    from sanet.cli.main import main
+
+    assert main(["merge", str(tmp_path / "cli"), *map(str, parts)]) == 0
+    assert digest(tmp_path / "cli") == digest(dataset)
+    other = tmp_path / "other"
+    make(other, config(seed=1), shard=(0, 2))
+    with pytest.raises(ValueError, match=r"cannot merge it with .* differs in .*'seed'"):
+        merge_shards(tmp_path / "m2", [parts[0], other])
+
+
+@pytest.mark.slow
+def test_two_shards_at_once_into_one_folder_give_one_runs_bytes(tmp_path):
+    import subprocess
+    import sys
+
+    args = ["patrol", "--episodes", "2", "--frames", "4", "--fps", "2", "--seed", "0"]
+    args += ["--width", "160", "--height", "120", "--no-progress"]
+
+    def cmd(out, *extra):
+        return [
+            sys.executable,
+            "-m",
+            "sanet.cli.main",
+            "generate",
+            *args,
+            "--out",
+            str(out),
+            *extra,
+        ]
+
+    procs = [subprocess.Popen(cmd(tmp_path / "shared", "--shard", f"{i}/2")) for i in range(2)]
+    assert [p.wait(300) for p in procs] == [0, 0]
+    assert subprocess.run(cmd(tmp_path / "single"), timeout=300).returncode == 0
+    assert digest(tmp_path / "shared") == digest(tmp_path / "single")
+
+
+@pytest.mark.slow
 def test_same_seed_same_bytes_with_workers_and_shards(dataset, tmp_path):
     two = tmp_path / "two"
     make(two, workers=2)

@@ -3,8 +3,9 @@
 Defaults (320 x 240, 300 frames at 10 Hz per episode, 8 episodes) make a patrol set of
 2,400 frames (about 450 MB: sensor noise makes PNGs large) in about two minutes with
 ``--workers 2`` on two cores (109 s measured on busy shared cores). The same seed gives the same
-bytes whatever the number of workers or shards; run shards into separate folders and
-merge their ``episodes/``, or into one folder with ``--resume``. ``--preset NAME`` names a
+bytes whatever the number of workers or shards: run ``--shard i/n`` into one folder (one
+after another or at once, on machines sharing a file system) or into separate folders that
+``sanet merge`` joins. ``--preset NAME`` names a
 world config (:mod:`sanet.sim.presets`, e.g. ``lab_hallway``); ``--set`` changes it further.
 """
 

@@ -33,6 +33,7 @@ import warnings
 # subcommand -> (module, one-line help); modules are imported only when used
 COMMANDS: dict[str, tuple[str, str]] = {
     "generate": ("sanet.cli.generate", "generate a simulated RGB-D data set"),
+    "merge": ("sanet.cli.merge", "generation shards in separate folders as one data set"),
     "inspect": ("sanet.cli.inspect", "summarise a data set and draw a contact sheet"),
     "train": ("sanet.cli.train", "train SA-Net on a data set"),
     "cv": ("sanet.cli.cv", "stratified k-fold cross-validation, split by episode"),

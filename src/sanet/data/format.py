@@ -366,35 +366,44 @@ class EpisodeWriter:
         return self.final
 
 
-def open_for_writing(root: str | os.PathLike, meta: dict[str, Any], resume: bool) -> Path:
+def open_for_writing(
+    root: str | os.PathLike, meta: dict[str, Any], resume: bool, shared: bool = False
+) -> Path:
     """Create (or, with ``resume``, reopen) a data set folder and write its meta.json.
 
-    A folder that already holds files is never overwritten: without ``resume`` it is an
-    error, with ``resume`` its meta.json must describe the same generation (task,
-    config, seed), so that a resumed run cannot mix two different data sets.
+    A folder that already holds files is never overwritten: without ``resume`` or
+    ``shared`` it is an error; otherwise its meta.json must describe the same generation
+    (task, config, seed), so that a resumed run cannot mix two different data sets.
+    ``shared``: the folder is one several shards of a generation write into (one after
+    another or at once): another shard's files are expected, and a shard that finds the
+    folder before its meta.json writes the same meta.json.
     """
     root = Path(root)
     meta = {**meta, "format_version": DATASET_FORMAT_VERSION}
     meta_path = root / "meta.json"
     if root.exists() and any(root.iterdir()):
-        if not resume:
+        if not (resume or shared):
             raise FileExistsError(
                 f"{root}: output directory exists and is not empty; pass --resume to continue "
                 "an interrupted generation, or choose another directory"
             )
-        old = read_json(meta_path)
-        keys = ("task", "generator", "seed", "format_version")
-        diff = [
-            k
-            for k in keys
-            if json.loads(dumps_json(old.get(k))) != json.loads(dumps_json(meta.get(k)))
-        ]
-        if diff:
-            raise ValueError(f"{meta_path}: cannot resume, the existing data set differs in {diff}")
+        if shared and not meta_path.exists():  # another shard is starting beside this one
+            atomic_write_json(meta_path, meta)
+        check_same_generation(read_json(meta_path), meta, meta_path, "resume")
         return root
     root.mkdir(parents=True, exist_ok=True)
     atomic_write_json(meta_path, meta)
     return root
+
+
+def check_same_generation(old: dict[str, Any], new: dict[str, Any], where, what: str) -> None:
+    """Raise ValueError unless two meta.json describe the same generation."""
+    keys = ("task", "generator", "seed", "format_version")
+    diff = [
+        k for k in keys if json.loads(dumps_json(old.get(k))) != json.loads(dumps_json(new.get(k)))
+    ]
+    if diff:
+        raise ValueError(f"{where}: cannot {what}, the existing data set differs in {diff}")
 
 
 # -- reading a data set ----------------------------------------------------------------

@@ -312,7 +312,7 @@ def generate(
     the rest, byte-identical to an uninterrupted run.
     """
     run = run or RunOptions()
-    root = open_for_writing(out, build_meta(cfg), resume=run.resume)
+    root = open_for_writing(out, build_meta(cfg), resume=run.resume, shared=run.shard[1] > 1)
     todo = pending_episodes(root, cfg, run.shard)
     shard_total = len(range(run.shard[0], cfg.episodes, run.shard[1]))
     start = time.perf_counter()
