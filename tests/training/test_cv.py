@@ -152,3 +152,35 @@ def test_recall_table_gives_each_class_its_held_out_samples():
     # turn_right was held out once (in fold 1): its recall rests on that one sample
     assert "| action | samples | forward 18, stop 2, turn_left 4, turn_right 1 |" in table
     assert "| action | raw | forward 95, stop 50, turn_left 75, turn_right 100 |" in table
+
+
+def _cv_fold(args):
+    """One fold of a CV in its own process, as a job scheduler would run it."""
+    root, out, fold = args
+    cross_validate(root, tiny_run(), out, folds=3, progress=False, only_folds=[fold])
+
+
+def _scores(cv: dict) -> dict:
+    """What a CV measured, without its timings and paths."""
+    keys = ("summary", "summary_balanced", "summary_decoded", "summary_decoded_balanced")
+    folds = [
+        {k: f[k] for k in ("fold", "test_episodes", "scores", "decoded", "segments")}
+        for f in cv["folds"]
+    ]
+    return {"folds": folds, **{k: cv[k] for k in keys}}
+
+
+@pytest.mark.slow
+def test_folds_run_as_separate_processes_gather_into_one_runs_cv(synthetic_dataset, tmp_path):
+    import multiprocessing
+
+    one = cross_validate(synthetic_dataset, tiny_run(), tmp_path / "one", folds=3, progress=False)
+    split = tmp_path / "split"
+    ctx = multiprocessing.get_context("spawn")  # fresh interpreters, like separate jobs
+    with ctx.Pool(2) as pool:
+        pool.map(_cv_fold, [(synthetic_dataset, split, k) for k in range(3)])
+    gathered = cross_validate(synthetic_dataset, tiny_run(), split, folds=3, progress=False)
+    assert gathered.missing == [] and one.missing == []
+    a = json.loads(one.path.read_text())
+    b = json.loads(gathered.path.read_text())
+    assert _scores(a) == _scores(b)
