@@ -27,7 +27,9 @@ def _budget(monkeypatch, minutes: float, clock: list[float]):
     monkeypatch.setattr(schedule.time, "perf_counter", lambda: next(times))
     sched = OneCycle(warmup=5, total=5 * 100)
     budget = TimeBudget(budget_min=minutes, schedule=sched, steps_per_epoch=5)
-    trainer = types.SimpleNamespace(current_epoch=0, max_epochs=100, should_stop=False)
+    trainer = types.SimpleNamespace(
+        current_epoch=0, max_epochs=100, should_stop=False, world_size=1
+    )
     budget.on_train_start(trainer, None)
     return budget, sched, trainer
 

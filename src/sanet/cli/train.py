@@ -30,6 +30,8 @@ def run(a: argparse.Namespace) -> int:
     cfg = run_config_from_args(a)
     with run_dir(a.out, run_identity("train", a.data, cfg), resume=a.resume, force=a.force):
         res = train_dataset(a.data, cfg, a.out, resume=a.resume, progress=not a.no_progress)
+    if not res.primary:  # another process of a data-parallel training: rank 0 reports
+        return 0
     score = f"{100 * res.best_score:.2f}%" if res.best_score is not None else "n/a"
     print(
         f"trained {res.epochs_run} epochs; best validation mean accuracy {score}; model: {res.model_dir}"

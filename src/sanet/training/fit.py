@@ -16,6 +16,7 @@ import ctypes
 import ctypes.util
 import functools
 import logging
+import math
 import os
 import platform
 import random
@@ -58,6 +59,7 @@ class FitResult:
     history: list[dict[str, float]]
     info: dict[str, Any] | None = None  # what config.json's "extra" holds (timing, stop reason)
     decoder: TransitionModel | None = None  # fitted on the training labels, saved beside
+    primary: bool = True  # False in the other processes of a data-parallel training
 
 
 #: heads whose whole training prior the decoder divides out of a plain network's posteriors
@@ -277,9 +279,16 @@ def fit(
     if cfg.in_memory:
         cache.to_memory()
     train_ds = SANetDataset(cache, train_idx, Augment() if cfg.augment else None, seed=cfg.seed)
+    # data parallel: each of ``world`` processes takes its share of every epoch (Lightning's
+    # DistributedSampler, padded to ceil(N / world)), with its own batches of batch_size
+    world = planned_world_size(cfg)
+    per_rank = math.ceil(len(train_idx) / world)
     # drop a last batch of 1: batch norm cannot train on it
-    drop_last = len(train_idx) % cfg.batch_size == 1
+    drop_last = per_rank % cfg.batch_size == 1
     train_dl = batch_loader(train_ds, cfg.batch_size, True, cfg.seed, drop_last=drop_last)
+    steps_per_epoch = (
+        per_rank // cfg.batch_size if drop_last else math.ceil(per_rank / cfg.batch_size)
+    )
     has_val = val_idx is not None and len(val_idx) > 0
     val_dl = batch_loader(SANetDataset(cache, val_idx), 128, False, cfg.seed) if has_val else None
 
@@ -295,13 +304,13 @@ def fit(
             f"logit_adjust names unknown heads {sorted(unknown)}; heads: {probe.heads}"
         )
     offsets = log_prior_offsets(cache, train_idx, cfg.logit_adjust) if cfg.logit_adjust else None
-    module = SANetModule(task, run, weights, len(train_dl), offsets)
+    module = SANetModule(task, run, weights, steps_per_epoch, offsets)
 
     ckpt_dir = out / "checkpoints"
     callbacks = [_EpochSetter(train_ds, train_dl), *(callbacks or [])]
     budget = None
     if cfg.budget_min is not None:
-        budget = TimeBudget(cfg.budget_min, module.schedule, len(train_dl))
+        budget = TimeBudget(cfg.budget_min, module.schedule, steps_per_epoch)
         callbacks.append(budget)
     if cfg.ema_decay > 0:  # the checkpoints then hold the average as their weights
         callbacks.append(EMAWeightAveraging(decay=cfg.ema_decay, use_buffers=True))
@@ -337,8 +346,13 @@ def fit(
         enable_model_summary=False,
         deterministic=True,
         num_sanity_val_steps=0,
-        log_every_n_steps=max(1, min(10, len(train_dl))),
+        log_every_n_steps=max(1, min(10, steps_per_epoch)),
     )
+    if trainer.world_size != world:
+        raise ValueError(
+            f"the trainer runs {trainer.world_size} processes, the run planned {world} "
+            f"(devices={cfg.devices!r}, num_nodes={cfg.num_nodes}): give --devices as a number"
+        )
     last = ckpt_dir / "last.ckpt"
     resuming = resume and (recover_tree(last) or last.exists())
     t0 = time.perf_counter()
@@ -348,6 +362,9 @@ def fit(
     ):
         trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resuming else None)
     seconds = time.perf_counter() - t0
+    if not trainer.is_global_zero:  # rank 0 writes the model and its decoder, once
+        model = module.model.cpu().eval()
+        return FitResult(model, out / "model", trainer.current_epoch, None, [], primary=False)
 
     score = best.best_model_score
     if has_val and best.best_model_path:
@@ -385,6 +402,20 @@ def fit(
     return FitResult(
         model, model_dir, trainer.current_epoch, info["best_val_acc_mean"], history, info, decoder
     )
+
+
+def planned_world_size(cfg) -> int:
+    """The processes a training runs in: ``devices`` (a number, or on a GPU machine every GPU
+    for ``"auto"``; one CPU process otherwise) times ``num_nodes``."""
+    if str(cfg.devices).isdigit():
+        n = int(cfg.devices)
+    elif cfg.accelerator in ("gpu", "cuda") or (
+        cfg.accelerator == "auto" and torch.cuda.is_available()
+    ):
+        n = torch.cuda.device_count()
+    else:
+        n = 1
+    return max(1, n) * cfg.num_nodes
 
 
 def _best_epoch(history: list[dict[str, float]]) -> int | None:

@@ -65,10 +65,20 @@ class SANetModule(L.LightningModule):
     def training_step(self, batch: dict, batch_idx: int) -> Tensor:
         loss, _, logits = self.compute_loss(batch)
         n = len(batch["index"])
-        self.log("train/loss", loss, prog_bar=True, on_step=False, on_epoch=True, batch_size=n)
+        self.log(
+            "train/loss",
+            loss,
+            prog_bar=True,
+            on_step=False,
+            on_epoch=True,
+            batch_size=n,
+            sync_dist=True,
+        )
         for h in self.scored:
             acc = (logits[h].argmax(1) == batch["targets"][h]).float().mean()
-            self.log(f"train/acc_{h}", acc, on_step=False, on_epoch=True, batch_size=n)
+            self.log(
+                f"train/acc_{h}", acc, on_step=False, on_epoch=True, batch_size=n, sync_dist=True
+            )
         return loss
 
     def on_validation_epoch_start(self) -> None:

@@ -76,6 +76,11 @@ class TimeBudget(Callback):
             self.epoch_seconds = (now - self._first_end) / (ran - 1)
             left = self.budget_s - (now - self._t0)
             self._plan(trainer, done, done + int(max(0.0, left) // max(self.epoch_seconds, 1e-6)))
+        if trainer.world_size > 1:  # one plan for every process: rank 0's (else a rank stops alone)
+            self.planned, self.epoch_seconds = trainer.strategy.broadcast(
+                (self.planned, self.epoch_seconds), src=0
+            )
+            self._end_schedule()
         if done >= self.planned:
             trainer.should_stop = True
 
