@@ -357,7 +357,8 @@ def fit(
     resuming = resume and (recover_tree(last) or last.exists())
     t0 = time.perf_counter()
     with (
-        preserved_log(out / "logs" / "metrics.csv", enabled=resuming),  # Lightning deletes it
+        # Lightning deletes the log on resume; rank 0 keeps it (the one process that logs)
+        preserved_log(out / "logs" / "metrics.csv", enabled=resuming and trainer.is_global_zero),
         kept_heap(cfg.keep_heap) as heap_kept,
     ):
         trainer.fit(module, train_dl, val_dl, ckpt_path=str(last) if resuming else None)
