@@ -122,11 +122,18 @@ def test_lerobot_round_trip_with_pyarrow(gt, tmp_path):
             range(len(tr))
         )
         np.testing.assert_array_equal(np.array(d["observation.state"][a:b]), tr.states[:-1])
-        np.testing.assert_array_equal(np.array(d["action"][a:b])[:, 0], tr.actions)
+        np.testing.assert_array_equal(np.array(d["action"][a:b]), tr.actions)
         np.testing.assert_allclose(d["timestamp"][a:b], tr.times[:-1] - tr.times[0], atol=1e-6)
         assert d["next.done"][b - 1] == tr.terminal and not any(d["next.done"][a : b - 1])
     assert d["index"] == list(range(table.num_rows))
-    assert pq.read_table(tmp_path / "meta/tasks.parquet").to_pydict()["task_index"] == [0]
+    # LeRobot reads shape-[1] features as scalars (a list column fails its cast) and each
+    # item's task text as the index of meta/tasks.parquet at the row's task_index
+    assert table.schema.field("action").type == pa.float32()
+    assert table.schema.field("timestamp").type == pa.float32()
+    pd = pytest.importorskip("pandas", reason="pandas reads the tasks as LeRobot does")
+    tasks = pd.read_parquet(tmp_path / "meta/tasks.parquet")
+    assert tasks.iloc[d["task_index"][0]].name == "observed patrol expert"
+    assert tasks["task_index"].tolist() == [0] and tasks.index.name == "task"
     stats = json.loads((tmp_path / "meta/stats.json").read_text())
     assert stats["action"]["count"] == [table.num_rows]
 
@@ -134,7 +141,7 @@ def test_lerobot_round_trip_with_pyarrow(gt, tmp_path):
 def test_npz_round_trip_in_the_imitation_layout(gt, tmp_path):
     task, trajs, source = gt
     (tmp_path / "t.npz").write_bytes(export_files(trajs, task, "npz", source)[""])
-    data = np.load(tmp_path / "t.npz", allow_pickle=True)
+    data = np.load(tmp_path / "t.npz")  # no pickle: every array is plain or a record array
     # imitation.data.serialize.load, old-npz branch: the same splits
     n = len(data["indices"])
     obs = np.split(data["obs"], data["indices"] + np.arange(n) + 1)
@@ -146,8 +153,12 @@ def test_npz_round_trip_in_the_imitation_layout(gt, tmp_path):
         np.testing.assert_array_equal(o, tr.states)
         np.testing.assert_array_equal(a, tr.actions)
         assert bool(term) == tr.terminal
-        assert [i["frame"] for i in inf] == tr.frames[:-1].tolist()
-        assert {i["episode"] for i in inf} == {tr.episode}
+        assert inf["frame"].tolist() == tr.frames[:-1].tolist()
+        assert set(inf["episode"].tolist()) == {tr.episode}
+        np.testing.assert_allclose(inf["time"], tr.times[:-1])
+    times = np.split(data["times"], data["indices"] + np.arange(n) + 1)  # aligned with obs
+    for tr, t in zip(trajs, times, strict=True):
+        np.testing.assert_allclose(t, tr.times)
     assert data["state_heads"].tolist() == ["X", "Y", "theta"]
     assert data["action_names"].tolist() == list(PATROL.actions)
 

@@ -21,22 +21,24 @@ action taken in that state (the motion to the next step), ``null`` on the last s
 
 **LeRobot** (a folder, codebase v3.0 layout, written with pyarrow; no lerobot needed):
 ``data/chunk-000/file-000.parquet`` with one row per step that has an action:
-``observation.state`` (float32 list, the state indices), ``action`` (float32 list of
-one: the action index), ``timestamp`` (float32 s since the trajectory's first step),
+``observation.state`` (float32 list, the state indices), ``action`` (float32, the action
+index: a feature of shape [1], which LeRobot reads as a scalar), ``timestamp`` (float32 s
+since the trajectory's first step),
 ``frame_index``, ``episode_index`` (one LeRobot episode per trajectory), ``index``,
 ``task_index`` (int64) and ``next.done`` (bool, true on the last step of a terminal
 trajectory); ``meta/info.json`` (features, fps, counts, and the vocabularies under
 ``sanet``), ``meta/episodes/chunk-000/file-000.parquet`` (per episode: length, row range,
-source episode, expert, frames, final state), ``meta/tasks.parquet`` and
-``meta/stats.json``.
+source episode, expert, frames, final state), ``meta/tasks.parquet`` (indexed by the task
+text, as pandas reads it, with its ``task_index``) and ``meta/stats.json``.
 
 **NPZ** (``imitation``'s ``np.savez_compressed`` layout, loadable by
 ``imitation.data.serialize.load``): ``obs`` (sum of T_i, S) int64 states, ``acts`` (sum
-of T_i - 1,) int64, ``infos`` (object array of one dict per action: episode, expert,
-frame, time), ``terminal`` (N,) bool, ``indices`` (N - 1,) the cumulative action counts
-at which ``acts`` splits; plus ``state_heads``, ``orientations``, ``action_names``,
-``episodes``, ``experts``, ``times`` (object array of per-trajectory times) for
-readers that want them (imitation ignores them).
+of T_i - 1,) int64, ``infos`` (a record array, one record per action: ``episode``,
+``expert``, ``frame``, ``time``), ``terminal`` (N,) bool, ``indices`` (N - 1,) the
+cumulative action counts at which ``acts`` splits; plus ``state_heads``, ``orientations``,
+``action_names``, ``episodes``, ``experts`` and ``times`` (sum of T_i,) float64, aligned
+with ``obs``, for readers that want them (imitation ignores them). No array holds Python
+objects: ``np.load`` reads every one without ``allow_pickle``.
 """
 
 from __future__ import annotations
@@ -85,22 +87,21 @@ def jsonl_bytes(trajs: list[Trajectory], task: TaskSpec, source: str) -> bytes:
 def npz_bytes(trajs: list[Trajectory], task: TaskSpec) -> bytes:
     if not trajs:
         raise ValueError("no trajectory to export (every expert run is shorter than two frames)")
-    infos = [
-        {
-            "episode": tr.episode,
-            "expert": tr.expert,
-            "frame": int(tr.frames[t]),
-            "time": float(tr.times[t]),
-        }
-        for tr in trajs
-        for t in range(len(tr.actions))
-    ]
+    width = max(len(tr.episode) for tr in trajs)
+    infos = np.array(
+        [
+            (tr.episode, tr.expert, int(tr.frames[t]), float(tr.times[t]))
+            for tr in trajs
+            for t in range(len(tr.actions))
+        ],
+        dtype=[("episode", f"U{width}"), ("expert", "i8"), ("frame", "i8"), ("time", "f8")],
+    )
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
         obs=np.concatenate([tr.states for tr in trajs]),
         acts=np.concatenate([tr.actions for tr in trajs]),
-        infos=np.array(infos, dtype=object),
+        infos=infos,
         terminal=np.array([tr.terminal for tr in trajs]),
         indices=np.cumsum([len(tr) for tr in trajs[:-1]], dtype=np.int64),
         state_heads=np.array(task.state_heads),
@@ -108,7 +109,7 @@ def npz_bytes(trajs: list[Trajectory], task: TaskSpec) -> bytes:
         action_names=np.array(task.actions),
         episodes=np.array([tr.episode for tr in trajs]),
         experts=np.array([tr.expert for tr in trajs], dtype=np.int64),
-        times=np.array([tr.times for tr in trajs] + [None], dtype=object)[:-1],
+        times=np.concatenate([np.asarray(tr.times, np.float64) for tr in trajs]),
     )
     return buf.getvalue()
 
@@ -145,7 +146,7 @@ def lerobot_files(trajs: list[Trajectory], task: TaskSpec, source: str) -> dict[
         n = len(tr)
         start = len(action)
         state += tr.states[:n].astype(np.float32).tolist()
-        action += [[float(a)] for a in tr.actions]
+        action += [float(a) for a in tr.actions]
         ts += (tr.times[:n] - tr.times[0]).astype(np.float32).tolist()
         frame_i += list(range(n))
         ep_i += [e] * n
@@ -170,7 +171,7 @@ def lerobot_files(trajs: list[Trajectory], task: TaskSpec, source: str) -> dict[
     data = pa.table(
         {
             "observation.state": pa.array(state, type=pa.list_(pa.float32(), S)),
-            "action": pa.array(action, type=pa.list_(pa.float32(), 1)),
+            "action": pa.array(action, type=pa.float32()),
             "timestamp": pa.array(ts, type=pa.float32()),
             "frame_index": pa.array(frame_i, type=pa.int64()),
             "episode_index": pa.array(ep_i, type=pa.int64()),
@@ -208,7 +209,7 @@ def lerobot_files(trajs: list[Trajectory], task: TaskSpec, source: str) -> dict[
     }
     stats = {"observation.state": _stats(np.array(state)), "action": _stats(np.array(action))}
     stats["timestamp"] = _stats(np.array(ts))
-    tasks = pa.table({"task_index": pa.array([0], type=pa.int64()), "task": [_task_text(task)]})
+    tasks = _indexed_table("task", [_task_text(task)], {"task_index": pa.array([0], pa.int64())})
     return {
         "data/chunk-000/file-000.parquet": _parquet(data),
         "meta/episodes/chunk-000/file-000.parquet": _parquet(pa.Table.from_pylist(episodes)),
@@ -216,6 +217,32 @@ def lerobot_files(trajs: list[Trajectory], task: TaskSpec, source: str) -> dict[
         "meta/info.json": (json.dumps(info, indent=2) + "\n").encode(),
         "meta/stats.json": (json.dumps(stats, indent=2) + "\n").encode(),
     }
+
+
+def _indexed_table(index: str, keys: list[str], columns: dict[str, Any]):
+    """A pyarrow table that pandas reads back indexed by ``index`` (LeRobot reads its
+    ``meta/tasks.parquet`` so: the task text as the index), written without pandas: the
+    index is a column named in the schema's pandas metadata."""
+    import pyarrow as pa
+
+    fields = {**columns, index: pa.array(keys, pa.string())}
+    meta = {
+        "index_columns": [index],
+        "column_indexes": [],
+        "columns": [
+            {
+                "name": n,
+                "field_name": n,
+                "pandas_type": "unicode" if n == index else str(v.type),
+                "numpy_type": "object" if n == index else str(v.type),
+                "metadata": None,
+            }
+            for n, v in fields.items()
+        ],
+        "creator": {"library": "pyarrow", "version": pa.__version__},
+        "pandas_version": "2.2.3",
+    }
+    return pa.table(fields).replace_schema_metadata({"pandas": json.dumps(meta)})
 
 
 def _task_text(task: TaskSpec) -> str:
