@@ -18,7 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("source", help="a data set directory, or predictions (.csv / .jsonl)")
     p.add_argument("--format", required=True, choices=["jsonl", "lerobot", "npz"])
     p.add_argument("--out", required=True, help="output file (jsonl, npz) or folder (lerobot)")
-    p.add_argument("--task", help="task of the predictions (default: from --data or the names)")
+    p.add_argument(
+        "--task", help="task of the predictions, a name or a TOML task file (default: from --data)"
+    )
     p.add_argument("--data", help="for predictions: the data set / folder they were made on")
     p.add_argument("--fps", type=float, help="for predictions without --data: frame rate")
     p.add_argument("--episode", help="for frame-folder predictions: the episode name")

@@ -25,7 +25,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="TOPIC|tf:FRAME",
         help="one per observed robot: Odometry/PoseStamped topic, or tf:FRAME",
     )
-    p.add_argument("--task", default="patrol", help="task whose discretiser labels the poses")
+    p.add_argument(
+        "--task",
+        default="patrol",
+        help="task whose discretiser labels the poses: patrol, manipulation or a TOML task file",
+    )
     p.add_argument(
         "--calibration", help="JSON with T_world_camera (an episode's camera.json works)"
     )

@@ -30,24 +30,8 @@ the label of the last motion (``stop_action=None``).
 
 from __future__ import annotations
 
-from sanet.tasks.spec import TaskSpec
+from sanet.tasks.files import builtin_task
 
-TABLE_Z = 0.72  # m, height of the table top (the grid's z origin)
-CELL_XY = 0.08
-CELL_Z = 0.05
-GRID = (5, 5, 4)
-
-ORIENTATIONS = ("point+x", "point-x", "point+y", "point-y", "point+z", "point-z")
-ACTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
-
-MANIPULATION = TaskSpec(
-    name="manipulation",
-    grid_shape=GRID,
-    cell_size=(CELL_XY, CELL_XY, CELL_Z),
-    origin=(-GRID[0] * CELL_XY / 2, -GRID[1] * CELL_XY / 2, TABLE_Z),
-    orientations=ORIENTATIONS,
-    actions=ACTIONS,
-    motion="cartesian",
-    stop_action=None,
-    linear_threshold=0.02,
-)
+# the task's fields are in manipulation.toml
+MANIPULATION = builtin_task("manipulation")
+TABLE_Z = MANIPULATION.origin[2]  # m, height of the table top (the grid's z origin)

@@ -11,35 +11,8 @@ built from :data:`PATROL_MAP`.
 
 from __future__ import annotations
 
-import math
+from sanet.tasks.files import builtin_task
 
-from sanet.tasks.spec import TaskSpec
-
-
-def _deg(*a: float) -> tuple[float, ...]:
-    return tuple(math.radians(x) for x in a)
-
-
-# The hallway (a Bogert & Doshi style byte map), 18 x 6 cells of 0.5 m:
-# a 1.5 m wide main corridor (y = 1..3) with two side corridors.  Rows from y = 5 down to y = 0.
-PATROL_MAP = (
-    "####..######..####",
-    "####..######..####",
-    "..................",
-    "..................",
-    "..................",
-    "####..######..####",
-)
-
-PATROL = TaskSpec(
-    name="patrol",
-    grid_shape=(18, 6),
-    cell_size=(0.5, 0.5),
-    origin=(0.0, 0.0),
-    orientations=("N", "E", "S", "W"),
-    orientation_yaws=_deg(90.0, 0.0, -90.0, 180.0),
-    actions=("forward", "stop", "turn_left", "turn_right"),
-    motion="planar",
-    cell_map=PATROL_MAP,
-    stop_action="stop",
-)
+# the task's fields (grid, headings, actions, the hallway's byte map) are in patrol.toml
+PATROL = builtin_task("patrol")
+PATROL_MAP = PATROL.cell_map
