@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sanet.data.format import atomic_file
 from sanet.detection.base import Detection, Frame
 from sanet.detection.models import (
     TrainedDetector,
@@ -66,9 +67,8 @@ def export_onnx(
     flat = _flat(detector.model).eval()
     g = torch.Generator().manual_seed(seed)
     example = torch.rand(1, cfg.in_chans, h, w, generator=g)
-    tmp = path.with_name(path.name + ".tmp")
     try:
-        with warnings.catch_warnings():
+        with atomic_file(path, ".onnx") as tmp, warnings.catch_warnings():
             # the tracer warns about values that are constant here (the fixed input size)
             warnings.simplefilter("ignore")
             torch.onnx.export(
@@ -81,9 +81,7 @@ def export_onnx(
                 output_names=["boxes", "scores"],
             )
     except Exception as e:  # the exporter raises many types; report them as one
-        tmp.unlink(missing_ok=True)
         raise RuntimeError(f"ONNX export of the {cfg.arch} detector failed: {e}") from e
-    os.replace(tmp, path)
     if check:
         x = torch.rand(1, cfg.in_chans, h, w, generator=g)
         with torch.no_grad():

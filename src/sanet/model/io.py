@@ -3,9 +3,9 @@
 ``config.json`` holds the task spec, the model config and free-form ``extra`` (seed,
 epoch, metrics...), so a checkpoint rebuilds its own network without any outside
 knowledge. Weights are stored with safetensors, never pickled: loading a checkpoint can
-not run code. Each file is written to a temporary name and moved into place with
-``os.replace``, so an interrupted save never leaves a half-written file under the real
-name.
+not run code. Each file is written through the data format's atomic writer (a temporary
+name, then one rename), so an interrupted save never leaves a half-written file under the
+real name.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from sanet.data.format import atomic_file, atomic_write_text
 from sanet.model.build import build_model
 from sanet.model.config import ModelConfig
 from sanet.model.sanet import SANet
@@ -44,12 +45,9 @@ def write_checkpoint_folder(
         raise ValueError(f"checkpoint extra must be JSON-serialisable: {e}") from e
     path.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    weights_tmp = path / (WEIGHTS_NAME + ".tmp")
-    save_file(state, str(weights_tmp), metadata={"format": "pt"})
-    os.replace(weights_tmp, path / WEIGHTS_NAME)
-    config_tmp = path / (CONFIG_NAME + ".tmp")
-    config_tmp.write_text(text + "\n", encoding="utf-8")
-    os.replace(config_tmp, path / CONFIG_NAME)
+    with atomic_file(path / WEIGHTS_NAME) as tmp:
+        save_file(state, str(tmp), metadata={"format": "pt"})
+    atomic_write_text(path / CONFIG_NAME, text + "\n")
     return path
 
 

@@ -24,13 +24,13 @@ import argparse
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
 
+from sanet.data.format import atomic_file
 from sanet.runtime.checkpoint import checkpoint_digest, detector_digest, read_model_info
 
 # bump when the export itself changes (opset, exporter options, the graph code traces)
@@ -60,13 +60,6 @@ def _remove_stale(path: Path, prefix: str, checkpoint: str | os.PathLike) -> Non
     for old in path.parent.glob(f"{prefix}-*.onnx*"):
         if old.name not in (path.name, path.name + ".json"):
             old.unlink(missing_ok=True)
-
-
-def _tmp_name(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.stem + ".", suffix=".onnx")
-    os.close(fd)
-    return Path(tmp)
 
 
 # -- SA-Net ------------------------------------------------------------------------------
@@ -128,8 +121,7 @@ def export_sanet(model_dir: str | os.PathLike, path: str | os.PathLike) -> dict:
 
     path = Path(path)
     model = load_checkpoint(model_dir)[0]
-    tmp = _tmp_name(path)
-    try:
+    with atomic_file(path, ".onnx") as tmp:
         traced = {k: torch.from_numpy(v) for k, v in example_inputs(model_dir, 2).items()}
         export_onnx(model, tmp, traced, opset=OPSET)
         check = example_inputs(model_dir, 3, seed=1)
@@ -143,9 +135,6 @@ def export_sanet(model_dir: str | os.PathLike, path: str | os.PathLike) -> dict:
                 f"{model_dir}: ONNX export differs from eager PyTorch by {diff:.3g} "
                 f"(more than {MAX_ABS_DIFF}); use the eager backend"
             )
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     record = {
         "checkpoint": str(model_dir),
         "digest": checkpoint_digest(model_dir),
@@ -183,12 +172,8 @@ def export_detector(det_dir: str | os.PathLike, path: str | os.PathLike) -> None
     from sanet.detection.models import load_detector
 
     path = Path(path)
-    tmp = _tmp_name(path)
-    try:
+    with atomic_file(path, ".onnx") as tmp:
         export_onnx(load_detector(det_dir), tmp, check=True)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def detector_onnx(det_dir: str | os.PathLike, log=print) -> Path:

@@ -16,7 +16,6 @@ looks complete.
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sanet.data.dataset import SampleCache
-from sanet.data.format import atomic_write_json, dumps_json
+from sanet.data.format import atomic_file, atomic_write_json, dumps_json
 
 
 @dataclass(frozen=True)
@@ -112,11 +111,10 @@ def flow_cache(cache: SampleCache, cfg: FlowConfig, progress: bool = False) -> n
     n, T = crops.shape[:2]
     if T < 2:
         raise ValueError(f"{cache.path}: optical flow needs at least 2 frames per sample, got {T}")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    arr = np.lib.format.open_memmap(
-        tmp, mode="w+", dtype=np.float16, shape=(n, 2 * (T - 1), *cfg.size)
-    )
-    try:
+    with atomic_file(path, ".npy") as tmp:
+        arr = np.lib.format.open_memmap(
+            tmp, mode="w+", dtype=np.float16, shape=(n, 2 * (T - 1), *cfg.size)
+        )
         for i in tqdm(range(n), desc="optical flow", disable=not progress, unit="sample"):
             arr[i] = sequence_flow(crops[i], cfg)
         arr.flush()
@@ -125,8 +123,4 @@ def flow_cache(cache: SampleCache, cfg: FlowConfig, progress: bool = False) -> n
             path.with_suffix(".json"),
             {"flow": cfg.to_dict(), "samples": n, "cache": str(cache.path)},
         )
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return np.load(path, mmap_mode="r")
