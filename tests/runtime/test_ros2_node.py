@@ -18,7 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from sanet.cli.main import main
@@ -29,6 +28,7 @@ from .helpers import make_model
 
 pytestmark = [
     pytest.mark.slow,
+    pytest.mark.ros,
     pytest.mark.skipif(
         bool(missing_ros()),
         reason=f"ROS 2 extra not installed (no {', '.join(missing_ros())}): pip install '.[ros2]'",
@@ -279,7 +279,7 @@ def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, ep
     start_node(ros, tiny_model, episode, "--frame-stride", "3", "--silence", "1.0")
     # a frame folder without camera.json: no camera_info is published at all
     summary = ros.replay(str(frames), "--rate", "30", "--loops", "2")
-    assert summary["published"] == 28 and summary["rate"] > 25
+    assert summary["published"] == 28
     time.sleep(0.5)
     ros.stop()
     got = [r["msg"] for r in ros.results()]
@@ -289,7 +289,6 @@ def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, ep
     # are (>= 9 results at a stride of 3 need >= 25 pairs); speed belongs in bench_runtime
     assert [m["frame"] for m in got] == list(range(0, 3 * len(got), 3)) and len(got) >= 9
     assert got[-1]["dropped"] == 0 and got[-1]["pairs"] >= 25
-    assert max(m["age_ms"] for m in got) < 500
     info = "/camera/color/camera_info: no message yet: running without calibration"
     assert info in ros.log("node") and sum(m["found"] for m in got) >= 7  # and it ran on
 
@@ -339,9 +338,13 @@ def test_a_flood_drops_frames_with_bounded_latency_and_flat_memory(ros, episode,
     assert flood["rate"] >= 10 * speed, (flood, speed)
     assert got[-1]["dropped"] > 0.5 * got[-1]["pairs"]  # most pairs skipped, none queued
     ages = [m["age_ms"] for m in got]
-    q = max(1, len(ages) // 4)
-    assert max(ages) < 2000 and np.percentile(ages, 95) < 1000, ages
-    assert statistics.median(ages[-q:]) < statistics.median(ages[:q]) + 200  # no backlog
+    frames = [m["frame"] for m in got]
+    assert frames == sorted(set(frames))  # every result newer than the one before
+    # no backlog, whatever the machine's load: a frame waits for at most the one being
+    # recognised, so its age stays within a few recognition times (milliseconds belong
+    # in bench_runtime)
+    per_frame = statistics.median(m["latency_ms"] for m in got)
+    assert statistics.median(ages) < 4 * per_frame + 100, (ages, per_frame)
     # from 1 s after the first result (past the first frames' one-off allocations) to the end
     settled = [mb for t, mb in rss if t > results[0]["t"] + 1.0]
     assert len(settled) > 10 and max(settled) - min(settled) < 20, rss
