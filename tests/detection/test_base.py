@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from sanet.data.dataset import gt_boxes
 from sanet.data.format import RecordingSet
@@ -24,3 +25,24 @@ def test_ground_truth_replay_gives_the_label_boxes_with_expert_ids(synthetic_dat
             assert d.box == tuple(int(v) for v in boxes[d.track_id][t])
     det.reset()
     assert det.frame == 0
+
+
+def test_one_grammar_names_every_detector(tmp_path):
+    from sanet.detection.base import DetectorSpec
+
+    (tmp_path / "det").mkdir()
+    det = str(tmp_path / "det")
+    assert DetectorSpec.parse("gt") == DetectorSpec("gt")
+    assert DetectorSpec.parse("mog2").short == "mog2"
+    spec = DetectorSpec.parse(det)
+    assert (spec.kind, spec.path, str(spec), spec.short) == (
+        "checkpoint",
+        tmp_path / "det",
+        det,
+        "det",
+    )
+    spec = DetectorSpec.parse("mog2+" + det)
+    assert (spec.kind, str(spec), spec.short) == ("verified", "mog2+" + det, "mog2+det")
+    with pytest.raises(FileNotFoundError, match="not 'gt', 'mog2', 'mog2\\+FOLDER'"):
+        DetectorSpec.parse(str(tmp_path / "missing"))
+    assert DetectorSpec.parse("mog2+gone", check=False).short == "mog2+gone"

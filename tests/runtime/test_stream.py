@@ -177,3 +177,9 @@ def test_camera_and_detector_must_agree(tiny_model, episode, tmp_path):
         StreamRuntime(RuntimeConfig(str(det)))
     with pytest.raises(ValueError, match="not a detector checkpoint"):
         StreamRuntime(RuntimeConfig(str(tiny_model), str(tiny_model)))
+
+
+def test_the_runtime_refuses_detectors_that_need_labels(tiny_model):
+    for spec in ("gt", "mog2+" + str(tiny_model)):
+        with pytest.raises(ValueError, match="the runtime runs 'mog2' or a trained detector"):
+            StreamRuntime(RuntimeConfig(str(tiny_model), detector=spec))

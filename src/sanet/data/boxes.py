@@ -23,7 +23,7 @@ import json
 import numpy as np
 
 from sanet.data.dataset import BoxSource, gt_boxes
-from sanet.detection.base import Detector
+from sanet.detection.base import Detector, DetectorSpec
 from sanet.detection.metrics import run_detector
 from sanet.detection.source import expert_boxes, make_detector
 from sanet.detection.tracking import (
@@ -67,7 +67,7 @@ def detector_box_source(
 def box_source(spec: str, **kwargs) -> tuple[BoxSource, str]:
     """A box source for ``build_cache`` and its cache name, from ``"gt"``, ``"mog2"`` or a
     detector checkpoint folder (``kwargs`` go to :func:`detector_box_source`)."""
-    if spec == "gt":
+    if DetectorSpec.parse(spec).kind == "gt":
         return gt_boxes, "gt"
     det, name = make_detector(spec)
     # the tracker decides boxes too (predicted boxes for missed frames): part of the name

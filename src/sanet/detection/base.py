@@ -19,6 +19,7 @@ from detection errors.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -88,6 +89,42 @@ class Detector(Protocol):
     def detect(self, rgb: np.ndarray, depth: np.ndarray) -> list[Detection]: ...
 
     def reset(self, background: Frame | None = None) -> None: ...
+
+
+@dataclass(frozen=True)
+class DetectorSpec:
+    """A detector as a command or a config names it, in one grammar for all of them:
+    ``"gt"`` (the labels' own boxes: evaluation and training only), ``"mog2"``, a trained
+    detector's checkpoint folder, or ``"mog2+FOLDER"`` (MOG2's boxes kept where that
+    checkpoint agrees). ``kind`` is ``gt``, ``mog2``, ``checkpoint`` or ``verified``."""
+
+    kind: str
+    path: Path | None = None
+
+    @classmethod
+    def parse(cls, text: str, check: bool = True) -> DetectorSpec:
+        """The spec of ``text``; with ``check``, a folder that does not exist is refused."""
+        if text in ("gt", "mog2"):
+            return cls(text)
+        verified = text.startswith("mog2+")
+        folder = Path(text[len("mog2+") :] if verified else text)
+        if check and not folder.is_dir():
+            raise FileNotFoundError(
+                f"{text}: not 'gt', 'mog2', 'mog2+FOLDER' or a detector checkpoint folder"
+            )
+        return cls("verified" if verified else "checkpoint", folder)
+
+    def __str__(self) -> str:
+        if self.path is None:
+            return self.kind
+        return f"mog2+{self.path}" if self.kind == "verified" else str(self.path)
+
+    @property
+    def short(self) -> str:
+        """The name a table shows: a checkpoint by its folder's name."""
+        if self.path is None:
+            return self.kind
+        return ("mog2+" if self.kind == "verified" else "") + self.path.name
 
 
 def set_detector_camera(detector: Detector, camera) -> None:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from sanet.data.format import RecordingSet
-from sanet.detection.base import Detector, GroundTruthDetector
+from sanet.detection.base import Detector, DetectorSpec, GroundTruthDetector
 from sanet.detection.metrics import SIZE_BUCKETS, evaluate_detector
 
 AP_RANK_SCORE = 0.05  # detections reported for AP ranking; the operating point is separate
@@ -108,15 +108,17 @@ def detector_row(
     if not eps:
         raise ValueError(f"{data}: the data set has no complete episodes")
     row: dict[str, Any] = {"detector": spec, "data": str(data)}
-    checkpoint = Path(spec.removeprefix("mog2+"))
-    if spec == "gt":
+    parsed = DetectorSpec.parse(spec)
+    if parsed.kind == "gt":
         det: Any = lambda ep: GroundTruthDetector.for_episode(ep)  # noqa: E731
         threshold = 0.0
     else:
         det, _ = make_detector(spec, threads=threads)
         threshold = operating_threshold(det)
-        if checkpoint.is_dir():  # a trained checkpoint: its held-out episodes if trained on data
-            eps = pick_episodes(eps, read_detector_config(checkpoint)[1], data, episodes)
+        if (
+            parsed.path is not None
+        ):  # a trained checkpoint: its held-out episodes if trained on data
+            eps = pick_episodes(eps, read_detector_config(parsed.path)[1], data, episodes)
         rank_all(det)
     row.update(evaluate_detector(det, eps, threshold, min_visible))
     row["episodes"] = len(eps)
@@ -128,9 +130,9 @@ def detector_row(
         row[f"fp_per_frame_{name}"] = m["fp_per_frame"]
         row[f"fp_distractor_per_frame_{name}"] = m["fp_distractor_per_frame"]
         row[f"recall_{name}"] = m["recall"]
-    if spec != "gt":
+    if parsed.kind != "gt":
         row["ms_eager"] = median_ms(det, eps, timing_frames)
-        if (checkpoint / "model.onnx").is_file():
+        if parsed.path is not None and (parsed.path / "model.onnx").is_file():
             ort, _ = make_detector(spec, onnx=True, threads=threads)
             row["ms_onnx"] = median_ms(ort, eps, timing_frames)
     row["threads"] = threads
@@ -150,8 +152,7 @@ def _cell(v: Any, digits: int = 3) -> str:
 
 def short_name(spec: str) -> str:
     """A detector spec as a table shows it: a checkpoint by its folder's name."""
-    head, plus, rest = spec.rpartition("mog2+")
-    return f"{head}{plus}{Path(rest).name}" if rest not in ("", "gt", "mog2") else spec
+    return DetectorSpec.parse(spec, check=False).short
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:

@@ -21,12 +21,11 @@ from __future__ import annotations
 import hashlib
 import json
 from collections import Counter
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from sanet.detection.base import Detection, Detector, as_boxes, box_iou, valid_box
+from sanet.detection.base import Detection, Detector, DetectorSpec, as_boxes, box_iou, valid_box
 
 TRACK_BONUS = 0.5  # added to the IoU of a (detection, expert) pair that agrees with the track
 
@@ -105,32 +104,29 @@ def make_detector(
     changes whenever the detector's config or weights change, so a cache is never
     reused for different boxes.
     """
-    if spec == "gt":
+    parsed = DetectorSpec.parse(spec)
+    if parsed.kind == "gt":
         if episode is None:
             raise ValueError("the ground-truth detector replays one episode's labels; pass it")
         from sanet.detection.base import GroundTruthDetector
 
         return GroundTruthDetector.for_episode(episode), "gt"
-    if spec == "mog2":
+    if parsed.kind == "mog2":
         from sanet.detection.mog2 import BackgroundSubtractionDetector
 
         det = BackgroundSubtractionDetector()
         key = json.dumps(det.config.to_dict(), sort_keys=True)
         return det, "mog2-" + _digest(key.encode())
-    if spec.startswith("mog2+"):  # MOG2's boxes, kept where a trained detector agrees
+    if parsed.kind == "verified":  # MOG2's boxes, kept where a trained detector agrees
         from sanet.detection.pseudo import TeacherConfig, VerifiedMOG2
 
-        verifier, name = make_detector(spec[len("mog2+") :], onnx, episode, threads)
+        verifier, name = make_detector(str(parsed.path), onnx, episode, threads)
         cfg = TeacherConfig()
         key = json.dumps(cfg.to_dict(), sort_keys=True, default=str)
         return VerifiedMOG2(verifier, cfg), f"mog2-{_digest(key.encode())}+{name}"
     from sanet.detection.models import CONFIG_NAME, WEIGHTS_NAME, load_detector
 
-    path = Path(spec)
-    if not path.is_dir():
-        raise FileNotFoundError(
-            f"{spec}: not 'gt', 'mog2', 'mog2+FOLDER' or a detector checkpoint folder"
-        )
+    path = parsed.path
     digest = _digest((path / CONFIG_NAME).read_bytes() + (path / WEIGHTS_NAME).read_bytes())
     if onnx:
         from sanet.detection.export import OnnxDetector

@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sanet.detection.base import Detector
+from sanet.detection.base import Detector, DetectorSpec
 from sanet.layout import AUX_HEADS, REGRESSION_OUTPUTS
 from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
 
@@ -118,13 +118,17 @@ def make_detector(spec: str, backend: str = "onnx", threads: int = 1, log=print)
     A trained detector runs its cached ONNX export under ``backend="onnx"`` and the
     torchvision network otherwise. A SA-Net folder given as the detector is refused.
     """
-    if spec == "mog2":
+    parsed = DetectorSpec.parse(spec)
+    if parsed.kind == "mog2":
         from sanet.detection.mog2 import BackgroundSubtractionDetector
 
         return BackgroundSubtractionDetector()
-    path = Path(spec)
-    if not path.is_dir():
-        raise FileNotFoundError(f"detector {spec!r}: not 'mog2' or a detector checkpoint folder")
+    if parsed.kind != "checkpoint":
+        raise ValueError(
+            f"detector {spec!r}: the runtime runs 'mog2' or a trained detector's folder "
+            "('gt' and 'mog2+FOLDER' make boxes for training and evaluation)"
+        )
+    path = parsed.path
     if not is_detector_checkpoint(path):
         raise ValueError(
             f"{path}: not a detector checkpoint (a SA-Net model?); expected a folder written by "
