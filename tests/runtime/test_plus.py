@@ -55,6 +55,31 @@ def test_sanet_plus_onnx_matches_eager_and_decodes_online(plus_model, episode):
     assert last[0].decoded.labels["action"] in ("forward", "stop", "turn_left", "turn_right")
 
 
+def test_sanet_plus_results_carry_the_regressed_pose_in_metres(plus_model, episode):
+    from sanet.runtime.schema import jsonl_records, pose_of
+
+    ep = Episode(episode)
+    poses = {}
+    for backend in ("onnx", "eager"):
+        rt = StreamRuntime(RuntimeConfig(str(plus_model), backend=backend, decode="none"))
+        rt.start(ep.name, ep.camera, ep.background())
+        r = [rt.process(ep.rgb(t), ep.depth_mm(t), float(t)) for t in range(4)][-1]
+        poses[backend] = [e.pose for e in r.experts]
+    assert len(poses["onnx"]) == 2 and set(poses["onnx"][0]) == {"x", "y", "yaw"}
+    for a, b in zip(poses["onnx"], poses["eager"], strict=True):
+        for k in a:
+            assert abs(a[k] - b[k]) < 1e-3, (k, a, b)
+    # the conversion: grid units -> metres by the task's origin and cell size; (cos, sin) -> rad
+    got = pose_of(
+        PATROL, {"position": np.array([2.0, 1.5]), "yaw": np.array([[1.0, 0.0], [0.0, -1.0]])}
+    )
+    assert got == {"x": 1.0, "y": 0.75, "yaw": -np.pi / 2}
+    assert pose_of(PATROL, {}) is None
+    line = jsonl_records(rt.task, r)[0]
+    assert set(line["pose"]) == {"x", "y", "yaw"}
+    assert line["pose"]["x"] == round(poses["eager"][0]["x"], 4)
+
+
 def test_sanet_plus_needs_the_calibration(plus_model, episode):
     rt = StreamRuntime(RuntimeConfig(str(plus_model), decode="none"))
     ep = Episode(episode)

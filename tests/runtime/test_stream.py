@@ -43,7 +43,8 @@ def test_experts_of_a_frame_are_one_batched_call(tiny_model, episode):
         calls.append({k: v.shape for k, v in inputs.items()})
         return engine(inputs)
 
-    rt.engine = type("Spy", (), {"heads": engine.heads, "__call__": lambda self, x: spy(x)})()
+    spy_type = {"heads": engine.heads, "regressions": engine.regressions}
+    rt.engine = type("Spy", (), {**spy_type, "__call__": lambda self, x: spy(x)})()
     results = run_episode(rt, Episode(episode), range(5))
     assert len(calls) == 3 and all(c["frame"][0] == 2 and c["crops"][0] == 2 for c in calls)
     assert sum(len(r.experts) for r in results) == 6

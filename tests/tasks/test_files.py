@@ -68,10 +68,9 @@ def test_a_bad_task_file_is_one_line_naming_the_file_and_field(tmp_path, change,
 
 
 def test_import_labels_a_bag_on_the_task_files_grid(tmp_path):
+    from data.test_recordings_errors import _cfg, _write  # (tests/ is on the path)
     from sanet.data.format import Episode
     from sanet.data.recordings.importer import import_recording
-
-    from data.test_recordings_errors import _cfg, _write  # (tests/ is on the path)
 
     path = tmp_path / "corridor.toml"
     path.write_text(CORRIDOR)

@@ -86,6 +86,12 @@ def test_live_evaluation_of_the_default_recogniser(trained_tiny_model, synthetic
         for s in res[kind].values():
             assert 0 <= s["accuracy"] <= 1 and len(s["recall"]) > 1
     assert res["latency_ms"]["median"] > 0
+    pose = res["pose_error"]  # sanet+ regresses the pose: compared with labels.csv's
+    assert (
+        pose["n"] == res["found"]
+        and pose["position_cm"]["p90"] >= pose["position_cm"]["median"] > 0
+    )
+    assert 0 <= pose["yaw_deg"]["median"] <= 180
     out = tmp_path / "ev"
     argv = [
         "evaluate",

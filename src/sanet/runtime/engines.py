@@ -20,6 +20,9 @@ from sanet.layout import AUX_HEADS, REGRESSION_OUTPUTS
 from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
 
 BACKENDS = ("onnx", "eager")
+#: regression outputs the runtime reads: ``position`` (B, ndim) grid units, ``yaw`` (B, T, 2)
+#: the world heading's (cos, sin) per crop
+POSE_OUTPUTS = ("position", "yaw")
 
 
 def softmax(logits: np.ndarray) -> np.ndarray:
@@ -30,9 +33,11 @@ def softmax(logits: np.ndarray) -> np.ndarray:
 
 class SANetEngine(Protocol):
     """Named inputs ``{name: (B, ...) float32}`` in, ``{head: (B, classes)}`` probabilities out
-    (the task's heads, then the model's auxiliary heads such as ``moving``)."""
+    (the task's heads, then the model's auxiliary heads such as ``moving``), and the raw
+    values of the regressions in ``regressions`` (:data:`POSE_OUTPUTS` a sanet+ has)."""
 
     heads: tuple[str, ...]
+    regressions: tuple[str, ...]
     input_names: tuple[str, ...]
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]: ...
@@ -70,12 +75,14 @@ class OnnxEngine:
         if set(outs) - set(REGRESSION_OUTPUTS) - set(aux) != set(info.heads):  # sanet+ regresses
             raise ValueError(f"{self.path}: outputs {outs} are not the model's heads {info.heads}")
         self.heads = (*info.heads, *aux)
+        self.regressions = tuple(r for r in POSE_OUTPUTS if r in outs)
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         _check_names(inputs, self.input_names, str(self.path))
         feeds = {n: np.ascontiguousarray(inputs[n], dtype=np.float32) for n in self.input_names}
-        outs = self.session.run(list(self.heads), feeds)
-        return {h: softmax(o) for h, o in zip(self.heads, outs, strict=True)}
+        outs = self.session.run([*self.heads, *self.regressions], feeds)
+        got = dict(zip([*self.heads, *self.regressions], outs, strict=True))
+        return {k: softmax(v) if k in self.heads else v for k, v in got.items()}
 
 
 class EagerEngine:
@@ -90,6 +97,7 @@ class EagerEngine:
             torch.set_num_threads(threads)
         self.model = load_checkpoint(info.path)[0].eval()
         self.heads = (*self.model.heads, *self.model.aux_heads)
+        self.regressions: tuple[str, ...] = ()  # set by the first call (sanet+ only)
         self.input_names = tuple(self.model.input_names)
 
     def __call__(self, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -97,8 +105,10 @@ class EagerEngine:
 
         _check_names(inputs, self.input_names, "SANet")
         with torch.inference_mode():
-            logits = self.model(**{n: torch.from_numpy(inputs[n]) for n in self.input_names})
-            return {h: torch.softmax(v, 1).numpy() for h, v in logits.items()}
+            out = self.model(**{n: torch.from_numpy(inputs[n]) for n in self.input_names})
+        self.regressions = tuple(r for r in POSE_OUTPUTS if r in out)
+        probs = {h: torch.softmax(out[h], 1).numpy() for h in self.heads}
+        return {**probs, **{r: out[r].float().numpy() for r in self.regressions}}
 
 
 def make_engine(info: ModelInfo, backend: str = "onnx", threads: int = 1, log=print) -> SANetEngine:

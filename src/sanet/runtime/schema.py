@@ -48,6 +48,10 @@ Expert fields (JSONL: on the same line; ROS: each entry of ``experts``):
                    (expert minus observer) for ``dX``/``dY``/``dZ``. A model with a moving
                    head (arm tasks) adds ``moving``: ``still`` or ``moving`` since the
                    previous processed frame, which the decoder reads.
+``pose``           (sanet+ models) the expert's position regressed by the model, in metres in
+                   the calibration's world frame: ``{"x", "y"[, "z"]}``, and for ground
+                   robots its heading ``"yaw"`` (radians, counter-clockwise from world +x).
+                   Absent for a model without these outputs. No uncertainty is given yet.
 ``decoded``        the sequence decoder's labels for this track, or ``null`` when no decoder
                    runs: ``{"frame": f, "labels": {head: label}}``, where ``frame`` may lag
                    behind the current one (a bounded-lag decoder settles older frames).
@@ -101,6 +105,7 @@ class ExpertResult:
     probs: dict[str, np.ndarray]  # head -> class probabilities
     decoded: Decoded | None = None
     predicted: bool = False  # box from the track's prediction (see the module docstring)
+    pose: dict[str, float] | None = None  # metres / radians, see ``pose`` above
 
     @property
     def labels(self) -> dict[str, int]:
@@ -124,6 +129,21 @@ class FrameResult:
     @property
     def found(self) -> bool:
         return bool(self.experts)
+
+
+def pose_of(task: TaskSpec, regressions: dict[str, np.ndarray]) -> dict[str, float] | None:
+    """One expert's ``pose`` (see above) from a sanet+ model's regressions: ``position``
+    (ndim,) in grid units -> metres (``origin + position * cell_size``), the last crop's
+    ``yaw`` (cos, sin) -> radians; None without a position output."""
+    if "position" not in regressions:
+        return None
+    p = np.asarray(regressions["position"], np.float64)[: task.ndim]
+    xyz = np.asarray(task.origin) + p * np.asarray(task.cell_size)
+    pose = {k: float(v) for k, v in zip(("x", "y", "z"), xyz, strict=False)}
+    if "yaw" in regressions and task.motion == "planar":
+        c, s = np.asarray(regressions["yaw"], np.float64).reshape(-1, 2)[-1]
+        pose["yaw"] = float(np.arctan2(s, c))
+    return pose
 
 
 def class_label(task: TaskSpec, head: str, index: int) -> Any:
@@ -157,6 +177,7 @@ def expert_record(task: TaskSpec, e: ExpertResult) -> dict[str, Any]:
         "predicted": bool(e.predicted),
         "heads": heads,
         "decoded": e.decoded.to_dict() if e.decoded is not None else None,
+        **({"pose": {k: round(float(v), 4) for k, v in e.pose.items()}} if e.pose else {}),
     }
 
 

@@ -39,7 +39,7 @@ from sanet.detection.base import Detection, Detector, Frame, set_detector_camera
 from sanet.runtime.checkpoint import read_model_info
 from sanet.runtime.engines import BACKENDS, detector_frame_size, make_detector, make_engine
 from sanet.runtime.front import ExpertInput, ExpertStream
-from sanet.runtime.schema import Decoded, ExpertResult, FrameResult, Released
+from sanet.runtime.schema import Decoded, ExpertResult, FrameResult, Released, pose_of
 
 
 class FrameError(ValueError):
@@ -301,8 +301,9 @@ class StreamRuntime:
             model_ms = (time.perf_counter() - t1) * 1e3
             for i, x in enumerate(front.inputs):
                 p = {h: probs[h][i] for h in self.engine.heads}
+                pose = pose_of(self.task, {r: probs[r][i] for r in self.engine.regressions})
                 result.experts.append(
-                    ExpertResult(x.track_id, x.box, x.score, p, predicted=x.predicted)
+                    ExpertResult(x.track_id, x.box, x.score, p, predicted=x.predicted, pose=pose)
                 )
         self._decode(result)
         result.latency_ms = (time.perf_counter() - t0) * 1e3

@@ -544,6 +544,13 @@ def live_summary(folds: list[dict[str, Any]]) -> dict[str, Any] | None:
     out["false_per_100_frames"] = 100 * out["false_experts"] / max(out["frames"], 1)
     out["latency_ms_median"] = float(np.median([r["latency_ms"]["median"] for r in rows]))
     out["latency_ms_p99"] = float(np.max([r["latency_ms"]["p99"] for r in rows]))
+    poses = [r["pose_error"] for r in rows if "pose_error" in r]
+    if poses:  # the folds' medians and p90s, averaged
+        out["pose_error"] = {
+            k: {q: float(np.mean([p[k][q] for p in poses])) for q in ("median", "p90")}
+            for k in ("position_cm", "yaw_deg")
+            if all(k in p for p in poses)
+        }
     out["detector"] = rows[0]["config"]["detector"]
     out["folds"] = len(rows)
     return out

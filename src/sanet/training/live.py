@@ -14,6 +14,9 @@ a track or the stream ends. The results are scored against ``labels.csv``:
 * A result that matches no labelled robot is a **false expert** (counted per 100 frames).
 * Heads are scored raw (each result's most probable class) and decoded (the online
   decoder's labels of that frame of the result's track), with per-class recall.
+* A sanet+ result's regressed ``pose`` is compared with the labelled pose of the robot it
+  matched: position error (cm) and, for ground robots, yaw error (degrees; over 90 is a
+  front/back flip), median and p90 over the found scored robot-frames.
 """
 
 from __future__ import annotations
@@ -103,6 +106,8 @@ def score_episode(
             matched[r.frame, robots[j]] = r.experts[i]
     scored = sample_index(ep, task, sample_cfg, gtb)
     rows = {k: ep.rows(k) for k in range(ep.num_experts)}
+    pos_err: list[float] = []
+    yaw_err: list[float] = []
     y = {h: np.zeros(len(scored), np.int64) for h in heads}
     raw = {h: np.full(len(scored), -1, np.int64) for h in heads}
     dec = {h: np.full(len(scored), -1, np.int64) for h in heads}
@@ -113,13 +118,29 @@ def score_episode(
         e = matched.get((t, k))
         if e is None:
             continue
+        if e.pose is not None:
+            axes = [a for a in ("x", "y", "z") if a in e.pose]
+            d = [e.pose[a] - rows[k][a][i] for a in axes]
+            pos_err.append(100 * float(np.linalg.norm(d)))  # cm
+            if "yaw" in e.pose:
+                diff = (e.pose["yaw"] - rows[k]["yaw"][i] + np.pi) % (2 * np.pi) - np.pi
+                yaw_err.append(float(np.degrees(abs(diff))))
         labels = decoded.get((e.track_id, t))
         for h in heads:
             raw[h][n] = int(np.argmax(e.probs[h]))
             if labels is not None:
                 dec[h][n] = _label_index(task, h, labels[h])
     found = sum((t, k) in matched for t, k in scored)
-    return {"y": y, "raw": raw, "decoded": dec, "found": found, "false": false, "frames": frames}
+    return {
+        "y": y,
+        "raw": raw,
+        "decoded": dec,
+        "found": found,
+        "false": false,
+        "frames": frames,
+        "position_cm": pos_err,
+        "yaw_deg": yaw_err,
+    }
 
 
 def evaluate_live(
@@ -189,6 +210,19 @@ def evaluate_live(
     for kind in ("raw", "decoded"):
         pred = {h: np.concatenate([p[kind][h] for p in parts]) for h in heads}
         out[kind] = {h: asdict(s) for h, s in score(task, y, pred, heads).items()}
+    pos = np.concatenate([p["position_cm"] for p in parts]) if parts else np.zeros(0)
+    yaw = np.concatenate([p["yaw_deg"] for p in parts]) if parts else np.zeros(0)
+    if len(pos):
+        out["pose_error"] = {
+            "n": int(len(pos)),
+            "position_cm": {"median": float(np.median(pos)), "p90": float(np.percentile(pos, 90))},
+        }
+        if len(yaw):
+            out["pose_error"]["yaw_deg"] = {
+                "median": float(np.median(yaw)),
+                "p90": float(np.percentile(yaw, 90)),
+                "flips": float(np.mean(yaw > 90)),
+            }
     return out
 
 
@@ -196,9 +230,19 @@ def live_line(res: dict[str, Any]) -> str:
     """One line of a live evaluation's headline figures."""
     acc = " / ".join(f"{100 * res['decoded'][h]['accuracy']:.1f}" for h in res["decoded"])
     bal = " / ".join(f"{100 * res['decoded'][h]['balanced']:.1f}" for h in res["decoded"])
-    return (
+    line = (
         f"live: {res['robot_frames']} robot-frames, found {100 * res['recall']:.2f} %, "
         f"{res['false_per_100_frames']:.2f} false experts per 100 frames; decoded "
         f"{acc} (balanced {bal}); latency median {res['latency_ms']['median']:.1f} ms, "
         f"p99 {res['latency_ms']['p99']:.1f} ms"
     )
+    pe = res.get("pose_error")
+    if pe:
+        line += (
+            f"; pose error: position median {pe['position_cm']['median']:.1f} cm, p90 "
+            f"{pe['position_cm']['p90']:.1f} cm"
+        )
+        if "yaw_deg" in pe:
+            y = pe["yaw_deg"]
+            line += f", yaw median {y['median']:.1f} deg, p90 {y['p90']:.1f} deg"
+    return line

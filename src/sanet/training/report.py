@@ -97,7 +97,13 @@ def cv_report(cv: dict[str, Any], task) -> str:
             f"{live['robot_frames']} scored robot-frames, {live['false_experts']} false experts "
             f"({live['false_per_100_frames']:.2f} per 100 frames); latency per frame median "
             f"{live['latency_ms_median']:.1f} ms (median of the folds' medians), p99 "
-            f"{live['latency_ms_p99']:.1f} ms (the worst fold's).\n"
+            f"{live['latency_ms_p99']:.1f} ms (the worst fold's)."
+            + "".join(
+                f" Regressed {k.split('_')[0]} error (mean of the folds'): median "
+                f"{v['median']:.1f}, p90 {v['p90']:.1f} {k.split('_')[1]}."
+                for k, v in live.get("pose_error", {}).items()
+            )
+            + "\n"
         )
     if cv.get("missing_folds"):
         text.append(
