@@ -35,7 +35,13 @@ def _gt_frame(gt: dict[int, np.ndarray], t: int) -> tuple[list[int], np.ndarray]
     return experts, np.array([gt[e][t] for e in experts], float).reshape(-1, 4)
 
 
-def _match(iou: np.ndarray, bonus: np.ndarray, match_iou: float) -> list[tuple[int, int]]:
+def match_pairs(
+    iou: np.ndarray, match_iou: float, bonus: np.ndarray | None = None
+) -> list[tuple[int, int]]:
+    """(row, column) pairs of the Hungarian matching on ``iou`` (+ ``bonus``), each pair at
+    IoU ``match_iou`` or more: which detection is which labelled expert."""
+    if bonus is None:
+        bonus = np.zeros_like(iou)
     if iou.size == 0:
         return []
     rows, cols = linear_sum_assignment(-(iou + bonus))
@@ -50,7 +56,7 @@ def track_experts(
     for t, dets in enumerate(tracked):
         experts, gboxes = _gt_frame(gt, t)
         iou = box_iou(as_boxes(dets), gboxes)
-        for d, g in _match(iou, np.zeros_like(iou), match_iou):
+        for d, g in match_pairs(iou, match_iou):
             if dets[d].track_id is not None:
                 votes.setdefault(dets[d].track_id, Counter())[experts[g]] += 1
     return {tid: c.most_common(1)[0][0] for tid, c in votes.items()}
@@ -79,7 +85,7 @@ def expert_boxes(
         bonus = np.array(
             [[TRACK_BONUS * (owner.get(d.track_id) == e) for e in experts] for d in dets]
         ).reshape(iou.shape)
-        for di, gi in _match(iou, bonus, match_iou):
+        for di, gi in match_pairs(iou, match_iou, bonus):
             out[experts[gi]][t] = dets[di].box
             found += 1
             predicted += int(dets[di].predicted)

@@ -27,11 +27,11 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from sanet.data.dataset import gt_boxes, sample_index
 from sanet.data.format import Episode, RecordingSet
 from sanet.detection.base import box_iou
+from sanet.detection.source import match_pairs
 from sanet.runtime.pipeline import run_recordings
 from sanet.runtime.schema import FrameResult
 from sanet.runtime.sources import episode_recording
@@ -64,15 +64,6 @@ class LiveConfig:
             raise ValueError(f"match_iou must be in (0, 1], got {self.match_iou}")
 
 
-def _match(boxes: np.ndarray, gt: np.ndarray, min_iou: float) -> list[tuple[int, int]]:
-    """(result, robot) index pairs of the Hungarian matching on IoU, each at ``min_iou``."""
-    if not len(boxes) or not len(gt):
-        return []
-    iou = box_iou(boxes, gt)
-    rows, cols = linear_sum_assignment(-iou)
-    return [(r, c) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= min_iou]
-
-
 def _label_index(task, head: str, label: Any) -> int:
     names = {"theta": task.orientations, "action": task.actions}
     return names[head].index(label) if head in names else int(label)
@@ -100,7 +91,7 @@ def score_episode(
         robots = [k for k in sorted(gtb) if gtb[k][r.frame][0] >= 0]
         gt = np.array([gtb[k][r.frame] for k in robots], float).reshape(-1, 4)
         boxes = np.array([e.box for e in r.experts], float).reshape(-1, 4)
-        pairs = _match(boxes, gt, match_iou)
+        pairs = match_pairs(box_iou(boxes, gt), match_iou)
         false += len(r.experts) - len(pairs)
         for i, j in pairs:
             matched[r.frame, robots[j]] = r.experts[i]
