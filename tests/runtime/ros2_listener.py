@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 import rclpy
+from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -25,6 +27,7 @@ def main() -> None:
     p.add_argument("out")
     p.add_argument("--results", default="/sanet/results")
     p.add_argument("--markers", default="/sanet/markers")
+    p.add_argument("--odometry", default="/sanet/experts/odom")
     p.add_argument("--seconds", type=float, default=60.0)
     a = p.parse_args()
     rclpy.init()
@@ -47,7 +50,24 @@ def main() -> None:
             }
             out.write(json.dumps(rec) + "\n")
 
+        def on_odometry(m):
+            q, t = m.pose.pose, m.twist.twist
+            rec = {
+                "topic": "odom",
+                "stamp": m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec,
+                "frame": m.header.frame_id,
+                "child": m.child_frame_id,
+                "xyz": [q.position.x, q.position.y, q.position.z],
+                "yaw": 2 * math.atan2(q.orientation.z, q.orientation.w),
+                "v": t.linear.x,
+                "omega": t.angular.z,
+                "var_x": m.pose.covariance[0],
+                "var_yaw": m.pose.covariance[35],
+            }
+            out.write(json.dumps(rec) + "\n")
+
         node.create_subscription(String, a.results, on_result, qos)
+        node.create_subscription(Odometry, a.odometry, on_odometry, qos)
         node.create_subscription(MarkerArray, a.markers, on_markers, qos)
         t_end = time.monotonic() + a.seconds
         while node.count_publishers(a.results) < 1 and time.monotonic() < t_end:

@@ -55,29 +55,51 @@ def test_sanet_plus_onnx_matches_eager_and_decodes_online(plus_model, episode):
     assert last[0].decoded.labels["action"] in ("forward", "stop", "turn_left", "turn_right")
 
 
-def test_sanet_plus_results_carry_the_regressed_pose_in_metres(plus_model, episode):
-    from sanet.runtime.schema import jsonl_records, pose_of
+def test_sanet_plus_results_carry_the_pose_velocity_and_measurement(plus_model, episode):
+    from sanet.runtime.schema import check_record, jsonl_records, pose_of
 
     ep = Episode(episode)
-    poses = {}
+    runs = {}
     for backend in ("onnx", "eager"):
         rt = StreamRuntime(RuntimeConfig(str(plus_model), backend=backend, decode="none"))
         rt.start(ep.name, ep.camera, ep.background())
-        r = [rt.process(ep.rgb(t), ep.depth_mm(t), float(t)) for t in range(4)][-1]
-        poses[backend] = [e.pose for e in r.experts]
-    assert len(poses["onnx"]) == 2 and set(poses["onnx"][0]) == {"x", "y", "yaw"}
-    for a, b in zip(poses["onnx"], poses["eager"], strict=True):
-        for k in a:
-            assert abs(a[k] - b[k]) < 1e-3, (k, a, b)
-    # the conversion: grid units -> metres by the task's origin and cell size; (cos, sin) -> rad
+        runs[backend] = [rt.process(ep.rgb(t), ep.depth_mm(t), float(t)) for t in range(4)]
+    last = {b: r[-1].experts for b, r in runs.items()}
+    e = last["onnx"][0]
+    assert len(last["onnx"]) == 2
+    assert set(e.pose) == {"x", "y", "yaw", "sigma_xy", "sigma_yaw"}
+    assert set(e.velocity) == {"v", "omega", "sigma_v", "sigma_omega"}
+    assert set(e.measured.pose()) == {"x", "y", "yaw", "sigma_xy", "sigma_yaw"}
+    for a, b in zip(last["onnx"], last["eager"], strict=True):
+        for k in a.pose:
+            assert abs(a.pose[k] - b.pose[k]) < 1e-3, (k, a.pose, b.pose)
+    # the filter starts at the first measurement and gets surer with each frame of its track
+    first = runs["onnx"][2].experts[0]
+    assert first.pose["x"] == first.measured.pose()["x"] and first.velocity["v"] == 0.0
+    assert e.pose["sigma_xy"] < first.pose["sigma_xy"]
+    # the conversion: grid units -> metres by the task's origin and cell size; (cos, sin) ->
+    # rad; log std -> metres and radians; a heading against the theta class turned round
     got = pose_of(
-        PATROL, {"position": np.array([2.0, 1.5]), "yaw": np.array([[1.0, 0.0], [0.0, -1.0]])}
+        PATROL,
+        {
+            "position": np.array([2.0, 1.5]),
+            "yaw": np.array([[1.0, 0.0], [0.0, -1.0]]),
+            "pose_logstd": np.log([0.1, 0.1, 0.2]),
+        },
     )
-    assert got == {"x": 1.0, "y": 0.75, "yaw": -np.pi / 2}
+    assert got.pose() == pytest.approx(
+        {"x": 1.0, "y": 0.75, "yaw": -np.pi / 2, "sigma_xy": 0.05, "sigma_yaw": 0.2}
+    )
+    north = np.eye(len(PATROL.orientations))[PATROL.orientation_yaws.index(np.pi / 2)]
+    assert pose_of(
+        PATROL, {"position": np.zeros(2), "yaw": np.array([0.0, -1.0])}, {"theta": north}
+    ).yaw == pytest.approx(np.pi / 2)
     assert pose_of(PATROL, {}) is None
-    line = jsonl_records(rt.task, r)[0]
-    assert set(line["pose"]) == {"x", "y", "yaw"}
-    assert line["pose"]["x"] == round(poses["eager"][0]["x"], 4)
+    line = jsonl_records(rt.task, runs["eager"][-1])[0]
+    check_record(line)
+    assert set(line["pose"]) == set(e.pose) and set(line["velocity"]) == set(e.velocity)
+    assert line["pose"]["x"] == round(last["eager"][0].pose["x"], 4)
+    assert line["measured"]["x"] == round(last["eager"][0].measured.position[0], 4)
 
 
 def test_sanet_plus_needs_the_calibration(plus_model, episode):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import signal
 import statistics
@@ -104,6 +105,10 @@ class Ros:
     def markers(self) -> list[dict]:
         lines = [json.loads(x) for x in (self.tmp / "listen.jsonl").read_text().splitlines()]
         return [x for x in lines if x.get("topic") == "markers"]
+
+    def odometry(self) -> list[dict]:
+        lines = [json.loads(x) for x in (self.tmp / "listen.jsonl").read_text().splitlines()]
+        return [x for x in lines if x.get("topic") == "odom"]
 
 
 @pytest.fixture
@@ -209,8 +214,23 @@ def test_the_default_recogniser_on_an_independent_camera_gives_sanet_streams_lab
             if e["decoded"] is not None:
                 assert e["decoded"] == w["decoded"]
                 decoded += 1
+            # the frame's own regression is the stream's (the filtered pose depends on the
+            # camera's stamps, which are not the episode's)
+            assert e["measured"] == w["measured"]
+            assert abs(e["pose"]["x"] - e["measured"]["x"]) < 0.3
             compared += 1
     assert compared >= 0.9 * len(want) and decoded > 0
+    # one nav_msgs/Odometry per expert and frame, the result's filtered pose and velocity
+    odom = {(round(o["stamp"], 3), o["child"]): o for o in ros.odometry()}
+    for m in got:
+        for e in m["experts"]:
+            o = odom[round(m["stamp"], 3), f"sanet/expert_{e['track_id']}"]
+            assert o["frame"] == "world"
+            assert (
+                abs(o["xyz"][0] - e["pose"]["x"]) < 1e-3 and abs(o["v"] - e["velocity"]["v"]) < 1e-3
+            )
+            assert abs(math.remainder(o["yaw"] - e["pose"]["yaw"], 2 * math.pi)) < 1e-3
+            assert abs(o["var_yaw"] - e["pose"]["sigma_yaw"] ** 2) < 1e-3
 
 
 def test_a_silent_depth_topic_is_reported_and_recognition_recovers(ros, tiny_model, episode):

@@ -86,12 +86,19 @@ def test_live_evaluation_of_the_default_recogniser(trained_tiny_model, synthetic
         for s in res[kind].values():
             assert 0 <= s["accuracy"] <= 1 and len(s["recall"]) > 1
     assert res["latency_ms"]["median"] > 0
-    pose = res["pose_error"]  # sanet+ regresses the pose: compared with labels.csv's
-    assert (
-        pose["n"] == res["found"]
-        and pose["position_cm"]["p90"] >= pose["position_cm"]["median"] > 0
-    )
-    assert 0 <= pose["yaw_deg"]["median"] <= 180
+    # sanet+ regresses the pose: the frame's, the track filter's and the smoothed track's
+    # are compared with labels.csv's, as are the filter's velocities
+    pose = res["pose"]
+    assert set(pose) == {"measured", "filtered", "smoothed"}
+    for kind, s in pose.items():
+        assert s["n"] == res["found"]
+        assert s["position_cm"]["p90"] >= s["position_cm"]["median"] > 0
+        assert 0 <= s["yaw_deg"]["median"] <= 180
+        assert sum(m["n"] for m in s["by_motion"].values()) == s["n"]
+        for c in s["coverage"].values():
+            assert 0 <= c["1sigma"] <= c["2sigma"] <= 1
+    assert "v" not in pose["measured"] and pose["filtered"]["v"]["median"] >= 0
+    assert pose["filtered"]["omega"]["p90"] >= pose["filtered"]["omega"]["median"]
     out = tmp_path / "ev"
     argv = [
         "evaluate",

@@ -62,9 +62,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
+    import functools
     import json
 
     from sanet.data.format import RecordingSet
+    from sanet.experiments.baselines import centroid_reference
     from sanet.training.cv import cross_validate
     from sanet.training.live import LiveConfig
     from sanet.training.outdir import finished_folds, run_dir, run_identity
@@ -102,6 +104,7 @@ def run(a: argparse.Namespace) -> int:
             split=a.split,
             decode=decode,
             live=None if a.live_detector == "none" else LiveConfig(detector=a.live_detector),
+            live_reference=functools.partial(centroid_reference, a.data),
         )
     cv = json.loads(res.path.read_text())
     report = write_cv_outputs(cv, RecordingSet(a.data).task, a.out)

@@ -39,7 +39,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "per-head accuracy with misses counted wrong, latency (writes live.json with --out)",
     )
     p.add_argument("--detector", default="mog2", help="--live: mog2 or a detector folder")
-    p.add_argument("--episodes", nargs="+", help="--live: only these episodes (names)")
+    p.add_argument(
+        "--episodes",
+        nargs="+",
+        help="--live: only these episodes (names); the centroid method, calibrated on the "
+        "others, is scored beside the continuous pose",
+    )
     p.add_argument("--max-experts", type=int, default=0, help="--live: observed-robot count")
 
 
@@ -60,8 +65,19 @@ def run_live(a: argparse.Namespace) -> int:
     from sanet.training.live import LiveConfig, evaluate_live, live_line
 
     cfg = LiveConfig(detector=a.detector, max_experts=a.max_experts)
-    res = evaluate_live(a.model, a.data, a.episodes, cfg)
+    ref = None
+    if a.episodes:  # the centroid method, calibrated on the others, beside the pose scores
+        from sanet.data.format import RecordingSet
+        from sanet.experiments.baselines import centroid_reference
+
+        others = [e.name for e in RecordingSet(a.data).episodes() if e.name not in a.episodes]
+        ref = centroid_reference(a.data, others)
+    res = evaluate_live(a.model, a.data, a.episodes, cfg, reference=ref)
     print(live_line(res))
+    if res.get("pose"):
+        from sanet.training.pose_metrics import pose_lines
+
+        print("\n".join(pose_lines(res["pose"])))
     for kind in ("raw", "decoded"):
         for h, s in res[kind].items():
             rec = " ".join(f"{100 * r:.0f}" if r == r else "-" for r in s["recall"])

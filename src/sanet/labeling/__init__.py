@@ -6,6 +6,7 @@ from sanet.labeling.discretize import (
     label_track,
     orientation_class,
     relative_offset_class,
+    velocity_labels,
     wrap_angle,
 )
 
@@ -15,5 +16,6 @@ __all__ = [
     "label_track",
     "orientation_class",
     "relative_offset_class",
+    "velocity_labels",
     "wrap_angle",
 ]

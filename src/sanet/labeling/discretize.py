@@ -131,6 +131,27 @@ def action_labels(task: TaskSpec, times: np.ndarray, poses: np.ndarray) -> np.nd
     return out[interval]
 
 
+def velocity_labels(task: TaskSpec, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """The labelled velocity of every frame of one expert's pose track: the motion between
+    frames ``t-1`` and ``t`` (frame 0: 0 and 1), as for the action. Planar tasks ``(T, 2)``
+    rows ``(v, omega)``: the speed along the interval's mean heading (m/s, negative when
+    driving backwards) and the yaw rate (rad/s); cartesian ``(T, ndim)`` world velocities.
+    ``times`` and ``poses`` as for :func:`action_labels`."""
+    times = np.asarray(times, dtype=np.float64)
+    poses = np.asarray(poses, dtype=np.float64)
+    if len(times) < 2:
+        return np.zeros((len(times), 2 if task.motion == "planar" else task.ndim))
+    dt = np.diff(times)
+    dpos = np.diff(poses[:, :3], axis=0) / dt[:, None]
+    interval = np.concatenate([[0], np.arange(len(times) - 1)])
+    if task.motion == "planar":
+        dyaw = wrap_angle(np.diff(poses[:, 3]))
+        mid = poses[:-1, 3] + dyaw / 2
+        v = dpos[:, 0] * np.cos(mid) + dpos[:, 1] * np.sin(mid)
+        return np.stack([v, dyaw / dt], 1)[interval]
+    return dpos[:, : task.ndim][interval]
+
+
 def relative_offset_class(
     task: TaskSpec, expert_cell: np.ndarray, observer_cell: np.ndarray
 ) -> np.ndarray:

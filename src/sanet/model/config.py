@@ -138,6 +138,11 @@ class PlusConfig:
         position_weight: weight (>= 0) of the position regression loss (smooth L1, grid
             units).
         yaw_weight: weight (>= 0) of the yaw regression loss.
+        pose_sigma: a head that predicts the standard deviation of the regressed position
+            (per axis) and heading (the ``pose_logstd`` output), trained by their likelihood
+            (Gaussian for the position, von Mises for the heading) on features it does not
+            train, so the other outputs are the same with it or without it. Needs
+            ``position_head``. A checkpoint config without the key reads back with it off.
         max_depth: metres the depth channel's 1.0 stands for (the samples' ``max_depth``).
     """
 
@@ -164,6 +169,7 @@ class PlusConfig:
     frame_pool: int = 1
     position_weight: float = 1.0
     yaw_weight: float = 1.0
+    pose_sigma: bool = True
     max_depth: float = 8.0
 
     def __post_init__(self) -> None:
@@ -410,6 +416,7 @@ class ModelConfig:
                 "moving_head": False,
                 "prev_action": False,
                 "yaw_from": "crops",
+                "pose_sigma": False,
             }
             d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
         for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):

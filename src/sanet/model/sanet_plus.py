@@ -183,6 +183,17 @@ class SANetPlus(SANet):
             nn.init.zeros_(self.prev_activity.weight)
             nn.init.zeros_(self.prev_activity.bias)
         self.aux_heads = ("moving",) * self.use_moving + ("prev_action",) * self.use_prev
+        # last and on a forked generator, so that every other layer starts and trains as
+        # it does without it
+        self.use_sigma = plus.pose_sigma and plus.position_head
+        if self.use_sigma:  # log std of the position per axis (+ the heading), from what
+            # the position and yaw regressions read, detached: it trains no feature
+            n_sig = geo + 2 * task.ndim * self.use_keypoint + task.ndim
+            n_sig += (3 + 3 * plus.shape_bands * self.yaw_shape) if self.use_yaw else 0
+            with torch.random.fork_rng(devices=[]):  # (the global generator untouched)
+                self.pose_sigma = nn.Sequential(
+                    nn.Linear(n_sig, 64), nn.ReLU(), nn.Linear(64, task.ndim + self.use_yaw)
+                )
 
     # -- inputs -----------------------------------------------------------------------
     def _channels(self, x: Tensor, K: Tensor, pose: Tensor, world: Tensor | None = None) -> Tensor:
@@ -244,6 +255,8 @@ class SANetPlus(SANet):
                     scale = self.world.grid.scale
                     reads.append(shape_moments(crop_world, weight, bearings, scale, *self.shape))
                 relative = self.yaw(torch.cat(reads, -1)).float()
+                if self.yaw_shape:  # the shape read at t, for the heading's uncertainty
+                    feats["yaw_read"] = reads[-1][:, -1]
                 feats["yaw"] = to_world_heading(relative, bearings)
                 activity.append(rotation_between(feats["yaw"]))  # (B, 2 (T-1))
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
@@ -291,6 +304,18 @@ class SANetPlus(SANet):
             metres = steps[:, -1] * scale
             feats["keypoint_evidence"] = self.geometry.direction_evidence(metres)  # (B, n_act)
 
+    def _pose_logstd(self, feats: dict[str, Tensor], correct: list[Tensor], pos: Tensor) -> Tensor:
+        """(B, ndim [+ 1]) log standard deviations of the position (grid units) and the
+        heading (radians), from the regressions' inputs and results, detached."""
+        reads = [*correct, pos]
+        if self.use_yaw:
+            yaw = feats["yaw"][:, -1]  # (B, 2): its length is the regression's confidence
+            reads += [yaw, yaw.norm(dim=1, keepdim=True)]
+            if "yaw_read" in feats:
+                reads.append(feats["yaw_read"])
+        x = torch.cat([r.detach().float() for r in reads], 1)
+        return self.pose_sigma(x).clamp(-7.0, 3.0)
+
     def _stream_dropout(self, *feats: Tensor) -> list[Tensor]:
         """Zero the image-state features of a random share of the samples (training only)."""
         p = self.plus.stream_dropout
@@ -331,6 +356,8 @@ class SANetPlus(SANet):
             out["pointing"] = feats["pointing"]
             ev = self.pointing_scale * feats["pointing_evidence"]
             logits["theta"] = logits["theta"] + ev.to(logits["theta"].dtype)
+        if self.use_sigma:
+            out["pose_logstd"] = self._pose_logstd(feats, correct, pos)
         if "yaw" in feats:  # the regressed heading at t, against each class heading
             out["yaw"] = feats["yaw"]
             agree = feats["yaw"][:, -1] @ self.class_headings.T  # (B, n_theta)
@@ -371,6 +398,25 @@ class SANetPlus(SANet):
             self.forward_features(frame, crops, geometry, frame_K, crop_K, pose)
         )
 
+    def _sigma_nll(self, outputs: dict[str, Tensor], targets: dict[str, Tensor]) -> Tensor:
+        """Negative log-likelihood of the detached regression errors under ``pose_logstd``:
+        Gaussian per position axis, von Mises for the heading (concentration 1 / std^2)."""
+        s = outputs["pose_logstd"].float()
+        nd = self.task.ndim
+        target = self.world.grid(targets["position"].float())[:, :nd]
+        err = (outputs["position"].detach().float() - target) ** 2
+        nll = (0.5 * err * torch.exp(-2 * s[:, :nd]) + s[:, :nd]).sum(1).mean()
+        if self.use_yaw and "yaw" in targets:
+            yaw_t = targets["yaw"].float()[:, -1]
+            valid = torch.isfinite(yaw_t)
+            yaw_t = torch.where(valid, yaw_t, 0.0)
+            v = outputs["yaw"][:, -1].detach().float()
+            cos = (v[:, 0] * yaw_t.cos() + v[:, 1] * yaw_t.sin()) / v.norm(dim=1).clamp_min(1e-6)
+            kappa = torch.exp(-2 * s[:, nd])
+            vm = kappa * (1 - cos) + torch.log(torch.special.i0e(kappa))
+            nll = nll + (vm[valid].mean() if bool(valid.any()) else vm.sum() * 0.0)
+        return nll
+
     def loss(
         self,
         outputs: dict[str, Tensor],
@@ -407,6 +453,11 @@ class SANetPlus(SANet):
                 total = total + part
                 parts[aux] = part.item()
                 parts["loss"] = total.item()
+        if "pose_logstd" in outputs and "position" in targets:
+            nll = self._sigma_nll(outputs, targets)
+            total = total + nll
+            parts["pose_nll"] = nll.item()
+            parts["loss"] = total.item()
         if "yaw" in outputs and "yaw" in targets:  # (B, T) radians, NaN where unknown
             target = targets["yaw"].float()[:, -outputs["yaw"].shape[1] :]
             valid = torch.isfinite(target)

@@ -21,8 +21,9 @@ from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
 
 BACKENDS = ("onnx", "eager")
 #: regression outputs the runtime reads: ``position`` (B, ndim) grid units, ``yaw`` (B, T, 2)
-#: the world heading's (cos, sin) per crop
-POSE_OUTPUTS = ("position", "yaw")
+#: the world heading's (cos, sin) per crop, ``pose_logstd`` (B, ndim [+ 1]) their log
+#: standard deviations (grid units per axis, then radians)
+POSE_OUTPUTS = ("position", "yaw", "pose_logstd")
 
 
 def softmax(logits: np.ndarray) -> np.ndarray:

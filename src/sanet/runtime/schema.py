@@ -48,10 +48,21 @@ Expert fields (JSONL: on the same line; ROS: each entry of ``experts``):
                    (expert minus observer) for ``dX``/``dY``/``dZ``. A model with a moving
                    head (arm tasks) adds ``moving``: ``still`` or ``moving`` since the
                    previous processed frame, which the decoder reads.
-``pose``           (sanet+ models) the expert's position regressed by the model, in metres in
-                   the calibration's world frame: ``{"x", "y"[, "z"]}``, and for ground
-                   robots its heading ``"yaw"`` (radians, counter-clockwise from world +x).
-                   Absent for a model without these outputs. No uncertainty is given yet.
+``pose``           (sanet+ models) the track's pose at this frame, in metres in the
+                   calibration's world frame, from a Kalman filter over the track's
+                   ``measured`` poses so far (:mod:`sanet.decoding.pose`): ground robots
+                   ``{"x", "y", "yaw", "sigma_xy", "sigma_yaw"}`` (yaw in radians,
+                   counter-clockwise from world +x; sigma: standard deviations, sigma_xy
+                   the root mean square of x's and y's), end effectors ``{"x", "y", "z",
+                   "sigma_xyz"}``. Absent for a model without a position output.
+``velocity``       (with ``pose``) the track's velocity from the same filter: ground robots
+                   ``{"v", "omega", "sigma_v", "sigma_omega"}`` (m/s along the heading,
+                   rad/s counter-clockwise, their standard deviations), end effectors
+                   ``{"vx", "vy", "vz", "sigma_v"}`` (m/s, world frame).
+``measured``       (with ``pose``) this frame's own regression, before the filter: the same
+                   keys as ``pose``, the sigmas where the model predicts them (a model
+                   trained with ``pose_sigma``); the heading turned round where it points
+                   more than 90 degrees from the most probable ``theta`` class's.
 ``decoded``        the sequence decoder's labels for this track, or ``null`` when no decoder
                    runs: ``{"frame": f, "labels": {head: label}}``, where ``frame`` may lag
                    behind the current one (a bounded-lag decoder settles older frames).
@@ -64,6 +75,7 @@ from typing import Any
 
 import numpy as np
 
+from sanet.decoding.pose import PoseMeasurement, wrap
 from sanet.layout import MOVING_CLASSES
 from sanet.tasks.spec import TaskSpec
 
@@ -105,7 +117,9 @@ class ExpertResult:
     probs: dict[str, np.ndarray]  # head -> class probabilities
     decoded: Decoded | None = None
     predicted: bool = False  # box from the track's prediction (see the module docstring)
-    pose: dict[str, float] | None = None  # metres / radians, see ``pose`` above
+    pose: dict[str, float] | None = None  # the track's filtered pose, see ``pose`` above
+    velocity: dict[str, float] | None = None  # see ``velocity`` above
+    measured: PoseMeasurement | None = None  # this frame's regression, see ``measured``
 
     @property
     def labels(self) -> dict[str, int]:
@@ -131,19 +145,38 @@ class FrameResult:
         return bool(self.experts)
 
 
-def pose_of(task: TaskSpec, regressions: dict[str, np.ndarray]) -> dict[str, float] | None:
-    """One expert's ``pose`` (see above) from a sanet+ model's regressions: ``position``
-    (ndim,) in grid units -> metres (``origin + position * cell_size``), the last crop's
-    ``yaw`` (cos, sin) -> radians; None without a position output."""
+def pose_of(
+    task: TaskSpec, regressions: dict[str, np.ndarray], probs: dict[str, np.ndarray] | None = None
+) -> PoseMeasurement | None:
+    """One expert's regressed pose (see ``measured`` above) from a sanet+ model's outputs:
+    ``position`` (ndim,) in grid units -> metres (``origin + position * cell_size``), the
+    last crop's ``yaw`` (cos, sin) -> radians, ``pose_logstd`` -> standard deviations in
+    metres and radians; None without a position output. With the heads' class ``probs``, a
+    yaw more than 90 degrees from the most probable ``theta`` class's heading is turned
+    round (the class also reads the motion, which knows the front), and ``turning`` is the
+    action head's probability of ``turn_left`` or ``turn_right``."""
     if "position" not in regressions:
         return None
-    p = np.asarray(regressions["position"], np.float64)[: task.ndim]
-    xyz = np.asarray(task.origin) + p * np.asarray(task.cell_size)
-    pose = {k: float(v) for k, v in zip(("x", "y", "z"), xyz, strict=False)}
-    if "yaw" in regressions and task.motion == "planar":
+    nd, cell = task.ndim, np.asarray(task.cell_size, np.float64)[: task.ndim]
+    p = np.asarray(regressions["position"], np.float64)[:nd]
+    z = PoseMeasurement(np.asarray(task.origin, np.float64)[:nd] + p * cell)
+    planar = task.motion == "planar"
+    if "yaw" in regressions and planar:
         c, s = np.asarray(regressions["yaw"], np.float64).reshape(-1, 2)[-1]
-        pose["yaw"] = float(np.arctan2(s, c))
-    return pose
+        z.yaw = float(np.arctan2(s, c))
+        if probs is not None and "theta" in probs:
+            head = task.orientation_yaws[int(np.argmax(probs["theta"]))]
+            if abs(wrap(z.yaw - head)) > np.pi / 2:
+                z.yaw = float(wrap(z.yaw + np.pi))
+    if planar and probs is not None and "action" in probs:
+        turns = [i for i, a in enumerate(task.actions) if a in ("turn_left", "turn_right")]
+        z.turning = float(np.asarray(probs["action"])[turns].sum())
+    if "pose_logstd" in regressions:
+        ls = np.asarray(regressions["pose_logstd"], np.float64)
+        z.position_sigma = np.exp(ls[:nd]) * cell
+        if z.yaw is not None and len(ls) > nd:
+            z.yaw_sigma = float(np.exp(ls[nd]))
+    return z
 
 
 def class_label(task: TaskSpec, head: str, index: int) -> Any:
@@ -177,8 +210,14 @@ def expert_record(task: TaskSpec, e: ExpertResult) -> dict[str, Any]:
         "predicted": bool(e.predicted),
         "heads": heads,
         "decoded": e.decoded.to_dict() if e.decoded is not None else None,
-        **({"pose": {k: round(float(v), 4) for k, v in e.pose.items()}} if e.pose else {}),
+        **({"pose": _rounded(e.pose)} if e.pose else {}),
+        **({"velocity": _rounded(e.velocity)} if e.velocity else {}),
+        **({"measured": _rounded(e.measured.pose())} if e.measured is not None else {}),
     }
+
+
+def _rounded(d: dict[str, float]) -> dict[str, float]:
+    return {k: round(float(v), 4) for k, v in d.items()}
 
 
 def _frame_fields(r: FrameResult) -> dict[str, Any]:
@@ -241,3 +280,11 @@ def check_record(d: dict[str, Any]) -> None:
                 raise ValueError(f"heads.{h}: probs must sum to 1 and index be their argmax")
         if "decoded" not in e:
             raise ValueError("decoded: missing (null when no decoder runs)")
+        for key in ("pose", "velocity", "measured"):
+            v = e.get(key)
+            if v is not None and not (
+                isinstance(v, dict) and all(isinstance(x, int | float) for x in v.values())
+            ):
+                raise ValueError(f"{key}: expected an object of numbers, got {v!r}")
+        if "pose" in e and not {"x", "y"} <= set(e["pose"]):
+            raise ValueError(f"pose: expected at least x and y, got {e['pose']!r}")

@@ -21,6 +21,10 @@ field (``None`` without a decoder). A decoder is closed when the tracker drops i
 a gap restarts the tracks or the stream ends (:meth:`StreamRuntime.finish`); the frames
 it settles then go to the result's ``released`` list, so no track loses its last frames.
 
+A sanet+ model's regressed pose (each expert's ``measured``) goes, per track, through a
+:class:`~sanet.decoding.pose.PoseFilter` (a Kalman filter: causal, one update per frame;
+a coasted box is predicted only), which gives the expert's ``pose`` and ``velocity``.
+
 With ``backend="onnx"`` (the default) nothing here imports torch.
 """
 
@@ -35,6 +39,7 @@ import numpy as np
 
 from sanet.data.format import CameraInfo, depth_to_mm
 from sanet.data.samples import to_arrays
+from sanet.decoding.pose import PoseFilter, PoseFilterConfig
 from sanet.detection.base import Detection, Detector, Frame, set_detector_camera
 from sanet.runtime.checkpoint import read_model_info
 from sanet.runtime.engines import BACKENDS, detector_frame_size, make_detector, make_engine
@@ -63,6 +68,7 @@ class RuntimeConfig:
         decode: ``"online"``: fixed-lag sequence decoding per track with the checkpoint's
             ``decoder.json`` (see :mod:`sanet.runtime.decode`); ``"none"``: raw labels only.
         lag: frames (at the model's rate) the online decoder waits before it settles one.
+        pose_filter: the noise levels of the per-track pose filter (sanet+ models).
     """
 
     model: str
@@ -74,6 +80,7 @@ class RuntimeConfig:
     warmup_frames: int = 30
     decode: str = "online"
     lag: int = 2
+    pose_filter: PoseFilterConfig = PoseFilterConfig()
 
     def __post_init__(self) -> None:
         if self.decode not in ("online", "none"):
@@ -190,6 +197,7 @@ class StreamRuntime:
             max_experts=config.max_experts,
         )
         self._decoders: dict[int | None, TrackDecoder] = {}
+        self._poses: dict[int | None, PoseFilter] = {}
         self.start()
 
     # -- streams -------------------------------------------------------------------------
@@ -242,6 +250,10 @@ class StreamRuntime:
         return result
 
     def _close_decoders(self, keep: set | None = None) -> list[Released]:
+        """Close the decoders and pose filters of the tracks not in ``keep`` (None: all)."""
+        for tid in list(self._poses):
+            if keep is None or tid not in keep:
+                del self._poses[tid]
         released = []
         for tid in list(self._decoders):
             if keep is None or tid not in keep:
@@ -301,10 +313,12 @@ class StreamRuntime:
             model_ms = (time.perf_counter() - t1) * 1e3
             for i, x in enumerate(front.inputs):
                 p = {h: probs[h][i] for h in self.engine.heads}
-                pose = pose_of(self.task, {r: probs[r][i] for r in self.engine.regressions})
+                reg = {r: probs[r][i] for r in self.engine.regressions}
+                z = pose_of(self.task, reg, p)
                 result.experts.append(
-                    ExpertResult(x.track_id, x.box, x.score, p, predicted=x.predicted, pose=pose)
+                    ExpertResult(x.track_id, x.box, x.score, p, predicted=x.predicted, measured=z)
                 )
+        self._filter_poses(result)
         self._decode(result)
         result.latency_ms = (time.perf_counter() - t0) * 1e3
         front_ms = (t1 - t0) * 1e3
@@ -315,8 +329,26 @@ class StreamRuntime:
         }
         return result
 
+    def _filter_poses(self, result: FrameResult) -> None:
+        """Each measured expert's track filter: its ``pose`` and ``velocity`` at this frame
+        (a coasted box's measurement is not used)."""
+        for e in result.experts:
+            if e.measured is None:
+                continue
+            f = self._poses.get(e.track_id)
+            if f is None:
+                planar = self.task.motion == "planar"
+                f = PoseFilter(planar, self.task.ndim, self.config.pose_filter)
+                self._poses[e.track_id] = f
+            est = f.update(result.stamp, None if e.predicted else e.measured)
+            if est is not None:
+                e.pose, e.velocity = est.pose(), est.velocity()
+
     def _decode(self, result: FrameResult) -> None:
         if self.decoder is None:
+            result.released += self._close_decoders(
+                {t.track_id for t in self.stream.tracker.tracks}
+            )
             return
         for e in result.experts:
             if e.track_id not in self._decoders:

@@ -36,7 +36,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -47,7 +47,7 @@ from sanet.data.dataset import SampleCache, build_cache, gt_sample_counts
 from sanet.data.format import RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.decoding import DECODE_MODES, TransitionModel, decode_samples
 from sanet.training.config import RunConfig
-from sanet.training.live import LiveConfig, evaluate_live
+from sanet.training.live import LiveConfig, Reference, evaluate_live
 from sanet.training.metrics import score, segment_scores, summarize_folds
 from sanet.training.outdir import read_back_run
 
@@ -58,6 +58,9 @@ SPLIT_TEXT = {
     "vantage": "leave one vantage point out (train on the others)",
     "appearance": "leave one hallway appearance out (train on the others)",
 }
+
+#: the training episodes' names -> a reference method for the live pose scores
+ReferenceFactory = Callable[[list[str]], Reference]
 
 
 # -- fold plans -------------------------------------------------------------------------
@@ -395,6 +398,7 @@ def run_cv(
     seed: int = 0,
     end_to_end: dict[str, int] | None = None,
     live: LiveConfig | None = None,
+    live_reference: ReferenceFactory | None = None,
 ) -> CVResult:
     """Train and test ``method`` on ``folds`` (or ``only_folds`` of them) into ``out_dir``.
 
@@ -402,7 +406,9 @@ def run_cv(
     boxes make no sample for a missed expert; the end-to-end rows count those wrong).
     ``live``: also stream each fold's test episodes through the runtime with the fold's
     model and score them end to end (:func:`~sanet.training.live.evaluate_live`; splits
-    that hold whole episodes out, for methods that leave a model the runtime runs).
+    that hold whole episodes out, for methods that leave a model the runtime runs);
+    ``live_reference``: training episodes -> the reference method its pose scores compare
+    with (e.g. the centroid method calibrated on them).
     """
     out = Path(out_dir)
     known = [f.index for f in folds]
@@ -433,7 +439,10 @@ def run_cv(
         result["seconds"] = time.time() - t0
         if live is not None and output.model_dir is not None and split != "frame":
             t1 = time.time()
-            result["live"] = evaluate_live(output.model_dir, root, fold.test_episodes, live)
+            ref = live_reference(fold.train_episodes) if live_reference else None
+            result["live"] = evaluate_live(
+                output.model_dir, root, fold.test_episodes, live, reference=ref
+            )
             result["live"]["seconds"] = time.time() - t1
         if end_to_end is not None:
             n_gt = sum(end_to_end.get(e, 0) for e in fold.test_episodes)
@@ -526,6 +535,14 @@ def collect(out: Path, cache: SampleCache, label: str, split: str, known: list[i
     return result
 
 
+def _mean_nested(docs: list[Any]) -> Any:
+    """The mean of same-shaped nested dicts of numbers, over the keys they all have."""
+    if isinstance(docs[0], dict):
+        keys = [k for k in docs[0] if all(isinstance(d, dict) and k in d for d in docs)]
+        return {k: _mean_nested([d[k] for d in docs]) for k in keys}
+    return float(np.mean(docs))
+
+
 def live_summary(folds: list[dict[str, Any]]) -> dict[str, Any] | None:
     """Mean and std over the folds of the live rows (see :func:`run_cv`), or None."""
     rows = [f["live"] for f in folds if "live" in f]
@@ -544,13 +561,9 @@ def live_summary(folds: list[dict[str, Any]]) -> dict[str, Any] | None:
     out["false_per_100_frames"] = 100 * out["false_experts"] / max(out["frames"], 1)
     out["latency_ms_median"] = float(np.median([r["latency_ms"]["median"] for r in rows]))
     out["latency_ms_p99"] = float(np.max([r["latency_ms"]["p99"] for r in rows]))
-    poses = [r["pose_error"] for r in rows if "pose_error" in r]
-    if poses:  # the folds' medians and p90s, averaged
-        out["pose_error"] = {
-            k: {q: float(np.mean([p[k][q] for p in poses])) for q in ("median", "p90")}
-            for k in ("position_cm", "yaw_deg")
-            if all(k in p for p in poses)
-        }
+    poses = [r["pose"] for r in rows if "pose" in r]
+    if poses:  # the folds' figures, averaged (every key all the folds have)
+        out["pose"] = _mean_nested(poses)
     out["detector"] = rows[0]["config"]["detector"]
     out["folds"] = len(rows)
     return out
@@ -568,13 +581,25 @@ def cross_validate(
     split: str = "episode",
     decode: Sequence[str] = DECODE_MODES[1:],
     live: LiveConfig | None = None,
+    live_reference: ReferenceFactory | None = None,
 ) -> CVResult:
     """k-fold CV of SA-Net (``run``) on a data set: :func:`run_cv` with :class:`SANetMethod`
-    (``live``: with the live rows, see :func:`run_cv`)."""
+    (``live``, ``live_reference``: the live rows, see :func:`run_cv`)."""
     cache = cache or SampleCache(build_cache(root, run.sample, progress=progress))
     plan = plan_folds(root, cache, split, folds, run.train.seed, run.train.val_fraction)
     e2e = gt_sample_counts(root, run.sample) if run.sample.boxes != "gt" else None
     method = SANetMethod(run, label, progress)
     return run_cv(
-        root, cache, method, plan, out_dir, only_folds, decode, split, run.train.seed, e2e, live
+        root,
+        cache,
+        method,
+        plan,
+        out_dir,
+        only_folds,
+        decode,
+        split,
+        run.train.seed,
+        e2e,
+        live,
+        live_reference,
     )

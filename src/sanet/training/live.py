@@ -14,15 +14,16 @@ a track or the stream ends. The results are scored against ``labels.csv``:
 * A result that matches no labelled robot is a **false expert** (counted per 100 frames).
 * Heads are scored raw (each result's most probable class) and decoded (the online
   decoder's labels of that frame of the result's track), with per-class recall.
-* A sanet+ result's regressed ``pose`` is compared with the labelled pose of the robot it
-  matched: position error (cm) and, for ground robots, yaw error (degrees; over 90 is a
-  front/back flip), median and p90 over the found scored robot-frames.
+* A sanet+ result's continuous pose (the frame's regression, the track's causal filter,
+  the whole track smoothed) and velocity are compared with the labelled pose of the robot
+  it matched, over the found scored robot-frames (:mod:`sanet.training.pose_metrics`).
 """
 
 from __future__ import annotations
 
 import os
 import statistics
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -37,6 +38,7 @@ from sanet.runtime.schema import FrameResult
 from sanet.runtime.sources import episode_recording
 from sanet.runtime.stream import RuntimeConfig, StreamRuntime
 from sanet.training.metrics import score
+from sanet.training.pose_metrics import episode_pose_records, pose_summary
 
 
 @dataclass(frozen=True)
@@ -64,16 +66,26 @@ class LiveConfig:
             raise ValueError(f"match_iou must be in (0, 1], got {self.match_iou}")
 
 
+#: a reference method for the pose scores: its name and ``episode -> (F, K, 3)`` positions
+Reference = tuple[str, Callable[[Episode], np.ndarray]]
+
+
 def _label_index(task, head: str, label: Any) -> int:
     names = {"theta": task.orientations, "action": task.actions}
     return names[head].index(label) if head in names else int(label)
 
 
 def score_episode(
-    ep: Episode, results: list[FrameResult], sample_cfg, task, match_iou: float = 0.3
+    ep: Episode,
+    results: list[FrameResult],
+    sample_cfg,
+    task,
+    match_iou: float = 0.3,
+    reference: Reference | None = None,
 ) -> dict[str, Any]:
     """Targets and live predictions (raw, decoded; -1 for a miss) of an episode's scored
-    robot-frames, with counts of found robots and false experts (see module docstring)."""
+    robot-frames, with counts of found robots and false experts, and the continuous pose
+    records of the found ones (with ``reference``'s, see :func:`evaluate_live`)."""
     heads = (*(a.upper() for a in task.axes), "theta", "action")
     gtb = gt_boxes(ep)
     decoded: dict[tuple[int | None, int], dict[str, Any]] = {}
@@ -97,8 +109,6 @@ def score_episode(
             matched[r.frame, robots[j]] = r.experts[i]
     scored = sample_index(ep, task, sample_cfg, gtb)
     rows = {k: ep.rows(k) for k in range(ep.num_experts)}
-    pos_err: list[float] = []
-    yaw_err: list[float] = []
     y = {h: np.zeros(len(scored), np.int64) for h in heads}
     raw = {h: np.full(len(scored), -1, np.int64) for h in heads}
     dec = {h: np.full(len(scored), -1, np.int64) for h in heads}
@@ -109,13 +119,6 @@ def score_episode(
         e = matched.get((t, k))
         if e is None:
             continue
-        if e.pose is not None:
-            axes = [a for a in ("x", "y", "z") if a in e.pose]
-            d = [e.pose[a] - rows[k][a][i] for a in axes]
-            pos_err.append(100 * float(np.linalg.norm(d)))  # cm
-            if "yaw" in e.pose:
-                diff = (e.pose["yaw"] - rows[k]["yaw"][i] + np.pi) % (2 * np.pi) - np.pi
-                yaw_err.append(float(np.degrees(abs(diff))))
         labels = decoded.get((e.track_id, t))
         for h in heads:
             raw[h][n] = int(np.argmax(e.probs[h]))
@@ -129,8 +132,13 @@ def score_episode(
         "found": found,
         "false": false,
         "frames": frames,
-        "position_cm": pos_err,
-        "yaw_deg": yaw_err,
+        "pose": episode_pose_records(
+            ep,
+            task,
+            {p: matched[p] for p in scored if p in matched},
+            results,
+            None if reference is None else (reference[0], reference[1](ep)),
+        ),
     }
 
 
@@ -140,11 +148,15 @@ def evaluate_live(
     episodes: list[str] | None = None,
     cfg: LiveConfig | None = None,
     log=print,
+    reference: Reference | None = None,
 ) -> dict[str, Any]:
     """Stream ``episodes`` of the data set ``root`` (default: all) through the runtime and
     score the results end to end (see module docstring): robots found, false experts per
     100 frames, per-head accuracy, balanced accuracy and per-class recall (raw and decoded,
-    misses counted wrong) and the runtime's latency per frame."""
+    misses counted wrong), the runtime's latency per frame and the continuous pose.
+    ``reference``: ``(name, positions)``, another method whose ``positions(episode)`` (its
+    ``(F, K, 3)`` world positions of the episode's experts, NaN where none) are scored on
+    the same found robot-frames."""
     cfg = cfg or LiveConfig()
     rs = RecordingSet(root)
     names = episodes if episodes is not None else [e.name for e in rs.episodes()]
@@ -174,7 +186,7 @@ def evaluate_live(
         lambda rec, f, r: results[rec.name].append(r),
     )
     parts = [
-        score_episode(by_name[n], results[n], runtime.info.sample, task, cfg.match_iou)
+        score_episode(by_name[n], results[n], runtime.info.sample, task, cfg.match_iou, reference)
         for n in names
     ]
     heads = list(parts[0]["y"]) if parts else []
@@ -201,19 +213,9 @@ def evaluate_live(
     for kind in ("raw", "decoded"):
         pred = {h: np.concatenate([p[kind][h] for p in parts]) for h in heads}
         out[kind] = {h: asdict(s) for h, s in score(task, y, pred, heads).items()}
-    pos = np.concatenate([p["position_cm"] for p in parts]) if parts else np.zeros(0)
-    yaw = np.concatenate([p["yaw_deg"] for p in parts]) if parts else np.zeros(0)
-    if len(pos):
-        out["pose_error"] = {
-            "n": int(len(pos)),
-            "position_cm": {"median": float(np.median(pos)), "p90": float(np.percentile(pos, 90))},
-        }
-        if len(yaw):
-            out["pose_error"]["yaw_deg"] = {
-                "median": float(np.median(yaw)),
-                "p90": float(np.percentile(yaw, 90)),
-                "flips": float(np.mean(yaw > 90)),
-            }
+    records = [r for p in parts for r in p["pose"]]
+    if records:
+        out["pose"] = pose_summary(records)
     return out
 
 
@@ -227,10 +229,10 @@ def live_line(res: dict[str, Any]) -> str:
         f"{acc} (balanced {bal}); latency median {res['latency_ms']['median']:.1f} ms, "
         f"p99 {res['latency_ms']['p99']:.1f} ms"
     )
-    pe = res.get("pose_error")
-    if pe:
+    pe = res.get("pose", {}).get("filtered")
+    if pe and "position_cm" in pe:
         line += (
-            f"; pose error: position median {pe['position_cm']['median']:.1f} cm, p90 "
+            f"; filtered pose: position median {pe['position_cm']['median']:.1f} cm, p90 "
             f"{pe['position_cm']['p90']:.1f} cm"
         )
         if "yaw_deg" in pe:

@@ -15,6 +15,7 @@ from sanet.training.metrics import (  # noqa: F401 (re-exported for the report w
     confusion_matrix,
     summarize_folds,
 )
+from sanet.training.pose_metrics import pose_lines
 
 COLUMNS = ("X", "Y", "Z", "theta", "action")
 NAMES = {"theta": "θ"}
@@ -97,14 +98,17 @@ def cv_report(cv: dict[str, Any], task) -> str:
             f"{live['robot_frames']} scored robot-frames, {live['false_experts']} false experts "
             f"({live['false_per_100_frames']:.2f} per 100 frames); latency per frame median "
             f"{live['latency_ms_median']:.1f} ms (median of the folds' medians), p99 "
-            f"{live['latency_ms_p99']:.1f} ms (the worst fold's)."
-            + "".join(
-                f" Regressed {k.split('_')[0]} error (mean of the folds'): median "
-                f"{v['median']:.1f}, p90 {v['p90']:.1f} {k.split('_')[1]}."
-                for k, v in live.get("pose_error", {}).items()
-            )
-            + "\n"
+            f"{live['latency_ms_p99']:.1f} ms (the worst fold's)." + "\n"
         )
+        if live.get("pose"):
+            text.append(
+                "\nContinuous pose and velocity of the found robot-frames (the mean of the "
+                "folds' figures; `measured`: the frame's regression, `filtered`: the track's "
+                "causal filter, the result's `pose` and `velocity`; `smoothed`: the whole "
+                "track; motions from the labels, see `sanet.training.pose_metrics`):\n\n"
+                + "\n".join(pose_lines(live["pose"]))
+                + "\n"
+            )
     if cv.get("missing_folds"):
         text.append(
             f"\n**Missing folds** (not run yet): {cv['missing_folds']}; the summary "

@@ -10,6 +10,7 @@ from sanet.experiments.baselines.centroid import CentroidConfig, predict_episode
 from sanet.experiments.baselines.centroid_eval import (
     CalibrationGrid,
     calibrate,
+    centroid_reference,
     evaluate_centroid,
     scoring_samples,
 )
@@ -24,6 +25,7 @@ __all__ = [
     "CalibrationGrid",
     "CentroidConfig",
     "calibrate",
+    "centroid_reference",
     "evaluate_centroid",
     "CentroidMethod",
     "TwoStreamMethod",

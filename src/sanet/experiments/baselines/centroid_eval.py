@@ -43,6 +43,7 @@ from sanet.experiments.baselines.centroid import (
     CentroidConfig,
     episode_blobs,
     episode_boxes,
+    predict_episode,
     predict_from_blobs,
     rgb_to_lab,
 )
@@ -310,3 +311,16 @@ def evaluate_centroid(
         n: predict_from_blobs(ep, task, cfg, episode_blobs(ep, [cfg])[0]) for n, ep in eps.items()
     }
     return score(task, preds, eps, samples)
+
+
+def centroid_reference(root: str | os.PathLike, train_episodes: list[str]):
+    """The centroid method calibrated on ``train_episodes`` of ``root``, as a reference for
+    the live pose scores (:func:`sanet.training.live.evaluate_live`): ``("centroid",
+    episode -> (F, K, 3) world positions)``, NaN where it found no marker; None when the
+    data set names no marker colour (a world without the marker, e.g. the arm)."""
+    rs = RecordingSet(root)
+    if not marker_colors(rs.meta) or not train_episodes:
+        return None
+    cfg = calibrate(root, train_episodes)
+    task = rs.task
+    return "centroid", lambda ep: predict_episode(ep, task, cfg)["position"]

@@ -1,6 +1,6 @@
 """ROS 2 for the runtime: the recognition node and an episode replayer (``pip install .[ros2]``).
 
-The rclpy, sensor_msgs, std_msgs and visualization_msgs wheels install from PyPI (the
+The rclpy, sensor_msgs, std_msgs, visualization_msgs and nav_msgs wheels install from PyPI (the
 ``ros2`` extra); no ROS distribution is needed. :func:`require_ros` turns their absence
 into one clear message. :mod:`sanet.runtime.ros2.convert` needs none of them.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 
-ROS_MODULES = ("rclpy", "sensor_msgs", "std_msgs", "visualization_msgs")
+ROS_MODULES = ("rclpy", "sensor_msgs", "std_msgs", "visualization_msgs", "nav_msgs")
 
 
 def missing_ros() -> list[str]:

@@ -10,7 +10,10 @@ a camera faster than recognition never builds a backlog and the results stay fre
 
 Per processed frame it publishes the ``sanet.result/1`` JSON (one std_msgs/String, see
 :mod:`sanet.runtime.schema`; ``age_ms`` is stamp-to-publish latency, ``dropped`` the
-pairs skipped so far) and a visualization_msgs/MarkerArray (:mod:`.markers`).
+pairs skipped so far), a visualization_msgs/MarkerArray (:mod:`.markers`) and, for a
+sanet+ model, one nav_msgs/Odometry per expert on ``odometry_topic`` (:mod:`.odometry`:
+the track's filtered pose and velocity with their covariances, ``child_frame_id``
+``{expert_frame_prefix}{track_id}``).
 
 It never stops on bad input: a wrong encoding, a frame of the wrong size or with no
 valid depth is logged (at most every ``warn_period`` seconds per kind) and skipped; a
@@ -56,6 +59,8 @@ class NodeConfig:
     camera_info_topic: str = "/camera/color/camera_info"
     results_topic: str = "/sanet/results"
     markers_topic: str = "/sanet/markers"
+    odometry_topic: str = "/sanet/experts/odom"
+    expert_frame_prefix: str = "sanet/expert_"
     slop: float = 0.02  # s: colour and depth stamps closer than this are one frame
     silence: float = 2.0  # s: a topic quiet this long is reported
     max_gap: float = 2.0  # s: restart tracks after a longer gap between frames
@@ -88,6 +93,7 @@ def _stamp(msg) -> float:
 
 def make_node(cfg: NodeConfig, node_name: str = "sanet"):
     """Build the node (rclpy must be initialised). Defined here so ROS imports stay lazy."""
+    from nav_msgs.msg import Odometry
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import CameraInfo as CameraInfoMsg
@@ -96,6 +102,7 @@ def make_node(cfg: NodeConfig, node_name: str = "sanet"):
     from visualization_msgs.msg import MarkerArray
 
     from sanet.runtime.ros2.markers import marker_array
+    from sanet.runtime.ros2.odometry import odometry_messages
 
     class RecognitionNode(Node):
         def __init__(self) -> None:
@@ -118,6 +125,7 @@ def make_node(cfg: NodeConfig, node_name: str = "sanet"):
             reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
             self.results = self.create_publisher(String, p.results_topic, reliable)
             self.markers = self.create_publisher(MarkerArray, p.markers_topic, reliable)
+            self.odometry = self.create_publisher(Odometry, p.odometry_topic, reliable)
             self._String, self._marker_array = String, marker_array
             self._buf = (deque(maxlen=4), deque(maxlen=4))  # recent (stamp, msg) per topic
             self._lock, self._wake = threading.Lock(), threading.Condition()
@@ -253,6 +261,14 @@ def make_node(cfg: NodeConfig, node_name: str = "sanet"):
             self.markers.publish(
                 self._marker_array(self.runtime.task, msg, color.header, self.cfg.world_frame)
             )
+            for odom in odometry_messages(
+                self.runtime.task,
+                msg,
+                color.header,
+                self.cfg.world_frame,
+                self.cfg.expert_frame_prefix,
+            ):
+                self.odometry.publish(odom)
 
         # -- health -----------------------------------------------------------------------
         def _warn(self, key: str, text: str) -> None:
