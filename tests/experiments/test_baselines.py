@@ -241,6 +241,21 @@ def test_centroid_recovers_cells_orientation_and_action_exactly(overhead):
             np.testing.assert_array_equal(p[h][:, e], r[h], err_msg=h)
 
 
+def test_the_centroid_reference_places_each_expert_where_its_labels_do(
+    overhead, synthetic_dataset
+):
+    from sanet.experiments.baselines import centroid_reference
+
+    name, positions = centroid_reference(overhead, ["ep_00000"], TINY_GRID)
+    ep = RecordingSet(overhead).episodes()[1]  # not calibrated on
+    p = positions(ep)
+    assert name == "centroid" and p.shape == (ep.num_frames, ep.num_experts, 3)
+    for e in range(ep.num_experts):
+        r = ep.rows(e)
+        np.testing.assert_allclose(p[:, e, 0], r["x"], atol=0.0126)
+    assert centroid_reference(synthetic_dataset, ["ep_00000"]) is None  # no marker there
+
+
 def test_calibration_reads_training_episodes_only(overhead, monkeypatch):
     read: set[str] = set()
     orig = Episode.rgb

@@ -11,7 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from sanet.data.format import RecordingSet
+from sanet.data.format import Episode, RecordingSet
 from sanet.lfo.export import export_files
 from sanet.lfo.trajectories import build_trajectories, frames_from_dataset, load_trajectories
 from sanet.tasks import PATROL
@@ -48,6 +48,21 @@ def test_ground_truth_trajectories_follow_the_labels(synthetic_dataset, gt):
         assert tr.terminal and len(tr) == len(frames) - 1
 
 
+def test_ground_truth_carries_the_labelled_pose_and_velocity(synthetic_dataset, gt):
+    from sanet.labeling import velocity_labels
+
+    task, trajs, _ = gt
+    for tr in trajs[:3]:
+        r = Episode(synthetic_dataset / "episodes" / tr.episode).rows(tr.expert)
+        np.testing.assert_allclose(tr.poses, np.stack([r["x"], r["y"], r["yaw"]], 1))
+        pose4 = np.stack([r["x"], r["y"], r["z"], r["yaw"]], 1)
+        np.testing.assert_allclose(tr.velocities, velocity_labels(task, r["time"], pose4))
+    # a robot driving straight at constant speed: v is its speed, omega 0
+    t = np.arange(5) / 3.0
+    poses = np.stack([0.3 * t, 0 * t, 0 * t, 0 * t], 1)
+    np.testing.assert_allclose(velocity_labels(task, t, poses), [[0.3, 0.0]] * 5, atol=1e-12)
+
+
 def test_gaps_and_off_grid_frames_cut_trajectories(synthetic_dataset):
     _, frames = frames_from_dataset(synthetic_dataset)
     mine = [f for f in frames if f.episode == "ep_00000" and f.expert == 0 and f.frame != 5]
@@ -77,6 +92,8 @@ def test_jsonl_round_trip(gt, tmp_path):
         assert [s["state"] for s in steps] == tr.states.tolist()
         assert [s["action"] for s in steps] == [*tr.actions.tolist(), None]
         np.testing.assert_allclose([s["time"] for s in steps], tr.times, atol=1e-6)
+        assert obj["pose_names"] == ["x", "y", "yaw"] and obj["velocity_names"] == ["v", "omega"]
+        np.testing.assert_allclose([s["pose"] for s in steps], tr.poses, atol=1e-6)
 
 
 def test_lerobot_round_trip_with_pyarrow(gt, tmp_path):
@@ -96,6 +113,9 @@ def test_lerobot_round_trip_with_pyarrow(gt, tmp_path):
         "index",
         "task_index",
         "next.done",
+        "observation.pose",
+        "observation.velocity",
+        "action.velocity",
     }
     assert set(table.column_names) == cols == set(info["features"])
     state_type = table.schema.field("observation.state").type
@@ -124,6 +144,9 @@ def test_lerobot_round_trip_with_pyarrow(gt, tmp_path):
         np.testing.assert_array_equal(np.array(d["observation.state"][a:b]), tr.states[:-1])
         np.testing.assert_array_equal(np.array(d["action"][a:b]), tr.actions)
         np.testing.assert_allclose(d["timestamp"][a:b], tr.times[:-1] - tr.times[0], atol=1e-6)
+        # the continuous pose and velocity of the step, the velocity of its action's motion
+        np.testing.assert_allclose(d["observation.pose"][a:b], tr.poses[:-1], atol=1e-5)
+        np.testing.assert_allclose(d["action.velocity"][a:b], tr.velocities[1:], atol=1e-5)
         assert d["next.done"][b - 1] == tr.terminal and not any(d["next.done"][a : b - 1])
     assert d["index"] == list(range(table.num_rows))
     # LeRobot reads shape-[1] features as scalars (a list column fails its cast) and each
@@ -159,6 +182,11 @@ def test_npz_round_trip_in_the_imitation_layout(gt, tmp_path):
     times = np.split(data["times"], data["indices"] + np.arange(n) + 1)  # aligned with obs
     for tr, t in zip(trajs, times, strict=True):
         np.testing.assert_allclose(t, tr.times)
+    poses = np.split(data["poses"], data["indices"] + np.arange(n) + 1)  # aligned with obs
+    for tr, q in zip(trajs, poses, strict=True):
+        np.testing.assert_allclose(q, tr.poses)
+    assert data["pose_names"].tolist() == ["x", "y", "yaw"]
+    assert data["velocities"].shape == (len(data["obs"]), 2)
     assert data["state_heads"].tolist() == ["X", "Y", "theta"]
     assert data["action_names"].tolist() == list(PATROL.actions)
 

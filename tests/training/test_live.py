@@ -90,7 +90,7 @@ def test_live_evaluation_of_the_default_recogniser(trained_tiny_model, synthetic
     # are compared with labels.csv's, as are the filter's velocities
     pose = res["pose"]
     assert set(pose) == {"measured", "filtered", "smoothed"}
-    for kind, s in pose.items():
+    for s in pose.values():
         assert s["n"] == res["found"]
         assert s["position_cm"]["p90"] >= s["position_cm"]["median"] > 0
         assert 0 <= s["yaw_deg"]["median"] <= 180

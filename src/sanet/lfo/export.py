@@ -18,6 +18,10 @@ bytes keyed by relative path (the caller writes them atomically, see ``sanet exp
 ``state`` holds class indices in ``state_heads`` order; ``action`` is the index of the
 action taken in that state (the motion to the next step), ``null`` on the last step;
 ``confidence`` (predictions only) is the probability SA-Net gave each chosen class.
+Where the source has the continuous pose and velocity (the ground truth; a frame folder's
+predictions), each step also has ``pose`` and ``velocity`` (the components named by the
+trajectory's ``pose_names`` and ``velocity_names``: ``x, y, yaw`` and ``v, omega`` for
+ground robots, ``x, y, z`` and ``vx, vy, vz`` for end effectors, SI units).
 
 **LeRobot** (a folder, codebase v3.0 layout, written with pyarrow; no lerobot needed):
 ``data/chunk-000/file-000.parquet`` with one row per step that has an action:
@@ -26,7 +30,9 @@ index: a feature of shape [1], which LeRobot reads as a scalar), ``timestamp`` (
 since the trajectory's first step),
 ``frame_index``, ``episode_index`` (one LeRobot episode per trajectory), ``index``,
 ``task_index`` (int64) and ``next.done`` (bool, true on the last step of a terminal
-trajectory); ``meta/info.json`` (features, fps, counts, and the vocabularies under
+trajectory); with the continuous pose, also ``observation.pose`` and
+``observation.velocity`` (float32 lists, the step's) and ``action.velocity`` (the velocity
+of the motion to the next step, as ``action`` is its class); ``meta/info.json`` (features, fps, counts, and the vocabularies under
 ``sanet``), ``meta/episodes/chunk-000/file-000.parquet`` (per episode: length, row range,
 source episode, expert, frames, final state), ``meta/tasks.parquet`` (indexed by the task
 text, as pandas reads it, with its ``task_index``) and ``meta/stats.json``.
@@ -37,7 +43,9 @@ of T_i - 1,) int64, ``infos`` (a record array, one record per action: ``episode`
 ``expert``, ``frame``, ``time``), ``terminal`` (N,) bool, ``indices`` (N - 1,) the
 cumulative action counts at which ``acts`` splits; plus ``state_heads``, ``orientations``,
 ``action_names``, ``episodes``, ``experts`` and ``times`` (sum of T_i,) float64, aligned
-with ``obs``, for readers that want them (imitation ignores them). No array holds Python
+with ``obs``, for readers that want them (imitation ignores them), and with the continuous
+pose ``poses`` and ``velocities`` (float64, aligned with ``obs``) with ``pose_names`` and
+``velocity_names``. No array holds Python
 objects: ``np.load`` reads every one without ``allow_pickle``.
 """
 
@@ -49,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from sanet.lfo.trajectories import Trajectory
+from sanet.lfo.trajectories import Trajectory, pose_names
 from sanet.tasks import TaskSpec
 
 FORMATS = ("jsonl", "lerobot", "npz")
@@ -62,6 +70,16 @@ def _vocab(task: TaskSpec) -> dict[str, Any]:
         "orientations": list(task.orientations),
         "actions": list(task.actions),
     }
+
+
+def _continuous_names(task: TaskSpec, trajs: list[Trajectory]) -> dict[str, list[str]]:
+    pn, vn = pose_names(task)
+    out = {}
+    if all(tr.poses is not None for tr in trajs):
+        out["pose_names"] = list(pn)
+    if all(tr.velocities is not None for tr in trajs):
+        out["velocity_names"] = list(vn)
+    return out
 
 
 def jsonl_bytes(trajs: list[Trajectory], task: TaskSpec, source: str) -> bytes:
@@ -77,9 +95,14 @@ def jsonl_bytes(trajs: list[Trajectory], task: TaskSpec, source: str) -> bytes:
             }
             if tr.confidence:
                 step["confidence"] = {h: round(float(v[t]), 6) for h, v in tr.confidence.items()}
+            if tr.poses is not None:
+                step["pose"] = [round(float(v), 6) for v in tr.poses[t]]
+            if tr.velocities is not None:
+                step["velocity"] = [round(float(v), 6) for v in tr.velocities[t]]
             steps.append(step)
         obj = {"schema": SCHEMA, "task": task.name, "source": source, "episode": tr.episode}
-        obj.update(expert=tr.expert, terminal=tr.terminal, **_vocab(task), steps=steps)
+        obj.update(expert=tr.expert, terminal=tr.terminal, **_vocab(task))
+        obj.update(_continuous_names(task, [tr]), steps=steps)
         lines.append(json.dumps(obj))
     return ("\n".join(lines) + "\n" if lines else "").encode()
 
@@ -96,9 +119,19 @@ def npz_bytes(trajs: list[Trajectory], task: TaskSpec) -> bytes:
         ],
         dtype=[("episode", f"U{width}"), ("expert", "i8"), ("frame", "i8"), ("time", "f8")],
     )
+    continuous = {}
+    if all(tr.poses is not None and tr.velocities is not None for tr in trajs):
+        pn, vn = pose_names(task)
+        continuous = {
+            "poses": np.concatenate([tr.poses for tr in trajs]).astype(np.float64),
+            "velocities": np.concatenate([tr.velocities for tr in trajs]).astype(np.float64),
+            "pose_names": np.array(pn),
+            "velocity_names": np.array(vn),
+        }
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
+        **continuous,
         obs=np.concatenate([tr.states for tr in trajs]),
         acts=np.concatenate([tr.actions for tr in trajs]),
         infos=infos,
@@ -168,8 +201,23 @@ def lerobot_files(trajs: list[Trajectory], task: TaskSpec, source: str) -> dict[
             }
         )
     total = len(action)
+    pn, vn = pose_names(task)
+    cont = {}
+    if all(tr.poses is not None and tr.velocities is not None for tr in trajs):
+        # the pose and velocity at each step; the action's: the velocity of the motion to
+        # the next step (the next frame's, as its discrete action is)
+        cont["observation.pose"] = (pn, np.concatenate([tr.poses[: len(tr)] for tr in trajs]))
+        cont["observation.velocity"] = (
+            vn,
+            np.concatenate([tr.velocities[: len(tr)] for tr in trajs]),
+        )
+        cont["action.velocity"] = (vn, np.concatenate([tr.velocities[1:] for tr in trajs]))
     data = pa.table(
         {
+            **{
+                k: pa.array(v.astype(np.float32).tolist(), type=pa.list_(pa.float32(), len(n)))
+                for k, (n, v) in cont.items()
+            },
             "observation.state": pa.array(state, type=pa.list_(pa.float32(), S)),
             "action": pa.array(action, type=pa.float32()),
             "timestamp": pa.array(ts, type=pa.float32()),
@@ -183,6 +231,10 @@ def lerobot_files(trajs: list[Trajectory], task: TaskSpec, source: str) -> dict[
     scalar = {"dtype": "int64", "shape": [1], "names": None}
     features = {
         "observation.state": {"dtype": "float32", "shape": [S], "names": list(task.state_heads)},
+        **{
+            k: {"dtype": "float32", "shape": [len(n)], "names": list(n)}
+            for k, (n, _) in cont.items()
+        },
         "action": {"dtype": "float32", "shape": [1], "names": ["action"]},
         "timestamp": {"dtype": "float32", "shape": [1], "names": None},
         "frame_index": scalar,
@@ -209,6 +261,7 @@ def lerobot_files(trajs: list[Trajectory], task: TaskSpec, source: str) -> dict[
     }
     stats = {"observation.state": _stats(np.array(state)), "action": _stats(np.array(action))}
     stats["timestamp"] = _stats(np.array(ts))
+    stats.update({k: _stats(v) for k, (_, v) in cont.items()})
     tasks = _indexed_table("task", [_task_text(task)], {"task_index": pa.array([0], pa.int64())})
     return {
         "data/chunk-000/file-000.parquet": _parquet(data),

@@ -10,6 +10,12 @@ Sources (read from their documented on-disk formats with ``csv`` and ``json`` on
   cells are indices; columns this reader does not use (probabilities, boxes, decoded
   values such as ``X_decoded``) are ignored.
 
+Where the source has them, every frame also carries the expert's continuous pose and
+velocity (:func:`pose_names`): the ground truth's from ``labels.csv`` (the velocity of
+frame ``t`` is the motion between ``t-1`` and ``t``, as for the action,
+:func:`~sanet.labeling.velocity_labels`); a prediction's from the ``pose_*`` and
+``velocity_*`` columns of a frame folder's ``sanet predict`` rows (the track filter's).
+
 A trajectory is one expert's stretch of consecutive frames (at the source's frame step)
 where every state head and the action are known; a missing frame or an off-grid label
 ends it. States are ``[X, Y, (Z), theta]`` class indices; ``actions[t]`` is the action
@@ -31,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from sanet.labeling import velocity_labels
 from sanet.tasks import TASKS, TaskSpec, get_task
 
 
@@ -46,6 +53,8 @@ class Trajectory:
     actions: np.ndarray  # (T - 1,) int: action taken in states[t]
     terminal: bool  # the trajectory runs to its episode's last frame
     confidence: dict[str, np.ndarray] = field(default_factory=dict)  # head -> (T,) p of the class
+    poses: np.ndarray | None = None  # (T, P) float: the pose_names(task)[0] values
+    velocities: np.ndarray | None = None  # (T, V) float: the pose_names(task)[1] values
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -59,6 +68,25 @@ class FrameLabel:
     time: float
     labels: dict[str, int]
     confidence: dict[str, float] = field(default_factory=dict)
+    pose: tuple[float, ...] | None = None
+    velocity: tuple[float, ...] | None = None
+
+
+def pose_names(task: TaskSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The continuous pose's and velocity's components: ground robots ``(x, y, yaw)`` (m,
+    rad) and ``(v, omega)`` (m/s along the heading, rad/s); end effectors ``(x, y, z)`` and
+    ``(vx, vy, vz)``."""
+    if task.motion == "planar":
+        return ("x", "y", "yaw"), ("v", "omega")
+    return ("x", "y", "z")[: task.ndim], ("vx", "vy", "vz")[: task.ndim]
+
+
+def _floats(r: dict[str, Any], prefix: str, names: tuple[str, ...]) -> tuple[float, ...] | None:
+    nested = r.get(prefix)  # a JSON line's {"pose": {...}}, or flat pose_x columns
+    vals = [nested.get(n) if isinstance(nested, dict) else r.get(f"{prefix}_{n}") for n in names]
+    if any(v in (None, "") for v in vals):
+        return None
+    return tuple(float(v) for v in vals)
 
 
 def _read_table(path: Path) -> list[dict[str, Any]]:
@@ -154,7 +182,19 @@ def frames_from_predictions(
             raise ValueError(
                 f"{path}: predictions carry no timestamps; pass --data (the data set or frame folder they were made on) or --fps"
             )
-        out.append(FrameLabel(ep, _class(expert, "expert", None, where), frame, t, labels, conf))
+        pn, vn = pose_names(task)
+        out.append(
+            FrameLabel(
+                ep,
+                _class(expert, "expert", None, where),
+                frame,
+                t,
+                labels,
+                conf,
+                _floats(r, "pose", pn),
+                _floats(r, "velocity", vn),
+            )
+        )
     return task, out
 
 
@@ -209,17 +249,44 @@ def frames_from_dataset(
     """Per-frame ground-truth labels of every complete episode of a data set."""
     root = Path(root)
     task = dataset_task(root)
+    pn, _ = pose_names(task)
     out = []
     for ep in _episodes(root):
-        for i, r in enumerate(_read_table(ep / "labels.csv"), 2):
+        rows = _read_table(ep / "labels.csv")
+        vel = _label_velocities(task, rows)
+        for i, r in enumerate(rows, 2):
             if float(r["visible"]) < min_visible:
                 continue
             where = f"{ep / 'labels.csv'}:{i}"
             labels = {h: _class(r[h], h, None, where) for h in _heads(task)}
+            key = (int(r["expert"]), int(r["frame"]))
             out.append(
-                FrameLabel(ep.name, int(r["expert"]), int(r["frame"]), float(r["time"]), labels)
+                FrameLabel(
+                    ep.name,
+                    key[0],
+                    key[1],
+                    float(r["time"]),
+                    labels,
+                    pose=tuple(float(r[n]) for n in pn),
+                    velocity=vel[key],
+                )
             )
     return task, out
+
+
+def _label_velocities(task: TaskSpec, rows: list[dict[str, Any]]) -> dict:
+    """(expert, frame) -> the labelled velocity of an episode's label rows."""
+    by: dict[int, list] = defaultdict(list)
+    for r in rows:
+        by[int(r["expert"])].append(r)
+    out = {}
+    for k, rs in by.items():
+        rs = sorted(rs, key=lambda r: int(r["frame"]))
+        t = np.array([float(r["time"]) for r in rs])
+        poses = np.array([[float(r[c]) for c in ("x", "y", "z", "yaw")] for r in rs])
+        v = velocity_labels(task, t, poses)
+        out.update({(k, int(r["frame"])): tuple(map(float, v[i])) for i, r in enumerate(rs)})
+    return out
 
 
 def build_trajectories(task: TaskSpec, frames: list[FrameLabel]) -> list[Trajectory]:
@@ -265,6 +332,8 @@ def _trajectory(
     for h in _heads(task):
         if all(h in f.confidence for f in seg):
             conf[h] = np.array([f.confidence[h] for f in seg])
+    poses = np.array([f.pose for f in seg]) if all(f.pose for f in seg) else None
+    vels = np.array([f.velocity for f in seg]) if all(f.velocity for f in seg) else None
     return Trajectory(
         episode=ep,
         expert=expert,
@@ -274,6 +343,8 @@ def _trajectory(
         actions=np.array([f.labels["action"] for f in seg[1:]], dtype=np.int64),
         terminal=terminal,
         confidence=conf,
+        poses=poses,
+        velocities=vels,
     )
 
 

@@ -143,7 +143,9 @@ def predict_folder(
     threads: int = 1,
 ) -> list[dict]:
     """Predictions for every frame of a folder: one row per (frame, tracked expert), and one
-    ``found: False`` row for a frame where no expert was recognised.
+    ``found: False`` row for a frame where no expert was recognised. A sanet+ model's rows
+    also carry the track's filtered pose and velocity as ``pose_*`` and ``velocity_*``
+    columns (the result schema's ``pose`` and ``velocity``).
 
     ``every``: use every n-th frame only (``frame`` keeps its index in the folder). SA-Net's
     t-2, t-1, t are consecutive frames *at the rate it was trained on* (3 Hz for the
@@ -172,6 +174,8 @@ def predict_folder(
             for h, c in e.labels.items():
                 row[h] = names[h][c] if h in names else c
                 row[f"p_{h}"] = round(float(e.probs[h][c]), 6)
+            for key, d in (("pose", e.pose), ("velocity", e.velocity)):
+                row.update({f"{key}_{k}": round(float(v), 6) for k, v in (d or {}).items()})
             rows.append(row)
 
     run_recordings(runtime, recordings, on_result, every)

@@ -313,7 +313,9 @@ def evaluate_centroid(
     return score(task, preds, eps, samples)
 
 
-def centroid_reference(root: str | os.PathLike, train_episodes: list[str]):
+def centroid_reference(
+    root: str | os.PathLike, train_episodes: list[str], grid: CalibrationGrid | None = None
+):
     """The centroid method calibrated on ``train_episodes`` of ``root``, as a reference for
     the live pose scores (:func:`sanet.training.live.evaluate_live`): ``("centroid",
     episode -> (F, K, 3) world positions)``, NaN where it found no marker; None when the
@@ -321,6 +323,6 @@ def centroid_reference(root: str | os.PathLike, train_episodes: list[str]):
     rs = RecordingSet(root)
     if not marker_colors(rs.meta) or not train_episodes:
         return None
-    cfg = calibrate(root, train_episodes)
+    cfg = calibrate(root, train_episodes, grid)
     task = rs.task
     return "centroid", lambda ep: predict_episode(ep, task, cfg)["position"]
