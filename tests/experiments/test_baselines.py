@@ -241,9 +241,7 @@ def test_centroid_recovers_cells_orientation_and_action_exactly(overhead):
             np.testing.assert_array_equal(p[h][:, e], r[h], err_msg=h)
 
 
-def test_the_centroid_reference_places_each_expert_where_its_labels_do(
-    overhead, synthetic_dataset
-):
+def test_the_centroid_reference_places_each_expert_where_its_labels_do(overhead, synthetic_dataset):
     from sanet.experiments.baselines import centroid_reference
 
     name, positions = centroid_reference(overhead, ["ep_00000"], TINY_GRID)
