@@ -30,6 +30,7 @@ LAYERS: dict[str, int] = {
     "sanet.tasks": 0,  # TaskSpec: grids, orientations, actions
     "sanet.paper": 0,  # the paper's published numbers, data only
     "sanet.layout": 0,  # array layouts shared by data and model (imports nothing)
+    "sanet.settings": 0,  # the one typed from_dict of the config dataclasses
     "sanet.labeling": 1,  # continuous poses -> discrete classes
     "sanet.data.format": 1,  # the on-disk data set format, CameraInfo, atomic writers
     "sanet.model": 2,  # SA-Net and its streams, checkpoints, ONNX
@@ -185,3 +186,51 @@ def test_the_checker_sees_every_kind_of_import(tmp_path):
     ]
     up = [m for m in found if layer_key(m) != "sanet.detection"]
     assert all(LAYERS[layer_key(m)] > LAYERS["sanet.detection"] for m in up)
+
+
+def import_cycles() -> list[list[str]]:
+    """Cycles of imports among the modules of one :data:`LAYERS` entry (any import,
+    wherever it stands), each as the list of its modules, smallest first."""
+    modules = library_modules()
+    known = set(modules)
+    graph: dict[str, set[str]] = {m: set() for m in modules}
+    for mod, path in modules.items():
+        for _, target in imported_modules(path, mod, known):
+            if target in known and target != mod and layer_key(target) == layer_key(mod):
+                graph[mod].add(target)
+    # Tarjan's strongly connected components: a component of more than one module is a cycle
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(cycles)
+
+
+def test_no_import_cycles_inside_a_package():
+    cycles = import_cycles()
+    assert not cycles, "modules that import each other, directly or round a loop:\n" + "\n".join(
+        " <-> ".join(c) for c in cycles
+    )

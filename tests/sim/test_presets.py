@@ -6,7 +6,7 @@ import pytest
 
 from sanet.cli.generate import parse_overrides
 from sanet.cli.main import main
-from sanet.sim.generator import GeneratorConfig, make_world
+from sanet.sim.config import GeneratorConfig, make_world
 from sanet.sim.presets import PRESETS, preset_overrides
 
 # The lab hallway as scripts/main.sh spelt it in seven --set flags before the preset existed.

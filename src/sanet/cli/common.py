@@ -164,6 +164,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         f"(0: off; default {SANET_PLUS_EMA_DECAY:g} for sanet+, 0 for the paper's network)",
     )
     g.add_argument("--no-augment", action="store_true")
+    g.add_argument(
+        "--memory-mapped",
+        action="store_true",
+        help="read the sample cache from disk while training instead of loading it into RAM "
+        "(a cache larger than memory, or several trainings at once)",
+    )
     g.add_argument("--seed", type=int_at_least(0), default=d.seed)
     g.add_argument(
         "--threads", type=int_at_least(0), default=d.threads, help="torch threads (0: one per core)"
@@ -230,6 +236,7 @@ def run_config_from_args(a: argparse.Namespace) -> RunConfig:
         val_fraction=a.val_fraction,
         ema_decay=a.ema_decay,
         augment=not a.no_augment,
+        in_memory=not a.memory_mapped,
         seed=a.seed,
         threads=a.threads,
         precision=a.precision,

@@ -15,14 +15,8 @@ import argparse
 import json
 
 from sanet.cli.common import int_at_least, key_value, out_dir, positive_number
-from sanet.sim.generator import (
-    WORLDS,
-    GeneratorConfig,
-    RunOptions,
-    generate,
-    make_world,
-    parse_shard,
-)
+from sanet.sim.config import WORLDS, GeneratorConfig, make_world
+from sanet.sim.generator import RunOptions, generate, parse_shard
 from sanet.sim.presets import PRESETS, preset_overrides
 from sanet.sim.scenarios import SCENARIOS
 from sanet.sim.sensor import SensorConfig

@@ -1,9 +1,9 @@
 """Box sources for the sample cache: which boxes cut each expert's crops.
 
-A *box source* (:data:`sanet.data.dataset.BoxSource`) gives, for one episode, each
+A *box source* (:data:`BoxSource`) gives, for one episode, each
 expert's box per frame ``{expert: (F, 4) int64}`` with ``-1`` rows where the expert was
 not found; :func:`sanet.data.dataset.build_cache` cuts the crops with it. Ground truth
-(:func:`~sanet.data.dataset.gt_boxes`) is the upper bound and the default; a detector's
+(:data:`gt_boxes`) is the upper bound and the default; a detector's
 boxes (:func:`detector_box_source`) are what inference will see: the detector runs on
 every frame, its detections are tracked (boxes scored just under a trained detector's
 operating point may continue a confirmed track, and a confirmed track missed for a frame
@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 
 import numpy as np
 
-from sanet.data.dataset import BoxSource, gt_boxes
-from sanet.detection.base import Detector, DetectorSpec
+from sanet.data.format import Episode
+from sanet.detection.base import Detector, DetectorSpec, label_boxes
 from sanet.detection.metrics import run_detector
 from sanet.detection.source import expert_boxes, make_detector
 from sanet.detection.tracking import (
@@ -33,6 +34,14 @@ from sanet.detection.tracking import (
     split_candidates,
     track_episode,
 )
+
+# A box source gives, for one episode, each expert's box per frame: {expert: (F, 4) int64},
+# rows of -1 where the expert was not found in that frame.
+BoxSource = Callable[[Episode], dict[int, np.ndarray]]
+
+# Ground-truth boxes from the labels (-1 rows where the expert is not visible): the box
+# source of the upper bounds and the default.
+gt_boxes: BoxSource = label_boxes
 
 
 def detector_box_source(

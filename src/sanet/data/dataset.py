@@ -23,7 +23,6 @@ import functools
 import hashlib
 import os
 import shutil
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,27 +31,19 @@ import torch
 from torch.utils.data import Dataset
 from tqdm import tqdm
 
+from sanet.data.boxes import BoxSource, gt_boxes
+from sanet.data.boxes import box_source as make_box_source
 from sanet.data.fingerprint import data_fingerprint
 from sanet.data.format import Episode, RecordingSet, atomic_write_json, dumps_json, read_json
 from sanet.data.samples import SampleConfig, build_sample, to_tensors
-from sanet.detection.base import label_boxes
 from sanet.layout import NUM_GEOMETRY
 from sanet.tasks.spec import TaskSpec
-
-# A box source gives, for one episode, each expert's box per frame: {expert: (F, 4) int64},
-# rows of -1 where the expert was not found in that frame.
-BoxSource = Callable[[Episode], dict[int, np.ndarray]]
 
 ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
 CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
 CACHE_VERSION = 4  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy
 # (a change of how calibrated samples are cut shows in their key's resolved geometry)
 DEPTH_MASK_VERSION = 2  # the rule of `mask_others(own_box=...)`; 2: kept only in the own box
-
-
-# Ground-truth boxes from the labels (-1 rows where the expert is not visible): the box
-# source of the upper bounds and the default.
-gt_boxes: BoxSource = label_boxes
 
 
 def _valid(b: np.ndarray) -> bool:
@@ -174,9 +165,7 @@ def build_cache(
         if cfg.boxes == "gt":
             box_source, source_name = gt_boxes, "gt"
         else:  # a detector's boxes (detect, track, assign to the labelled experts)
-            from sanet.data.boxes import box_source as make_source
-
-            box_source, source_name = make_source(cfg.boxes)
+            box_source, source_name = make_box_source(cfg.boxes)
     source_name = source_name or "custom"
     rs = RecordingSet(root)
     fingerprint = data_fingerprint(root)

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from sanet.settings import from_dict
+
 
 @dataclass(frozen=True)
 class PoseFilterConfig:
@@ -81,10 +83,7 @@ class PoseFilterConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PoseFilterConfig:
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown pose filter settings {sorted(unknown)}")
-        return cls(**d)
+        return from_dict(cls, d)
 
 
 @dataclass

@@ -82,8 +82,8 @@ def _write_run(root: str, gen: Any, total_frames: int, index: int) -> int:
     """Render episode ``index``'s observation and store its truth (in a worker process)."""
     import cv2
 
+    from sanet.sim.config import make_world
     from sanet.sim.episode import write_episode
-    from sanet.sim.generator import make_world
 
     cv2.setNumThreads(1)
     world = _ObservedPrefix(make_world(gen.world, gen.world_config), total_frames)

@@ -27,6 +27,10 @@ NOISE = ("boxes", "human", "dim")  # the scenarios of the paper's noise test
 TARGETS = {"X": 97.0, "Y": 97.0, "theta": 97.0, "action": 95.0}  # sanet+ decoded, checked
 
 
+# the reproduction's held-out robustness scenarios (Table 5), in the paper's order
+ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
+
+
 def episodes_summary(per_episode: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
     """Mean and std over episodes (percent) of per-episode accuracies."""
     heads = sorted({h for a in per_episode.values() for h in a})
@@ -230,8 +234,6 @@ def render_report(r: dict[str, Any], out: Path) -> str:
     gen = r["generate"]
     lines.append("## Data\n")
     lines.append("| set | episodes | frames (this run) | generation s |\n|---|---|---|---|")
-    from sanet.experiments.reproduce import ROBUSTNESS
-
     # the generator's order (patrol, its held-out sets, manipulation), also after a resume
     # read them back from JSON in key order
     order = ["patrol", *(f"patrol_{x}" for x in (*ROBUSTNESS, "new_hallway")), "manipulation"]

@@ -44,10 +44,10 @@ import numpy as np
 
 from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
 from sanet.decoding import REPORT_DECODE
+from sanet.experiments.report import ROBUSTNESS
 from sanet.sim.presets import preset_overrides
 from sanet.training.config import ABLATIONS, RunConfig
 
-ROBUSTNESS = ("boxes", "human", "dim", "occlusion")
 # sanet+ additions switched off one at a time (PlusConfig fields; box_geometry takes the
 # position head and what needs it with it, the position head the cell likelihood; the yaw
 # head reads the shape moments by default, and can read the crops' features instead)

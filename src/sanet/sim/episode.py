@@ -31,7 +31,7 @@ from sanet.sim.sensor import camera_rgb, episode_exposure, kinect_depth
 from sanet.sim.world import EpisodePlan, World
 
 if TYPE_CHECKING:
-    from sanet.sim.generator import GeneratorConfig
+    from sanet.sim.config import GeneratorConfig
 
 
 def episode_rngs(seed: int, index: int) -> tuple[np.random.Generator, np.random.Generator]:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import dataclasses
 import multiprocessing as mp
 import os
 import queue
@@ -27,11 +26,8 @@ import signal
 import sys
 import threading
 import time
-import types
-import typing
-from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -40,154 +36,9 @@ import numpy as np
 from tqdm import tqdm
 
 from sanet.data.format import open_for_writing
+from sanet.sim.config import GeneratorConfig, make_world
 from sanet.sim.episode import write_episode
 from sanet.sim.scenarios import get_scenario
-from sanet.sim.sensor import SensorConfig
-from sanet.sim.world import World
-
-
-def dataclass_from_dict(cls: type, values: dict[str, Any]) -> Any:
-    """Build config dataclass ``cls`` from a (JSON) dict: nested configs and tuples restored,
-    unknown keys rejected with the list of valid ones."""
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = set(values) - names
-    if unknown:
-        raise ValueError(
-            f"{cls.__name__}: unknown option(s) {sorted(unknown)}; valid: {sorted(names)}"
-        )
-    kwargs = {}
-    for key, v in values.items():
-        hint = hints[key]
-        if dataclasses.is_dataclass(hint) and isinstance(v, dict):
-            v = dataclass_from_dict(hint, v)
-        elif typing.get_origin(hint) is tuple and isinstance(v, (list, tuple)):
-            v = tuple(tuple(x) if isinstance(x, list) else x for x in v)
-        if not _fits(v, hint):
-            raise ValueError(f"{cls.__name__}.{key}: expected {_describe(hint)}, got {v!r}")
-        kwargs[key] = v
-    try:
-        return cls(**kwargs)
-    except (TypeError, ValueError) as e:
-        msg = str(e)
-        raise ValueError(
-            msg if msg.startswith(cls.__name__) else f"{cls.__name__}: {msg}"
-        ) from None
-
-
-_SCALARS = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
-
-
-def _fits(v: Any, hint: Any) -> bool:
-    """Whether ``v`` (from JSON or a config) has the type a config field declares.
-
-    Checked: the scalar types, tuples of them and ``X | None``; anything else passes (its
-    dataclass validates it)."""
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if hint in _SCALARS:
-        if isinstance(v, bool):
-            return hint is bool
-        return isinstance(v, float | int) if hint is float else isinstance(v, hint)
-    if origin is tuple:
-        if not isinstance(v, tuple):
-            return False
-        if len(args) == 2 and args[1] is Ellipsis:
-            return all(_fits(x, args[0]) for x in v)
-        return len(v) == len(args) and all(_fits(x, a) for x, a in zip(v, args, strict=True))
-    if origin in (typing.Union, types.UnionType):
-        return any(_fits(v, a) for a in args)
-    return not (dataclasses.is_dataclass(hint) and isinstance(v, str | int | float | list))
-
-
-def _plural(hint: Any) -> str:
-    return _describe(hint).removeprefix("an ").removeprefix("a ") + "s"
-
-
-def _describe(hint: Any) -> str:
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if hint in _SCALARS:
-        return _SCALARS[hint]
-    if hint is type(None):
-        return "null"
-    if origin is tuple:
-        if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of {_plural(args[0])}"
-        if len(set(args)) == 1:
-            return f"a list of {len(args)} {_plural(args[0])}"
-        return f"a list of {len(args)} ({', '.join(_describe(a) for a in args)})"
-    if origin in (typing.Union, types.UnionType):
-        return " or ".join(_describe(a) for a in args)
-    if dataclasses.is_dataclass(hint):
-        return f"an object of {hint.__name__} fields"
-    return str(hint)
-
-
-def _patrol_world(options: dict[str, Any]) -> World:
-    from sanet.sim.patrol import PatrolConfig, PatrolWorld
-
-    return PatrolWorld(dataclass_from_dict(PatrolConfig, options))
-
-
-def _manipulation_world(options: dict[str, Any]) -> World:
-    from sanet.sim.manipulation import ManipulationConfig, ManipulationWorld
-
-    return ManipulationWorld(dataclass_from_dict(ManipulationConfig, options))
-
-
-# world name -> factory(options) ; the one table of worlds
-WORLDS: dict[str, Callable[[dict[str, Any]], World]] = {
-    "patrol": _patrol_world,
-    "manipulation": _manipulation_world,
-}
-
-
-def make_world(name: str, options: dict[str, Any] | None = None) -> World:
-    """The world called ``name`` with config overrides ``options``."""
-    try:
-        factory = WORLDS[name]
-    except KeyError:
-        raise ValueError(f"unknown world {name!r}; known worlds: {', '.join(WORLDS)}") from None
-    return factory(dict(options or {}))
-
-
-@dataclass
-class GeneratorConfig:
-    """What to generate. Everything here is recorded in meta.json and fixes the bytes."""
-
-    world: str = "patrol"
-    episodes: int = 8
-    frames: int = 300
-    fps: float = 10.0
-    seed: int = 0
-    scenario: str = "typical"
-    sensor: SensorConfig = field(default_factory=SensorConfig)
-    world_config: dict[str, Any] = field(default_factory=dict)  # overrides; stored resolved
-
-    def __post_init__(self) -> None:
-        if isinstance(self.sensor, dict):
-            self.sensor = dataclass_from_dict(SensorConfig, self.sensor)
-        for name, lo, hi in (("episodes", 1, 99_999), ("frames", 2, 999_999)):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or not lo <= v <= hi:
-                raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {v!r}")
-        if (
-            not isinstance(self.seed, (int, np.integer))
-            or isinstance(self.seed, bool)
-            or self.seed < 0
-        ):
-            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
-        if not 0.5 <= float(self.fps) <= 120.0:
-            raise ValueError(f"fps must be in [0.5, 120], got {self.fps}")
-        get_scenario(self.scenario)
-        world = make_world(self.world, self.world_config)  # validates the overrides
-        self.world_config = asdict(world.config)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @property
-    def task(self):  # -> TaskSpec
-        return make_world(self.world, self.world_config).task
 
 
 @dataclass(frozen=True)

@@ -290,12 +290,13 @@ class SANetMethod:
     def run_fold(self, cache: SampleCache, fold: Fold, out_dir: Path) -> FoldOutput:
         from sanet.training.fit import fit, predict
 
-        fr = fit(
+        fr = fit(  # an interrupted fold continues from its last epoch's checkpoint
             cache,
             fold.train,
             fold.val,
             self.run,
             out_dir,
+            resume=True,
             progress=self.progress,
             extra={
                 "fold": fold.index,

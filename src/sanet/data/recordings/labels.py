@@ -24,7 +24,7 @@ from sanet.labeling import cell_of, label_track, orientation_class, relative_off
 from sanet.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
-    from sanet.data.recordings.importer import ImportConfig
+    from sanet.data.recordings.config import ImportConfig
 
 Track = tuple[np.ndarray, np.ndarray]  # (F, 4, 4) T_world_robot, (F,) bool: pose known
 

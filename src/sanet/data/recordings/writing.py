@@ -28,7 +28,7 @@ from sanet.detection.crop import median_background
 from sanet.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
-    from sanet.data.recordings.importer import ImportConfig
+    from sanet.data.recordings.config import ImportConfig
 
 BACKGROUND_FRAMES = 25
 

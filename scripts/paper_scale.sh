@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# The paper's Table 2 at the paper's scale: about 60,000 patrol samples (350 episodes x 100
+# frames at 3 Hz, two patrollers, the lab hallway preset) and 10,000 manipulation samples
+# (100 episodes x 100 frames), fold 0 of a 5-fold CV of each network under the paper's frame
+# split and under the episode split; the paper's network trained until its validation
+# accuracy stops improving (patience 8 epochs, at most 150), sanet+ with its own recipe.
+# Every step resumes where it stopped (generation per episode, a training from its last
+# epoch), so the script can be run again until it has finished; a finished step is skipped.
+#   bash scripts/paper_scale.sh                      # every step, in order
+#   bash scripts/paper_scale.sh patrol_paper_frame   # only the named steps
+# OUT (default runs/paper_scale) holds everything; THREADS the torch threads per training
+# (two steps side by side on 2 cores: THREADS=1 each). docs/paper_scale/ has the results.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh >/dev/null
+export MUJOCO_GL=egl
+OUT=${OUT:-runs/paper_scale}
+S=.venv/bin/sanet
+$S generate patrol --episodes 350 --frames 100 --fps 3 --seed 0 --preset lab_hallway \
+  --workers "${WORKERS:-1}" --out "$OUT/data/patrol" --resume --no-progress
+$S generate manipulation --episodes 100 --frames 100 --fps 3 --seed 0 \
+  --workers "${WORKERS:-1}" --out "$OUT/data/manipulation" --resume --no-progress
+
+common=(--size quick --folds 5 --only-folds 0 --seed 0 --memory-mapped --threads "${THREADS:-0}" --no-progress)
+paper=(--arch paper --epochs 150 --patience 8 --val-fraction 0.15 --class-weights inverse)
+plus=(--arch sanet+ --epochs 14)
+steps=("$@")
+[ ${#steps[@]} -gt 0 ] || steps=(patrol_paper_frame patrol_paper_episode patrol_plus_episode
+  manipulation_paper_frame manipulation_paper_episode manipulation_plus_episode)
+for step in "${steps[@]}"; do
+  IFS=_ read -r data arch split <<<"$step"
+  out="$OUT/cv/$step"
+  if [ -f "$out/fold0/result.json" ]; then echo "$step: finished"; continue; fi
+  if [ "$arch" = paper ]; then recipe=("${paper[@]}"); else recipe=("${plus[@]}"); fi
+  timed=()  # GNU time's wall clock and peak memory of the step, where it is installed
+  [ -x /usr/bin/time ] && timed=(/usr/bin/time -v -o "$OUT/$step.time")
+  "${timed[@]}" $S cv "$OUT/data/$data" --split "$split" "${recipe[@]}" "${common[@]}" --out "$out"
+done
