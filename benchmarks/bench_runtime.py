@@ -142,6 +142,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=6, help="held-out episodes to stream")
     ap.add_argument("--threads", type=int, default=1, help="inference threads of both backends")
     ap.add_argument("--loops", type=int, default=2, help="passes over the episodes per case")
+    ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     a = ap.parse_args()
     model, data = Path(a.model), Path(a.data)
     if not (model / "decoder.json").exists():
@@ -198,6 +199,19 @@ def main() -> None:
         f"runtime: median_ms={o['median']:.1f} p99_ms={o['p99']:.1f} "
         f"rss_mb={rss['ONNX Runtime']:.0f} onnx_speedup={e['median'] / o['median']:.2f}"
     )
+    if a.json is not None:
+        doc = {
+            "model": str(model),
+            "episodes": [ep.name for ep in episodes],
+            "threads": a.threads,
+            "load_before": load0[0],
+            "load_after": load1[0],
+            # one entry per case: [0] one expert, [1] two
+            "experts": [{"n": n, "onnx": o, "eager": e} for n, o, e in rows],
+            "eager_over_onnx": [e["median"] / o["median"] for _, o, e in rows],
+            "peak_rss_mb": rss,
+        }
+        a.json.write_text(json.dumps(doc, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -16,10 +16,14 @@ bash scripts/setup.sh >/dev/null
 export MUJOCO_GL=egl
 OUT=${OUT:-runs/paper_scale}
 S=.venv/bin/sanet
-$S generate patrol --episodes 350 --frames 100 --fps 3 --seed 0 --preset lab_hallway \
-  --workers "${WORKERS:-1}" --out "$OUT/data/patrol" --resume --no-progress
-$S generate manipulation --episodes 100 --frames 100 --fps 3 --seed 0 \
-  --workers "${WORKERS:-1}" --out "$OUT/data/manipulation" --resume --no-progress
+generate() {  # the step's data set (complete: nothing to do)
+  case $1 in
+  patrol) $S generate patrol --episodes 350 --frames 100 --fps 3 --seed 0 --preset lab_hallway \
+    --workers "${WORKERS:-1}" --out "$OUT/data/patrol" --resume --no-progress ;;
+  manipulation) $S generate manipulation --episodes 100 --frames 100 --fps 3 --seed 0 \
+    --workers "${WORKERS:-1}" --out "$OUT/data/manipulation" --resume --no-progress ;;
+  esac
+}
 
 common=(--size quick --folds 5 --only-folds 0 --seed 0 --memory-mapped --threads "${THREADS:-0}" --no-progress)
 paper=(--arch paper --epochs 150 --patience 8 --val-fraction 0.15 --class-weights inverse)
@@ -31,6 +35,7 @@ for step in "${steps[@]}"; do
   IFS=_ read -r data arch split <<<"$step"
   out="$OUT/cv/$step"
   if [ -f "$out/fold0/result.json" ]; then echo "$step: finished"; continue; fi
+  generate "$data"
   if [ "$arch" = paper ]; then recipe=("${paper[@]}"); else recipe=("${plus[@]}"); fi
   timed=()  # GNU time's wall clock and peak memory of the step, where it is installed
   [ -x /usr/bin/time ] && timed=(/usr/bin/time -v -o "$OUT/$step.time")

@@ -1,3 +1,4 @@
+import csv
 import json
 
 import numpy as np
@@ -88,7 +89,19 @@ def test_sanet_plus_trains_and_predicts(synthetic_dataset, tmp_path, monkeypatch
     assert cfg["model"]["plus"]["geo_dim"] == 8 and cfg["extra"]["run"]["sample"]["calibrated"]
     pred = tmp_path / "p.csv"
     assert main(["predict", str(run / "model"), str(synthetic_dataset), "--out", str(pred)]) == 0
-    assert "theta_decoded" in pred.read_text().splitlines()[0]
+    header = pred.read_text().splitlines()[0].split(",")
+    assert "theta_decoded" in header
+    # each expert's pose and velocity, smoothed over its track, beside the classes; an
+    # export of the predictions carries them as its continuous columns
+    assert {"pose_x", "pose_y", "pose_yaw", "pose_sigma_xy", "velocity_v"} <= set(header)
+    with pred.open() as f:
+        rows = list(csv.DictReader(f))
+    assert all(abs(float(r["pose_yaw"])) <= np.pi for r in rows)
+    out = tmp_path / "t.jsonl"
+    argv = ["export", str(pred), "--data", str(synthetic_dataset), "--format", "jsonl"]
+    assert main([*argv, "--out", str(out)]) == 0
+    step = json.loads(out.read_text().splitlines()[0])["steps"][0]
+    assert len(step["pose"]) == 3 and len(step["velocity"]) == 2
     assert main([*argv[:3], str(tmp_path / "bad"), *argv[4:], "--plus", "wings=2"]) == 2
     assert not (tmp_path / "bad").exists()
 

@@ -109,3 +109,11 @@ def test_filter_needs_a_first_measurement_and_validates_its_config():
         PoseFilterConfig(accel=0)
     with pytest.raises(ValueError, match="unknown"):
         PoseFilterConfig.from_dict({"speed": 1})
+
+
+def test_a_live_filter_keeps_no_history():
+    truth = patrol_truth()
+    f = PoseFilter(planar=True)
+    for t, z in zip(truth[:, 0], measure(truth, np.random.default_rng(5)), strict=True):
+        f.update(float(t), z)
+    assert f.history == []  # memory flat however long the track runs

@@ -2,7 +2,9 @@
 
 INPUT is a data set (its samples, cut with the boxes the model was trained on) or a
 folder of raw frames (``rgb/*.png`` + ``depth/*.png``), which goes through the whole
-pipeline: detection (``--detector``), tracking, masking, SA-Net.
+pipeline: detection (``--detector``), tracking, masking, SA-Net. A sanet+ model's rows
+also carry each expert's continuous pose and velocity (``pose_*``, ``velocity_*``): for a
+data set smoothed over the expert's whole track, for frames the live track filter's.
 """
 
 from __future__ import annotations
@@ -48,11 +50,19 @@ def run(a: argparse.Namespace) -> int:
 
     fmt = a.format or ("jsonl" if a.out.endswith((".jsonl", ".json")) else "csv")
     if (Path(a.data) / "meta.json").exists():
-        from sanet.training.api import decode_dataset, predict_dataset, write_predictions
+        from sanet.runtime.engines import POSE_OUTPUTS
+        from sanet.training.api import (
+            decode_dataset,
+            predict_dataset,
+            track_poses,
+            write_predictions,
+        )
 
-        cache, idx, probs = predict_dataset(a.model, a.data)
+        cache, idx, probs = predict_dataset(a.model, a.data, regressions=POSE_OUTPUTS)
+        regs = {r: probs.pop(r) for r in POSE_OUTPUTS if r in probs}
         decoded = decode_dataset(a.model, cache, idx, probs, a.decode)
-        write_predictions(cache, idx, probs, a.out, fmt, decoded)
+        poses = track_poses(cache, idx, regs, probs)
+        write_predictions(cache, idx, probs, a.out, fmt, decoded, poses)
         print(f"wrote {len(idx)} predictions to {a.out}")
         return 0
     from sanet.data.format import check_frame_sizes

@@ -179,9 +179,17 @@ def wrap(a: float | np.ndarray) -> float | np.ndarray:
 
 
 class PoseFilter:
-    """The causal filter of one track (see the module docstring)."""
+    """The causal filter of one track (see the module docstring). ``keep_history`` keeps
+    every step's prediction and estimate for :func:`smooth_track` (a live track keeps
+    none: its memory stays flat however long it runs)."""
 
-    def __init__(self, planar: bool, ndim: int = 2, cfg: PoseFilterConfig | None = None):
+    def __init__(
+        self,
+        planar: bool,
+        ndim: int = 2,
+        cfg: PoseFilterConfig | None = None,
+        keep_history: bool = False,
+    ):
         self.planar, self.cfg = planar, cfg or PoseFilterConfig()
         self.scale = (self.cfg.report_scale_xy, self.cfg.report_scale_yaw)
         self.ndim = 2 if planar else ndim
@@ -190,6 +198,7 @@ class PoseFilter:
         self.P: np.ndarray | None = None
         self.stamp: float | None = None
         self.flips = 0
+        self.keep_history = keep_history
         self.history: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
 
     # -- motion -------------------------------------------------------------------------
@@ -253,9 +262,10 @@ class PoseFilter:
             self._init(z)
             self.stamp = stamp
             est = PoseEstimate(self.planar, self.x.copy(), self.P.copy(), self.scale)
-            self.history.append(
-                (self.x.copy(), self.P.copy(), self.x.copy(), self.P.copy(), np.eye(self.n))
-            )
+            if self.keep_history:
+                self.history.append(
+                    (self.x.copy(), self.P.copy(), self.x.copy(), self.P.copy(), np.eye(self.n))
+                )
             return est
         dt = max(0.0, stamp - (self.stamp or stamp))
         self.stamp = stamp
@@ -270,7 +280,8 @@ class PoseFilter:
         if self.planar:
             x[2] = wrap(x[2])
         self.x, self.P = x, P
-        self.history.append((xp, Pp, x.copy(), P.copy(), F))
+        if self.keep_history:
+            self.history.append((xp, Pp, x.copy(), P.copy(), F))
         return PoseEstimate(self.planar, x.copy(), P.copy(), self.scale)
 
     def _correct(
@@ -327,7 +338,7 @@ def filter_track(
     cfg: PoseFilterConfig | None = None,
 ) -> tuple[list[PoseEstimate | None], PoseFilter]:
     """The causal estimates of one track (None before its first measurement)."""
-    f = PoseFilter(planar, ndim, cfg)
+    f = PoseFilter(planar, ndim, cfg, keep_history=True)
     return [f.update(t, z) for t, z in zip(stamps, measurements, strict=True)], f
 
 

@@ -14,7 +14,8 @@ Where the source has them, every frame also carries the expert's continuous pose
 velocity (:func:`pose_names`): the ground truth's from ``labels.csv`` (the velocity of
 frame ``t`` is the motion between ``t-1`` and ``t``, as for the action,
 :func:`~sanet.labeling.velocity_labels`); a prediction's from the ``pose_*`` and
-``velocity_*`` columns of a frame folder's ``sanet predict`` rows (the track filter's).
+``velocity_*`` columns of ``sanet predict`` rows (a data set's smoothed over each expert's
+track, a frame folder's the live track filter's).
 
 A trajectory is one expert's stretch of consecutive frames (at the source's frame step)
 where every state head and the action are known; a missing frame or an off-grid label

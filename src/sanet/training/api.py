@@ -15,13 +15,17 @@ import numpy as np
 from sanet.data.dataset import SampleCache, build_cache
 from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
 from sanet.decoding import REPORT_DECODE, decode_samples, load_decoder
+from sanet.decoding.pose import PoseFilterConfig, smooth_track
 from sanet.layout import MOVING_CLASSES
 from sanet.model.io import load_checkpoint
+from sanet.runtime.schema import pose_of
 from sanet.training.config import RunConfig
 from sanet.training.cv import cache_episodes, episode_indices, stratified_episode_folds
 from sanet.training.fit import FitResult, fit, predict
 from sanet.training.metrics import score, segment_scores
 from sanet.training.report import plot_confusions
+
+POSE_COLUMNS = ("pose_", "velocity_")  # the prefixes of the continuous columns
 
 
 def train_dataset(
@@ -63,9 +67,13 @@ def run_config_of(model_dir: str | os.PathLike) -> RunConfig:
 
 
 def predict_dataset(
-    model_dir: str | os.PathLike, root: str | os.PathLike, progress: bool = True
+    model_dir: str | os.PathLike,
+    root: str | os.PathLike,
+    progress: bool = True,
+    regressions: tuple[str, ...] = (),
 ) -> tuple[SampleCache, np.ndarray, dict[str, np.ndarray]]:
-    """Class probabilities of a trained model on every sample of a data set."""
+    """Class probabilities of a trained model on every sample of a data set (and the
+    ``regressions`` it has, see :func:`~sanet.training.fit.predict`)."""
     model, task, _, _ = load_checkpoint(model_dir)
     run = run_config_of(model_dir)
     data_task = RecordingSet(root).task  # checked before the (long) cache build
@@ -77,7 +85,44 @@ def predict_dataset(
         )
     cache = SampleCache(build_cache(root, run.sample, progress=progress))
     idx = np.arange(len(cache))
-    return cache, idx, predict(model, cache, idx)
+    return cache, idx, predict(model, cache, idx, regressions=regressions)
+
+
+def track_poses(
+    cache: SampleCache,
+    idx: np.ndarray,
+    regressions: dict[str, np.ndarray],
+    probs: dict[str, np.ndarray],
+    cfg: PoseFilterConfig | None = None,
+) -> list[tuple[dict[str, float], dict[str, float]] | None]:
+    """Each sample's pose and velocity (the result schema's ``pose`` and ``velocity``) from
+    its expert's whole track in its episode, smoothed (:func:`~sanet.decoding.pose.smooth_track`
+    over the samples' regressions, frame times from the episode's rate); None for a model
+    without a position output."""
+    task = cache.task
+    out: list = [None] * len(idx)
+    if "position" not in regressions:
+        return out
+    tracks: dict[tuple[int, int], list[int]] = {}
+    for k, i in enumerate(idx):
+        ep, _, expert = (int(v) for v in cache.meta[i])
+        tracks.setdefault((ep, expert), []).append(k)
+    for (ep, _), ks in tracks.items():
+        ks.sort(key=lambda k: int(cache.meta[idx[k], 1]))
+        fps = cache.fps.get(cache.episode_names[ep], 0.0) or 1.0
+        stamps = [int(cache.meta[idx[k], 1]) / fps for k in ks]
+        z = [
+            pose_of(
+                task,
+                {r: v[k] for r, v in regressions.items()},
+                {h: probs[h][k] for h in ("theta", "action") if h in probs},
+            )
+            for k in ks
+        ]
+        est = smooth_track(stamps, z, task.motion == "planar", task.ndim, cfg)
+        for k, e in zip(ks, est, strict=True):
+            out[k] = None if e is None else (e.pose(), e.velocity())
+    return out
 
 
 def decode_dataset(
@@ -169,9 +214,11 @@ def write_predictions(
     path: str | os.PathLike,
     fmt: str = "csv",
     decoded: dict[str, np.ndarray] | None = None,
+    poses: list | None = None,
 ) -> None:
     """Per-sample predictions with class probabilities, as CSV or JSON lines (written
-    atomically); ``decoded`` adds a ``<head>_decoded`` column per decoded head."""
+    atomically); ``decoded`` adds a ``<head>_decoded`` column per decoded head, ``poses``
+    (:func:`track_poses`) the ``pose_*`` and ``velocity_*`` columns."""
     task = cache.task
     names = {
         "theta": task.orientations,
@@ -198,12 +245,16 @@ def write_predictions(
         for h, v in (decoded or {}).items():
             c = int(v[k])
             r[f"{h}_decoded"] = names[h][c] if h in names else c
+        if poses is not None and poses[k] is not None:
+            for key, d in zip(("pose", "velocity"), poses[k], strict=True):
+                r.update({f"{key}_{n}": round(float(x), 6) for n, x in d.items()})
         rows.append(r)
     if fmt == "jsonl":
         atomic_write_text(path, "".join(json.dumps(r) + "\n" for r in rows))
     elif fmt == "csv":
         buf = io.StringIO()
         dec_cols = [f"{h}_decoded" for h in (decoded or {})]
+        dec_cols += list(dict.fromkeys(c for r in rows for c in r if c.startswith(POSE_COLUMNS)))
         cols = (
             ["episode", "frame", "expert", "x1", "y1", "x2", "y2"]
             + [c for h in heads for c in (h, f"p_{h}")]
@@ -215,7 +266,7 @@ def write_predictions(
             w.writerow(
                 [r["episode"], r["frame"], r["expert"], *r["box"]]
                 + [r[c] for h in heads for c in (h, f"p_{h}")]
-                + [r[c] for c in dec_cols]
+                + [r.get(c, "") for c in dec_cols]
             )
         atomic_write_text(path, buf.getvalue())
     else:

@@ -438,10 +438,15 @@ def _history(path: Path) -> list[dict[str, float]]:
 
 @torch.no_grad()
 def predict(
-    model: SANet, cache: SampleCache, indices: np.ndarray, batch_size: int = 64
+    model: SANet,
+    cache: SampleCache,
+    indices: np.ndarray,
+    batch_size: int = 64,
+    regressions: tuple[str, ...] = (),
 ) -> dict[str, np.ndarray]:
     """Class probabilities per head (and auxiliary head, e.g. ``moving``) for cached samples:
-    head -> (N, classes)."""
+    head -> (N, classes); and the raw values of the named ``regressions`` the model has
+    (e.g. ``position``, ``yaw``, ``pose_logstd``)."""
     model.eval()
     dl = batch_loader(SANetDataset(cache, indices), batch_size, False, 0)
     out: dict[str, list[np.ndarray]] = {}
@@ -449,4 +454,7 @@ def predict(
         logits = model(**batch["inputs"])
         for h in (*model.heads, *model.aux_heads):
             out.setdefault(h, []).append(torch.softmax(logits[h].float(), 1).numpy())
+        for r in regressions:
+            if r in logits:
+                out.setdefault(r, []).append(logits[r].float().numpy())
     return {h: np.concatenate(v) for h, v in out.items()}
