@@ -14,10 +14,26 @@ import types
 import typing
 from typing import Any
 
+VERSION_KEY = "config_version"
+
 
 def from_dict(cls: type, values: dict[str, Any]) -> Any:
     """Build config dataclass ``cls`` from a (JSON) dict: nested configs and tuples restored,
-    unknown keys rejected with the list of valid ones."""
+    unknown keys rejected with the list of valid ones, each value checked against its
+    field's type. A class with ``MIGRATIONS`` (a tuple of functions, the ``i``-th turning a
+    version-``i`` dict into a version-``i + 1`` one) reads older dicts through them: a
+    dict's version is its ``config_version`` key (absent: 0), and :func:`to_dict` writes
+    the current one (``len(MIGRATIONS)``)."""
+    values = dict(values)
+    migrations = getattr(cls, "MIGRATIONS", ())
+    version = values.pop(VERSION_KEY, 0)
+    if not isinstance(version, int) or not 0 <= version <= len(migrations):
+        raise ValueError(
+            f"{cls.__name__}: {VERSION_KEY} {version!r} is not one this version of sanet "
+            f"reads (0..{len(migrations)})"
+        )
+    for migrate in migrations[version:]:
+        values = migrate(values)
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = set(values) - names
@@ -28,10 +44,7 @@ def from_dict(cls: type, values: dict[str, Any]) -> Any:
     kwargs = {}
     for key, v in values.items():
         hint = hints[key]
-        if dataclasses.is_dataclass(hint) and isinstance(v, dict):
-            v = from_dict(hint, v)
-        elif typing.get_origin(hint) is tuple and isinstance(v, (list, tuple)):
-            v = tuple(tuple(x) if isinstance(x, list) else x for x in v)
+        v = _coerce(v, hint)
         if not _fits(v, hint):
             raise ValueError(f"{cls.__name__}.{key}: expected {_describe(hint)}, got {v!r}")
         kwargs[key] = v
@@ -42,6 +55,46 @@ def from_dict(cls: type, values: dict[str, Any]) -> Any:
         raise ValueError(
             msg if msg.startswith(cls.__name__) else f"{cls.__name__}: {msg}"
         ) from None
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """A config dataclass as a JSON-ready dict (tuples as lists), with its version when its
+    class has ``MIGRATIONS``, nested configs likewise."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cfg):
+        out[f.name] = _plain(getattr(cfg, f.name))
+    if hasattr(type(cfg), "MIGRATIONS"):
+        out[VERSION_KEY] = len(type(cfg).MIGRATIONS)
+    return out
+
+
+def _plain(v: Any) -> Any:
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return to_dict(v)
+    if isinstance(v, tuple | list):
+        return [_plain(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    return v
+
+
+def _coerce(v: Any, hint: Any) -> Any:
+    """JSON's lists back to the tuples and nested configs a field declares."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if dataclasses.is_dataclass(hint) and isinstance(v, dict):
+        return from_dict(hint, v)
+    if origin is tuple and isinstance(v, list | tuple):
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(x, args[0]) for x in v)
+        if len(args) == len(v):
+            return tuple(_coerce(x, a) for x, a in zip(v, args, strict=True))
+        return tuple(tuple(x) if isinstance(x, list) else x for x in v)
+    if origin in (typing.Union, types.UnionType):
+        for a in args:
+            c = _coerce(v, a)
+            if c is not v and _fits(c, a):
+                return c
+    return v
 
 
 _SCALARS = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}

@@ -31,13 +31,14 @@ Sampling a moving observer is out of scope: the camera pose is per episode.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
 
 from sanet.data.format import CameraInfo
 from sanet.layout import GEOMETRY_FEATURES, NUM_GEOMETRY
+from sanet.settings import from_dict
 from sanet.tasks.spec import TaskSpec
 
 POINT_ESTIMATES = ("median", "trimmed_mean")
@@ -76,6 +77,18 @@ class GeometryConfig:
             many noisy pixels falls between steps.
     """
 
+    # version 0 -> 1: a stored config without ``nearer_only`` and ``depth_gate`` keeps the
+    # foreground (and the offset) it was made with, one without ``point_estimate`` the median
+    MIGRATIONS: ClassVar[tuple] = (
+        lambda d: {
+            "nearer_only": False,
+            "depth_gate": 0.0,
+            "surface_offset": 0.12,
+            "point_estimate": "median",
+            **d,
+        },
+    )
+
     depth_threshold: float = 0.08
     colour_threshold: float = 60.0
     surface_offset: float = 0.09
@@ -102,11 +115,8 @@ class GeometryConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> GeometryConfig:
-        """Read a stored config; one without ``nearer_only`` and ``depth_gate`` keeps the
-        foreground (and the offset) it was made with, one without ``point_estimate`` the
-        median."""
-        old = {"nearer_only": False, "depth_gate": 0.0, "surface_offset": 0.12}
-        return cls(**{**old, "point_estimate": "median", **d})
+        """Read a stored config (:func:`sanet.settings.from_dict`, through ``MIGRATIONS``)."""
+        return from_dict(cls, d)
 
     @classmethod
     def for_task(cls, task: TaskSpec) -> GeometryConfig:

@@ -42,6 +42,7 @@ from sanet.detection.crop import (
     mask_others,
     resize_depth,
 )
+from sanet.settings import from_dict
 from sanet.tasks.spec import TaskSpec
 
 if TYPE_CHECKING:
@@ -101,15 +102,7 @@ class SampleConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SampleConfig:
-        d = dict(d)
-        if isinstance(d.get("crop"), dict):
-            c = dict(d["crop"])
-            c["out_size"] = tuple(c["out_size"])
-            d["crop"] = CropConfig(**c)
-        d["frame_size"] = tuple(d["frame_size"])
-        if isinstance(d.get("geometry"), dict):
-            d["geometry"] = GeometryConfig.from_dict(d["geometry"])
-        return cls(**d)
+        return from_dict(cls, d)
 
     def geometry_for(self, task: TaskSpec) -> GeometryConfig:
         return self.geometry or GeometryConfig.for_task(task)

@@ -43,6 +43,7 @@ import numpy as np
 from safetensors import SafetensorError
 
 from sanet.detection.base import Detection, Frame
+from sanet.settings import from_dict
 
 if TYPE_CHECKING:  # torch is imported where it is used: ONNX Runtime detection runs without it
     import torch
@@ -121,12 +122,7 @@ class TrainedDetectorConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainedDetectorConfig:
-        d = dict(d)
-        d["image_size"] = tuple(d["image_size"])
-        for k in ("anchor_scales", "widths"):
-            if k in d:
-                d[k] = tuple(d[k])
-        return cls(**d)
+        return from_dict(cls, d)
 
 
 def _mobilenet(width_mult: float) -> nn.Module:

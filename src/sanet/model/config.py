@@ -20,8 +20,10 @@ Reading of the paper (Section 3) where it is ambiguous:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+from sanet.settings import from_dict
 
 KEYPOINT_STEMS = ("half", "full")  # PlusConfig.keypoint_stem, see sanet.model.keypoint
 YAW_INPUTS = ("crops", "shape", "both")  # PlusConfig.yaw_from
@@ -145,6 +147,24 @@ class PlusConfig:
             ``position_head``. A checkpoint config without the key reads back with it off.
         max_depth: metres the depth channel's 1.0 stands for (the samples' ``max_depth``).
     """
+
+    # version 0 -> 1: a key a stored config lacks takes the value that rebuilds the model
+    # it was written for (the part off, the full stem, the unpooled frame, the crops' yaw)
+    MIGRATIONS: ClassVar[tuple] = (
+        lambda d: {
+            "yaw_head": False,
+            "keypoint_head": False,
+            "cell_likelihood": False,
+            "frame_pool": 1,
+            "keypoint_stem": "full",
+            "keypoint_film": False,
+            "moving_head": False,
+            "prev_action": False,
+            "yaw_from": "crops",
+            "pose_sigma": False,
+            **d,
+        },
+    )
 
     world_coords: bool = True
     coordconv: bool = False
@@ -394,37 +414,9 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ModelConfig:
-        """Rebuild from ``to_dict`` output (e.g. read back from JSON, lists for tuples)."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown ModelConfig keys: {sorted(unknown)}")
-        d = dict(d)
-        if isinstance(d.get("plus"), dict):
-            plus_known = {f.name for f in fields(PlusConfig)}
-            if set(d["plus"]) - plus_known:
-                raise ValueError(f"unknown PlusConfig keys: {sorted(set(d['plus']) - plus_known)}")
-            # a key a stored config lacks takes the value that rebuilds the model it was
-            # written for (the part off, the full stem, the unpooled frame, the crops' yaw)
-            legacy = {
-                "yaw_head": False,
-                "keypoint_head": False,
-                "cell_likelihood": False,
-                "frame_pool": 1,
-                "keypoint_stem": "full",
-                "keypoint_film": False,
-                "moving_head": False,
-                "prev_action": False,
-                "yaw_from": "crops",
-                "pose_sigma": False,
-            }
-            d["plus"] = PlusConfig(**{**legacy, **d["plus"]})
-        for key in ("frame_size", "crop_size", "coord_kernel", "crop_pool"):
-            if key in d:
-                d[key] = tuple(d[key])
-        if "coord_pools" in d:
-            d["coord_pools"] = tuple(tuple(p) for p in d["coord_pools"])
-        return cls(**d)
+        """Rebuild from ``to_dict`` output (e.g. read back from JSON, lists for tuples),
+        through the one typed reader (:func:`sanet.settings.from_dict`)."""
+        return from_dict(cls, d)
 
 
 def _check_pair(name: str, value: Any) -> None:

@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from sanet.settings import from_dict
+
 AXES = ("x", "y", "z")
 
 
@@ -169,19 +171,4 @@ class TaskSpec:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TaskSpec:
-        d = dict(d)
-        for key in (
-            "grid_shape",
-            "cell_size",
-            "origin",
-            "orientations",
-            "actions",
-            "orientation_yaws",
-            "cell_map",
-        ):
-            if key in d and d[key] is not None:
-                d[key] = tuple(d[key])
-        try:
-            return cls(**d)
-        except TypeError as e:
-            raise ValueError(f"invalid task spec: {e}") from e
+        return from_dict(cls, d)

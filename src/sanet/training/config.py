@@ -10,6 +10,7 @@ from typing import Any
 from sanet.data.samples import SampleConfig
 from sanet.detection.crop import CropConfig
 from sanet.model.config import ARCHS, ModelConfig, PlusConfig
+from sanet.settings import from_dict
 
 # Input size presets (frame (H, W), crops (H, W)): "paper" is the model's default
 # (frame 240x320, crops 100x150 as H x W); "quick" halves both, about 4.5x cheaper to train.
@@ -209,11 +210,7 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RunConfig:
-        return cls(
-            model=ModelConfig.from_dict(d["model"]),
-            sample=SampleConfig.from_dict(d["sample"]),
-            train=TrainConfig(**d["train"]),
-        )
+        return from_dict(cls, d)
 
     @classmethod
     def make(

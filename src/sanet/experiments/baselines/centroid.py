@@ -48,6 +48,7 @@ from scipy.optimize import linear_sum_assignment
 from sanet.data.format import Episode
 from sanet.data.geometry import back_project
 from sanet.labeling import action_labels, cell_of, orientation_class
+from sanet.settings import from_dict
 from sanet.tasks.spec import TaskSpec
 
 # one detected blob per row: centroid u, v (px), area (px), median depth (m, NaN = none)
@@ -97,9 +98,7 @@ class CentroidConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> CentroidConfig:
-        d = dict(d)
-        d["lab_centers"] = tuple(tuple(float(v) for v in c) for c in d["lab_centers"])
-        return cls(**d)
+        return from_dict(cls, d)
 
     def with_(self, **changes: Any) -> CentroidConfig:
         return replace(self, **changes)
