@@ -137,3 +137,42 @@ def test_an_arm_model_s_moving_head_comes_out_of_both_engines_as_probabilities(t
     assert got["moving"].shape == (2, 2) and np.allclose(got["moving"].sum(1), 1.0)
     assert [class_label(MANIPULATION, "moving", i) for i in (0, 1)] == ["still", "moving"]
     assert class_label(MANIPULATION, "prev_action", 0) == MANIPULATION.actions[0]
+
+
+@pytest.mark.slow
+def test_stream_lines_carry_a_pose_and_velocity_that_follow_the_labels(tmp_path):
+    """`sanet stream` with a sanet+ model on a simulated episode: every expert line has the
+    track's pose and velocity, and the pose is where labels.csv puts a robot then (the
+    position head starts at the calibrated geometry's estimate, so an untrained model
+    already places the robots)."""
+    from sanet.cli.main import main
+    from sanet.runtime.schema import check_record
+    from sanet.sim.generator import GeneratorConfig, RunOptions, generate
+    from sanet.sim.sensor import SensorConfig
+
+    sensor = SensorConfig(width=160, height=120)
+    cfg = GeneratorConfig(episodes=1, frames=12, fps=3.0, seed=3, sensor=sensor)
+    generate(tmp_path / "sim", cfg, RunOptions(progress=False))
+    episode = tmp_path / "sim" / "episodes" / "ep_00000"
+    model = make_model(tmp_path / "model", arch="sanet+")
+    out = tmp_path / "s.jsonl"
+    assert main(["stream", str(model), str(episode), "--out", str(out)]) == 0
+    ep = Episode(episode)
+    rows = [ep.rows(k) for k in range(ep.num_experts)]
+    errors = []
+    for line in out.read_text().splitlines():
+        r = json.loads(line)
+        check_record(r)
+        if not r["found"]:
+            continue
+        assert set(r["pose"]) == {"x", "y", "yaw", "sigma_xy", "sigma_yaw"}
+        assert set(r["velocity"]) == {"v", "omega", "sigma_v", "sigma_omega"}
+        at = [(rw, np.flatnonzero(rw["frame"] == r["frame"])) for rw in rows]
+        errors.append(
+            min(
+                np.hypot(r["pose"]["x"] - rw["x"][i[0]], r["pose"]["y"] - rw["y"][i[0]])
+                for rw, i in at
+                if len(i)
+            )
+        )
+    assert len(errors) >= 8 and np.median(errors) < 0.25  # metres
