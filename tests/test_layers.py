@@ -27,22 +27,23 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 # "Library layout" diagram is this table, drawn top-down.
 LAYERS: dict[str, int] = {
     "sanet": 0,  # the package root: __version__ only (matches the root module alone)
-    "sanet.tasks": 0,  # TaskSpec: grids, orientations, actions
-    "sanet.paper": 0,  # the paper's published numbers, data only
-    "sanet.layout": 0,  # array layouts shared by data and model (imports nothing)
+    "sanet.tasks": 1,  # TaskSpec: grids, orientations, actions
+    "sanet.paper": 1,  # the paper's published numbers, data only
+    "sanet.layout": 1,  # array layouts shared by data and model (imports nothing)
     "sanet.settings": 0,  # the one typed from_dict of the config dataclasses
-    "sanet.labeling": 1,  # continuous poses -> discrete classes
-    "sanet.data.format": 1,  # the on-disk data set format, CameraInfo, atomic writers
-    "sanet.model": 2,  # SA-Net and its streams, checkpoints, ONNX
-    "sanet.decoding": 2,  # HMM decoding of per-frame class probabilities
-    "sanet.lfo": 2,  # trajectories out for LfO/IRL tools
-    "sanet.detection": 3,  # detectors, buffered crop, masking, tracking (checkpoints: model.io)
-    "sanet.data": 4,  # samples, sample cache + Dataset, box sources, inspect, recordings
-    "sanet.sim": 4,  # MuJoCo worlds writing the data set format
-    "sanet.runtime": 5,  # inference: frames -> detect -> crop/mask -> SA-Net (no training code)
-    "sanet.training": 6,  # Lightning module, fit, cross-validation, reports
-    "sanet.experiments": 7,  # the paper's tables, baselines
-    "sanet.cli": 8,  # thin subcommands
+    "sanet.heads": 1,  # the auxiliary heads' one definition each
+    "sanet.labeling": 2,  # continuous poses -> discrete classes
+    "sanet.data.format": 2,  # the on-disk data set format, CameraInfo, atomic writers
+    "sanet.model": 3,  # SA-Net and its streams, checkpoints, ONNX
+    "sanet.decoding": 3,  # HMM decoding of per-frame class probabilities
+    "sanet.lfo": 3,  # trajectories out for LfO/IRL tools
+    "sanet.detection": 4,  # detectors, buffered crop, masking, tracking (checkpoints: model.io)
+    "sanet.data": 5,  # samples, sample cache + Dataset, box sources, inspect, recordings
+    "sanet.sim": 5,  # MuJoCo worlds writing the data set format
+    "sanet.runtime": 6,  # inference: frames -> detect -> crop/mask -> SA-Net (no training code)
+    "sanet.training": 7,  # Lightning module, fit, cross-validation, reports
+    "sanet.experiments": 8,  # the paper's tables, baselines
+    "sanet.cli": 9,  # thin subcommands
 }
 
 # (importing module, imported module) -> why it is still allowed. Each is an open item.

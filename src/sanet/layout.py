@@ -25,11 +25,7 @@ NUM_GEOMETRY = len(GEOMETRY_FEATURES)
 
 # Outputs of a sanet+ model besides its class heads (regressions, in grid units or heading
 # vectors, and ``pose_logstd``: the log standard deviations of the position per axis, grid
-# units, and of the heading, radians): written by the network (sanet.model.sanet_plus), named in its ONNX export
-# (sanet.model.export) and told apart from the heads by the ONNX engine (sanet.runtime).
+# units, and of the heading, radians): written by the network (sanet.model.sanet_plus),
+# named in its ONNX export (sanet.model.export) and told apart from the heads by the ONNX
+# engine (sanet.runtime). The class outputs beside the task's heads are sanet.heads'.
 REGRESSION_OUTPUTS = ("position", "yaw", "keypoint", "pointing", "pose_logstd")
-# Class outputs of a sanet+ model that are no task head (no label column, not scored):
-# ``moving`` (still, moving between t-1 and t), read by the sequence decoder. Exported and
-# returned as probabilities beside the heads.
-AUX_HEADS = ("moving", "prev_action")
-MOVING_CLASSES = ("still", "moving")  # the ``moving`` output's classes, in index order

@@ -31,6 +31,7 @@ import torch
 from torch.utils.data import Dataset
 from tqdm import tqdm
 
+from sanet import heads as aux_heads
 from sanet.data.boxes import BoxSource, gt_boxes
 from sanet.data.boxes import box_source as make_box_source
 from sanet.data.fingerprint import data_fingerprint
@@ -365,6 +366,14 @@ class SampleCache:
         prev = self.previous
         return np.where(prev >= 0, self.targets("action")[np.maximum(prev, 0)], -1)
 
+    def aux_target(self, name: str) -> np.ndarray:
+        """``(N,)`` int64: the target of the auxiliary head ``name`` (:mod:`sanet.heads`)
+        of every sample, -1 where unknown; computed once."""
+        memo = self.__dict__.setdefault("_aux_targets", {})
+        if name not in memo:
+            memo[name] = np.asarray(aux_heads.get(name).target(self), np.int64)
+        return memo[name]
+
     def compact(self, i: int | np.ndarray) -> dict[str, np.ndarray]:
         """Compact arrays of one sample, or of a batch when ``i`` is an index array."""
         return {k: np.asarray(v[i]) for k, v in self.arrays.items()}
@@ -469,8 +478,8 @@ class SANetDataset(Dataset):
         targets = {h: labels[:, j] for j, h in enumerate(self.cache.heads)}
         targets["position"] = torch.from_numpy(self.cache.positions[idx, :3])
         targets["yaw"] = torch.from_numpy(self.cache.yaws[idx])
-        targets["moving"] = torch.from_numpy(self.cache.moving[idx])
-        targets["prev_action"] = torch.from_numpy(self.cache.prev_action[idx])
+        for h in aux_heads.names():
+            targets[h] = torch.from_numpy(self.cache.aux_target(h)[idx])
         return {"inputs": inputs, "targets": targets, "index": torch.from_numpy(idx)}
 
 

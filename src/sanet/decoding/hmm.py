@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from sanet.layout import AUX_HEADS
+from sanet import heads as aux_heads
 from sanet.tasks.spec import TaskSpec
 
 NEG = -1e9  # log of "impossible" (finite, so that sums stay defined)
@@ -1092,7 +1092,7 @@ def decode_samples(
         sel = np.flatnonzero(track_id.ravel() == tid)
         sel = sel[np.argsort(np.asarray(frames)[sel], kind="stable")]
         f = np.asarray(frames)[sel]
-        p = {h: np.asarray(probs[h])[sel] for h in (*heads, *AUX_HEADS) if h in probs}
+        p = {h: np.asarray(probs[h])[sel] for h in (*heads, *aux_heads.names()) if h in probs}
         if mode != "online":
             lab = (dec.viterbi if mode == "viterbi" else dec.posterior)(p, f)
             for h in heads:

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
+from sanet import heads as aux
 from sanet.settings import from_dict
 
 KEYPOINT_STEMS = ("half", "full")  # PlusConfig.keypoint_stem, see sanet.model.keypoint
@@ -140,6 +141,9 @@ class PlusConfig:
         position_weight: weight (>= 0) of the position regression loss (smooth L1, grid
             units).
         yaw_weight: weight (>= 0) of the yaw regression loss.
+        aux_heads: registered auxiliary heads (:mod:`sanet.heads`) beyond ``moving`` and
+            ``prev_action`` for the model to build, by name; each reads the motion cues.
+            Needs ``box_geometry``.
         pose_sigma: a head that predicts the standard deviation of the regressed position
             (per axis) and heading (the ``pose_logstd`` output), trained by their likelihood
             (Gaussian for the position, von Mises for the heading) on features it does not
@@ -189,6 +193,7 @@ class PlusConfig:
     frame_pool: int = 1
     position_weight: float = 1.0
     yaw_weight: float = 1.0
+    aux_heads: tuple[str, ...] = ()
     pose_sigma: bool = True
     max_depth: float = 8.0
 
@@ -219,6 +224,11 @@ class PlusConfig:
             raise ValueError("plus.prev_action needs plus.box_geometry")
         if self.moving_head and not self.box_geometry:
             raise ValueError("plus.moving_head needs plus.box_geometry")
+        if self.aux_heads and not self.box_geometry:
+            raise ValueError("plus.aux_heads needs plus.box_geometry")
+        for name in self.aux_heads:
+            if aux.get(name).build is None:
+                raise ValueError(f"plus.aux_heads: {name!r} is built by its own switch")
         if self.keypoint_stem not in KEYPOINT_STEMS:
             raise ValueError(
                 f"plus.keypoint_stem must be one of {KEYPOINT_STEMS}, got {self.keypoint_stem!r}"

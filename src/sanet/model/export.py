@@ -21,7 +21,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from sanet.layout import AUX_HEADS, REGRESSION_OUTPUTS
+from sanet import heads as aux
+from sanet.layout import REGRESSION_OUTPUTS
 from sanet.model.sanet import SANet
 
 
@@ -52,7 +53,7 @@ def export_onnx(
     try:
         with torch.no_grad():
             outputs = list(model(*example_inputs))  # the output names, in forward's order
-        heads = [h for h in outputs if h in (*model.heads, *AUX_HEADS, *REGRESSION_OUTPUTS)]
+        heads = [h for h in outputs if h in (*model.heads, *aux.names(), *REGRESSION_OUTPUTS)]
         dynamic_axes = {name: {0: "batch"} for name in (*names, *heads)}
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", category=DeprecationWarning)  # legacy exporter notice

@@ -42,7 +42,7 @@ changes is what they see and what the heads are told::
 Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
 measured by ablation. The model's extra outputs (``position``, ``yaw``, ``keypoint``,
 ``pointing``: :data:`sanet.layout.REGRESSION_OUTPUTS`; ``moving``:
-:data:`sanet.layout.AUX_HEADS`) are not task heads.
+:mod:`sanet.heads`) are not task heads.
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from sanet import heads as aux_registry
 from sanet.model.action import ActionStream
 from sanet.model.config import ModelConfig
 from sanet.model.coordinate import CoordinateStream, fc
@@ -182,7 +183,12 @@ class SANetPlus(SANet):
             self.prev_activity = nn.Linear(n_in, sizes["action"])
             nn.init.zeros_(self.prev_activity.weight)
             nn.init.zeros_(self.prev_activity.bias)
+        extra = [aux_registry.get(n) for n in plus.aux_heads]
+        self.extra_heads = nn.ModuleDict(
+            {h.name: h.build(n_in, len(h.classes(task))) for h in extra if h.applies(task)}
+        )
         self.aux_heads = ("moving",) * self.use_moving + ("prev_action",) * self.use_prev
+        self.aux_heads += tuple(self.extra_heads)
         # last and on a forked generator, so that every other layer starts and trains as
         # it does without it
         self.use_sigma = plus.pose_sigma and plus.position_head
@@ -381,6 +387,8 @@ class SANetPlus(SANet):
             logits[self.motion_head] = logits[self.motion_head] + evidence
         if self.use_moving:  # a read-out for the decoder: it trains no feature it reads
             out["moving"] = self.moving(feats["activity"].detach())  # (B, 2): still, moving
+        for name, head in self.extra_heads.items():  # registered heads read the same cues
+            out[name] = head(feats["activity"].detach())
         out.update({k: logits[k] for k in self.heads})
         return out
 

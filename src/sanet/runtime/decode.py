@@ -17,8 +17,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from sanet import heads as aux_heads
 from sanet.decoding import OnlineDecoder, TransitionModel, load_decoder
-from sanet.layout import AUX_HEADS
 from sanet.runtime.schema import Decoded
 from sanet.tasks.spec import TaskSpec
 
@@ -41,7 +41,7 @@ class OnlineTrackDecoder:
         self.steps += 1
         self.frames[step] = frame
         p = {h: np.asarray(probs[h]) for h in self.heads}
-        for aux in AUX_HEADS:  # (a model's moving / previous-action heads: decoder input)
+        for aux in aux_heads.names():  # (the model's auxiliary heads: decoder input)
             if aux in probs:
                 p[aux] = np.asarray(probs[aux])
         return self._named(self.online.push(step, p))

@@ -15,8 +15,9 @@ from typing import Protocol
 
 import numpy as np
 
+from sanet import heads as aux_heads
 from sanet.detection.base import Detector, DetectorSpec
-from sanet.layout import AUX_HEADS, REGRESSION_OUTPUTS
+from sanet.layout import REGRESSION_OUTPUTS
 from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
 
 BACKENDS = ("onnx", "eager")
@@ -72,7 +73,7 @@ class OnnxEngine:
         self.session = ort_session(self.path, threads)
         self.input_names = tuple(i.name for i in self.session.get_inputs())
         outs = tuple(o.name for o in self.session.get_outputs())
-        aux = tuple(a for a in AUX_HEADS if a in outs)
+        aux = tuple(a for a in aux_heads.names() if a in outs)
         if set(outs) - set(REGRESSION_OUTPUTS) - set(aux) != set(info.heads):  # sanet+ regresses
             raise ValueError(f"{self.path}: outputs {outs} are not the model's heads {info.heads}")
         self.heads = (*info.heads, *aux)

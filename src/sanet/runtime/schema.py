@@ -75,8 +75,8 @@ from typing import Any
 
 import numpy as np
 
+from sanet import heads as aux_heads
 from sanet.decoding.pose import PoseMeasurement, wrap
-from sanet.layout import MOVING_CLASSES
 from sanet.tasks.spec import TaskSpec
 
 SCHEMA = "sanet.result"
@@ -183,10 +183,10 @@ def class_label(task: TaskSpec, head: str, index: int) -> Any:
     """The human reading of a class: a name (theta, action), a cell or a signed offset."""
     if head == "theta":
         return task.orientations[index]
-    if head in ("action", "prev_action"):
+    if head == "action":
         return task.actions[index]
-    if head == "moving":
-        return MOVING_CLASSES[index]
+    if head in aux_heads.names():
+        return aux_heads.get(head).classes(task)[index]
     if head.startswith("d") and head in task.relative_heads:
         n = task.grid_shape[task.relative_heads.index(head)]
         return index - (n - 1)

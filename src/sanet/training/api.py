@@ -12,11 +12,11 @@ from typing import Any
 
 import numpy as np
 
+from sanet import heads as aux_heads
 from sanet.data.dataset import SampleCache, build_cache
 from sanet.data.format import RecordingSet, atomic_write_json, atomic_write_text
 from sanet.decoding import REPORT_DECODE, decode_samples, load_decoder
 from sanet.decoding.pose import PoseFilterConfig, smooth_track
-from sanet.layout import MOVING_CLASSES
 from sanet.model.io import load_checkpoint
 from sanet.runtime.schema import pose_of
 from sanet.training.config import RunConfig
@@ -223,8 +223,7 @@ def write_predictions(
     names = {
         "theta": task.orientations,
         "action": task.actions,
-        "prev_action": task.actions,
-        "moving": MOVING_CLASSES,
+        **{h: aux_heads.get(h).classes(task) for h in aux_heads.names()},
     }
     heads = list(probs)
     rows = []
