@@ -87,7 +87,6 @@ def test_world_coordinates_back_project_the_depth():
         "foreground",
         "motion",
         "box_geometry",
-        "coordconv",
         "yaw_head",
         "keypoint_head",
         "moving_head",

@@ -35,6 +35,19 @@ def conv_out(n: int, kernel: int, stride: int = 1, padding: int = 0) -> int:
     return (n + 2 * padding - kernel) // stride + 1
 
 
+def _drop_fixed(d: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
+    """A stored config without the settings ``fixed`` holds at the value now built in; one
+    that set another value is a model this version of sanet does not build."""
+    d = dict(d)
+    for key, value in fixed.items():
+        if key in d and d.pop(key) != value:
+            raise ValueError(
+                f"PlusConfig.{key}: a model built with another value than {value!r} is not "
+                "one this version of sanet builds"
+            )
+    return d
+
+
 @dataclass
 class PlusConfig:
     """What the ``sanet+`` recogniser adds to the paper's streams; each part can be switched
@@ -44,7 +57,6 @@ class PlusConfig:
     Attributes:
         world_coords: per-pixel world coordinates (grid units; back-projected from depth
             through the calibration) as input channels of the frame and the crops.
-        coordconv: normalised pixel coordinates (x, y in [-1, 1]) as input channels.
         foreground: the foreground channel (depth or colour differs from the background).
         motion: the differences of consecutive crops (RGB-D) as channels of the crops.
         box_geometry: the per-frame box geometry (back-projected central foreground point,
@@ -138,9 +150,6 @@ class PlusConfig:
             with 1.
         geo_dim: width of the geometry features (>= 1).
         rbf_sigma: width (cells, > 0) of the soft one-hot of the regressed position.
-        position_weight: weight (>= 0) of the position regression loss (smooth L1, grid
-            units).
-        yaw_weight: weight (>= 0) of the yaw regression loss.
         aux_heads: registered auxiliary heads (:mod:`sanet.heads`) beyond ``moving`` and
             ``prev_action`` for the model to build, by name; each reads the motion cues.
             Needs ``box_geometry``.
@@ -153,7 +162,8 @@ class PlusConfig:
     """
 
     # version 0 -> 1: a key a stored config lacks takes the value that rebuilds the model
-    # it was written for (the part off, the full stem, the unpooled frame, the crops' yaw)
+    # it was written for (the part off, the full stem, the unpooled frame, the crops' yaw);
+    # 1 -> 2: settings that are no longer knobs go, where they have the value now built in
     MIGRATIONS: ClassVar[tuple] = (
         lambda d: {
             "yaw_head": False,
@@ -168,10 +178,10 @@ class PlusConfig:
             "pose_sigma": False,
             **d,
         },
+        lambda d: _drop_fixed(d, {"coordconv": False, "position_weight": 1.0, "yaw_weight": 1.0}),
     )
 
     world_coords: bool = True
-    coordconv: bool = False
     foreground: bool = True
     motion: bool = True
     box_geometry: bool = True
@@ -191,8 +201,6 @@ class PlusConfig:
     rbf_sigma: float = 0.3
     cell_sigma: float = 0.1
     frame_pool: int = 1
-    position_weight: float = 1.0
-    yaw_weight: float = 1.0
     aux_heads: tuple[str, ...] = ()
     pose_sigma: bool = True
     max_depth: float = 8.0
@@ -200,7 +208,6 @@ class PlusConfig:
     def __post_init__(self) -> None:
         for name in (
             "world_coords",
-            "coordconv",
             "foreground",
             "motion",
             "box_geometry",
@@ -244,16 +251,8 @@ class PlusConfig:
             raise ValueError("plus.cell_likelihood needs plus.position_head")
         if not 0 <= self.stream_dropout < 1:
             raise ValueError(f"plus.stream_dropout must be in [0, 1), got {self.stream_dropout}")
-        if (
-            self.geo_dim < 1
-            or self.rbf_sigma <= 0
-            or self.cell_sigma <= 0
-            or min(self.position_weight, self.yaw_weight) < 0
-        ):
-            raise ValueError(
-                "plus.geo_dim >= 1, rbf_sigma > 0, cell_sigma > 0, position_weight >= 0 and "
-                "yaw_weight >= 0 needed"
-            )
+        if self.geo_dim < 1 or self.rbf_sigma <= 0 or self.cell_sigma <= 0:
+            raise ValueError("plus.geo_dim >= 1, rbf_sigma > 0 and cell_sigma > 0 needed")
         if self.max_depth <= 0:
             raise ValueError(f"plus.max_depth must be positive, got {self.max_depth}")
         if not isinstance(self.frame_pool, int) or isinstance(self.frame_pool, bool):

@@ -86,13 +86,6 @@ class WorldCoordinates(nn.Module):
         return out[:, 0] if squeeze else out
 
 
-def pixel_coordinates(h: int, w: int, like: Tensor) -> Tensor:
-    """``(2, H, W)`` CoordConv channels: x and y in [-1, 1]."""
-    y = torch.linspace(-1.0, 1.0, h, device=like.device, dtype=like.dtype)
-    x = torch.linspace(-1.0, 1.0, w, device=like.device, dtype=like.dtype)
-    return torch.stack([x.view(1, w).expand(h, w), y.view(h, 1).expand(h, w)])
-
-
 class GeometryEncoder(nn.Module):
     """``(B, T, G)`` box geometry (metres) -> ``(B, geo_dim)`` features, motion evidence and
     the geometric position estimate.

@@ -62,7 +62,6 @@ from sanet.model.geometry import (
     appearance_change,
     cell_log_likelihood,
     direction_evidence,
-    pixel_coordinates,
     rotation_between,
     shape_moments,
     signed_axes,
@@ -98,7 +97,7 @@ class SANetPlus(SANet):
         self.heads = tuple(
             h for h in task.heads if config.use_relative or h not in task.relative_heads
         )
-        extra = 3 * plus.world_coords + 2 * plus.coordconv + plus.foreground
+        extra = 3 * plus.world_coords + plus.foreground
         frame_chans = config.net_in_chans + extra
         crop_chans = frame_chans + 4 * plus.motion
         self.world = WorldCoordinates(task, plus.max_depth)
@@ -212,9 +211,6 @@ class SANetPlus(SANet):
             if world is None:
                 world = self.world(rgbd[..., 3, :, :], K, pose)
             parts.append(world.to(x.dtype))
-        if plus.coordconv:
-            h, w = x.shape[-2:]
-            parts.append(pixel_coordinates(h, w, x).expand(*x.shape[:-3], 2, h, w))
         if plus.foreground:
             parts.append(fg)
         return torch.cat(parts, dim=-3)
@@ -439,11 +435,11 @@ class SANetPlus(SANet):
         if "position" in outputs and "position" in targets:
             target = self.world.grid(targets["position"].float())[:, : self.task.ndim]
             reg = F.smooth_l1_loss(outputs["position"].float(), target)
-            total = total + self.plus.position_weight * reg
+            total = total + reg
             parts["position"] = reg.item()
             if "keypoint" in outputs:  # the keypoint alone must find the point too
                 kp = F.smooth_l1_loss(outputs["keypoint"].float(), target)
-                total = total + self.plus.position_weight * kp
+                total = total + kp
                 parts["keypoint"] = kp.item()
             parts["loss"] = total.item()
         if "pointing" in outputs and "theta" in targets:  # along the labelled class's axis
@@ -452,7 +448,7 @@ class SANetPlus(SANet):
             cos = (v * axis).sum(1) / torch.sqrt((v**2).sum(1) + self.POINTING_EPS**2)
             has = axis.abs().sum(1) > 0
             reg = (1 - cos)[has].mean() if bool(has.any()) else cos.sum() * 0.0
-            total = total + self.plus.position_weight * reg
+            total = total + reg
             parts["pointing"] = reg.item()
             parts["loss"] = total.item()
         for aux in self.aux_heads:  # -1: no sample of the track at t-1 to tell
@@ -473,7 +469,7 @@ class SANetPlus(SANet):
             unit = torch.stack([target.cos(), target.sin()], -1)
             err = ((outputs["yaw"].float() - unit) ** 2).sum(-1)
             reg = err[valid].mean() if bool(valid.any()) else err.sum() * 0.0
-            total = total + self.plus.yaw_weight * reg
+            total = total + reg
             parts["yaw"] = reg.item()
             parts["loss"] = total.item()
         return total, parts
