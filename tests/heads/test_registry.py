@@ -24,9 +24,17 @@ def speed_class(cache) -> np.ndarray:
     return out
 
 
-SPEED = register(
-    AuxHead(name="speed_class", classes=lambda task: SPEEDS, target=speed_class, build=small_mlp)
+SPEED = AuxHead(
+    name="speed_class", classes=lambda task: SPEEDS, target=speed_class, build=small_mlp
 )
+
+
+@pytest.fixture(autouse=True)
+def speed_head():
+    """The head registered for this module's tests only (the registry is global)."""
+    register(SPEED)
+    yield SPEED
+    heads.unregister(SPEED.name)
 
 
 def test_a_registered_head_is_trained_saved_exported_and_named(synthetic_dataset, tmp_path):

@@ -200,7 +200,8 @@ def test_the_default_recogniser_on_an_independent_camera_gives_sanet_streams_lab
     ros.stop()
     got = [r["msg"] for r in ros.results()]
     n = len(list((episode / "rgb").glob("*.png")))
-    assert len(got) >= 0.95 * n, ros.log("node")
+    # (the first pair may come before the first camera_info, which the node skips, saying so)
+    assert len(got) >= n - 1, ros.log("node")
     assert "recognition failed" not in ros.log("node")
     compared = decoded = 0
     for m in got:

@@ -14,6 +14,6 @@ the model layer's call of ``build``.
 """
 
 from sanet.heads import moving, prev_action  # noqa: F401  (the built-in heads register)
-from sanet.heads.registry import AuxHead, get, names, register, small_mlp
+from sanet.heads.registry import AuxHead, get, names, register, small_mlp, unregister
 
-__all__ = ["AuxHead", "get", "names", "register", "small_mlp"]
+__all__ = ["AuxHead", "get", "names", "register", "small_mlp", "unregister"]

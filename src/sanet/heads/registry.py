@@ -39,6 +39,11 @@ def register(head: AuxHead) -> AuxHead:
     return head
 
 
+def unregister(name: str) -> None:
+    """Take a head out of the registry (a test's own head, when the test ends)."""
+    _REGISTRY.pop(name, None)
+
+
 def get(name: str) -> AuxHead:
     if name not in _REGISTRY:
         raise ValueError(f"unknown auxiliary head {name!r}; known: {', '.join(_REGISTRY)}")
