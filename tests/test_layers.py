@@ -37,7 +37,7 @@ LAYERS: dict[str, int] = {
     "sanet.model": 3,  # SA-Net and its streams, checkpoints, ONNX
     "sanet.decoding": 3,  # HMM decoding of per-frame class probabilities
     "sanet.lfo": 3,  # trajectories out for LfO/IRL tools
-    "sanet.detection": 4,  # detectors, buffered crop, masking, tracking (checkpoints: model.io)
+    "sanet.detection": 3,  # detectors, buffered crop, masking, tracking
     "sanet.data": 5,  # samples, sample cache + Dataset, box sources, inspect, recordings
     "sanet.sim": 5,  # MuJoCo worlds writing the data set format
     "sanet.runtime": 6,  # inference: frames -> detect -> crop/mask -> SA-Net (no training code)

@@ -108,6 +108,30 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+#: the files of a checkpoint folder (SA-Net's and a detector's): weights, then the config
+WEIGHTS_NAME = "model.safetensors"
+CONFIG_NAME = "config.json"
+
+
+def write_checkpoint_folder(path_dir: str | os.PathLike, model: Any, meta: dict[str, Any]) -> Path:
+    """A torch module's weights to ``model.safetensors`` (never pickled), then ``meta`` to
+    ``config.json``, each atomically: the one checkpoint writer of SA-Net and the detectors.
+    ``meta`` must be JSON-serialisable; the check happens before anything is written."""
+    from safetensors.torch import save_file
+
+    path = Path(path_dir)
+    try:
+        text = json.dumps(meta, indent=2, sort_keys=True)
+    except TypeError as e:
+        raise ValueError(f"checkpoint extra must be JSON-serialisable: {e}") from e
+    path.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    with atomic_file(path / WEIGHTS_NAME) as tmp:
+        save_file(state, str(tmp), metadata={"format": "pt"})
+    atomic_write_text(path / CONFIG_NAME, text + "\n")
+    return path
+
+
 def dumps_json(obj: Any) -> str:
     """Deterministic JSON (sorted keys, fixed indent) so equal content gives equal bytes."""
     return json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n"

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from safetensors import SafetensorError
 
+from sanet.data.format import CONFIG_NAME, WEIGHTS_NAME, write_checkpoint_folder
 from sanet.detection.base import Detection, Frame
 from sanet.settings import from_dict
 
@@ -49,8 +50,6 @@ if TYPE_CHECKING:  # torch is imported where it is used: ONNX Runtime detection 
     import torch
     from torch import nn
 
-WEIGHTS_NAME = "model.safetensors"
-CONFIG_NAME = "config.json"
 FORMAT_VERSION = 1
 ARCHITECTURES = ("ssdlite", "fcos", "centernet")
 
@@ -358,8 +357,6 @@ def save_detector(
         "detector": config.to_dict(),
         "extra": extra or {},
     }
-    from sanet.model.io import write_checkpoint_folder
-
     return write_checkpoint_folder(path, model, meta)
 
 

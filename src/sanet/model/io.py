@@ -3,7 +3,8 @@
 ``config.json`` holds the task spec, the model config and free-form ``extra`` (seed,
 epoch, metrics...), so a checkpoint rebuilds its own network without any outside
 knowledge. Weights are stored with safetensors, never pickled: loading a checkpoint can
-not run code. Each file is written through the data format's atomic writer (a temporary
+not run code. Each file is written by the data format's checkpoint writer (shared with the detectors)
+through its atomic writer (a temporary
 name, then one rename), so an interrupted save never leaves a half-written file under the
 real name.
 """
@@ -16,39 +17,15 @@ from pathlib import Path
 from typing import Any
 
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
-from torch import nn
+from safetensors.torch import load_file
 
-from sanet.data.format import atomic_file, atomic_write_text
+from sanet.data.format import CONFIG_NAME, WEIGHTS_NAME, write_checkpoint_folder
 from sanet.model.build import build_model
 from sanet.model.config import ModelConfig
 from sanet.model.sanet import SANet
 from sanet.tasks.spec import TaskSpec
 
-WEIGHTS_NAME = "model.safetensors"
-CONFIG_NAME = "config.json"
 FORMAT_VERSION = 1
-
-
-def write_checkpoint_folder(
-    path_dir: str | os.PathLike, model: nn.Module, meta: dict[str, Any]
-) -> Path:
-    """Weights to ``model.safetensors``, then ``meta`` to ``config.json``, each atomically.
-
-    Shared by SA-Net and detector checkpoints. ``meta`` must be JSON-serialisable; the
-    check happens before anything is written.
-    """
-    path = Path(path_dir)
-    try:
-        text = json.dumps(meta, indent=2, sort_keys=True)
-    except TypeError as e:
-        raise ValueError(f"checkpoint extra must be JSON-serialisable: {e}") from e
-    path.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    with atomic_file(path / WEIGHTS_NAME) as tmp:
-        save_file(state, str(tmp), metadata={"format": "pt"})
-    atomic_write_text(path / CONFIG_NAME, text + "\n")
-    return path
 
 
 def save_checkpoint(
