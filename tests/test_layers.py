@@ -32,6 +32,7 @@ LAYERS: dict[str, int] = {
     "sanet.layout": 1,  # array layouts shared by data and model (imports nothing)
     "sanet.settings": 0,  # the one typed from_dict of the config dataclasses
     "sanet.heads": 1,  # the auxiliary heads' one definition each
+    "sanet.robots": 1,  # observed robots from files
     "sanet.labeling": 2,  # continuous poses -> discrete classes
     "sanet.data.format": 2,  # the on-disk data set format, CameraInfo, atomic writers
     "sanet.model": 3,  # SA-Net and its streams, checkpoints, ONNX

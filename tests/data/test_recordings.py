@@ -278,3 +278,25 @@ def test_cli_lists_topics_and_imports(sim_episode, tmp_path, capsys):
     assert "wrote 1 episode(s), 8 frames" in capsys.readouterr().out
     assert main(argv) == 2  # the output exists now: never overwritten
     assert "exists and is not empty" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_robot_file_gives_the_imported_boxes_their_extent(sim_episode, tmp_path):
+    """`--robot FILE`: the robot's extent from its file is what the importer projects (a
+    bigger body, bigger boxes), and meta.json records the robot with the extent."""
+    lay = BagLayout(pose_kinds=("odometry",))
+    write_episode_bag(sim_episode, tmp_path / "r.bag", lay)
+    robot = tmp_path / "big.toml"
+    robot.write_text('name = "big"\nextent = "box:0.8,0.8,0.9"\n')
+    areas = {}
+    for name, kw in (("default", {}), ("big", {"robot": str(robot)})):
+        cfg = _config(lay, 2, calibration=str(sim_episode / "camera.json"), **kw)
+        import_recording(tmp_path / "r.bag", tmp_path / name, cfg, progress=False)
+        lab = RecordingSet(tmp_path / name).episodes()[0].labels
+        ok = lab["x1"] >= 0
+        areas[name] = float(np.mean(((lab["x2"] - lab["x1"]) * (lab["y2"] - lab["y1"]))[ok]))
+    assert areas["big"] > 1.5 * areas["default"]
+    importer = json.loads((tmp_path / "big" / "meta.json").read_text())["generator"]["importer"]
+    assert importer["robot"] == str(robot) and importer["extent"] == "box:0.8,0.8,0.9"
+    with pytest.raises(ValueError, match="not both"):
+        _config(lay, 2, robot=str(robot), extent="box:1,1,1")

@@ -44,6 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--split-gap", type=float, help="a pause longer than this (s) starts a new episode"
     )
     p.add_argument("--extent", help="robot volume: cylinder:R,H[,R2,H2...] or box:SX,SY,SZ (m)")
+    p.add_argument(
+        "--robot", help="the observed robot: a built-in name (turtlebot) or a robot TOML file"
+    )
     p.add_argument("--vantage", help="name recorded as the episodes' vantage point")
     p.add_argument("--no-progress", action="store_true")
 
@@ -76,6 +79,7 @@ def run(a: argparse.Namespace) -> int:
         max_pose_gap=a.max_pose_gap,
         split_gap=a.split_gap,
         extent=a.extent,
+        robot=a.robot,
         vantage=a.vantage,
     )
     s = import_recording(a.bag, a.out, cfg, append=a.append, progress=not a.no_progress)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from sanet.data.recordings.geometry import parse_extent
+from sanet.robots import get_robot
 from sanet.tasks import get_task
 
 
@@ -32,7 +33,9 @@ class ImportConfig:
             which a pose sample is used where it cannot be interpolated.
         max_pose_gap: seconds between two pose samples beyond which no pose is interpolated.
         split_gap: a pause (s) in the images longer than this starts a new episode.
-        extent: robot volume, ``cylinder:R,H`` or ``box:SX,SY,SZ``; None: the task's default.
+        extent: robot volume, ``cylinder:R,H`` or ``box:SX,SY,SZ``; None: ``robot``'s.
+        robot: the observed robot, a built-in name or a robot TOML file
+            (:mod:`sanet.robots`) whose extent is used; None: the task's default.
         pointing_axis: for cartesian tasks, the pose frame's axis that is the tool's
             pointing direction (its nearest signed world axis is the orientation class).
         vantage: name recorded as the episodes' vantage point (None: the calibration's).
@@ -52,6 +55,7 @@ class ImportConfig:
     max_pose_gap: float = 0.25
     split_gap: float | None = None
     extent: str | None = None
+    robot: str | None = None
     pointing_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     vantage: str | None = None
     min_frames: int = 3
@@ -76,6 +80,12 @@ class ImportConfig:
             raise ValueError("import: tolerance and max_pose_gap must be positive")
         if self.split_gap is not None and not self.split_gap > 0:
             raise ValueError(f"import: split_gap must be positive, got {self.split_gap}")
+        if self.robot is not None:
+            if self.extent is not None:
+                raise ValueError(
+                    "import: give the robot (--robot) or its extent (--extent), not both"
+                )
+            self.extent = get_robot(self.robot).extent  # recorded in meta.json with the robot
         if self.extent is not None:
             parse_extent(self.extent)
         if len(self.pointing_axis) != 3 or not np.any(self.pointing_axis):

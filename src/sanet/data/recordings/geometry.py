@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from sanet.data.format import CameraInfo, instance_box
+from sanet.robots import task_robot
 from sanet.tasks.spec import TaskSpec
 
 NEAR = 0.05  # m: extents reaching nearer than this to the camera plane are not measured
@@ -85,16 +86,6 @@ class Extent:
         return {"shape": self.shape, "size": list(self.size)}
 
 
-# The default extent of each built-in task's robots (overridden by task.extra["extent"],
-# then by the importer's option): the simulated TurtleBot 2 (base and plates within 0.18 m
-# up to the top plate at 0.41 m, the marker within 0.075 m up to 0.53 m) and a 12 cm box
-# around a small arm's gripper.
-DEFAULT_EXTENTS = {
-    "patrol": Extent("cylinder", (0.18, 0.41, 0.075, 0.53)),
-    "manipulation": Extent("box", (0.12, 0.12, 0.12)),
-}
-
-
 def parse_extent(text: str) -> Extent:
     """``"cylinder:R,H[,R2,H2...]"`` or ``"box:SX,SY,SZ"`` (metres) -> :class:`Extent`."""
     shape, _, sizes = text.partition(":")
@@ -108,13 +99,16 @@ def parse_extent(text: str) -> Extent:
 
 
 def extent_for(task: TaskSpec, override: Extent | None = None) -> Extent:
+    """The robots' extent: ``override`` (the importer's ``--extent`` or ``--robot``), else
+    the task's ``extra["extent"]``, else the robot file of a built-in task's world."""
     if override is not None:
         return override
     if "extent" in task.extra:
         e = task.extra["extent"]
         return Extent(e["shape"], tuple(e["size"]))
-    if task.name in DEFAULT_EXTENTS:
-        return DEFAULT_EXTENTS[task.name]
+    robot = task_robot(task.name)  # a built-in task: its world's robot file
+    if robot is not None:
+        return parse_extent(robot.extent)
     raise ValueError(
         f"task {task.name!r} has no robot extent: give one (cylinder:R,H or box:SX,SY,SZ)"
     )

@@ -1,0 +1,31 @@
+"""Robots from files: the built-in bodies, a lab's own file, and one-line errors."""
+
+import pytest
+
+from sanet.robots import TASK_ROBOTS, get_robot, robot_from_file, task_robot
+
+
+def test_each_built_in_task_has_its_robot_file():
+    for task, name in TASK_ROBOTS.items():
+        robot = task_robot(task)
+        assert robot is not None and robot.name == name == get_robot(name).name
+    assert get_robot("turtlebot").extent == "cylinder:0.18,0.41,0.075,0.53"
+    assert task_robot("my_task") is None
+
+
+def test_a_robot_file_is_read_and_a_bad_one_names_its_field(tmp_path):
+    good = tmp_path / "jackal.toml"
+    good.write_text('name = "jackal"\nextent = "box:0.51,0.43,0.25"\n')
+    assert get_robot(good).extent == "box:0.51,0.43,0.25"
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nextent = "sphere:1"\n')
+    with pytest.raises(ValueError, match=r"bad.toml: .*extent: expected 'cylinder"):
+        robot_from_file(bad)
+    bad.write_text('name = "x"\n')
+    with pytest.raises(ValueError, match=r"bad.toml: "):
+        robot_from_file(bad)
+    bad.write_text('name = "x"\nextent = "box:1,1,1"\nwheels = 4\n')
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['wheels'\]"):
+        robot_from_file(bad)
+    with pytest.raises(ValueError, match="unknown robot 'pr2'"):
+        get_robot("pr2")
