@@ -97,8 +97,8 @@ def track_poses(
 ) -> list[tuple[dict[str, float], dict[str, float]] | None]:
     """Each sample's pose and velocity (the result schema's ``pose`` and ``velocity``) from
     its expert's whole track in its episode, smoothed (:func:`~sanet.decoding.pose.smooth_track`
-    over the samples' regressions, frame times from the episode's rate); None for a model
-    without a position output."""
+    over the samples' regressions, frame times from the episode's rate, one second a frame
+    where the data set records none); None for a model without a position output."""
     task = cache.task
     out: list = [None] * len(idx)
     if "position" not in regressions:
