@@ -31,9 +31,19 @@ fi
 stamp=.venv/.sanet-installed
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  # the installed venv is about 6.6 GB (PyTorch's Linux wheels bring the CUDA libraries) and
+  # pip unpacks each wheel from a temporary download: refuse early, naming the folder, rather
+  # than fail half-way with "No space left on device"
+  need_kb=$((9 * 1024 * 1024))
+  for d in .venv "${TMPDIR:-/tmp}"; do
+    free_kb=$(df -Pk "$d" | awk 'NR==2 {print $4}')
+    if [ "$free_kb" -lt "$need_kb" ]; then
+      echo "setup: $(cd "$d" && pwd) has $((free_kb / 1024 / 1024)) GiB free; installing needs about 9 GiB there" >&2
+      exit 1
+    fi
+  done
   echo "setup: installing sanet and its dependencies into .venv (a few minutes the first time)"
-  # no pip cache: downloaded wheels would be kept a second time on disk (a CI run once
-  # failed with "No space left on device" during this install; the venv is ~6.6 GB)
+  # no pip cache: downloaded wheels would be kept a second time on disk
   export PIP_NO_CACHE_DIR=1
   .venv/bin/python -m pip install -q --upgrade pip
   # the ros2 extra (the ROS 2 node and its tests) where its wheels exist for this Python;
