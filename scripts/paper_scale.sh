@@ -17,6 +17,9 @@ export MUJOCO_GL=egl
 OUT=${OUT:-runs/paper_scale}
 S=.venv/bin/sanet
 generate() {  # the step's data set (complete: nothing to do)
+  local want=350; [ "$1" = manipulation ] && want=100
+  local have; have=$(find "$OUT/data/$1/episodes" -maxdepth 2 -name episode.json 2>/dev/null | wc -l)
+  [ "$have" -ge "$want" ] && return 0
   case $1 in
   patrol) $S generate patrol --episodes 350 --frames 100 --fps 3 --seed 0 --preset lab_hallway \
     --workers "${WORKERS:-1}" --out "$OUT/data/patrol" --resume --no-progress ;;

@@ -41,6 +41,16 @@ def from_dict(cls: type, values: dict[str, Any]) -> Any:
         raise ValueError(
             f"{cls.__name__}: unknown option(s) {sorted(unknown)}; valid: {sorted(names)}"
         )
+    missing = [
+        f.name
+        for f in dataclasses.fields(cls)
+        if f.init
+        and f.name not in values
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise ValueError(f"{cls.__name__}: missing {', '.join(missing)}")
     kwargs = {}
     for key, v in values.items():
         hint = hints[key]

@@ -287,7 +287,9 @@ def test_a_robot_file_gives_the_imported_boxes_their_extent(sim_episode, tmp_pat
     lay = BagLayout(pose_kinds=("odometry",))
     write_episode_bag(sim_episode, tmp_path / "r.bag", lay)
     robot = tmp_path / "big.toml"
-    robot.write_text('name = "big"\nextent = "box:0.8,0.8,0.9"\n')
+    robot.write_text(
+        'name = "big"\nmodel = "builtin:turtlebot"\nextent = "box:0.8,0.8,0.9"\nheight = 0.9\n'
+    )
     areas = {}
     for name, kw in (("default", {}), ("big", {"robot": str(robot)})):
         cfg = _config(lay, 2, calibration=str(sim_episode / "camera.json"), **kw)

@@ -97,7 +97,13 @@ def test_features_lanes_and_cells(mdp):
 def test_route_policy_is_the_patrol_worlds_controller(mdp, route):
     """Every primitive the patrol world executes (stops aside) is the route policy's action."""
     policy = route_policy(mdp, list(route.cells), route.turn_sign)
-    segs = plan_route(PATROL, route, np.random.default_rng(0), MotionConfig(), duration=400.0)
+    segs = plan_route(
+        PATROL,
+        route,
+        np.random.default_rng(0),
+        MotionConfig(forward_speed=(0.2, 0.3), turn_time=(1.0, 2.0)),
+        duration=400.0,
+    )
     checked = 0
     for seg in segs:
         if seg.action == "stop":

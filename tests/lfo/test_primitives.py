@@ -21,7 +21,7 @@ def mdp():
 def patrol():
     """A patroller of the patrol world on a loop, labelled at 3 Hz, and its true primitives."""
     route = loop_route("r", 2, 15, 1, 3, left=True)
-    motion = MotionConfig()
+    motion = MotionConfig(forward_speed=(0.2, 0.3), turn_time=(1.0, 2.0))
     segs = plan_route(PATROL, route, np.random.default_rng(4), motion, duration=130.0)
     times = np.arange(0.0, 120.0, 1 / FPS)
     xyyaw = sample_segments(segs, times, motion.accel_time)

@@ -15,16 +15,21 @@ def test_each_built_in_task_has_its_robot_file():
 
 def test_a_robot_file_is_read_and_a_bad_one_names_its_field(tmp_path):
     good = tmp_path / "jackal.toml"
-    good.write_text('name = "jackal"\nextent = "box:0.51,0.43,0.25"\n')
-    assert get_robot(good).extent == "box:0.51,0.43,0.25"
+    (tmp_path / "jackal.urdf").write_text("<robot name='jackal'/>")
+    good.write_text(
+        'name = "jackal"\nmodel = "jackal.urdf"\nextent = "box:0.51,0.43,0.25"\nheight = 0.25\n'
+    )
+    robot = get_robot(good)
+    assert robot.extent == "box:0.51,0.43,0.25" and robot.model == str(tmp_path / "jackal.urdf")
+    assert robot.center_z == 0.125 and robot.forward_speed == (0.2, 0.3)
     bad = tmp_path / "bad.toml"
-    bad.write_text('name = "x"\nextent = "sphere:1"\n')
+    bad.write_text('name = "x"\nmodel = "builtin:turtlebot"\nextent = "sphere:1"\nheight = 1\n')
     with pytest.raises(ValueError, match=r"bad.toml: .*extent: expected 'cylinder"):
         robot_from_file(bad)
     bad.write_text('name = "x"\n')
-    with pytest.raises(ValueError, match=r"bad.toml: "):
+    with pytest.raises(ValueError, match=r"bad.toml: RobotSpec: missing model, extent, height"):
         robot_from_file(bad)
-    bad.write_text('name = "x"\nextent = "box:1,1,1"\nwheels = 4\n')
+    bad.write_text('name = "x"\nmodel = "builtin:turtlebot"\nextent = "box:1,1,1"\nwheels = 4\n')
     with pytest.raises(ValueError, match=r"unknown option\(s\) \['wheels'\]"):
         robot_from_file(bad)
     with pytest.raises(ValueError, match="unknown robot 'pr2'"):

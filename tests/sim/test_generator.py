@@ -58,7 +58,8 @@ def test_format_reads_back_with_plain_tools(dataset):
     assert meta["task"]["name"] == "patrol" and meta["seed"] == 0
     assert set(meta["versions"]) >= {"sanet", "mujoco", "numpy", "opencv"}
     assert meta["generator"]["sensor"]["width"] == 160 and "workers" not in meta["generator"]
-    assert meta["generator"]["world_config"]["motion"]["forward_speed"] == [0.2, 0.3]
+    assert meta["generator"]["world_config"]["robot"] == "turtlebot"
+    assert meta["robot"]["name"] == "turtlebot" and meta["robot"]["forward_speed"] == [0.2, 0.3]
     assert [p.name for p in episodes(dataset)] == ["ep_00000", "ep_00001"]
     for ep in episodes(dataset):
         rgb = Image.open(ep / "rgb" / "000003.png")

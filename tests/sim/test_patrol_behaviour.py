@@ -52,14 +52,20 @@ def test_routes_turn_one_way():
     cw = loop_route("b", 1, 4, 1, 3, left=False)
     assert set(ccw.cells) == set(cw.cells) and ccw.cells[1:] == cw.cells[:0:-1]
     for route, want in ((ccw, {"turn_left"}), (cw, {"turn_right"})):
-        segs = plan_route(PATROL, route, np.random.default_rng(0), MotionConfig(), 120.0)
+        segs = plan_route(
+            PATROL,
+            route,
+            np.random.default_rng(0),
+            MotionConfig(forward_speed=(0.2, 0.3), turn_time=(1.0, 2.0)),
+            120.0,
+        )
         turns = {s.action for s in segs if s.action.startswith("turn")}
         assert turns == want
     shuttle = plan_route(
         PATROL,
         shuttle_route("s", 2, 6, 2, left=False),
         np.random.default_rng(1),
-        MotionConfig(),
+        MotionConfig(forward_speed=(0.2, 0.3), turn_time=(1.0, 2.0)),
         120.0,
     )
     assert {s.action for s in shuttle if s.action.startswith("turn")} == {"turn_right"}
@@ -68,7 +74,7 @@ def test_routes_turn_one_way():
 
 
 def test_motion_speeds_and_turn_times():
-    cfg = MotionConfig()
+    cfg = MotionConfig(forward_speed=(0.2, 0.3), turn_time=(1.0, 2.0))
     segs = plan_route(
         PATROL, loop_route("a", 1, 16, 1, 3, True), np.random.default_rng(3), cfg, 200.0
     )

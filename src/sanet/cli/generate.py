@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from sanet.cli.common import int_at_least, key_value, out_dir, positive_number
 from sanet.sim.config import WORLDS, GeneratorConfig, make_world
@@ -78,6 +79,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + "; ".join(f"{k}: {p.world}, {p.description}" for k, p in sorted(PRESETS.items())),
     )
     parser.add_argument(
+        "--robot",
+        metavar="FILE|NAME",
+        help="patrol: the observed robot, a robot TOML file (its MJCF or URDF body) or a "
+        "built-in robot's name (default turtlebot); recorded in meta.json",
+    )
+    parser.add_argument(
+        "--task",
+        metavar="FILE|NAME",
+        help="patrol: the planar task whose cell map the building follows, a task TOML file "
+        "or a built-in task's name (default patrol: the lab hallway)",
+    )
+    parser.add_argument(
         "--set",
         action="append",
         default=[],
@@ -110,6 +123,13 @@ def _json_or_text(text: str):
 def run(args: argparse.Namespace) -> int:
     overrides = preset_overrides(args.preset, args.world) if args.preset else {}
     overrides.update(parse_overrides(args.set))
+    for flag in ("robot", "task"):
+        value = getattr(args, flag)
+        if value is None:
+            continue
+        if args.world != "patrol":
+            raise ValueError(f"--{flag}: the {args.world} world has its own {flag}")
+        overrides[flag] = str(Path(value).resolve()) if value.endswith(".toml") else value
     try:
         make_world(args.world, overrides)
     except ValueError as e:

@@ -36,6 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sanet.data.format import open_for_writing
+from sanet.settings import to_dict
 from sanet.sim.config import GeneratorConfig, make_world
 from sanet.sim.episode import write_episode
 from sanet.sim.scenarios import get_scenario
@@ -84,8 +85,11 @@ def versions() -> dict[str, str]:
 
 def build_meta(cfg: GeneratorConfig) -> dict[str, Any]:
     """meta.json of a generation (the same for every shard, worker count and resume)."""
+    world = make_world(cfg.world, cfg.world_config)
+    robot = getattr(world, "robot", None)
     return {
-        "task": cfg.task.to_dict(),
+        "task": world.task.to_dict(),
+        **({"robot": to_dict(robot)} if robot is not None else {}),
         "generator": cfg.to_dict(),
         "seed": cfg.seed,
         "world": cfg.world,

@@ -24,7 +24,7 @@ from sanet.sim.scene import (
     rgba,
     tile_texture,
 )
-from sanet.tasks.spec import TaskSpec
+from sanet.tasks import PATROL, TaskSpec
 
 WALL_THICKNESS = 0.1
 WALL_PALETTE = (
@@ -137,6 +137,23 @@ FIXTURES = (
 )
 
 
+def room_fixtures(
+    walls: list[Wall],
+) -> tuple[tuple[str, tuple[int, int], tuple[float, float], float], ...]:
+    """Fixtures of a cell map other than the lab hallway's, by a rule of the map alone (the
+    same building in every episode): the middle of each wall run of 1 m or more, longest
+    first, takes a door, a poster, a poster, an extinguisher, in turn."""
+    out = []
+    runs = sorted((w for w in walls if w.length >= 1.0), key=lambda w: (-w.length, w.start))
+    for i, w in enumerate(runs):
+        kind = ("door", "poster", "poster", "extinguisher")[i % 4]
+        width = {"door": 0.9, "poster": 0.5, "extinguisher": 0.0}[kind]
+        width = min(width, w.length - 0.3)
+        mid = ((w.start[0] + w.end[0]) / 2, (w.start[1] + w.end[1]) / 2)
+        out.append((kind, w.normal, mid, width))
+    return tuple(out)
+
+
 def build_hallway(
     sb: SceneBuilder,
     task: TaskSpec,
@@ -145,7 +162,8 @@ def build_hallway(
     light_scale: float,
     shadows: bool,
 ) -> list[Wall]:
-    """Add floor, walls, ceiling, lamps and fixtures of ``task``'s hallway; returns the walls."""
+    """Add floor, walls, ceiling, lamps and fixtures of ``task``'s building (the lab hallway's
+    fixtures on its map, :func:`room_fixtures` on another); returns the walls."""
     walls = wall_runs(task)
     nx, ny = task.grid_shape[:2]
     (ox, oy), (cx, cy) = task.origin[:2], task.cell_size[:2]
@@ -216,7 +234,9 @@ def build_hallway(
             ),
         )
 
-    for n, (kind, normal, at, width) in enumerate(FIXTURES):
+    hallway = task.grid_shape == PATROL.grid_shape and task.cell_map == PATROL.cell_map
+    fixtures = FIXTURES if hallway else room_fixtures(walls)
+    for n, (kind, normal, at, width) in enumerate(fixtures):
         w = _find_wall(walls, normal, at)
         along = math.dist(w.start, at)
         if kind in ("door", "double_door"):

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sanet.sim import turtlebot
+from sanet.sim import human
 from sanet.sim.arm import (
     FINGERS,
     JOINTS,
@@ -315,12 +315,12 @@ class ManipulationWorld:
         u_, dir_, dist_, walk_ = (np.array(v)[pick] for v in zip(*track, strict=True))
         xy = centre + u_[:, None] * across
         heading = math.atan2(across[1], across[0])
-        sb.add(turtlebot.human("human", jitter(rng, colours[int(rng.integers(2))], 0.05), rng))
+        sb.add(human.human("human", jitter(rng, colours[int(rng.integers(2))], 0.05), rng))
         anim.positions["human"] = np.column_stack([xy, np.zeros(len(times))])
         anim.quaternions["human"] = np.array(
             [yaw_quat(heading if s > 0 else heading + math.pi) for s in dir_]
         )
-        for j, angles in turtlebot.gait_angles(
+        for j, angles in human.gait_angles(
             dist_ / stride * 2 * math.pi, walk_.astype(bool)
         ).items():
             anim.joints[f"human_{j}"] = angles

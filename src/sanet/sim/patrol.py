@@ -1,4 +1,8 @@
-"""The patrol world: two TurtleBots patrol the hallway while a third one watches.
+"""The patrol world: two robots patrol a building's corridors while a third one watches.
+
+The robot is a :class:`sanet.robots.RobotSpec` (the TurtleBot by default, or any MJCF/URDF
+body from a robot file, :mod:`sanet.sim.bodies`) and the building is the planar task's cell
+map (the lab hallway of :data:`sanet.tasks.PATROL` by default, or a task file's grid).
 
 Per episode (all drawn from the episode's random generator):
 
@@ -23,7 +27,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sanet.sim import turtlebot
+from sanet.robots import RobotSpec, get_robot
+from sanet.sim import human, turtlebot
+from sanet.sim.bodies import extent_radius, robot_body
 from sanet.sim.hallway import build_hallway
 from sanet.sim.patrol_motion import (
     MotionConfig,
@@ -39,8 +45,7 @@ from sanet.sim.scenarios import ScenarioConfig
 from sanet.sim.scene import STATIC_GROUP, SceneBuilder, el, expert_group, jitter, rgba, yaw_quat
 from sanet.sim.sensor import SensorConfig, camera_pose
 from sanet.sim.world import Animation, EpisodePlan, ObserverView, camera_xml
-from sanet.tasks.patrol import PATROL
-from sanet.tasks.spec import TaskSpec
+from sanet.tasks import PATROL, TaskSpec, get_task
 
 CAMERA = "observer"
 
@@ -78,6 +83,8 @@ HUMAN_LINES = (2.5, 6.5)  # x of the side corridors' centre lines (cells 4-5 and
 class PatrolConfig:
     """Knobs of the patrol world (the defaults are what the data sets use)."""
 
+    robot: str = "turtlebot"  # a built-in robot's name or a robot TOML file
+    task: str = "patrol"  # a built-in planar task's name or a task TOML file (its cell map)
     motion: MotionConfig = field(default_factory=MotionConfig)
     walker: WalkerConfig = field(default_factory=WalkerConfig)
     vantages: tuple[str, ...] = tuple(VANTAGES)
@@ -101,6 +108,12 @@ class PatrolConfig:
     appearance_seed: int | tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
+        robot = get_robot(self.robot)  # a bad robot file: its name, field and expectation
+        if robot.builtin not in (None, "turtlebot"):
+            raise ValueError(f"robot: {self.robot!r} is not a ground robot ({robot.model})")
+        task = get_task(self.task)
+        if task.motion != "planar" or len(task.grid_shape) != 2:
+            raise ValueError(f"task: {self.task!r} is not a planar task (motion {task.motion!r})")
         unknown = set(self.vantages) - set(VANTAGES)
         if not self.vantages or unknown:
             raise ValueError(
@@ -160,18 +173,133 @@ def patrol_routes(rng: np.random.Generator, families: tuple[str, ...]) -> tuple[
     return family, routes
 
 
+def room_routes(task: TaskSpec, rng: np.random.Generator, robot_radius: float) -> list[Route]:
+    """Routes on any planar cell map: the perimeters of two rectangles of free cells (each
+    at least 2 x 2 cells), disjoint, one turning left at its corners and the other right, in
+    random order; a map with room for one loop only gets one patroller. Robots wider than
+    80 % of a cell keep a free cell between their routes."""
+    free = set(task.free_cells())
+    nx, ny = task.grid_shape[:2]
+    rings = []
+    for x0 in range(nx):
+        for x1 in range(x0 + 1, nx):
+            for y0 in range(ny):
+                for y1 in range(y0 + 1, ny):
+                    ring = loop_route("", x0, x1, y0, y1, left=True).cells
+                    if all(c in free for c in ring):
+                        rings.append((x0, x1, y0, y1, frozenset(ring)))
+    if not rings:
+        raise ValueError(
+            f"task {task.name!r}: its cell map has no loop of free cells (2 x 2 at least) to patrol"
+        )
+    gap = 2 if robot_radius > 0.4 * min(task.cell_size[:2]) else 1
+
+    def apart(a: frozenset, b: frozenset) -> bool:
+        return all(max(abs(p[0] - q[0]), abs(p[1] - q[1])) >= gap for p in a for q in b)
+
+    first = rings[int(rng.integers(len(rings)))]
+    others = [r for r in rings if apart(r[4], first[4])]
+    left_first = bool(rng.random() < 0.5)
+    picked = [first] + ([others[int(rng.integers(len(others)))]] if others else [])
+    routes = [
+        loop_route(f"loop_{x0}_{y0}_{x1}_{y1}", x0, x1, y0, y1, left=left_first == (k == 0))
+        for k, (x0, x1, y0, y1, _) in enumerate(picked)
+    ]
+    return routes if rng.random() < 0.5 else routes[::-1]
+
+
+def room_vantages(task: TaskSpec, taken: set, hfov_deg: float) -> dict[str, Vantage]:
+    """Vantage points on any planar cell map: the free cells beside an outer wall (the grid's
+    edge or wall cells joined to it), off the routes and at least two cells from them where the map allows, that see
+    the most route cells 1-5 m away in one camera view (``hfov_deg`` wide; a sight line
+    through wall cells is blocked), each looking where it sees the most of them."""
+    free = set(task.free_cells())
+    (ox, oy), (cx, cy) = task.origin[:2], task.cell_size[:2]
+
+    nx, ny = task.grid_shape[:2]
+    steps = ((1, 0), (-1, 0), (0, 1), (0, -1))
+    # the outer walls: wall cells joined to the grid's edge (a pillar or a block of furniture
+    # in the middle of a room is not a place for the observer)
+    outer = {(x, y) for x in range(-1, nx + 1) for y in range(-1, ny + 1)} - free
+    inside = {c for c in outer if 0 <= c[0] < nx and 0 <= c[1] < ny}
+    reach, todo = outer - inside, list(outer - inside)
+    while todo:
+        x, y = todo.pop()
+        for dx, dy in steps:
+            n = (x + dx, y + dy)
+            if n in inside and n not in reach:
+                reach.add(n)
+                todo.append(n)
+
+    def near_wall(c: tuple[int, int]) -> bool:
+        return any((c[0] + dx, c[1] + dy) in reach for dx, dy in steps)
+
+    def clearance(c: tuple[int, int]) -> int:
+        return min(max(abs(c[0] - q[0]), abs(c[1] - q[1])) for q in taken)
+
+    def sees(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+        n = max(2, int(math.dist(a, b) / (0.25 * min(cx, cy))))
+        for t in np.linspace(0.0, 1.0, n + 1)[1:-1]:
+            x, y = a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t
+            if (math.floor((x - ox) / cx), math.floor((y - oy) / cy)) not in free:
+                return False
+        return True
+
+    candidates = [c for c in sorted(free) if c not in taken and near_wall(c)]
+    far = [c for c in candidates if clearance(c) >= 2]
+    candidates = far or candidates
+    if not candidates:
+        raise ValueError(f"task {task.name!r}: no free cell beside a wall is off the routes")
+    half_fov = math.radians(hfov_deg) / 2 * 0.8  # a margin: a robot is wider than its centre
+    views: dict[tuple[int, int], tuple[int, float, float]] = {}
+    for c in candidates:
+        xy = np.asarray(task.cell_center(c))
+        seen = [
+            np.asarray(task.cell_center(q)) - xy
+            for q in taken
+            if sees(task.cell_center(c), task.cell_center(q))
+        ]
+        seen = [d for d in seen if 1.0 <= np.hypot(*d) <= 5.0]
+        if not seen:
+            continue
+        bearings = np.array([math.atan2(d[1], d[0]) for d in seen])
+        best = (0, 0.0, 0.0)
+        for yaw in np.radians(np.arange(0.0, 360.0, 5.0)):
+            inside = np.abs(np.remainder(bearings - yaw + math.pi, 2 * math.pi) - math.pi)
+            inside = inside <= half_fov
+            if inside.sum() > best[0]:
+                dist = float(np.mean([np.hypot(*seen[i]) for i in np.flatnonzero(inside)]))
+                best = (int(inside.sum()), float(math.degrees(yaw)), dist)
+        views[c] = best
+    if not views:
+        raise ValueError(f"task {task.name!r}: no vantage point sees a route cell 1-5 m away")
+    most = max(v[0] for v in views.values())
+    out = {}
+    for c, (count, yaw, dist) in views.items():
+        if count >= 0.75 * most:
+            xy = task.cell_center(c)
+            look = float(np.clip(dist, 1.5, 4.0))
+            out[f"cell_{c[0]}_{c[1]}"] = Vantage(c, (float(xy[0]), float(xy[1])), yaw, look)
+    return out
+
+
 class PatrolWorld:
-    """The hallway patrol world; implements :class:`sanet.sim.world.World`."""
+    """The patrol world; implements :class:`sanet.sim.world.World`.
+
+    On the lab hallway (:data:`PATROL`'s cell map) the routes and vantage points are the
+    hand-laid ones above; on another cell map they follow a rule (:func:`room_routes`,
+    :func:`room_vantages`)."""
 
     name = "patrol"
 
-    def __init__(self, config: PatrolConfig | None = None, task: TaskSpec = PATROL):
+    def __init__(self, config: PatrolConfig | None = None, task: TaskSpec | None = None):
         self.config = config or PatrolConfig()
-        self.task = task
-        if task.grid_shape != PATROL.grid_shape or task.cell_map != PATROL.cell_map:
-            raise ValueError(
-                "PatrolWorld's routes and vantage points are laid out for the PATROL hallway"
-            )
+        self.task = task or get_task(self.config.task)
+        self.robot: RobotSpec = get_robot(self.config.robot)
+        self.motion = self.config.motion.for_robot(self.robot.forward_speed, self.robot.turn_time)
+        self.hallway = (
+            self.task.grid_shape == PATROL.grid_shape and self.task.cell_map == PATROL.cell_map
+        )
 
     def plan_episode(
         self,
@@ -192,23 +320,34 @@ class PatrolWorld:
         look = rng if seeds is None else np.random.default_rng(seeds)
         build_hallway(sb, task, look, cfg.wall_height, scenario.light_scale, cfg.shadows)
 
-        family, routes = patrol_routes(rng, cfg.route_families)
+        if self.hallway:
+            family, routes = patrol_routes(rng, cfg.route_families)
+        else:
+            family, routes = "room", room_routes(task, rng, extent_radius(self.robot.extent))
         taken = {c for r in routes for c in r.cells}
         marker = jitter(rng, cfg.marker_rgb, 0.04)
         anim = Animation()
         poses = np.zeros((frames, len(routes), 4))
         tracks, covers = [], []
         for k, route in enumerate(routes):
-            segs = plan_route(task, route, rng, cfg.motion, duration)
+            segs = plan_route(task, route, rng, self.motion, duration)
             tracks.append(segs)
-            xyyaw = sample_segments(segs, times, cfg.motion.accel_time)
+            xyyaw = sample_segments(segs, times, self.motion.accel_time)
             poses[:, k, :2], poses[:, k, 3] = xyyaw[:, :2], xyyaw[:, 2]
             attach = []
             if scenario.occlusion > 0:
                 covers.append("box" if rng.random() < 0.5 else "cloth")
-                attach.append(turtlebot.cover(covers[-1], rng, scenario.occlusion))
+                attach.append(
+                    turtlebot.cover(
+                        covers[-1],
+                        rng,
+                        scenario.occlusion,
+                        self.robot.height,
+                        extent_radius(self.robot.extent) + 0.02,
+                    )
+                )
             body = f"patroller{k}"
-            sb.add(turtlebot.turtlebot(body, expert_group(k), marker, rng, attach))
+            sb.add(robot_body(sb, self.robot, body, expert_group(k), marker, rng, attach))
             anim.positions[body] = np.column_stack([xyyaw[:, :2], np.zeros(frames)])
             anim.quaternions[body] = np.array([yaw_quat(y) for y in xyyaw[:, 2]])
         info: dict = {
@@ -228,10 +367,17 @@ class PatrolWorld:
 
         human_cells: set[tuple[int, int]] = set()
         if scenario.human:
+            if not self.hallway:
+                raise ValueError(
+                    "the walking human crosses the lab hallway's side corridors; a task with "
+                    "another cell map has no human scenario"
+                )
             human_cells = self._add_human(
                 sb, anim, rng, taken, tracks, marker, times, duration, info
             )
-        free_vantages = [v for v in cfg.vantages if VANTAGES[v].cell not in taken | human_cells]
+        vantages = VANTAGES if self.hallway else room_vantages(task, taken, sensor.hfov_deg)
+        names = cfg.vantages if self.hallway else tuple(vantages)
+        free_vantages = [v for v in names if vantages[v].cell not in taken | human_cells]
         if not free_vantages:
             raise ValueError(
                 f"no vantage point of {cfg.vantages} is free of the {family} routes"
@@ -239,12 +385,12 @@ class PatrolWorld:
             )
         pick = int(rng.integers(len(free_vantages)))  # drawn in both modes: same rng stream
         if cfg.vantage_order == "cycle":
-            n = len(cfg.vantages)
-            turn = [cfg.vantages[(index + j) % n] for j in range(n)]
+            n = len(names)
+            turn = [names[(index + j) % n] for j in range(n)]
             free_vantages = [v for v in turn if v in free_vantages]
             pick = 0
         info["vantage"] = vantage_name = free_vantages[pick]
-        view = self._observer(vantage_name, rng)
+        view = self._observer(vantages[vantage_name], vantage_name, rng)
         sb.add(camera_xml(CAMERA, view.T_world_camera, sensor))
         lo, hi = scenario.distractor_boxes
         if hi > 0:
@@ -254,12 +400,14 @@ class PatrolWorld:
             )
 
         centres = np.concatenate(
-            [poses[..., :2], np.full(poses.shape[:2] + (1,), turtlebot.CENTER_Z)], axis=-1
+            [poses[..., :2], np.full(poses.shape[:2] + (1,), self.robot.center_z)], axis=-1
         )
+        (ox, oy) = task.origin[:2]
+        width, depth = (n * c for n, c in zip(task.grid_shape[:2], task.cell_size[:2], strict=True))
         ambient = 0.28 * scenario.light_scale * float(rng.uniform(0.8, 1.2))
         xml = sb.to_xml(
-            extent=10.0,
-            center=(4.5, 1.5, 1.0),
+            extent=max(10.0, math.hypot(width, depth)),
+            center=(ox + width / 2, oy + depth / 2, 1.0),
             max_size=(sensor.width, sensor.height),
             ambient=ambient,
         )
@@ -276,8 +424,8 @@ class PatrolWorld:
         )
 
     # -- parts of an episode ------------------------------------------------------------------
-    def _observer(self, name: str, rng: np.random.Generator) -> ObserverView:
-        cfg, v = self.config, VANTAGES[name]
+    def _observer(self, v: Vantage, name: str, rng: np.random.Generator) -> ObserverView:
+        cfg = self.config
         (ox, oy), (cx, cy) = self.task.origin[:2], self.task.cell_size[:2]
         lo = np.array([ox + v.cell[0] * cx, oy + v.cell[1] * cy]) + 0.05
         hi = lo + np.array([cx, cy]) - 0.1
@@ -320,18 +468,18 @@ class PatrolWorld:
             (0.3, 2.7),
             (0.37, 2.13),
             tracks,
-            self.config.motion.accel_time,
+            self.motion.accel_time,
             rng,
             duration,
             self.config.walker,
         )
-        sb.add(turtlebot.human("human", jitter(rng, marker, 0.05), rng))
+        sb.add(human.human("human", jitter(rng, marker, 0.05), rng))
         pick = np.minimum(np.rint(times / self.config.walker.dt).astype(int), len(walk["t"]) - 1)
         anim.positions["human"] = np.column_stack(
             [walk["x"][pick], walk["y"][pick], np.zeros(len(times))]
         )
         anim.quaternions["human"] = np.array([yaw_quat(y) for y in walk["yaw"][pick]])
-        for j, angles in turtlebot.gait_angles(walk["phase"][pick], walk["walking"][pick]).items():
+        for j, angles in human.gait_angles(walk["phase"][pick], walk["walking"][pick]).items():
             anim.joints[f"human_{j}"] = angles
         info["human_line_x"] = line_x
         return cells_of(line_x)

@@ -18,7 +18,7 @@ look-ahead) read it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -29,10 +29,14 @@ Cell = tuple[int, int]
 
 @dataclass(frozen=True)
 class MotionConfig:
-    """Speeds and dwell behaviour of the patrollers."""
+    """Speeds and dwell behaviour of the patrollers.
 
-    forward_speed: tuple[float, float] = (0.2, 0.3)  # m/s cruise, drawn per patroller
-    turn_time: tuple[float, float] = (1.0, 2.0)  # s per 90 degrees, drawn per patroller
+    ``forward_speed`` (m/s cruise) and ``turn_time`` (s per 90 degrees), each a range drawn
+    per patroller and episode, are the robot file's when None (:class:`sanet.robots.RobotSpec`);
+    a value here overrides the robot's for one data set."""
+
+    forward_speed: tuple[float, float] | None = None
+    turn_time: tuple[float, float] | None = None
     accel_time: float = 0.3  # s to reach cruise speed (and to brake)
     jitter: float = 0.08  # relative variation of each move's speed
     stop_probability: float = 0.2  # chance to dwell on reaching a cell
@@ -40,17 +44,29 @@ class MotionConfig:
 
     def __post_init__(self) -> None:
         for name in ("forward_speed", "turn_time", "stop_time"):
-            lo, hi = getattr(self, name)
+            value = getattr(self, name)
+            if value is None:
+                continue
+            lo, hi = value
             if not 0 < lo <= hi:
                 raise ValueError(f"MotionConfig.{name} must be 0 < min <= max, got {(lo, hi)}")
-        if self.forward_speed[1] > 2.0:
+        if self.forward_speed is not None and self.forward_speed[1] > 3.0:
             raise ValueError(
-                f"forward_speed above 2 m/s is not a TurtleBot, got {self.forward_speed}"
+                f"MotionConfig.forward_speed above 3 m/s is not a patrol, got {self.forward_speed}"
             )
-        if not 0 <= self.accel_time <= 0.5 * self.turn_time[0]:
+        shortest_turn = self.turn_time[0] if self.turn_time is not None else math.inf
+        if not 0 <= self.accel_time <= 0.5 * shortest_turn:
             raise ValueError("accel_time must be in [0, turn_time_min / 2]")
         if not 0 <= self.jitter < 0.5 or not 0 <= self.stop_probability < 1:
             raise ValueError("jitter must be in [0, 0.5) and stop_probability in [0, 1)")
+
+    def for_robot(self, forward_speed: tuple[float, float], turn_time: tuple[float, float]):
+        """This config with a robot's speed ranges where it leaves them None."""
+        return replace(
+            self,
+            forward_speed=self.forward_speed or tuple(forward_speed),
+            turn_time=self.turn_time or tuple(turn_time),
+        )
 
 
 @dataclass(frozen=True)
@@ -107,7 +123,10 @@ def _heading(a: tuple[float, ...], b: tuple[float, ...]) -> float:
 def plan_route(
     task: TaskSpec, route: Route, rng: np.random.Generator, cfg: MotionConfig, duration: float
 ) -> list[Segment]:
-    """Motion segments covering ``[0, duration]`` seconds, starting at a random phase."""
+    """Motion segments covering ``[0, duration]`` seconds, starting at a random phase
+    (``cfg`` with its speed ranges set: :meth:`MotionConfig.for_robot`)."""
+    if cfg.forward_speed is None or cfg.turn_time is None:
+        raise ValueError("plan_route needs the motion's speed ranges: MotionConfig.for_robot")
     speed = rng.uniform(*cfg.forward_speed)
     turn_time = rng.uniform(*cfg.turn_time)
     n = len(route.cells)

@@ -1,4 +1,4 @@
-"""TurtleBot-2-like robots, occluding covers and a walking human, built from primitives.
+"""TurtleBot-2-like robots and occluding covers, built from primitives.
 
 MuJoCo ships no robot models, and none are needed: a Kobuki base (a 0.354 m disc with
 a bumper over its front half), three black plates on aluminium posts, a Kinect on the
@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sanet.sim.scene import ATTACHMENT_GROUP, DISTRACTOR_GROUP, el, rgba
+from sanet.sim.scene import ATTACHMENT_GROUP, el, rgba
 
 BASE_RADIUS = 0.177
 TOP_PLATE_Z = 0.40
@@ -150,8 +150,17 @@ _COVER_HIDDEN = (0.0, 0.38, 0.45, 0.51, 0.67, 0.9)
 _COVER_BOTTOM = (HEIGHT, 0.3, 0.25, 0.2, 0.13, 0.02)
 
 
-def cover(kind: str, rng: np.random.Generator, fraction: float = 0.5) -> str:
+def cover(
+    kind: str,
+    rng: np.random.Generator,
+    fraction: float = 0.5,
+    height: float = HEIGHT,
+    radius: float = 0.2,
+) -> str:
     """A cover that hides about ``fraction`` of a robot's silhouette, from the top down.
+
+    ``height`` and ``radius`` (m) are the robot's: the cover reaches 2 cm above its top and
+    its lower edge scales with the height (the table below is the TurtleBot's).
 
     ``kind`` is ``"box"`` (a cardboard box put over the robot) or ``"cloth"`` (a white
     sheet draped over it). The cover's lower edge comes from a table measured with the
@@ -159,8 +168,8 @@ def cover(kind: str, rng: np.random.Generator, fraction: float = 0.5) -> str:
     edge at 0.2 m leaves a median visible fraction of 0.50); the generator records the
     exact visible fraction of every frame.
     """
-    bottom = float(np.interp(fraction, _COVER_HIDDEN, _COVER_BOTTOM))
-    half_h = (HEIGHT + 0.02 - bottom) / 2
+    bottom = float(np.interp(fraction, _COVER_HIDDEN, _COVER_BOTTOM)) * (height / HEIGHT)
+    half_h = (height + 0.02 - bottom) / 2
     zc = bottom + half_h
     common = {"group": ATTACHMENT_GROUP, "contype": 0, "conaffinity": 0}
     if kind == "box":
@@ -170,7 +179,7 @@ def cover(kind: str, rng: np.random.Generator, fraction: float = 0.5) -> str:
         return el(
             "geom",
             type="box",
-            size=(0.2, 0.2, half_h),
+            size=(radius, radius, half_h),
             pos=(0, 0, zc),
             euler=(0, 0, tilt),
             rgba=col,
@@ -178,61 +187,7 @@ def cover(kind: str, rng: np.random.Generator, fraction: float = 0.5) -> str:
         )
     if kind == "cloth":
         col = rgba((0.93, 0.93, 0.9))
-        return el("geom", type="cylinder", size=(0.2, half_h), pos=(0, 0, zc), rgba=col, **common)
-    raise ValueError(f"unknown cover kind {kind!r}; known: box, cloth")
-
-
-# -- a walking human (a moving distractor) ----------------------------------------------------
-HUMAN_JOINTS = ("hip_l", "hip_r", "shoulder_l", "shoulder_r")
-
-
-def human(name: str, shirt_rgb: Sequence[float], rng: np.random.Generator) -> str:
-    """A ~1.7 m human figure as a mocap body; its limbs swing on hinge joints named
-    ``{name}_hip_l`` etc. (see :data:`HUMAN_JOINTS`), facing the body's +x."""
-    skin = rgba(rng.choice([(0.87, 0.72, 0.6), (0.6, 0.43, 0.32), (0.4, 0.28, 0.2)]))
-    pants = rgba(rng.choice([(0.12, 0.14, 0.25), (0.2, 0.2, 0.2), (0.35, 0.3, 0.25)]))
-    shirt = rgba(shirt_rgb)
-    common = {"group": DISTRACTOR_GROUP, "contype": 0, "conaffinity": 0}
-
-    def limb(side: str, y: float, z: float, length: float, radius: float, col: tuple) -> str:
-        joint = f"{name}_{side}"
         return el(
-            "body",
-            [
-                el("joint", name=joint, type="hinge", axis=(0, 1, 0)),
-                el(
-                    "geom",
-                    type="capsule",
-                    fromto=(0, 0, 0, 0, 0, -length),
-                    size=(radius,),
-                    rgba=col,
-                    **common,
-                ),
-            ],
-            pos=(0, y, z),
+            "geom", type="cylinder", size=(radius, half_h), pos=(0, 0, zc), rgba=col, **common
         )
-
-    parts = [
-        el("geom", type="box", size=(0.11, 0.19, 0.27), pos=(0, 0, 1.17), rgba=shirt, **common),
-        el(
-            "geom",
-            type="capsule",
-            fromto=(0, -0.1, 0.9, 0, 0.1, 0.9),
-            size=(0.1,),
-            rgba=pants,
-            **common,
-        ),
-        el("geom", type="cylinder", size=(0.05, 0.04), pos=(0, 0, 1.47), rgba=skin, **common),
-        el("geom", type="sphere", size=(0.1,), pos=(0.01, 0, 1.6), rgba=skin, **common),
-        limb("hip_l", 0.1, 0.9, 0.82, 0.075, pants),
-        limb("hip_r", -0.1, 0.9, 0.82, 0.075, pants),
-        limb("shoulder_l", 0.24, 1.4, 0.62, 0.05, shirt),
-        limb("shoulder_r", -0.24, 1.4, 0.62, 0.05, shirt),
-    ]
-    return el("body", parts, name=name, mocap=True, pos=(0, 0, 0))
-
-
-def gait_angles(phase: np.ndarray, walking: np.ndarray) -> dict[str, np.ndarray]:
-    """Joint angles of :func:`human` for a gait ``phase`` (rad); limbs hang still when not walking."""
-    swing = np.where(walking, 0.45 * np.sin(phase), 0.0)
-    return {"hip_l": swing, "hip_r": -swing, "shoulder_l": -0.7 * swing, "shoulder_r": 0.7 * swing}
+    raise ValueError(f"unknown cover kind {kind!r}; known: box, cloth")
