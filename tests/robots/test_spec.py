@@ -34,3 +34,25 @@ def test_a_robot_file_is_read_and_a_bad_one_names_its_field(tmp_path):
         robot_from_file(bad)
     with pytest.raises(ValueError, match="unknown robot 'pr2'"):
         get_robot("pr2")
+
+
+def test_a_robots_size_sets_the_cues_that_follow_it(tmp_path):
+    from sanet.data.geometry import GeometryConfig
+    from sanet.model.config import PlusConfig
+    from sanet.training.config import RunConfig
+
+    turtlebot = get_robot("turtlebot")
+    default = RunConfig.make(size="quick", arch="sanet+")
+    assert RunConfig.make(size="quick", arch="sanet+", robot=turtlebot) == default
+    (tmp_path / "tall.urdf").write_text("<robot name='tall'/>")
+    (tmp_path / "tall.toml").write_text(
+        'name = "tall"\nmodel = "tall.urdf"\nextent = "box:0.6,0.5,1.2"\nheight = 1.2\n'
+    )
+    tall = get_robot(tmp_path / "tall.toml")
+    assert tall.radius == pytest.approx(0.3905, abs=1e-4)
+    cfg = RunConfig.make(size="quick", arch="sanet+", robot=tall)
+    assert cfg.model.plus.shape_height == PlusConfig.shape_height_for(1.2) == 1.4
+    assert cfg.sample.geometry == GeometryConfig(surface_offset=0.195, depth_gate=0.651)
+    # a setting given by the user wins over the robot's
+    given = RunConfig.make(size="quick", arch="sanet+", robot=tall, plus={"shape_height": 0.9})
+    assert given.model.plus.shape_height == 0.9

@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable
 from pathlib import Path
 
+from sanet.data.format import RecordingSet
 from sanet.model.config import ARCHS, PlusConfig
 from sanet.training.config import (
     ABLATIONS,
@@ -219,11 +220,16 @@ def plus_settings(items: list[str]) -> dict[str, object]:
 
 
 def run_config_from_args(a: argparse.Namespace) -> RunConfig:
+    """The run config of ``sanet train``/``cv``'s flags, sized for the data set's robot."""
     devices = int(a.devices) if str(a.devices).isdigit() else a.devices
+    robot = None
+    if (Path(a.data) / "meta.json").is_file():  # else the training's own check says why
+        robot = RecordingSet(a.data).robot
     return RunConfig.make(
         size=a.size,
         arch=a.arch,
         plus=plus_settings(a.plus) if a.plus else None,
+        robot=robot,
         ablation=a.ablation,
         boxes=a.boxes,
         epochs=a.epochs,

@@ -540,6 +540,20 @@ class RecordingSet:
 
         return TaskSpec.from_dict(self.meta["task"])
 
+    @property
+    def robot(self):  # -> RobotSpec | None
+        """The observed robot: the one meta.json records (a generation, or an import given
+        ``--robot``), else a built-in task's robot, else None."""
+        from sanet.robots import RobotSpec, task_robot
+        from sanet.settings import from_dict
+
+        if "robot" in self.meta:
+            try:
+                return from_dict(RobotSpec, self.meta["robot"])
+            except ValueError as e:
+                raise DataFormatError(f"{self.root / 'meta.json'}: robot: {e}") from None
+        return task_robot(self.meta["task"]["name"])
+
     def episodes(self) -> list[Episode]:
         """The complete episodes, their label classes checked against the task's ranges."""
         sizes = self.task.head_sizes()

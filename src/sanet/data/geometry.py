@@ -119,12 +119,23 @@ class GeometryConfig:
         return from_dict(cls, d)
 
     @classmethod
-    def for_task(cls, task: TaskSpec) -> GeometryConfig:
-        """Defaults per task: ground robots stand on the floor (a TurtleBot is 0.36 m
-        across), an end effector does not (an arm reaches about 0.5 m from its base)."""
-        if task.motion == "planar":
+    def for_task(cls, task: TaskSpec, robot: Any = None) -> GeometryConfig:
+        """Defaults per task: ground robots stand on the floor (:meth:`for_ground_robot`), an
+        end effector does not (an arm reaches about 0.5 m from its base)."""
+        if task.motion != "planar":
+            return cls(surface_offset=0.0, floor_z=None, depth_gate=0.5)
+        return cls.for_ground_robot(robot)
+
+    @classmethod
+    def for_ground_robot(cls, robot: Any = None) -> GeometryConfig:
+        """A ground robot's defaults: its :class:`~sanet.robots.RobotSpec` sets the two
+        lengths that follow its size, the surface offset (half its radius) and the depth
+        gate (five sixths of its diameter); without one, the TurtleBot's (0.18 m radius)."""
+        if robot is None:
             return cls()
-        return cls(surface_offset=0.0, floor_z=None, depth_gate=0.5)
+        return cls(
+            surface_offset=round(robot.radius / 2, 3), depth_gate=round(robot.radius * 5 / 3, 3)
+        )
 
 
 def foreground(

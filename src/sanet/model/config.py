@@ -20,6 +20,7 @@ Reading of the paper (Section 3) where it is ambiguous:
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
@@ -87,8 +88,9 @@ class PlusConfig:
             centre, along and across the line of sight; the default) or ``"both"``. A
             checkpoint config without the key reads back with ``"crops"``.
         shape_bands: height bands of the shape moments (>= 1).
-        shape_height: metres from the floor the shape moments' bands span (> 0; a TurtleBot
-            2 with its marker is 0.53 m tall).
+        shape_height: metres from the floor the shape moments' bands span (> 0): a robot's
+            height plus 10 %, rounded up to 10 cm (:meth:`shape_height_for`; training sets it
+            from the data set's robot, the default is the TurtleBot's 0.53 m).
         keypoint_head: find the labelled point in every crop with a learnt spatial
             soft-argmax over the expert's pixels, read in the crop's world coordinates
             (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the central foreground
@@ -204,6 +206,11 @@ class PlusConfig:
     aux_heads: tuple[str, ...] = ()
     pose_sigma: bool = True
     max_depth: float = 8.0
+
+    @staticmethod
+    def shape_height_for(robot_height: float) -> float:
+        """The span of the shape bands for a robot ``robot_height`` metres tall."""
+        return math.ceil(round(robot_height * 1.1 * 10, 6)) / 10
 
     def __post_init__(self) -> None:
         for name in (

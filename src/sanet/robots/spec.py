@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from dataclasses import dataclass
@@ -95,6 +96,13 @@ class RobotSpec:
     def center_z(self) -> float:
         """The height of the expert's recorded centre (m)."""
         return self.center_height if self.center_height is not None else self.height / 2
+
+    @property
+    def radius(self) -> float:
+        """The radius (m) of the floor disc the extent covers about the origin."""
+        kind, _, values = self.extent.replace(" ", "").partition(":")
+        v = [float(x) for x in values.split(",")]
+        return max(v[0::2]) if kind == "cylinder" else math.hypot(v[0], v[1]) / 2
 
     @property
     def builtin(self) -> str | None:

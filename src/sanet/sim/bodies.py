@@ -106,7 +106,7 @@ def robot_body(
                 **common,
             )
         )
-    radius = extent_radius(robot.extent)
+    radius = robot.radius
     shadow = el(
         "geom",
         type="cylinder",
@@ -118,16 +118,6 @@ def robot_body(
         conaffinity=0,
     )
     return el("body", [*parts, shadow, *attachments], name=name, mocap=True, pos=(0, 0, 0))
-
-
-def extent_radius(extent: str) -> float:
-    """The radius (m) of the floor disc an extent (``cylinder:R,H,...`` or ``box:SX,SY,SZ``)
-    covers."""
-    kind, _, values = extent.replace(" ", "").partition(":")
-    v = [float(x) for x in values.split(",")]
-    if kind == "cylinder":
-        return max(v[0::2])
-    return math.hypot(v[0], v[1]) / 2
 
 
 @functools.lru_cache(maxsize=8)

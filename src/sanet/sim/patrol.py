@@ -29,7 +29,7 @@ import numpy as np
 
 from sanet.robots import RobotSpec, get_robot
 from sanet.sim import human, turtlebot
-from sanet.sim.bodies import extent_radius, robot_body
+from sanet.sim.bodies import robot_body
 from sanet.sim.hallway import build_hallway
 from sanet.sim.patrol_motion import (
     MotionConfig,
@@ -323,7 +323,7 @@ class PatrolWorld:
         if self.hallway:
             family, routes = patrol_routes(rng, cfg.route_families)
         else:
-            family, routes = "room", room_routes(task, rng, extent_radius(self.robot.extent))
+            family, routes = "room", room_routes(task, rng, self.robot.radius)
         taken = {c for r in routes for c in r.cells}
         marker = jitter(rng, cfg.marker_rgb, 0.04)
         anim = Animation()
@@ -343,7 +343,7 @@ class PatrolWorld:
                         rng,
                         scenario.occlusion,
                         self.robot.height,
-                        extent_radius(self.robot.extent) + 0.02,
+                        self.robot.radius + 0.02,
                     )
                 )
             body = f"patroller{k}"

@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sanet.data.geometry import GeometryConfig
 from sanet.data.samples import SampleConfig
 from sanet.detection.crop import CropConfig
 from sanet.model.config import ARCHS, ModelConfig, PlusConfig
@@ -222,6 +223,7 @@ class RunConfig:
         size: str = "paper",
         arch: str = DEFAULT_ARCH,
         plus: dict[str, Any] | None = None,
+        robot: Any = None,
         **train: Any,
     ) -> RunConfig:
         """A consistent run config for given input sizes and an optional paper ablation.
@@ -233,7 +235,11 @@ class RunConfig:
 
         ``ablation`` is one of :data:`ABLATIONS`: ``"no_relative"``, ``"no_temporal"``,
         ``"no_depth"``, ``"no_detection"``. ``boxes`` picks the crops' box source
-        (``"gt"``, ``"mog2"`` or a trained detector's folder).
+        (``"gt"``, ``"mog2"`` or a trained detector's folder). ``robot`` (the data set's
+        :class:`~sanet.robots.RobotSpec`) sets what follows the robot's size where the
+        defaults (the TurtleBot's) differ: sanet+'s shape-band height
+        (:meth:`PlusConfig.shape_height_for`) unless ``plus`` sets it, and a ground robot's
+        foreground geometry (:meth:`GeometryConfig.for_ground_robot`).
         """
         if size not in SIZES:
             raise ValueError(f"unknown size {size!r}; known: {', '.join(SIZES)}")
@@ -243,6 +249,14 @@ class RunConfig:
             raise ValueError("plus settings apply to arch 'sanet+' only")
         if arch == "sanet+" and frame_size is None:
             plus = {"frame_pool": preset_frame_pool(SIZES[size][0]), **(plus or {})}
+        geometry = None
+        if robot is not None and robot.builtin != "arm":
+            if arch == "sanet+" and "shape_height" not in (plus or {}):
+                height = PlusConfig.shape_height_for(robot.height)
+                if height != PlusConfig.shape_height:
+                    plus = {**(plus or {}), "shape_height": height}
+            ground = GeometryConfig.for_ground_robot(robot)
+            geometry = ground if ground != GeometryConfig() else None
         plus_cfg = PlusConfig(**(plus or {})) if arch == "sanet+" else None
         frame_size = frame_size or SIZES[size][0]
         crop_size = crop_size or SIZES[size][1]
@@ -264,6 +278,7 @@ class RunConfig:
             crop=CropConfig(out_size=tuple(crop_size)),
             use_detection=flags["use_detection"],
             boxes=boxes,
+            geometry=geometry,
             calibrated=plus_cfg is not None,
             mask_by_depth=plus_cfg is not None,
         )

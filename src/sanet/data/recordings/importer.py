@@ -46,6 +46,8 @@ from sanet.data.recordings.labels import pose_tracks
 from sanet.data.recordings.scan import default_camera_info, scan
 from sanet.data.recordings.sync import NS, at_rate, pair_frames, split_episodes
 from sanet.data.recordings.writing import EpisodeJob, write_episodes
+from sanet.robots import get_robot
+from sanet.settings import to_dict
 from sanet.tasks import get_task
 
 
@@ -205,6 +207,7 @@ def _meta(cfg: ImportConfig, task, bag_path: Path, old: dict | None) -> dict[str
     return {
         "task": task.to_dict(),
         "generator": {"importer": cfg.to_dict()},
+        **({"robot": to_dict(get_robot(cfg.robot))} if cfg.robot is not None else {}),
         "seed": None,
         "world": "recording",
         "recordings": [entry],
