@@ -8,7 +8,9 @@
 # development set 14 epochs decode better than 30; docs/design/training.md) within a
 # wall-clock budget. About 14 minutes on a 2-core AMD EPYC with bf16 (README, "Results");
 # longer on a CPU without native bf16, which trains in fp32.
-# OUT (default runs/main) holds everything; BUDGET_MIN sets the minutes per fold.
+# OUT (default runs/main) holds everything; BUDGET_MIN sets the minutes per fold; ROBOT and
+# TASK (a built-in name or a file: sanet generate --robot/--task) another body and building,
+# e.g. ROBOT=pioneer TASK=lab_bend.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -18,7 +20,8 @@ EPISODES=${EPISODES:-50}
 FRAMES=${FRAMES:-40}
 S=.venv/bin/sanet
 $S generate patrol --episodes "$EPISODES" --out "$OUT/data" --frames "$FRAMES" --fps 3 --seed 0 \
-  --preset lab_hallway --workers 2 --resume --no-progress
+  --preset lab_hallway --robot "${ROBOT:-turtlebot}" --task "${TASK:-patrol}" --workers 2 \
+  --resume --no-progress
 $S inspect "$OUT/data" --sheet "$OUT/contact_sheet.png"
 $S cv "$OUT/data" --folds 5 --size quick --arch sanet+ --budget-min "${BUDGET_MIN:-2.2}" \
   --epochs "${EPOCHS:-14}" \

@@ -208,12 +208,16 @@ def room_routes(task: TaskSpec, rng: np.random.Generator, robot_radius: float) -
     return routes if rng.random() < 0.5 else routes[::-1]
 
 
-def room_vantages(task: TaskSpec, taken: set, hfov_deg: float) -> dict[str, Vantage]:
+def room_vantages(
+    task: TaskSpec, routes: list[tuple[tuple[int, int], ...]], hfov_deg: float
+) -> dict[str, Vantage]:
     """Vantage points on any planar cell map: the free cells beside an outer wall (the grid's
     edge or wall cells joined to it), off the routes and at least two cells from them where the map allows, that see
-    the most route cells 1-5 m away in one camera view (``hfov_deg`` wide; a sight line
-    through wall cells is blocked), each looking where it sees the most of them."""
+    the routes best in one camera view (``hfov_deg`` wide; route cells 1-5 m away; a sight
+    line through wall cells is blocked): first the share of the least seen route's cells,
+    then the number of route cells in view. Each looks where it sees them best."""
     free = set(task.free_cells())
+    taken = {c for cells in routes for c in cells}
     (ox, oy), (cx, cy) = task.origin[:2], task.cell_size[:2]
 
     nx, ny = task.grid_shape[:2]
@@ -251,32 +255,39 @@ def room_vantages(task: TaskSpec, taken: set, hfov_deg: float) -> dict[str, Vant
     if not candidates:
         raise ValueError(f"task {task.name!r}: no free cell beside a wall is off the routes")
     half_fov = math.radians(hfov_deg) / 2 * 0.8  # a margin: a robot is wider than its centre
-    views: dict[tuple[int, int], tuple[int, float, float]] = {}
+    views: dict[tuple[int, int], tuple[float, int, float, float]] = {}
     for c in candidates:
         xy = np.asarray(task.cell_center(c))
-        seen = [
-            np.asarray(task.cell_center(q)) - xy
-            for q in taken
-            if sees(task.cell_center(c), task.cell_center(q))
-        ]
-        seen = [d for d in seen if 1.0 <= np.hypot(*d) <= 5.0]
+        seen = []  # (route, offset) of the route cells in sight 1-5 m away
+        for r, cells in enumerate(routes):
+            for q in cells:
+                d = np.asarray(task.cell_center(q)) - xy
+                if 1.0 <= np.hypot(*d) <= 5.0 and sees(task.cell_center(c), task.cell_center(q)):
+                    seen.append((r, d))
         if not seen:
             continue
-        bearings = np.array([math.atan2(d[1], d[0]) for d in seen])
-        best = (0, 0.0, 0.0)
+        bearings = np.array([math.atan2(d[1], d[0]) for _, d in seen])
+        best = (0.0, 0, 0.0, 0.0)
         for yaw in np.radians(np.arange(0.0, 360.0, 5.0)):
-            inside = np.abs(np.remainder(bearings - yaw + math.pi, 2 * math.pi) - math.pi)
-            inside = inside <= half_fov
-            if inside.sum() > best[0]:
-                dist = float(np.mean([np.hypot(*seen[i]) for i in np.flatnonzero(inside)]))
-                best = (int(inside.sum()), float(math.degrees(yaw)), dist)
+            off = np.abs(np.remainder(bearings - yaw + math.pi, 2 * math.pi) - math.pi)
+            inside = np.flatnonzero(off <= half_fov)
+            if not len(inside):
+                continue
+            # the share of the least seen route first (both patrollers in view), then the count
+            share = min(
+                sum(seen[i][0] == r for i in inside) / len(cells) for r, cells in enumerate(routes)
+            )
+            score = (share, len(inside))
+            if score > best[:2]:
+                dist = float(np.mean([np.hypot(*seen[i][1]) for i in inside]))
+                best = (share, len(inside), float(math.degrees(yaw)), dist)
         views[c] = best
     if not views:
         raise ValueError(f"task {task.name!r}: no vantage point sees a route cell 1-5 m away")
-    most = max(v[0] for v in views.values())
+    top = max(v[:2] for v in views.values())
     out = {}
-    for c, (count, yaw, dist) in views.items():
-        if count >= 0.75 * most:
+    for c, (share, count, yaw, dist) in views.items():
+        if share >= 0.75 * top[0] and count >= 0.5 * top[1]:
             xy = task.cell_center(c)
             look = float(np.clip(dist, 1.5, 4.0))
             out[f"cell_{c[0]}_{c[1]}"] = Vantage(c, (float(xy[0]), float(xy[1])), yaw, look)
@@ -375,7 +386,11 @@ class PatrolWorld:
             human_cells = self._add_human(
                 sb, anim, rng, taken, tracks, marker, times, duration, info
             )
-        vantages = VANTAGES if self.hallway else room_vantages(task, taken, sensor.hfov_deg)
+        vantages = (
+            VANTAGES
+            if self.hallway
+            else room_vantages(task, [r.cells for r in routes], sensor.hfov_deg)
+        )
         names = cfg.vantages if self.hallway else tuple(vantages)
         free_vantages = [v for v in names if vantages[v].cell not in taken | human_cells]
         if not free_vantages:

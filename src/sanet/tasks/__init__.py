@@ -2,13 +2,18 @@
 
 from pathlib import Path
 
-from sanet.tasks.files import task_from_file
+from sanet.tasks.files import builtin_task, task_from_file
 from sanet.tasks.manipulation import MANIPULATION
 from sanet.tasks.patrol import PATROL
 from sanet.tasks.spec import TaskSpec
 
 # One explicit table of the built-in tasks; add a task by adding its spec here.
-TASKS: dict[str, TaskSpec] = {"patrol": PATROL, "manipulation": MANIPULATION}
+TASKS: dict[str, TaskSpec] = {
+    "patrol": PATROL,
+    "manipulation": MANIPULATION,
+    # a corridor with a corner (lab_bend.toml): a second building for the patrol world
+    "lab_bend": builtin_task("lab_bend"),
+}
 
 
 def get_task(name: str) -> TaskSpec:
