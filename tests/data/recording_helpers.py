@@ -18,13 +18,19 @@ from sanet.data.recordings.transforms import yaw_to_quat
 BASE_NS = 1_700_000_000 * 1_000_000_000
 
 
-def render_episode(root: Path, frames: int = 8, seed: int = 0) -> Path:
-    """One simulated patrol episode at 160 x 120 and 3 Hz; its folder."""
+def render_episode(root: Path, frames: int = 8, seed: int = 0, world: dict | None = None) -> Path:
+    """One simulated patrol episode at 160 x 120 and 3 Hz (``world``: patrol config
+    overrides, e.g. another robot and task); its folder."""
     from sanet.sim.generator import GeneratorConfig, RunOptions, generate
     from sanet.sim.sensor import SensorConfig
 
     cfg = GeneratorConfig(
-        episodes=1, frames=frames, fps=3.0, seed=seed, sensor=SensorConfig(width=160, height=120)
+        episodes=1,
+        frames=frames,
+        fps=3.0,
+        seed=seed,
+        sensor=SensorConfig(width=160, height=120),
+        world_config=dict(world or {}),
     )
     generate(root, cfg, RunOptions(progress=False))
     return root / "episodes" / "ep_00000"

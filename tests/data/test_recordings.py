@@ -5,6 +5,7 @@ interpolation, frame rate, episode splits, tasks and the CLI."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -302,3 +303,37 @@ def test_a_robot_file_gives_the_imported_boxes_their_extent(sim_episode, tmp_pat
     assert importer["robot"] == str(robot) and importer["extent"] == "box:0.8,0.8,0.9"
     with pytest.raises(ValueError, match="not both"):
         _config(lay, 2, robot=str(robot), extent="box:1,1,1")
+
+
+@pytest.mark.slow
+def test_a_bag_on_a_custom_grid_imports_with_the_task_and_robot_files(tmp_path):
+    """`sanet import BAG --task my_task.toml --robot my_robot.toml`: a Pioneer in the lab bend
+    (a 13 x 10 grid) recorded to a bag comes back with the simulator's labels, boxes from the
+    robot's extent, and the robot in meta.json."""
+    import shutil
+
+    import sanet.robots
+    import sanet.tasks
+    from sanet.cli.main import main
+
+    world = {"robot": "pioneer", "task": "lab_bend"}
+    sim_root = render_episode(tmp_path / "sim", frames=10, seed=3, world=world)
+    task_file = shutil.copy(Path(sanet.tasks.__file__).parent / "lab_bend.toml", tmp_path)
+    robot_file = Path(sanet.robots.__file__).parent / "pioneer.toml"
+    lay = BagLayout(pose_kinds=("odometry", "pose"))
+    write_episode_bag(sim_root, tmp_path / "r.bag", lay)
+    argv = ["import", str(tmp_path / "r.bag"), "--out", str(tmp_path / "out")]
+    argv += ["--rgb", lay.rgb_topic, "--depth", lay.depth_topic, "--task", str(task_file)]
+    argv += ["--pose", lay.pose_source(0), "--pose", lay.pose_source(1)]
+    argv += ["--calibration", str(sim_root / "camera.json"), "--robot", str(robot_file)]
+    assert main([*argv, "--no-progress"]) == 0
+    data = RecordingSet(tmp_path / "out")
+    assert data.task.grid_shape == (13, 10) and data.robot.name == "pioneer"
+    sim, got = Episode(sim_root), data.episodes()[0]
+    for h in HEADS:
+        np.testing.assert_array_equal(got.labels[h], sim.labels[h], err_msg=h)
+    seen = sim.labels["visible"] >= 0.5
+    assert seen.sum() >= 4
+    for i in np.flatnonzero(seen):  # the extent's box about the rendered body's
+        box = ("x1", "y1", "x2", "y2")
+        assert iou([sim.labels[c][i] for c in box], [got.labels[c][i] for c in box]) >= 0.5

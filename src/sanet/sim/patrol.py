@@ -22,6 +22,7 @@ Per episode (all drawn from the episode's random generator):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -208,18 +209,19 @@ def room_routes(task: TaskSpec, rng: np.random.Generator, robot_radius: float) -
     return routes if rng.random() < 0.5 else routes[::-1]
 
 
-def room_vantages(
-    task: TaskSpec, routes: list[tuple[tuple[int, int], ...]], hfov_deg: float
-) -> dict[str, Vantage]:
-    """Vantage points on any planar cell map: the free cells beside an outer wall (the grid's
-    edge or wall cells joined to it), off the routes and at least two cells from them where the map allows, that see
-    the routes best in one camera view (``hfov_deg`` wide; route cells 1-5 m away; a sight
-    line through wall cells is blocked): first the share of the least seen route's cells,
-    then the number of route cells in view. Each looks where it sees them best."""
-    free = set(task.free_cells())
-    taken = {c for cells in routes for c in cells}
-    (ox, oy), (cx, cy) = task.origin[:2], task.cell_size[:2]
+ROOM_VANTAGES = 6  # vantage points of a building other than the lab hallway
 
+
+@functools.lru_cache(maxsize=16)
+def room_vantages(task: TaskSpec, hfov_deg: float) -> dict[str, Vantage]:
+    """The vantage points of a building other than the lab hallway, from its cell map alone
+    (the same in every episode, as the hallway's): of the free cells beside an outer wall
+    (the grid's edge or wall cells joined to it), those that see the most free cells 1-5 m
+    away in one camera view (``hfov_deg`` wide; a sight line through wall cells is blocked),
+    at least three cells apart, :data:`ROOM_VANTAGES` at most; each looks where it sees the
+    most."""
+    free = set(task.free_cells())
+    (ox, oy), (cx, cy) = task.origin[:2], task.cell_size[:2]
     nx, ny = task.grid_shape[:2]
     steps = ((1, 0), (-1, 0), (0, 1), (0, -1))
     # the outer walls: wall cells joined to the grid's edge (a pillar or a block of furniture
@@ -235,12 +237,6 @@ def room_vantages(
                 reach.add(n)
                 todo.append(n)
 
-    def near_wall(c: tuple[int, int]) -> bool:
-        return any((c[0] + dx, c[1] + dy) in reach for dx, dy in steps)
-
-    def clearance(c: tuple[int, int]) -> int:
-        return min(max(abs(c[0] - q[0]), abs(c[1] - q[1])) for q in taken)
-
     def sees(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
         n = max(2, int(math.dist(a, b) / (0.25 * min(cx, cy))))
         for t in np.linspace(0.0, 1.0, n + 1)[1:-1]:
@@ -249,48 +245,40 @@ def room_vantages(
                 return False
         return True
 
-    candidates = [c for c in sorted(free) if c not in taken and near_wall(c)]
-    far = [c for c in candidates if clearance(c) >= 2]
-    candidates = far or candidates
-    if not candidates:
-        raise ValueError(f"task {task.name!r}: no free cell beside a wall is off the routes")
     half_fov = math.radians(hfov_deg) / 2 * 0.8  # a margin: a robot is wider than its centre
-    views: dict[tuple[int, int], tuple[float, int, float, float]] = {}
-    for c in candidates:
+    scored = []
+    for c in sorted(free):
+        if not any((c[0] + dx, c[1] + dy) in reach for dx, dy in steps):
+            continue
         xy = np.asarray(task.cell_center(c))
-        seen = []  # (route, offset) of the route cells in sight 1-5 m away
-        for r, cells in enumerate(routes):
-            for q in cells:
-                d = np.asarray(task.cell_center(q)) - xy
-                if 1.0 <= np.hypot(*d) <= 5.0 and sees(task.cell_center(c), task.cell_center(q)):
-                    seen.append((r, d))
+        seen = [np.asarray(task.cell_center(q)) - xy for q in sorted(free)]
+        seen = [
+            d
+            for d, q in zip(seen, sorted(free), strict=True)
+            if 1.0 <= np.hypot(*d) <= 5.0 and sees(task.cell_center(c), task.cell_center(q))
+        ]
         if not seen:
             continue
-        bearings = np.array([math.atan2(d[1], d[0]) for _, d in seen])
-        best = (0.0, 0, 0.0, 0.0)
+        bearings = np.array([math.atan2(d[1], d[0]) for d in seen])
+        best = (0, 0.0, 0.0)
         for yaw in np.radians(np.arange(0.0, 360.0, 5.0)):
             off = np.abs(np.remainder(bearings - yaw + math.pi, 2 * math.pi) - math.pi)
-            inside = np.flatnonzero(off <= half_fov)
-            if not len(inside):
-                continue
-            # the share of the least seen route first (both patrollers in view), then the count
-            share = min(
-                sum(seen[i][0] == r for i in inside) / len(cells) for r, cells in enumerate(routes)
-            )
-            score = (share, len(inside))
-            if score > best[:2]:
-                dist = float(np.mean([np.hypot(*seen[i][1]) for i in inside]))
-                best = (share, len(inside), float(math.degrees(yaw)), dist)
-        views[c] = best
-    if not views:
-        raise ValueError(f"task {task.name!r}: no vantage point sees a route cell 1-5 m away")
-    top = max(v[:2] for v in views.values())
-    out = {}
-    for c, (share, count, yaw, dist) in views.items():
-        if share >= 0.75 * top[0] and count >= 0.5 * top[1]:
+            inside_fov = np.flatnonzero(off <= half_fov)
+            if len(inside_fov) > best[0]:
+                dist = float(np.mean([np.hypot(*seen[i]) for i in inside_fov]))
+                best = (len(inside_fov), float(math.degrees(yaw)), dist)
+        scored.append((best[0], c, best[1], best[2]))
+    scored.sort(key=lambda v: (-v[0], v[1]))
+    out: dict[str, Vantage] = {}
+    for _, c, yaw, dist in scored:
+        if all(max(abs(c[0] - v.cell[0]), abs(c[1] - v.cell[1])) >= 3 for v in out.values()):
             xy = task.cell_center(c)
             look = float(np.clip(dist, 1.5, 4.0))
             out[f"cell_{c[0]}_{c[1]}"] = Vantage(c, (float(xy[0]), float(xy[1])), yaw, look)
+        if len(out) == ROOM_VANTAGES:
+            break
+    if not out:
+        raise ValueError(f"task {task.name!r}: no cell beside an outer wall sees the building")
     return out
 
 
@@ -386,13 +374,19 @@ class PatrolWorld:
             human_cells = self._add_human(
                 sb, anim, rng, taken, tracks, marker, times, duration, info
             )
-        vantages = (
-            VANTAGES
-            if self.hallway
-            else room_vantages(task, [r.cells for r in routes], sensor.hfov_deg)
-        )
-        names = cfg.vantages if self.hallway else tuple(vantages)
-        free_vantages = [v for v in names if vantages[v].cell not in taken | human_cells]
+        if self.hallway:
+            vantages, names = VANTAGES, cfg.vantages
+            free_vantages = [v for v in names if vantages[v].cell not in taken | human_cells]
+        else:  # off the routes, two cells from them where the building allows
+            vantages = room_vantages(task, sensor.hfov_deg)
+            names = tuple(vantages)
+
+            def clearance(v: str) -> int:
+                a = vantages[v].cell
+                return min(max(abs(a[0] - q[0]), abs(a[1] - q[1])) for q in taken)
+
+            free_vantages = [v for v in names if clearance(v) >= 2]
+            free_vantages = free_vantages or [v for v in names if clearance(v) >= 1]
         if not free_vantages:
             raise ValueError(
                 f"no vantage point of {cfg.vantages} is free of the {family} routes"
