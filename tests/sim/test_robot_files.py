@@ -194,3 +194,16 @@ def test_generate_check_and_train_a_file_robot_in_a_file_room(lab, tmp_path, mon
     argv = ["train", str(tmp_path / "mastbot"), "--out", str(run), "--size", "quick"]
     assert main([*argv, "--epochs", "1", "--no-progress"]) == 0
     assert (run / "model" / "config.json").exists()
+
+
+def test_a_list_of_robots_is_dealt_to_the_episodes(lab):
+    world = make_world("patrol", {"robot": ["turtlebot", str(lab / "mastbot.toml")]})
+    assert [r.name for r in world.robots] == ["turtlebot", "mastbot"]
+    assert world.robot.name == "mastbot"  # the tallest: what training sizes for
+    sensor = SensorConfig()
+    for i in range(4):
+        plan = world.plan_episode(
+            np.random.default_rng(i), 6, 3.0, get_scenario("typical"), sensor, i
+        )
+        assert plan.info["robot"] == ("turtlebot", "mastbot")[i % 2]
+        assert np.allclose(plan.expert_centers[..., 2], world.robots[i % 2].center_z)

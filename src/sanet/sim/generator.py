@@ -86,10 +86,12 @@ def versions() -> dict[str, str]:
 def build_meta(cfg: GeneratorConfig) -> dict[str, Any]:
     """meta.json of a generation (the same for every shard, worker count and resume)."""
     world = make_world(cfg.world, cfg.world_config)
-    robot = getattr(world, "robot", None)
+    robot = getattr(world, "robot", None)  # the one training sizes for (the tallest)
+    robots = getattr(world, "robots", ())
     return {
         "task": world.task.to_dict(),
         **({"robot": to_dict(robot)} if robot is not None else {}),
+        **({"robots": [to_dict(r) for r in robots]} if len(robots) > 1 else {}),
         "generator": cfg.to_dict(),
         "seed": cfg.seed,
         "world": cfg.world,

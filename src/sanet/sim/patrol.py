@@ -84,7 +84,9 @@ HUMAN_LINES = (2.5, 6.5)  # x of the side corridors' centre lines (cells 4-5 and
 class PatrolConfig:
     """Knobs of the patrol world (the defaults are what the data sets use)."""
 
-    robot: str = "turtlebot"  # a built-in robot's name or a robot TOML file
+    # a built-in robot's name or a robot TOML file; a list: one robot per episode, dealt in
+    # turn (episode i gets robot[i % n]: a lab with several bodies); each episode records its
+    robot: str | tuple[str, ...] = "turtlebot"
     task: str = "patrol"  # a built-in planar task's name or a task TOML file (its cell map)
     motion: MotionConfig = field(default_factory=MotionConfig)
     walker: WalkerConfig = field(default_factory=WalkerConfig)
@@ -109,9 +111,13 @@ class PatrolConfig:
     appearance_seed: int | tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
-        robot = get_robot(self.robot)  # a bad robot file: its name, field and expectation
-        if robot.builtin not in (None, "turtlebot"):
-            raise ValueError(f"robot: {self.robot!r} is not a ground robot ({robot.model})")
+        names = (self.robot,) if isinstance(self.robot, str) else self.robot
+        if not names:
+            raise ValueError("robot: expected a robot (a name or a file) or a list of them")
+        for name in names:
+            robot = get_robot(name)  # a bad robot file: its name, field and expectation
+            if robot.builtin not in (None, "turtlebot"):
+                raise ValueError(f"robot: {name!r} is not a ground robot ({robot.model})")
         task = get_task(self.task)
         if task.motion != "planar" or len(task.grid_shape) != 2:
             raise ValueError(f"task: {self.task!r} is not a planar task (motion {task.motion!r})")
@@ -294,8 +300,14 @@ class PatrolWorld:
     def __init__(self, config: PatrolConfig | None = None, task: TaskSpec | None = None):
         self.config = config or PatrolConfig()
         self.task = task or get_task(self.config.task)
-        self.robot: RobotSpec = get_robot(self.config.robot)
-        self.motion = self.config.motion.for_robot(self.robot.forward_speed, self.robot.turn_time)
+        names = (self.config.robot,) if isinstance(self.config.robot, str) else self.config.robot
+        self.robots: tuple[RobotSpec, ...] = tuple(get_robot(n) for n in names)
+        # the robot a data set records (its training is sized for it): the tallest
+        self.robot: RobotSpec = max(self.robots, key=lambda r: (r.height, r.radius))
+        self.motions = tuple(
+            self.config.motion.for_robot(r.forward_speed, r.turn_time) for r in self.robots
+        )
+        self.motion = self.motions[self.robots.index(self.robot)]
         self.hallway = (
             self.task.grid_shape == PATROL.grid_shape and self.task.cell_map == PATROL.cell_map
         )
@@ -310,6 +322,8 @@ class PatrolWorld:
         index: int = 0,
     ) -> EpisodePlan:
         cfg, task = self.config, self.task
+        robot = self.robots[index % len(self.robots)]
+        motion = self.motions[index % len(self.robots)]
         times = np.arange(frames) / fps
         duration = float(times[-1]) + 1.0
         sb = SceneBuilder("patrol")
@@ -322,16 +336,16 @@ class PatrolWorld:
         if self.hallway:
             family, routes = patrol_routes(rng, cfg.route_families)
         else:
-            family, routes = "room", room_routes(task, rng, self.robot.radius)
+            family, routes = "room", room_routes(task, rng, robot.radius)
         taken = {c for r in routes for c in r.cells}
         marker = jitter(rng, cfg.marker_rgb, 0.04)
         anim = Animation()
         poses = np.zeros((frames, len(routes), 4))
         tracks, covers = [], []
         for k, route in enumerate(routes):
-            segs = plan_route(task, route, rng, self.motion, duration)
+            segs = plan_route(task, route, rng, motion, duration)
             tracks.append(segs)
-            xyyaw = sample_segments(segs, times, self.motion.accel_time)
+            xyyaw = sample_segments(segs, times, motion.accel_time)
             poses[:, k, :2], poses[:, k, 3] = xyyaw[:, :2], xyyaw[:, 2]
             attach = []
             if scenario.occlusion > 0:
@@ -341,15 +355,16 @@ class PatrolWorld:
                         covers[-1],
                         rng,
                         scenario.occlusion,
-                        self.robot.height,
-                        self.robot.radius + 0.02,
+                        robot.height,
+                        robot.radius + 0.02,
                     )
                 )
             body = f"patroller{k}"
-            sb.add(robot_body(sb, self.robot, body, expert_group(k), marker, rng, attach))
+            sb.add(robot_body(sb, robot, body, expert_group(k), marker, rng, attach))
             anim.positions[body] = np.column_stack([xyyaw[:, :2], np.zeros(frames)])
             anim.quaternions[body] = np.array([yaw_quat(y) for y in xyyaw[:, 2]])
         info: dict = {
+            "robot": robot.name,
             "appearance": f"seed{seeds}" if seeds is not None else f"episode{index}",
             "route_family": family,
             "marker_rgb": marker,
@@ -409,7 +424,7 @@ class PatrolWorld:
             )
 
         centres = np.concatenate(
-            [poses[..., :2], np.full(poses.shape[:2] + (1,), self.robot.center_z)], axis=-1
+            [poses[..., :2], np.full(poses.shape[:2] + (1,), robot.center_z)], axis=-1
         )
         (ox, oy) = task.origin[:2]
         width, depth = (n * c for n, c in zip(task.grid_shape[:2], task.cell_size[:2], strict=True))
