@@ -15,6 +15,7 @@ from sanet.labeling import label_track
 from sanet.robots import robot_from_file
 from sanet.sim.bodies import load_body
 from sanet.sim.config import make_world
+from sanet.sim.patrol import robot_of_episode
 from sanet.sim.scenarios import get_scenario
 from sanet.sim.scene import compile_model, expert_group
 from sanet.sim.sensor import SensorConfig
@@ -201,9 +202,15 @@ def test_a_list_of_robots_is_dealt_to_the_episodes(lab):
     assert [r.name for r in world.robots] == ["turtlebot", "mastbot"]
     assert world.robot.name == "mastbot"  # the tallest: what training sizes for
     sensor = SensorConfig()
+    shown = []
     for i in range(4):
         plan = world.plan_episode(
             np.random.default_rng(i), 6, 3.0, get_scenario("typical"), sensor, i
         )
-        assert plan.info["robot"] == ("turtlebot", "mastbot")[i % 2]
-        assert np.allclose(plan.expert_centers[..., 2], world.robots[i % 2].center_z)
+        k = robot_of_episode(i, 2)
+        assert plan.info["robot"] == ("turtlebot", "mastbot")[k]
+        assert np.allclose(plan.expert_centers[..., 2], world.robots[k].center_z)
+        shown.append(k)
+    assert sorted(shown[:2]) == sorted(shown[2:]) == [0, 1]  # each once in every round
+    # over 40 episodes dealt with a 4-vantage cycle, each body meets each vantage
+    assert len({(robot_of_episode(i, 2), i % 4) for i in range(40)}) == 8

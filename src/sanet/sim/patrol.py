@@ -85,7 +85,7 @@ class PatrolConfig:
     """Knobs of the patrol world (the defaults are what the data sets use)."""
 
     # a built-in robot's name or a robot TOML file; a list: one robot per episode, dealt in
-    # turn (episode i gets robot[i % n]: a lab with several bodies); each episode records its
+    # shuffled rounds (robot_of_episode: a lab with several bodies); each episode records its
     robot: str | tuple[str, ...] = "turtlebot"
     task: str = "patrol"  # a built-in planar task's name or a task TOML file (its cell map)
     motion: MotionConfig = field(default_factory=MotionConfig)
@@ -178,6 +178,15 @@ def patrol_routes(rng: np.random.Generator, families: tuple[str, ...]) -> tuple[
             b = loop_route("west_loop", x0, int(rng.integers(9, 11)), 1, 3, left=not left_first)
     routes = [a, b] if rng.random() < 0.5 else [b, a]
     return family, routes
+
+
+def robot_of_episode(index: int, n: int) -> int:
+    """Which of ``n`` robots episode ``index`` shows: every round of ``n`` episodes shows each
+    once, in an order drawn from the round's number (so the bodies do not fall in step with
+    the vantage points an episode cycle deals; the episode's own random stream is untouched)."""
+    if n == 1:
+        return 0
+    return int(np.random.default_rng(index // n).permutation(n)[index % n])
 
 
 def room_routes(task: TaskSpec, rng: np.random.Generator, robot_radius: float) -> list[Route]:
@@ -322,8 +331,8 @@ class PatrolWorld:
         index: int = 0,
     ) -> EpisodePlan:
         cfg, task = self.config, self.task
-        robot = self.robots[index % len(self.robots)]
-        motion = self.motions[index % len(self.robots)]
+        pick = robot_of_episode(index, len(self.robots))
+        robot, motion = self.robots[pick], self.motions[pick]
         times = np.arange(frames) / fps
         duration = float(times[-1]) + 1.0
         sb = SceneBuilder("patrol")
