@@ -317,7 +317,7 @@ def test_a_bag_on_a_custom_grid_imports_with_the_task_and_robot_files(tmp_path):
     from sanet.cli.main import main
 
     world = {"robot": "pioneer", "task": "lab_bend"}
-    sim_root = render_episode(tmp_path / "sim", frames=10, seed=3, world=world)
+    sim_root = render_episode(tmp_path / "sim", frames=10, seed=0, world=world)
     task_file = shutil.copy(Path(sanet.tasks.__file__).parent / "lab_bend.toml", tmp_path)
     robot_file = Path(sanet.robots.__file__).parent / "pioneer.toml"
     lay = BagLayout(pose_kinds=("odometry", "pose"))

@@ -198,14 +198,14 @@ def _predictions_csv(root, path, extra_column=True):
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
-            ["episode", "frame", "expert", "x1", "y1", "x2", "y2"]
+            ["task", "episode", "frame", "expert", "x1", "y1", "x2", "y2"]
             + [c for h in heads for c in (h, f"p_{h}")]
             + (["X_decoded"] if extra_column else [])
         )
         for ep in RecordingSet(root).episodes():
             lab = ep.labels
             for i in range(len(lab["frame"])):
-                row = [ep.name, lab["frame"][i], lab["expert"][i], 1, 1, 5, 5]
+                row = ["patrol", ep.name, lab["frame"][i], lab["expert"][i], 1, 1, 5, 5]
                 for h in heads:
                     v = int(lab[h][i])
                     row += [names[h][v] if h in names else v, 0.9]
@@ -225,7 +225,7 @@ def test_predictions_with_unknown_columns_give_the_ground_truth_trajectories(
         np.testing.assert_array_equal(a.actions, b.actions)
         np.testing.assert_allclose(a.times, b.times)
         assert set(a.confidence) == {"X", "Y", "theta", "action"}
-    # without --data: the task from the names, times from --fps
+    # without --data: the task from its column, times from --fps
     _, by_fps, _ = load_trajectories(tmp_path / "p.csv", fps=10.0)
     np.testing.assert_allclose(by_fps[0].times, ref[0].frames / 10.0)
     with pytest.raises(ValueError, match="carry no timestamps"):
@@ -236,7 +236,7 @@ def test_bad_predictions_name_file_line_and_column(synthetic_dataset, tmp_path):
     _predictions_csv(synthetic_dataset, tmp_path / "p.csv", extra_column=False)
     text = (tmp_path / "p.csv").read_text().splitlines()
     cells = text[3].split(",")
-    cells[11] = "NE"  # theta
+    cells[12] = "NE"  # theta
     (tmp_path / "bad.csv").write_text("\n".join([*text[:3], ",".join(cells), *text[4:]]) + "\n")
     with pytest.raises(
         ValueError, match=r"bad.csv:4: column 'theta' holds 'NE', expected one of \['N'"

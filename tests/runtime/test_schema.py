@@ -45,6 +45,7 @@ def test_records_validate_and_read_like_the_task():
     assert empty == [
         {
             "schema": SCHEMA_ID,
+            "task": "patrol",
             "source": "cam",
             "frame": 0,
             "stamp": 0.0,

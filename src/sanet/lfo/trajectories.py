@@ -121,14 +121,38 @@ def _class(value: Any, head: str, names: tuple[str, ...] | None, where: str) -> 
     return int(f)
 
 
+def _label(value: Any) -> int | None:
+    """A cell label of a prediction row (a JSON line's ``{"label": ...}`` or a number)."""
+    if isinstance(value, dict):
+        value = value.get("label")
+    try:
+        return int(float(value))
+    except (TypeError, ValueError):
+        return None
+
+
 def _heads(task: TaskSpec) -> tuple[str, ...]:
     return (*task.state_heads, "action")
 
 
 def infer_task(rows: list[dict[str, Any]], path: Path) -> TaskSpec:
-    """The built-in task whose orientation names the predictions use."""
+    """The built-in task the result lines name (``task``), else the one whose orientation
+    names the predictions use and whose grid holds every predicted cell (tasks with the same
+    headings differ in their grids)."""
+    named = {r.get("task") for r in rows if r.get("task")}
+    if len(named) == 1 and next(iter(named)) in TASKS:  # a result line names its task
+        return TASKS[next(iter(named))]
     seen = {r.get("theta") for r in rows if r.get("theta") not in (None, "")}
     hits = [t for t in TASKS.values() if seen and seen <= set(t.orientations)]
+
+    def fits(task: TaskSpec) -> bool:
+        for axis, size in zip(task.state_heads, task.grid_shape, strict=False):
+            cells = [_label(r.get(axis)) for r in rows]
+            if any(c is not None and not 0 <= c < size for c in cells):
+                return False
+        return True
+
+    hits = [t for t in hits if fits(t)] if len(hits) > 1 else hits
     if len(hits) != 1:
         raise ValueError(
             f"{path}: cannot tell the task from the predictions (theta values {sorted(map(str, seen))[:6]}); "

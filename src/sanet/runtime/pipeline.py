@@ -156,15 +156,17 @@ def predict_folder(
         RuntimeConfig(str(model_dir), detector, backend, threads), log=lambda *_: None
     )
     names = {"theta": runtime.task.orientations, "action": runtime.task.actions}
+    task = runtime.task.name
     rows: list[dict] = []
 
     def on_result(rec: Recording, f: SourceFrame | None, r: FrameResult) -> None:
         if f is None:  # the closing record: decoded labels only, which predict's rows omit
             return
         if not r.found:
-            rows.append({"frame": f.index, "file": f.name, "found": False})
+            rows.append({"task": task, "frame": f.index, "file": f.name, "found": False})
         for e in r.experts:
             row = {
+                "task": task,
                 "frame": f.index,
                 "file": f.name,
                 "found": True,

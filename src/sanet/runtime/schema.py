@@ -9,6 +9,7 @@ Frame fields (on every JSONL line, and at the top of a ROS message):
 
 ``schema``         ``"sanet.result/1"``; a reader should check the part before the slash
                    and refuse a major version it does not know.
+``task``           the name of the model's task (its grid, headings and actions).
 ``source``         the stream's name (episode name, folder name, ROS colour topic).
 ``frame``          index of the frame in its source (folder/episode frame number; for ROS,
                    the count of colour/depth pairs received).
@@ -220,9 +221,10 @@ def _rounded(d: dict[str, float]) -> dict[str, float]:
     return {k: round(float(v), 4) for k, v in d.items()}
 
 
-def _frame_fields(r: FrameResult) -> dict[str, Any]:
+def _frame_fields(task: TaskSpec, r: FrameResult) -> dict[str, Any]:
     d: dict[str, Any] = {
         "schema": SCHEMA_ID,
+        "task": task.name,
         "source": r.source,
         "frame": int(r.frame),
         "stamp": round(float(r.stamp), 6),
@@ -239,7 +241,7 @@ def _frame_fields(r: FrameResult) -> dict[str, Any]:
 def jsonl_records(task: TaskSpec, r: FrameResult) -> list[dict[str, Any]]:
     """The JSONL lines of a frame: one per expert, or one ``found: false`` line
     (``released``, if any, on the first)."""
-    base = _frame_fields(r)
+    base = _frame_fields(task, r)
     if not r.found:
         return [base]
     rest = {k: v for k, v in base.items() if k != "released"}
@@ -248,7 +250,11 @@ def jsonl_records(task: TaskSpec, r: FrameResult) -> list[dict[str, Any]]:
 
 def frame_message(task: TaskSpec, r: FrameResult, **extra: Any) -> dict[str, Any]:
     """The ROS message of a frame: frame fields, ``extra`` (age_ms, dropped) and ``experts``."""
-    return {**_frame_fields(r), **extra, "experts": [expert_record(task, e) for e in r.experts]}
+    return {
+        **_frame_fields(task, r),
+        **extra,
+        "experts": [expert_record(task, e) for e in r.experts],
+    }
 
 
 def check_record(d: dict[str, Any]) -> None:

@@ -230,6 +230,7 @@ def write_predictions(
     for k, i in enumerate(idx):
         ep, frame, expert = (int(v) for v in cache.meta[i])
         r: dict[str, Any] = {
+            "task": task.name,
             "episode": cache.episode_names[ep],
             "frame": frame,
             "expert": expert,
