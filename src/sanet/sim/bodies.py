@@ -29,7 +29,7 @@ import numpy as np
 
 from sanet.robots import RobotSpec
 from sanet.sim import turtlebot
-from sanet.sim.scene import ATTACHMENT_GROUP, SceneBuilder, el, rgba
+from sanet.sim.scene import SceneBuilder, contact_shadow, el, rgba
 
 MARKER_SIZE = 0.12
 _PRIMITIVES = {
@@ -106,18 +106,13 @@ def robot_body(
                 **common,
             )
         )
-    radius = robot.radius
-    shadow = el(
-        "geom",
-        type="cylinder",
-        size=(radius + 0.03, 0.0005),
-        pos=(0, 0, 0.0015),
-        rgba=(0, 0, 0, 0.35),
-        group=ATTACHMENT_GROUP,
-        contype=0,
-        conaffinity=0,
+    return el(
+        "body",
+        [*parts, contact_shadow(robot.radius), *attachments],
+        name=name,
+        mocap=True,
+        pos=(0, 0, 0),
     )
-    return el("body", [*parts, shadow, *attachments], name=name, mocap=True, pos=(0, 0, 0))
 
 
 @functools.lru_cache(maxsize=8)

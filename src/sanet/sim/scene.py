@@ -129,6 +129,22 @@ def poster_texture(rng: np.random.Generator, width: int = 96, height: int = 128)
     return _to_u8(img)
 
 
+def contact_shadow(radius: float) -> str:
+    """A soft contact shadow under a robot of ``radius`` metres (real shadows are too slow to
+    render on a CPU): it moves with the robot but is not the robot, so it goes with the
+    attachments."""
+    return el(
+        "geom",
+        type="cylinder",
+        size=(radius + 0.03, 0.0005),
+        pos=(0, 0, 0.0015),
+        rgba=(0, 0, 0, 0.35),
+        group=ATTACHMENT_GROUP,
+        contype=0,
+        conaffinity=0,
+    )
+
+
 # -- the scene builder -----------------------------------------------------------------------
 class SceneBuilder:
     """Accumulates assets, lights, geoms and bodies, then writes MJCF and compiles it."""

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sanet.sim.scene import ATTACHMENT_GROUP, el, rgba
+from sanet.sim.scene import ATTACHMENT_GROUP, contact_shadow, el, rgba
 
 BASE_RADIUS = 0.177
 TOP_PLATE_Z = 0.40
@@ -130,19 +130,13 @@ def turtlebot(
             rgba=rgba(marker_rgb),
         )
     )
-    # a soft contact shadow (real shadows are too slow to render on a CPU); it moves with the
-    # robot but is not the robot, so it goes with the attachments
-    blob = el(
-        "geom",
-        type="cylinder",
-        size=(BASE_RADIUS + 0.03, 0.0005),
-        pos=(0, 0, 0.0015),
-        rgba=(0, 0, 0, 0.35),
-        group=ATTACHMENT_GROUP,
-        contype=0,
-        conaffinity=0,
+    return el(
+        "body",
+        [*g, contact_shadow(BASE_RADIUS), *attachments],
+        name=name,
+        mocap=True,
+        pos=(0, 0, 0),
     )
-    return el("body", [*g, blob, *attachments], name=name, mocap=True, pos=(0, 0, 0))
 
 
 # measured hidden fraction -> height (m) of the cover's lower edge
