@@ -266,10 +266,10 @@ def room_vantages(task: TaskSpec, hfov_deg: float) -> dict[str, Vantage]:
         if not any((c[0] + dx, c[1] + dy) in reach for dx, dy in steps):
             continue
         xy = np.asarray(task.cell_center(c))
-        seen = [np.asarray(task.cell_center(q)) - xy for q in sorted(free)]
+        offsets = ((q, np.asarray(task.cell_center(q)) - xy) for q in sorted(free))
         seen = [
             d
-            for d, q in zip(seen, sorted(free), strict=True)
+            for q, d in offsets
             if 1.0 <= np.hypot(*d) <= 5.0 and sees(task.cell_center(c), task.cell_center(q))
         ]
         if not seen:
