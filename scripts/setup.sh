@@ -54,3 +54,19 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   fi
   echo "$want" >"$stamp"
 fi
+
+# LeRobot's and imitation's loaders for the export tests (requirements/interop.txt says why
+# they sit in a folder of their own); where they do not install, those tests skip and say so
+interop=.venv/interop
+want=$(sha256sum requirements/interop.txt | cut -d' ' -f1)
+if [ ! -f "$interop/.sanet-installed" ] || [ "$(cat "$interop/.sanet-installed")" != "$want" ]; then
+  echo "setup: installing the export tests' loaders (lerobot, imitation) into $interop"
+  rm -rf "$interop"
+  if PIP_NO_CACHE_DIR=1 .venv/bin/python -m pip install -q --no-deps --target "$interop" \
+    -r requirements/interop.txt; then
+    echo "$want" >"$interop/.sanet-installed"
+  else
+    echo "setup: the export tests' loaders did not install; those tests will skip" >&2
+    rm -rf "$interop"
+  fi
+fi
