@@ -129,3 +129,36 @@ def test_colour_without_depth_counts_only_beside_depth_backed_foreground():
     plain = BackgroundSubtractionDetector(MOG2Config(min_area=20, colour_reach=0))
     plain.reset(bg[:2])
     assert len(plain.detect(rgb, depth)) == 2
+
+
+def test_with_a_calibration_a_floating_part_joins_the_robot_beneath_it():
+    """A camera 1 m up looking along the floor. Robot A: a base on the floor and, 9 px above
+    it (more than the image rule's gap), its camera head 0.9-1.2 m up on a mast the
+    morphology removed: one expert with the calibration, two without. A floating part 3 m
+    nearer than the base beneath it in the image (floor positions 3 m apart) stays apart."""
+    from sanet.data.format import CameraInfo
+
+    rng = np.random.default_rng(6)
+    T = [[0, 0, 1, 0], [-1, 0, 0, 0], [0, -1, 0, 1.0], [0, 0, 0, 1]]
+    cam = CameraInfo(80, 60, 50.0, 50.0, 39.5, 29.5, T, [0, 0])
+    bg_rgb = np.clip(rng.normal(90, 2, (60, 80, 3)), 0, 255).astype(np.uint8)
+    bg_depth = np.full((60, 80), 8000, np.uint16)
+    rgb, depth = bg_rgb.copy(), bg_depth.copy()
+    parts = (  # rows, cols, depth mm, colour
+        ((41, 46), (20, 36), 3000, (200, 40, 40)),  # A's base, 0.07-0.31 m up
+        ((26, 32), (24, 30), 3100, (60, 60, 200)),  # A's head, 0.9-1.2 m up
+        ((34, 38), (58, 72), 6000, (40, 200, 40)),  # B's base, far, 0.1-0.46 m up
+        ((20, 25), (61, 67), 3000, (200, 200, 40)),  # something floating 3 m nearer
+    )
+    for (r0, r1), (c0, c1), d, colour in parts:
+        rgb[r0:r1, c0:c1], depth[r0:r1, c0:c1] = colour, d
+    det = BackgroundSubtractionDetector(MOG2Config(min_area=20, min_part_area=8))
+    det.reset((bg_rgb, bg_depth))
+    assert len(det.detect(rgb, depth)) == 4
+    det.set_camera(cam)
+    boxes = sorted(d.box for d in det.detect(rgb, depth))
+    assert boxes == [(20, 26, 36, 46), (58, 34, 72, 38), (61, 20, 67, 25)]
+    det = BackgroundSubtractionDetector(MOG2Config(min_area=20, group_reach=0.05))
+    det.reset((bg_rgb, bg_depth))
+    det.set_camera(cam)
+    assert len(det.detect(rgb, depth)) == 4  # A's head 0.13 m from its base: beyond reach

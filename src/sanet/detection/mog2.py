@@ -34,7 +34,11 @@ Two things make it better than plain MOG2:
   goes.
 
 Foreground parts stacked above one another are joined into one expert (a TurtleBot
-is a stack of plates, and the background shows between them).
+is a stack of plates, and the background shows between them). With the calibration, a
+part that does not come down to the floor cannot be a robot of its own (robots stand on
+the floor): it joins the part beneath it in the image whose floor position is within
+``group_reach`` of its own, however far apart they are in the image (a camera head on a
+thin mast, which the morphology removes).
 
 Score: the fraction of the box covered by foreground (a solid blob scores high,
 a sparse cloud of noise low).
@@ -75,6 +79,8 @@ class MOG2Config:
     min_score: float = 0.2
     floor_height: float = 0.03  # m: with a calibration, nearer the floor than this is floor
     colour_reach: int = 4  # px: colour-only pixels count this near depth-backed ones (0: any)
+    float_height: float = 0.2  # m: with a calibration, a part whose lowest point is higher
+    group_reach: float = 0.5  # m: joins the part beneath it whose floor position is this near
 
     def __post_init__(self) -> None:
         if self.history < 1 or self.warmup_frames < 0 or self.seed_repeats < 1:
@@ -96,6 +102,8 @@ class MOG2Config:
             raise ValueError(f"min_score must be in [0, 1], got {self.min_score}")
         if self.floor_height < 0 or self.colour_reach < 0:
             raise ValueError("floor_height and colour_reach must be >= 0")
+        if self.float_height <= 0 or self.group_reach < 0:
+            raise ValueError("float_height must be > 0 and group_reach >= 0")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -113,21 +121,23 @@ class BackgroundSubtractionDetector:
         self._open = _kernel(self.config.open_kernel)
         self._close = _kernel(self.config.close_kernel)
         self._height: tuple[np.ndarray, float] | None = None  # see set_camera
+        self._rays: tuple[np.ndarray, np.ndarray] | None = None  # see set_camera
         self.reset()
 
     def set_camera(self, camera) -> None:
         """The stream's calibration (a ``CameraInfo``, or None): with it, pixels on the
         floor are not foreground (module docstring). A pixel's height above the floor is
         ``ray_z * depth_m + camera_z``, with ``ray_z`` the world z of its ray per metre of
-        depth, computed here once per camera."""
+        depth, computed here once per camera (and its floor position from the rays' x, y)."""
         if camera is None:
-            self._height = None
+            self._height = self._rays = None
             return
         T = np.asarray(camera.T_world_camera, np.float64)
         v, u = np.mgrid[0 : int(camera.height), 0 : int(camera.width)].astype(np.float64)
         rays = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)])
-        ray_z = np.tensordot(T[2, :3], rays, axes=1)  # (H, W): world z per metre of depth
-        self._height = ((ray_z * 1e-3).astype(np.float32), float(T[2, 3]))  # (depth in mm)
+        world = np.tensordot(T[:3, :3], rays, axes=1) * 1e-3  # (3, H, W) per mm of depth
+        self._height = (world[2].astype(np.float32), float(T[2, 3]))
+        self._rays = (world[:2].astype(np.float32), T[:2, 3].astype(np.float32))
 
     def reset(self, background: Frame | None = None) -> None:
         """Start a new recording, seeded from ``background`` (rgb, depth mm) if given."""
@@ -214,21 +224,24 @@ class BackgroundSubtractionDetector:
         if not mask.any():
             return []
         dets: list[Detection] = []
-        for group in self._groups(mask):
+        for group in self._groups(mask, depth):
             layers = [group] if front is None else self._split_by_depth(group, front, depth)
             for layer in layers:
-                for g in self._groups(layer) if len(layers) > 1 else [layer]:
+                for g in self._groups(layer, depth) if len(layers) > 1 else [layer]:
                     det = self._box(g)
                     if det is not None:
                         dets.append(det)
         return sorted(_absorb(dets, self.config.absorb), key=lambda d: (d.x1, d.y1))
 
-    def _groups(self, mask: np.ndarray) -> list[np.ndarray]:
+    def _groups(self, mask: np.ndarray, depth: np.ndarray | None = None) -> list[np.ndarray]:
         """Connected components, with parts stacked above one another joined into one
         group (a robot seen through the gaps between its plates falls apart otherwise):
         two boxes join when they overlap horizontally by ``group_x_overlap`` of the
         narrower one and the vertical gap is at most ``group_y_gap`` of the larger side of
-        either box."""
+        either box. Then, with the calibration and ``depth``, each floating group (its
+        lowest point above ``float_height``) joins the group beneath it (the same
+        horizontal overlap, its bottom lower in the image) whose floor position is nearest
+        its own, if within ``group_reach``."""
         c = self.config
         n, labels, stats, _ = cv2.connectedComponentsWithStats(
             mask.astype(np.uint8), connectivity=8
@@ -238,21 +251,63 @@ class BackgroundSubtractionDetector:
             for i, (x, y, w, h, area) in enumerate(stats[1:].tolist(), start=1)
             if area >= c.min_part_area
         ]
-        merged = True
-        while merged:
-            merged = False
-            for a in range(len(groups)):
-                for b in range(a + 1, len(groups)):
-                    if _stacked(groups[a][1], groups[b][1], c.group_x_overlap, c.group_y_gap):
-                        ia, ba = groups[a]
-                        ib, bb = groups.pop(b)
-                        box = np.r_[np.minimum(ba[:2], bb[:2]), np.maximum(ba[2:], bb[2:])]
-                        groups[a] = (ia + ib, box)
-                        merged = True
-                        break
-                if merged:
-                    break
+        _join(groups, lambda a, b: _stacked(a[1], b[1], c.group_x_overlap, c.group_y_gap))
+        if len(groups) > 1 and self._rays is not None and depth is not None:
+            self._join_floating(groups, labels, n, depth)
         return [labels == ids[0] if len(ids) == 1 else np.isin(labels, ids) for ids, _ in groups]
+
+    def _join_floating(
+        self, groups: list[tuple[list[int], np.ndarray]], labels: np.ndarray, n: int, depth
+    ) -> None:
+        """Join each floating group into the group beneath it (see :meth:`_groups`)."""
+        c = self.config
+        (ray_xy, cam_xy), (ray_z, cam_z) = self._rays, self._height
+        d = depth.astype(np.float32)
+        if ray_z.shape != d.shape:
+            return
+        sel = (labels > 0) & (d > 0)
+        lab, dd = labels[sel], d[sel]
+        count = np.bincount(lab, minlength=n).astype(np.float64)
+        xy = [np.bincount(lab, ray_xy[k][sel] * dd, minlength=n) for k in (0, 1)]
+        low = np.full(n, np.inf)
+        np.minimum.at(low, lab, ray_z[sel] * dd + cam_z)
+        stats = []  # per group: floor position (x, y) and lowest point, or None without depth
+        for ids, _ in groups:
+            k = count[ids].sum()
+            pos = np.array([x[ids].sum() for x in xy]) / k + cam_xy if k else None
+            stats.append((pos, low[ids].min()))
+        order = sorted(range(len(groups)), key=lambda g: -groups[g][1][1])  # lowest top first
+        parent = list(range(len(groups)))
+        for g in order:
+            pos, lowest = stats[g]
+            if pos is None or lowest <= c.float_height:
+                continue
+            box, best, best_dist = groups[g][1], None, c.group_reach
+            for h in range(len(groups)):
+                other, (opos, _) = groups[h][1], stats[h]
+                if h == g or opos is None or other[3] <= box[3]:
+                    continue
+                overlap = min(box[2], other[2]) - max(box[0], other[0])
+                if overlap < c.group_x_overlap * min(box[2] - box[0], other[2] - other[0]):
+                    continue
+                dist = float(np.hypot(*(pos - opos)))
+                if dist <= best_dist:
+                    best, best_dist = h, dist
+            if best is not None:
+                parent[g] = best
+        roots = {}
+        for g in range(len(groups)):
+            r, seen = g, set()
+            while parent[r] != r and r not in seen:
+                seen.add(r)
+                r = parent[r]
+            roots.setdefault(r, []).append(g)
+        joined = []
+        for members in roots.values():
+            ids = [i for m in members for i in groups[m][0]]
+            boxes = np.array([groups[m][1] for m in members])
+            joined.append((ids, np.r_[boxes[:, :2].min(0), boxes[:, 2:].max(0)]))
+        groups[:] = joined
 
     def _box(self, pixels: np.ndarray) -> Detection | None:
         """The detection around a group's pixels, or None if too small or too sparse."""
@@ -318,6 +373,24 @@ def _absorb(dets: list[Detection], fraction: float) -> list[Detection]:
         else:
             out.append(d)
     return out
+
+
+def _join(groups: list[tuple[list[int], np.ndarray]], joins) -> None:
+    """Merge pairs of ``(ids, box)`` groups in place while ``joins(a, b)`` holds for one."""
+    merged = True
+    while merged:
+        merged = False
+        for a in range(len(groups)):
+            for b in range(a + 1, len(groups)):
+                if joins(groups[a], groups[b]):
+                    ia, ba = groups[a]
+                    ib, bb = groups.pop(b)
+                    box = np.r_[np.minimum(ba[:2], bb[:2]), np.maximum(ba[2:], bb[2:])]
+                    groups[a] = (ia + ib, box)
+                    merged = True
+                    break
+            if merged:
+                break
 
 
 def _stacked(a: np.ndarray, b: np.ndarray, min_overlap: float, max_gap: float) -> bool:
