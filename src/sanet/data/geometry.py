@@ -30,7 +30,7 @@ Sampling a moving observer is out of scope: the camera pose is per episode.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
 
 import cv2
@@ -38,6 +38,7 @@ import numpy as np
 
 from sanet.data.format import CameraInfo
 from sanet.layout import GEOMETRY_FEATURES, NUM_GEOMETRY
+from sanet.robots import RobotSpec, default_ground_robot
 from sanet.settings import from_dict
 from sanet.tasks.spec import TaskSpec
 
@@ -61,12 +62,13 @@ class GeometryConfig:
             of a box's foreground pixels metres behind the robot; see
             ``docs/design/foreground.md``).
         depth_gate: half-width (m, >= 0) of the depth band about the median depth of the
-            box's foreground pixels that :func:`depth_gate` keeps (about the expert's size;
-            0: off).
+            box's foreground pixels that :func:`depth_gate` keeps (about the expert's size:
+            five sixths of the robot's diameter, :meth:`for_ground_robot`; 0: off).
         surface_offset: metres (>= 0) added along the horizontal viewing ray to the
-            central foreground point (0.09 m for a TurtleBot's 0.18 m radius base: with the
-            depth-gated foreground, the point lands in the right cell most often at
-            0.08-0.10 m on the patrol development set).
+            central foreground point (half the robot's radius, :meth:`for_ground_robot`; the
+            default is the default ground robot's, :func:`~sanet.robots.default_ground_robot`).
+            With the depth-gated foreground, the point lands in the right cell most often at
+            0.44-0.56 of the radius on the patrol development set.
         floor_z: world height of the floor for the floor-contact estimate, ``None`` when
             the expert does not stand on a floor (an arm's end effector).
         min_pixels: foreground pixels (>= 1) needed for a central point.
@@ -91,11 +93,11 @@ class GeometryConfig:
 
     depth_threshold: float = 0.08
     colour_threshold: float = 60.0
-    surface_offset: float = 0.09
+    surface_offset: float = field(default_factory=lambda: _surface_offset(default_ground_robot()))
     floor_z: float | None = 0.0
     min_pixels: int = 4
     nearer_only: bool = True
-    depth_gate: float = 0.3
+    depth_gate: float = field(default_factory=lambda: _depth_gate(default_ground_robot()))
     point_estimate: str = "trimmed_mean"
 
     def __post_init__(self) -> None:
@@ -130,12 +132,18 @@ class GeometryConfig:
     def for_ground_robot(cls, robot: Any = None) -> GeometryConfig:
         """A ground robot's defaults: its :class:`~sanet.robots.RobotSpec` sets the two
         lengths that follow its size, the surface offset (half its radius) and the depth
-        gate (five sixths of its diameter); without one, the TurtleBot's (0.18 m radius)."""
+        gate (five sixths of its diameter); without one, the default ground robot's."""
         if robot is None:
             return cls()
-        return cls(
-            surface_offset=round(robot.radius / 2, 3), depth_gate=round(robot.radius * 5 / 3, 3)
-        )
+        return cls(surface_offset=_surface_offset(robot), depth_gate=_depth_gate(robot))
+
+
+def _surface_offset(robot: RobotSpec) -> float:
+    return round(robot.radius / 2, 3)
+
+
+def _depth_gate(robot: RobotSpec) -> float:
+    return round(robot.radius * 5 / 3, 3)
 
 
 def foreground(

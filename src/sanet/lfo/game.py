@@ -26,11 +26,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
 from sanet.lfo.mdp import PatrolMDP
+from sanet.robots import RobotSpec, default_ground_robot
 from sanet.tasks.spec import TaskSpec
 
 
@@ -40,7 +42,9 @@ class GameConfig:
 
     start: tuple[int, int] = (0, 2)
     goal: tuple[int, int] = (4, 5)
-    speed: float = 0.3  # m/s, a TurtleBot's cruise
+    speed: float = field(  # m/s: the default ground robot's top cruise speed
+        default_factory=lambda: max(default_ground_robot().forward_speed)
+    )
     fov_range: float = 3.0  # m
     fov_half_angle_deg: float = 28.5
     max_wait: float = 60.0  # s after the observation ends
@@ -165,13 +169,21 @@ class Durations:
 
     samples: dict[int, tuple[float, ...]]
     prior: dict[int, float]
+    DWELL_S: ClassVar[float] = 1.8  # s: the simulated patrollers' mean stop_time
 
     @classmethod
-    def from_observed(cls, mdp: PatrolMDP, observed: dict[int, list[float]]) -> Durations:
-        """Measured durations with the prior of a TurtleBot patrol: 2.3 s per cell, 1.5 s per
-        90-degree turn, 1.8 s per dwell (used for an action never measured)."""
-        prior = {a: 1.8 for a in range(mdp.num_actions)}
-        prior.update({mdp.forward: 2.3, mdp.turn_left: 1.5, mdp.turn_right: 1.5})
+    def from_observed(
+        cls, mdp: PatrolMDP, observed: dict[int, list[float]], robot: RobotSpec | None = None
+    ) -> Durations:
+        """Measured durations, with a prior for an action never measured from the
+        patrollers' ``robot`` (default: the default ground robot): a cell at its mean
+        cruise speed, a 90-degree turn in its mean turn time, ``DWELL_S`` per dwell."""
+        robot = robot or default_ground_robot()
+        cell = float(np.mean(mdp.task.cell_size))
+        turn = float(np.mean(robot.turn_time))
+        prior = {a: cls.DWELL_S for a in range(mdp.num_actions)}
+        prior[mdp.forward] = cell / float(np.mean(robot.forward_speed))
+        prior[mdp.turn_left] = prior[mdp.turn_right] = turn
         samples = {a: tuple(float(d) for d in v if d > 0) for a, v in observed.items()}
         return cls(samples, prior)
 

@@ -21,10 +21,11 @@ Reading of the paper (Section 3) where it is ambiguous:
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
 
 from sanet import heads as aux
+from sanet.robots import default_ground_robot
 from sanet.settings import from_dict
 
 KEYPOINT_STEMS = ("half", "full")  # PlusConfig.keypoint_stem, see sanet.model.keypoint
@@ -90,7 +91,8 @@ class PlusConfig:
         shape_bands: height bands of the shape moments (>= 1).
         shape_height: metres from the floor the shape moments' bands span (> 0): a robot's
             height plus 10 %, rounded up to 10 cm (:meth:`shape_height_for`; training sets it
-            from the data set's robot, the default is the TurtleBot's 0.53 m).
+            from the data set's robot, the default from the default ground robot's,
+            :func:`~sanet.robots.default_ground_robot`).
         keypoint_head: find the labelled point in every crop with a learnt spatial
             soft-argmax over the expert's pixels, read in the crop's world coordinates
             (:mod:`sanet.model.keypoint`); its point at ``t`` replaces the central foreground
@@ -191,7 +193,9 @@ class PlusConfig:
     yaw_head: bool = True
     yaw_from: str = "shape"
     shape_bands: int = 12
-    shape_height: float = 0.6
+    shape_height: float = field(
+        default_factory=lambda: PlusConfig.shape_height_for(default_ground_robot().height)
+    )
     keypoint_head: bool = True
     keypoint_stem: str = "half"
     keypoint_film: bool = True

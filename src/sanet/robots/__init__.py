@@ -7,6 +7,20 @@ default robot is :data:`TASK_ROBOTS`'s. A bad file is one line naming the file, 
 and what was expected.
 """
 
-from sanet.robots.spec import TASK_ROBOTS, RobotSpec, get_robot, robot_from_file, task_robot
+from sanet.robots.spec import (
+    TASK_ROBOTS,
+    RobotSpec,
+    default_ground_robot,
+    get_robot,
+    robot_from_file,
+    task_robot,
+)
 
-__all__ = ["TASK_ROBOTS", "RobotSpec", "get_robot", "robot_from_file", "task_robot"]
+__all__ = [
+    "TASK_ROBOTS",
+    "RobotSpec",
+    "default_ground_robot",
+    "get_robot",
+    "robot_from_file",
+    "task_robot",
+]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
@@ -133,6 +134,16 @@ def robot_from_file(path: str | os.PathLike) -> RobotSpec:
         raise ValueError(f"{path}: {e}") from None
 
 
+def default_ground_robot() -> RobotSpec:
+    """The ground robot a config assumes when it is given none: the patrol world's."""
+    return _builtin(TASK_ROBOTS["patrol"])
+
+
+@functools.cache
+def _builtin(name: str) -> RobotSpec:
+    return robot_from_file(HERE / f"{name}.toml")
+
+
 def get_robot(name_or_path: str | os.PathLike) -> RobotSpec:
     """A built-in robot by name (its file beside this module), or a robot file."""
     builtin = HERE / f"{name_or_path}.toml"
@@ -143,7 +154,7 @@ def get_robot(name_or_path: str | os.PathLike) -> RobotSpec:
                 f"unknown robot {name_or_path!r}; built in: {', '.join(known)}, or a .toml file"
             )
         return robot_from_file(name_or_path)
-    return robot_from_file(builtin)
+    return _builtin(str(name_or_path))
 
 
 def task_robot(task_name: str) -> RobotSpec | None:

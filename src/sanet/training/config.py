@@ -237,7 +237,7 @@ class RunConfig:
         ``"no_depth"``, ``"no_detection"``. ``boxes`` picks the crops' box source
         (``"gt"``, ``"mog2"`` or a trained detector's folder). ``robot`` (the data set's
         :class:`~sanet.robots.RobotSpec`) sets what follows the robot's size where the
-        defaults (the TurtleBot's) differ: sanet+'s shape-band height
+        defaults (the default ground robot's) differ: sanet+'s shape-band height
         (:meth:`PlusConfig.shape_height_for`) unless ``plus`` sets it, and a ground robot's
         foreground geometry (:meth:`GeometryConfig.for_ground_robot`).
         """
@@ -253,7 +253,7 @@ class RunConfig:
         if robot is not None and robot.builtin != "arm":
             if arch == "sanet+" and "shape_height" not in (plus or {}):
                 height = PlusConfig.shape_height_for(robot.height)
-                if height != PlusConfig.shape_height:
+                if height != PlusConfig().shape_height:
                     plus = {**(plus or {}), "shape_height": height}
             ground = GeometryConfig.for_ground_robot(robot)
             geometry = ground if ground != GeometryConfig() else None
