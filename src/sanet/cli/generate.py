@@ -5,8 +5,9 @@ Defaults (320 x 240, 300 frames at 10 Hz per episode, 8 episodes) make a patrol 
 ``--workers 2`` on two cores (109 s measured on busy shared cores). The same seed gives the same
 bytes whatever the number of workers or shards: run ``--shard i/n`` into one folder (one
 after another or at once, on machines sharing a file system) or into separate folders that
-``sanet merge`` joins. ``--preset NAME`` names a
-world config (:mod:`sanet.sim.presets`, e.g. ``lab_hallway``); ``--set`` changes it further.
+``sanet merge`` joins. ``--preset NAME`` names a built-in world file
+(:mod:`sanet.sim.presets`, e.g. ``lab_hallway``), ``--world FILE`` a world file of your own
+(its room's look, camera and vantage points); ``--set`` changes the result further.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 from sanet.cli.common import int_at_least, key_value, out_dir, positive_number
 from sanet.sim.config import WORLDS, GeneratorConfig, make_world
 from sanet.sim.generator import RunOptions, generate, parse_shard
-from sanet.sim.presets import PRESETS, preset_overrides
+from sanet.sim.presets import PRESETS, preset_overrides, world_file, world_overrides
 from sanet.sim.scenarios import SCENARIOS
 from sanet.sim.sensor import SensorConfig
 
@@ -79,6 +80,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + "; ".join(f"{k}: {p.world}, {p.description}" for k, p in sorted(PRESETS.items())),
     )
     parser.add_argument(
+        "--world",
+        dest="world_file",
+        metavar="FILE",
+        help="a world file (TOML: world, description and a [config] table of the world "
+        "config's fields, e.g. patrol's vantage_points; sanet.sim.presets), applied after "
+        "--preset and before --set",
+    )
+    parser.add_argument(
         "--robot",
         metavar="FILE|NAME",
         help="patrol: the observed robot, a robot TOML file (its MJCF or URDF body) or a "
@@ -122,6 +131,13 @@ def _json_or_text(text: str):
 
 def run(args: argparse.Namespace) -> int:
     overrides = preset_overrides(args.preset, args.world) if args.preset else {}
+    if args.world_file:
+        path = args.world_file
+        overrides.update(world_overrides(world_file(path), args.world, str(path)))
+        try:
+            make_world(args.world, overrides)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: {e}") from None
     overrides.update(parse_overrides(args.set))
     for flag in ("robot", "task"):
         value = getattr(args, flag)

@@ -75,6 +75,29 @@ VANTAGES: dict[str, Vantage] = {
 }
 
 
+@dataclass(frozen=True)
+class VantagePoint:
+    """A named observer placement of a world file (``[[config.vantage_points]]``).
+
+    Attributes:
+        name: what the episode records as its ``vantage`` (``sanet cv --split vantage``).
+        cell: the grid cell the observer stands in (a free cell of the task's map).
+        position: the camera's floor position (m, world frame), inside that cell.
+        yaw_deg: its heading (degrees from the world x axis, counter-clockwise).
+        look: the distance (m) at which robots appear centred (it sets the downward tilt).
+    """
+
+    name: str
+    cell: tuple[int, int]
+    position: tuple[float, float]
+    yaw_deg: float
+    look: float = 3.0
+
+    @property
+    def vantage(self) -> Vantage:
+        return Vantage(self.cell, self.position, self.yaw_deg, self.look)
+
+
 ROUTE_FAMILIES = ("nested", "tandem", "side_loop")
 MAIN_ROWS = (1, 2, 3)  # rows of PATROL's main corridor
 HUMAN_LINES = (2.5, 6.5)  # x of the side corridors' centre lines (cells 4-5 and 12-13)
@@ -91,6 +114,10 @@ class PatrolConfig:
     motion: MotionConfig = field(default_factory=MotionConfig)
     walker: WalkerConfig = field(default_factory=WalkerConfig)
     vantages: tuple[str, ...] = tuple(VANTAGES)
+    # a world file's own observer placements: used instead of the built-in ones (the lab
+    # hallway's VANTAGES, room_vantages' rule elsewhere); all of them, or those that a
+    # `vantages` other than the default names
+    vantage_points: tuple[VantagePoint, ...] = ()
     # "random": each episode draws its vantage; "cycle": episode i takes vantages[i % n]
     # (or the next one free of its routes), so every vantage gets its share of episodes,
     # which small data sets split by vantage need (each test vantage also seen in training).
@@ -121,11 +148,10 @@ class PatrolConfig:
         task = get_task(self.task)
         if task.motion != "planar" or len(task.grid_shape) != 2:
             raise ValueError(f"task: {self.task!r} is not a planar task (motion {task.motion!r})")
-        unknown = set(self.vantages) - set(VANTAGES)
-        if not self.vantages or unknown:
-            raise ValueError(
-                f"vantages must be a non-empty subset of {list(VANTAGES)}, got {self.vantages}"
-            )
+        self._check_vantage_points(task)
+        known = [p.name for p in self.vantage_points] or list(VANTAGES)
+        if not self.vantages or (set(self.vantages) - set(VANTAGES) - set(known)):
+            raise ValueError(f"vantages must be a non-empty subset of {known}, got {self.vantages}")
         if self.vantage_order not in ("random", "cycle"):
             raise ValueError(
                 f"vantage_order must be 'random' or 'cycle', got {self.vantage_order!r}"
@@ -146,6 +172,47 @@ class PatrolConfig:
             raise ValueError(f"marker_rgb must be three values in [0, 1], got {self.marker_rgb}")
         if not 2.0 <= self.wall_height <= 4.0:
             raise ValueError(f"wall_height must be 2-4 m, got {self.wall_height}")
+
+    def _check_vantage_points(self, task: TaskSpec) -> None:
+        names = [p.name for p in self.vantage_points]
+        if len(set(names)) != len(names) or not all(names):
+            raise ValueError(f"vantage_points: names must be unique and non-empty, got {names}")
+        free = set(task.free_cells())
+        for p in self.vantage_points:
+            where = f"vantage_points: {p.name!r}"
+            if tuple(p.cell) not in free:
+                raise ValueError(f"{where}: cell {list(p.cell)} is not a free cell of the map")
+            lo = [o + c * s for o, c, s in zip(task.origin, p.cell, task.cell_size, strict=True)]
+            inside = all(
+                a <= x <= a + s for x, a, s in zip(p.position, lo, task.cell_size, strict=True)
+            )
+            if not inside:
+                raise ValueError(
+                    f"{where}: position {list(p.position)} m is not inside its cell "
+                    f"{list(p.cell)} ({lo[0]:g}-{lo[0] + task.cell_size[0]:g} x "
+                    f"{lo[1]:g}-{lo[1] + task.cell_size[1]:g} m)"
+                )
+            if not 0.5 <= p.look <= 10.0:
+                raise ValueError(f"{where}: look must be 0.5-10 m, got {p.look}")
+
+    def vantage_table(self, task: TaskSpec, hfov_deg: float) -> tuple[dict[str, Vantage], bool]:
+        """The observer placements an episode picks from and whether they are fixed points
+        (the world file's or the lab hallway's, free when no route takes their cell) or
+        :func:`room_vantages`' (free two cells from the routes where the building allows)."""
+        if self.vantage_points:
+            table = {p.name: p.vantage for p in self.vantage_points}
+            chosen = [n for n in self.vantages if n in table]
+            if self.vantages == tuple(VANTAGES) or not chosen:  # not set: all of the file's
+                return table, True
+            return {n: table[n] for n in chosen}, True
+        if is_lab_hallway(task):
+            return {n: VANTAGES[n] for n in self.vantages}, True
+        return room_vantages(task, hfov_deg), False
+
+
+def is_lab_hallway(task: TaskSpec) -> bool:
+    """Whether ``task``'s map is the lab hallway's (its routes, vantages and fixtures)."""
+    return task.grid_shape == PATROL.grid_shape and task.cell_map == PATROL.cell_map
 
 
 def patrol_routes(rng: np.random.Generator, families: tuple[str, ...]) -> tuple[str, list[Route]]:
@@ -317,9 +384,7 @@ class PatrolWorld:
             self.config.motion.for_robot(r.forward_speed, r.turn_time) for r in self.robots
         )
         self.motion = self.motions[self.robots.index(self.robot)]
-        self.hallway = (
-            self.task.grid_shape == PATROL.grid_shape and self.task.cell_map == PATROL.cell_map
-        )
+        self.hallway = is_lab_hallway(self.task)
 
     def plan_episode(
         self,
@@ -398,12 +463,11 @@ class PatrolWorld:
             human_cells = self._add_human(
                 sb, anim, rng, taken, tracks, marker, times, duration, info
             )
-        if self.hallway:
-            vantages, names = VANTAGES, cfg.vantages
+        vantages, fixed = cfg.vantage_table(task, sensor.hfov_deg)
+        names = tuple(vantages)
+        if fixed:
             free_vantages = [v for v in names if vantages[v].cell not in taken | human_cells]
         else:  # off the routes, two cells from them where the building allows
-            vantages = room_vantages(task, sensor.hfov_deg)
-            names = tuple(vantages)
 
             def clearance(v: str) -> int:
                 a = vantages[v].cell
@@ -413,7 +477,7 @@ class PatrolWorld:
             free_vantages = free_vantages or [v for v in names if clearance(v) >= 1]
         if not free_vantages:
             raise ValueError(
-                f"no vantage point of {cfg.vantages} is free of the {family} routes"
+                f"no vantage point of {list(names)} is free of the {family} routes"
                 + (" and the walking human" if scenario.human else "")
             )
         pick = int(rng.integers(len(free_vantages)))  # drawn in both modes: same rng stream

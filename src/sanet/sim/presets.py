@@ -1,20 +1,45 @@
-"""Named world configs: the simulated worlds the main job and the reproduction record.
+"""World files: a simulated world's config in a TOML file, and the named ones built in.
 
-A preset is a world and overrides of its config, the same values ``sanet generate
---set KEY=VALUE`` would give; ``sanet generate WORLD --preset NAME`` applies them first
-and any ``--set`` on top. The data set's ``meta.json`` records the resolved world config
-(as it does for ``--set``), not the preset's name, so a preset is a shorthand, never a
-hidden input: the same values give the same bytes however they were spelt.
+A world file names a world (a key of :data:`sanet.sim.generator.WORLDS`) and holds
+overrides of its config, the same values ``sanet generate --set KEY=VALUE`` would give::
+
+    world = "patrol"
+    description = "what it is for"      # optional
+    [config]                            # the world config's fields
+    camera_height = [0.7, 0.8]
+    appearance_seed = 0
+    [[config.vantage_points]]           # patrol: observer placements of your own
+    name = "door"
+    cell = [3, 0]
+    position = [1.75, 0.3]
+    yaw_deg = 60
+
+``sanet generate WORLD --world FILE`` applies a file, ``--preset NAME`` a built-in one
+(``worlds/NAME.toml`` beside this module, :data:`PRESETS`); any ``--set`` goes on top.
+The data set's ``meta.json`` records the resolved world config, not the file's name, so a
+world file is a shorthand, never a hidden input: the same values give the same bytes
+however they were spelt.
 
 This module imports nothing from MuJoCo, so configs and reports can read it cheaply;
-``tests/sim/test_presets.py`` checks every preset against its world's config.
+``tests/sim/test_presets.py`` checks every built-in file against its world's config.
 """
 
 from __future__ import annotations
 
 import copy
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python < 3.11
+    import tomli as tomllib
+
+HERE = Path(__file__).resolve().parent / "worlds"
+KEYS = ("world", "description", "config")
+FILE_KEYS = ("task", "robot")  # config fields that may name a file (relative: to the world file)
 
 
 @dataclass(frozen=True)
@@ -30,26 +55,49 @@ class WorldPreset:
             raise ValueError("a preset needs a world name and a dict of config overrides")
 
 
-# name -> preset; the one table of named worlds
-PRESETS: dict[str, WorldPreset] = {
-    "lab_hallway": WorldPreset(
-        world="patrol",
-        overrides={
-            "vantages": ["west_end", "east_end", "west_corner", "east_corner"],
-            "appearance_seed": 0,
-            "camera_height": [0.7, 0.8],
-            "yaw_jitter_deg": 2.0,
-            "tilt_jitter_deg": 1.0,
-            "camera_jitter": 0.02,
-            "vantage_order": "cycle",
-        },
-        description=(
-            "one hallway (appearance seed 0) watched from four vantage points dealt out in "
-            "turn, with little camera jitter: an observer parked at marked spots, as in a lab "
-            "that records in one building (the main job and the reproduction)"
-        ),
-    ),
-}
+def world_file(path: str | os.PathLike) -> WorldPreset:
+    """The world file at ``path``; a bad file is one ValueError naming it and the key."""
+    path = Path(path)
+    try:
+        values = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such world file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: not TOML ({e})") from None
+    unknown = sorted(set(values) - set(KEYS))
+    if unknown:
+        raise ValueError(
+            f"{path}: unknown key {unknown[0]!r} (a world file holds {', '.join(KEYS)}; the "
+            "world config's fields go in its [config] table)"
+        )
+    world, config = values.get("world"), values.get("config", {})
+    if not isinstance(world, str) or not world:
+        raise ValueError(f'{path}: world: expected the name of a world, e.g. "patrol"')
+    if not isinstance(config, dict):
+        raise ValueError(f"{path}: config: expected a table of the world config's fields")
+    for key in FILE_KEYS:  # files named in a world file are found beside it
+        if key in config:
+            config[key] = _beside(path, config[key])
+    return WorldPreset(world, config, str(values.get("description", "")))
+
+
+def _beside(path: Path, value: Any) -> Any:
+    if isinstance(value, list):
+        return [_beside(path, v) for v in value]
+    if isinstance(value, str) and value.endswith(".toml"):
+        return str((path.resolve().parent / value).resolve())
+    return value
+
+
+# name -> preset: the world files built in, the one table of named worlds
+PRESETS: dict[str, WorldPreset] = {p.stem: world_file(p) for p in sorted(HERE.glob("*.toml"))}
+
+
+def world_overrides(preset: WorldPreset, world: str, what: str) -> dict[str, Any]:
+    """A copy of ``preset``'s overrides, checked to be for ``world`` (``what`` names it)."""
+    if preset.world != world:
+        raise ValueError(f"{what} is a {preset.world} world, not {world}")
+    return copy.deepcopy(preset.overrides)
 
 
 def preset_overrides(name: str, world: str) -> dict[str, Any]:
@@ -58,6 +106,4 @@ def preset_overrides(name: str, world: str) -> dict[str, Any]:
         preset = PRESETS[name]
     except KeyError:
         raise ValueError(f"unknown preset {name!r}; known presets: {', '.join(PRESETS)}") from None
-    if preset.world != world:
-        raise ValueError(f"preset {name!r} is a {preset.world} world, not {world}")
-    return copy.deepcopy(preset.overrides)
+    return world_overrides(preset, world, f"preset {name!r}")
