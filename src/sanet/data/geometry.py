@@ -124,7 +124,7 @@ class GeometryConfig:
     def for_task(cls, task: TaskSpec, robot: Any = None) -> GeometryConfig:
         """Defaults per task: ground robots stand on the floor (:meth:`for_ground_robot`), an
         end effector does not (an arm reaches about 0.5 m from its base)."""
-        if task.motion != "planar":
+        if not task.motion_model.on_floor:
             return cls(surface_offset=0.0, floor_z=None, depth_gate=0.5)
         return cls.for_ground_robot(robot)
 

@@ -277,7 +277,7 @@ class TransitionModel:
         # circle: the back-off is the pooled distribution of the change in class steps
         # (a 90-degree turn is one step, so a jump to the opposite heading stays unlikely);
         # other tasks' orientation classes have no order: stay versus any other.
-        if task.motion == "planar":
+        if task.motion_model.heading:
             rel = np.zeros((na, nt))  # (a', steps counter-clockwise)
             for t0 in range(nt):
                 for t1 in range(nt):
@@ -969,9 +969,7 @@ def dwell_ages(frames: np.ndarray, theta: np.ndarray, dwell: int) -> np.ndarray:
 
 def turn_actions(task: TaskSpec) -> tuple[int, ...]:
     """The actions that turn a planar task's heading (none for other tasks)."""
-    if task.motion != "planar":
-        return ()
-    return tuple(i for i, a in enumerate(task.actions) if a in ("turn_left", "turn_right"))
+    return task.motion_model.turn_actions(task)
 
 
 def turn_runs(

@@ -36,16 +36,10 @@ Label definitions (what frame ``t`` gets):
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from sanet.tasks.motion import wrap_angle
 from sanet.tasks.spec import TaskSpec
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles (radians) to ``[-pi, pi)``."""
-    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
 
 
 def cell_of(task: TaskSpec, positions: np.ndarray) -> np.ndarray:
@@ -63,7 +57,7 @@ def cell_of(task: TaskSpec, positions: np.ndarray) -> np.ndarray:
 
 def orientation_class(task: TaskSpec, yaw: np.ndarray) -> np.ndarray:
     """Orientation class of each yaw (radians) for planar tasks: nearest heading with wrap."""
-    if task.motion != "planar":
+    if not task.motion_model.heading:
         raise ValueError(f"task {task.name!r} is {task.motion}: its orientation is not a yaw")
     yaw = np.asarray(yaw, dtype=np.float64)
     heads = np.asarray(task.orientation_yaws)
@@ -92,43 +86,8 @@ def action_labels(task: TaskSpec, times: np.ndarray, poses: np.ndarray) -> np.nd
     if np.any(dt <= 0):
         raise ValueError("timestamps must be strictly increasing")
     # interval i covers frames (i, i+1); frame t uses interval t-1, frame 0 uses interval 0
-    dpos = np.diff(poses[:, :3], axis=0)
     interval = np.concatenate([[0], np.arange(n - 1)])
-    names = task.actions
-    if task.motion == "planar":
-        speed = np.linalg.norm(dpos[:, :2], axis=1) / dt
-        rate = wrap_angle(np.diff(poses[:, 3])) / dt
-        out = np.full(
-            n - 1, names.index(task.stop_action) if task.stop_action else -1, dtype=np.int64
-        )
-        out[speed >= task.linear_threshold] = names.index("forward")
-        out[rate >= task.angular_threshold] = names.index("turn_left")
-        out[rate <= -task.angular_threshold] = names.index("turn_right")
-        if task.stop_action is None and np.any(out < 0):
-            raise ValueError(f"task {task.name!r} has no stop action but the track stands still")
-        return out[interval]
-    # cartesian: signed dominant axis; still frames keep the previous motion's label
-    d = dpos[:, : task.ndim]
-    speed = np.linalg.norm(d, axis=1) / dt
-    axis = np.argmax(np.abs(d), axis=1)
-    sign = np.take_along_axis(d, axis[:, None], axis=1)[:, 0] >= 0
-    labels = [names.index(("+" if s else "-") + "xyz"[a]) for a, s in zip(axis, sign, strict=True)]
-    out = np.asarray(labels, dtype=np.int64)
-    moving = speed >= task.linear_threshold
-    if task.stop_action is not None:
-        out[~moving] = names.index(task.stop_action)
-    else:
-        last = -1
-        for i in range(len(out)):
-            if moving[i]:
-                last = out[i]
-            elif last >= 0:
-                out[i] = last
-        first = np.flatnonzero(moving)
-        if len(first) == 0:
-            raise ValueError(f"task {task.name!r} has no stop action but the track never moves")
-        out[: first[0]] = out[first[0]]
-    return out[interval]
+    return task.motion_model.action_labels(task, dt, poses)[interval]
 
 
 def velocity_labels(task: TaskSpec, times: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -139,17 +98,11 @@ def velocity_labels(task: TaskSpec, times: np.ndarray, poses: np.ndarray) -> np.
     ``times`` and ``poses`` as for :func:`action_labels`."""
     times = np.asarray(times, dtype=np.float64)
     poses = np.asarray(poses, dtype=np.float64)
+    motion = task.motion_model
     if len(times) < 2:
-        return np.zeros((len(times), 2 if task.motion == "planar" else task.ndim))
-    dt = np.diff(times)
-    dpos = np.diff(poses[:, :3], axis=0) / dt[:, None]
+        return np.zeros((len(times), len(motion.velocity_names(task))))
     interval = np.concatenate([[0], np.arange(len(times) - 1)])
-    if task.motion == "planar":
-        dyaw = wrap_angle(np.diff(poses[:, 3]))
-        mid = poses[:-1, 3] + dyaw / 2
-        v = dpos[:, 0] * np.cos(mid) + dpos[:, 1] * np.sin(mid)
-        return np.stack([v, dyaw / dt], 1)[interval]
-    return dpos[:, : task.ndim][interval]
+    return motion.velocity_labels(task, np.diff(times), poses)[interval]
 
 
 def relative_offset_class(
@@ -183,7 +136,7 @@ def label_track(
     for i, ax in enumerate(task.axes):
         out[ax.upper()] = cells[:, i]
         out["d" + ax.upper()] = rel[:, i]
-    if task.motion == "planar":
+    if task.motion_model.heading:
         out["theta"] = orientation_class(task, poses[:, 3])
     else:
         if orientation is None:

@@ -54,7 +54,7 @@ class PatrolMDP:
     """
 
     def __init__(self, task: TaskSpec, config: MDPConfig | None = None):
-        if task.motion != "planar" or task.ndim != 2:
+        if not task.motion_model.heading or task.ndim != 2:
             raise ValueError(f"the patrol MDP needs a planar 2D task, got {task.name!r}")
         missing = set(REQUIRED_ACTIONS) - set(task.actions)
         if missing:

@@ -77,9 +77,8 @@ def pose_names(task: TaskSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The continuous pose's and velocity's components: ground robots ``(x, y, yaw)`` (m,
     rad) and ``(v, omega)`` (m/s along the heading, rad/s); end effectors ``(x, y, z)`` and
     ``(vx, vy, vz)``."""
-    if task.motion == "planar":
-        return ("x", "y", "yaw"), ("v", "omega")
-    return ("x", "y", "z")[: task.ndim], ("vx", "vy", "vz")[: task.ndim]
+    motion = task.motion_model
+    return motion.pose_names(task), motion.velocity_names(task)
 
 
 def _floats(r: dict[str, Any], prefix: str, names: tuple[str, ...]) -> tuple[float, ...] | None:

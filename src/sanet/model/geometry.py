@@ -110,8 +110,8 @@ class GeometryEncoder(nn.Module):
         size = torch.ones(3)
         size[: task.ndim] = torch.tensor(task.grid_shape, dtype=torch.float32)
         self.register_buffer("size", size, persistent=False)
-        self.planar = task.motion == "planar"
-        if self.planar:
+        self.planar = task.motion_model.heading
+        if self.planar:  # one unit vector per heading class
             yaw = torch.tensor(task.orientation_yaws, dtype=torch.float32)
             dirs = torch.stack([torch.cos(yaw), torch.sin(yaw), torch.zeros_like(yaw)], 1)
         else:  # one unit vector per action "+x", "-y", ...

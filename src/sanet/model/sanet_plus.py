@@ -102,9 +102,10 @@ class SANetPlus(SANet):
         crop_chans = frame_chans + 4 * plus.motion
         self.world = WorldCoordinates(task, plus.max_depth)
 
-        self.use_yaw = plus.yaw_head and task.motion == "planar"
-        self.use_keypoint = plus.keypoint_head and task.motion == "cartesian"
-        self.use_cell_likelihood = plus.cell_likelihood and task.motion == "planar"
+        motion = task.motion_model
+        self.use_yaw = plus.yaw_head and motion.heading
+        self.use_keypoint = plus.keypoint_head and not motion.heading  # an effector's pointing
+        self.use_cell_likelihood = plus.cell_likelihood and motion.heading
         self.use_moving = plus.moving_head and task.stop_action is None  # (needs box_geometry)
         # the action of t-1 as the motion between the first two crops: a task without a stop
         # action labels a still frame with the last motion's action, which no crop shows
@@ -156,8 +157,8 @@ class SANetPlus(SANet):
                 "pointing_axes", signed_axes(task.orientations), persistent=False
             )  # (n_theta, 3)
         if plus.box_geometry:  # motion evidence straight into the head it names
-            self.motion_head = "theta" if task.motion == "planar" else "action"
-            self.forward_class = task.actions.index("forward") if task.motion == "planar" else -1
+            self.motion_head = motion.motion_head
+            self.forward_class = task.actions.index("forward") if motion.heading else -1
             self.motion_scale = nn.Parameter(torch.tensor(4.0))
             # and a linear read of "how far did it move, how did its pixels flow, how much did
             # its look change" into the action logits: a turn on the spot changes the look and

@@ -161,16 +161,15 @@ def pose_of(
     nd, cell = task.ndim, np.asarray(task.cell_size, np.float64)[: task.ndim]
     p = np.asarray(regressions["position"], np.float64)[:nd]
     z = PoseMeasurement(np.asarray(task.origin, np.float64)[:nd] + p * cell)
-    planar = task.motion == "planar"
-    if "yaw" in regressions and planar:
+    if "yaw" in regressions and task.motion_model.heading:
         c, s = np.asarray(regressions["yaw"], np.float64).reshape(-1, 2)[-1]
         z.yaw = float(np.arctan2(s, c))
         if probs is not None and "theta" in probs:
             head = task.orientation_yaws[int(np.argmax(probs["theta"]))]
             if abs(wrap(z.yaw - head)) > np.pi / 2:
                 z.yaw = float(wrap(z.yaw + np.pi))
-    if planar and probs is not None and "action" in probs:
-        turns = [i for i, a in enumerate(task.actions) if a in ("turn_left", "turn_right")]
+    turns = list(task.motion_model.turn_actions(task))
+    if turns and probs is not None and "action" in probs:
         z.turning = float(np.asarray(probs["action"])[turns].sum())
     if "pose_logstd" in regressions:
         ls = np.asarray(regressions["pose_logstd"], np.float64)

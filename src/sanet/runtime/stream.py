@@ -337,8 +337,8 @@ class StreamRuntime:
                 continue
             f = self._poses.get(e.track_id)
             if f is None:
-                planar = self.task.motion == "planar"
-                f = PoseFilter(planar, self.task.ndim, self.config.pose_filter)
+                heading = self.task.motion_model.heading
+                f = PoseFilter(heading, self.task.ndim, self.config.pose_filter)
                 self._poses[e.track_id] = f
             est = f.update(result.stamp, None if e.predicted else e.measured)
             if est is not None:

@@ -146,7 +146,7 @@ class PatrolConfig:
             if robot.builtin not in (None, "turtlebot"):
                 raise ValueError(f"robot: {name!r} is not a ground robot ({robot.model})")
         task = get_task(self.task)
-        if task.motion != "planar" or len(task.grid_shape) != 2:
+        if not task.motion_model.on_floor or len(task.grid_shape) != 2:
             raise ValueError(f"task: {self.task!r} is not a planar task (motion {task.motion!r})")
         self._check_vantage_points(task)
         known = [p.name for p in self.vantage_points] or list(VANTAGES)

@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from sanet.tasks.motion import MOTIONS
 from sanet.tasks.spec import TaskSpec
 
 try:
@@ -51,7 +52,7 @@ FIELDS: dict[str, tuple[str, Any]] = {
     "orientations": _strings("a list of orientation names"),
     "orientation_yaws": ("a list of yaws (radians)", lambda v: _numbers((len(v),), float)[1](v)),
     "actions": _strings("a list of action names"),
-    "motion": ("'planar' or 'cartesian'", lambda v: v in ("planar", "cartesian")),
+    "motion": (" or ".join(map(repr, MOTIONS)), lambda v: v in MOTIONS),
     "cell_map": _strings("a list of rows of '.' (free) and '#' (wall)"),
     "stop_action": ("an action name", lambda v: isinstance(v, str)),
     "linear_threshold": _number(),

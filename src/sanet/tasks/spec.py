@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from sanet.settings import from_dict
+from sanet.tasks.motion import MOTIONS, Motion
 
 AXES = ("x", "y", "z")
 
@@ -31,7 +32,8 @@ class TaskSpec:
             counter-clockwise from world +x) of each orientation class.
         actions: action class names, in class-index order.
         motion: ``"planar"`` (ground robot: forward/stop/turns, yaw matters) or
-            ``"cartesian"`` (end effector: one action per signed axis of motion).
+            ``"cartesian"`` (end effector: one action per signed axis of motion); its
+            strategy object is :attr:`motion_model` (:mod:`sanet.tasks.motion`).
         cell_map: optional byte map of the grid (rows from the highest y to y=0,
             ``'.'`` free, ``'#'`` wall) for 2D tasks; only used for documentation,
             simulation and route planning, never for classification.
@@ -76,26 +78,12 @@ class TaskSpec:
             self.orientations
         ):
             raise ValueError(f"TaskSpec {self.name!r}: class names must be unique")
-        if self.motion not in ("planar", "cartesian"):
+        if self.motion not in MOTIONS:
             raise ValueError(
-                f"TaskSpec {self.name!r}: motion must be 'planar' or 'cartesian', got {self.motion!r}"
+                f"TaskSpec {self.name!r}: motion must be one of {', '.join(map(repr, MOTIONS))}, "
+                f"got {self.motion!r}"
             )
-        if self.motion == "planar":
-            if len(self.orientation_yaws) != len(self.orientations):
-                raise ValueError(
-                    f"TaskSpec {self.name!r}: planar tasks need one yaw per orientation"
-                )
-            missing = {"forward", "turn_left", "turn_right"} - set(self.actions)
-            if missing:
-                raise ValueError(
-                    f"TaskSpec {self.name!r}: planar tasks need actions {sorted(missing)}"
-                )
-        if self.motion == "cartesian":
-            missing = {s + a for a in self.axes for s in "+-"} - set(self.actions)
-            if missing:
-                raise ValueError(
-                    f"TaskSpec {self.name!r}: cartesian tasks need actions {sorted(missing)}"
-                )
+        self.motion_model.check(self)
         if self.stop_action is not None and self.stop_action not in self.actions:
             raise ValueError(
                 f"TaskSpec {self.name!r}: stop_action {self.stop_action!r} is not an action"
@@ -110,6 +98,11 @@ class TaskSpec:
                     f"TaskSpec {self.name!r}: cell_map must be {self.grid_shape[1]} rows of "
                     f"{self.grid_shape[0]} characters"
                 )
+
+    @property
+    def motion_model(self) -> Motion:
+        """How the expert moves (:mod:`sanet.tasks.motion`): what every layer asks of it."""
+        return MOTIONS[self.motion]
 
     # -- sizes of the network heads -------------------------------------------------
     @property

@@ -119,7 +119,7 @@ def track_poses(
             )
             for k in ks
         ]
-        est = smooth_track(stamps, z, task.motion == "planar", task.ndim, cfg)
+        est = smooth_track(stamps, z, task.motion_model.heading, task.ndim, cfg)
         for k, e in zip(ks, est, strict=True):
             out[k] = None if e is None else (e.pose(), e.velocity())
     return out

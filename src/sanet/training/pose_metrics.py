@@ -38,11 +38,7 @@ KINDS = ("measured", "filtered", "smoothed")
 
 def motion_of(task, vel: np.ndarray) -> str:
     """``moving``, ``turning`` or ``stopped`` from a labelled velocity row."""
-    if task.motion == "planar":
-        if abs(vel[1]) >= task.angular_threshold:
-            return "turning"
-        return "moving" if abs(vel[0]) >= task.linear_threshold else "stopped"
-    return "moving" if np.linalg.norm(vel) >= task.linear_threshold else "stopped"
+    return task.motion_model.motion_of(task, vel)
 
 
 def smoothed_tracks(results, task, cfg=None) -> dict[tuple[Any, int], PoseEstimate]:
@@ -54,9 +50,9 @@ def smoothed_tracks(results, task, cfg=None) -> dict[tuple[Any, int], PoseEstima
             if e.measured is not None:
                 tracks[e.track_id].append((r.frame, r.stamp, None if e.predicted else e.measured))
     out = {}
-    planar = task.motion == "planar"
+    heading = task.motion_model.heading
     for tid, seq in tracks.items():
-        est = smooth_track([s for _, s, _ in seq], [z for *_, z in seq], planar, task.ndim, cfg)
+        est = smooth_track([s for _, s, _ in seq], [z for *_, z in seq], heading, task.ndim, cfg)
         out.update({(tid, f): e for (f, _, _), e in zip(seq, est, strict=True) if e is not None})
     return out
 
@@ -90,7 +86,7 @@ def pose_record(task, row: dict[str, float], vel: np.ndarray, e, frame: int, smo
             if pose.get("sigma_yaw"):
                 r["yaw_z"] = abs(dy) / pose["sigma_yaw"]
         if velocity is not None:
-            if task.motion == "planar":
+            if task.motion_model.heading:
                 r["v"] = abs(velocity["v"] - vel[0])
                 r["omega"] = abs(velocity["omega"] - vel[1])
             else:

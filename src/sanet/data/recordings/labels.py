@@ -130,7 +130,7 @@ def label_rows(
         lab = {h: np.full(n, -1, np.int64) for h in task.heads}
         for a, b in _runs(ok):
             orient = None
-            if task.motion == "cartesian":
+            if not task.motion_model.heading:  # the effector's pointing
                 orient = pointing_classes(task, T[a:b, :3, :3], np.asarray(pointing_axis))
             got = _labels(task, times[a:b], poses[a:b], observer_cell, orient)
             if b - a < 2 or np.all(got["action"] < 0):

@@ -200,7 +200,7 @@ def track_labels(
     task: TaskSpec, times: np.ndarray, points: np.ndarray, cfg: CentroidConfig
 ) -> dict[str, np.ndarray]:
     """State and action classes along one track (``times (n,)``, world ``points (n, 3)``)."""
-    if task.motion != "planar":
+    if not task.motion_model.heading:
         raise ValueError(
             f"the centroid method reads a heading from motion: task {task.name!r} is not planar"
         )
