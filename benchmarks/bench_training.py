@@ -1,4 +1,4 @@
-"""What makes a SA-Net training step cheaper on a CPU, measured against today's fp32 path.
+"""What makes a SA-Net training step cheaper on a CPU, measured against the plain fp32 path.
 
 Every configuration trains the same network from the same seed on the same training
 episodes of a generated data set (``DATA``, e.g. ``runs/main/data``) for the same
@@ -6,16 +6,16 @@ number of epochs, through the project's own pieces (``SANetDataset``, ``Augment`
 ``SANetModule.compute_loss``, AdamW with the one-cycle schedule), and is then scored
 on held-out episodes, so a faster path that learns worse shows up in the same table:
 
-* ``baseline``: today's fp32 path before this benchmark's changes -- memory-mapped
-  cache, one sample per ``__getitem__`` (decode + augment per sample), batch 32,
-  lr 2e-3, fp32, contiguous memory;
+* ``baseline``: the plain fp32 path -- memory-mapped cache, one sample per
+  ``__getitem__`` (decode + augment per sample), batch 32, lr 2e-3, fp32, contiguous
+  memory;
 * ``+batched``: the cache held in RAM, whole batches gathered, converted and augmented
   at once (``SANetDataset.__getitems__``);
 * ``+channels-last``, ``+bf16``, ``+bf16+channels-last``: memory order and autocast;
 * larger batches with a scaled learning rate;
 * ``+max-pool before ReLU``: the streams' "conv -> BN -> ReLU -> max-pool" computed as
   "conv -> BN -> max-pool -> ReLU" (:func:`sanet.model.coordinate.pool_relu`, exactly the
-  same function and gradients; every row above it runs today's order);
+  same function and gradients; every row above it runs the first order);
 * ``+freed memory kept in the heap``: glibc keeps the blocks a step frees for the next
   step instead of unmapping them (:func:`sanet.training.fit.kept_heap`,
   ``TrainConfig.keep_heap``): fresh pages cost a fault and a zeroing each;
@@ -88,7 +88,7 @@ DEFAULT = VARIANTS.index(DEFAULT_VARIANT)
 
 @contextlib.contextmanager
 def relu_before_pool(enabled: bool):
-    """Build models in the paper's literal order (ReLU, then max-pool): today's path."""
+    """Build models in the paper's literal order (ReLU, then max-pool): the baseline's path."""
     if not enabled:
         yield
         return
@@ -224,7 +224,7 @@ def main() -> None:
     print(
         f"{'configuration':38s} {'samples/s':>9s} {'ratio':>6s}   held-out accuracy / balanced (%)"
     )
-    memmap = SampleCache(cache.path)  # the baseline reads pages from disk as today
+    memmap = SampleCache(cache.path)  # the baseline reads pages from disk (memory-mapped)
     cache.to_memory()
     rates = []
     for v in VARIANTS:

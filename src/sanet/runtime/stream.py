@@ -12,7 +12,8 @@ The front end is the detection layer's :class:`~sanet.detection.source.ExpertStr
 and inputs are built only by the data layer (``build_sample``, ``to_arrays``), so a
 model variant that needs more inputs changes those, not this file. Each stream carries
 its :class:`~sanet.data.format.CameraInfo` (intrinsics + ``T_world_camera``), handed to
-:meth:`StreamRuntime.model_inputs`: today's SA-Net does not use it, a calibrated variant will.
+:meth:`StreamRuntime.model_inputs`: the paper's SA-Net does not read it, sanet+ does (its
+world coordinates and calibrated geometry).
 
 Sequence decoding is a per-track hook: give ``decoder=`` a factory ``track_id ->
 TrackDecoder``; each frame's head probabilities of that track go to its ``update``,
