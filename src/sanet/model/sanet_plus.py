@@ -40,7 +40,9 @@ changes is what they see and what the heads are told::
       t-1 (the motion between the first two crops), the decoder's second look at t-1]
 
 Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth is
-measured by ablation. The model's extra outputs (``position``, ``yaw``, ``keypoint``,
+measured by ablation. The yaw and keypoint heads are cues (:mod:`sanet.model.cues`, a
+file each): the model builds those that apply from the registry and calls each at the
+same points of its forward pass and loss. The model's extra outputs (``position``, ``yaw``, ``keypoint``,
 ``pointing``: :data:`sanet.layout.REGRESSION_OUTPUTS`; ``moving``:
 :mod:`sanet.heads`) are not task heads.
 """
@@ -52,6 +54,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from sanet import heads as aux_registry
+from sanet.model import cues as cue_registry
 from sanet.model.action import ActionStream
 from sanet.model.config import ModelConfig
 from sanet.model.coordinate import CoordinateStream, fc
@@ -61,14 +64,8 @@ from sanet.model.geometry import (
     WorldCoordinates,
     appearance_change,
     cell_log_likelihood,
-    direction_evidence,
-    rotation_between,
-    shape_moments,
-    signed_axes,
     soft_one_hot,
-    to_world_heading,
 )
-from sanet.model.keypoint import KeypointHead
 from sanet.model.loss import multitask_loss
 from sanet.model.orientation import CropEncoder, OrientationStream
 from sanet.model.sanet import SANet
@@ -77,8 +74,6 @@ from sanet.tasks.spec import TaskSpec
 
 class SANetPlus(SANet):
     """SA-Net with calibrated geometry, foreground and motion inputs (see module docstring)."""
-
-    POINTING_EPS = 0.01  # metres: pointings much shorter than this say little
 
     input_names = ("frame", "crops", "geometry", "frame_K", "crop_K", "pose")
 
@@ -99,12 +94,12 @@ class SANetPlus(SANet):
         )
         extra = 3 * plus.world_coords + plus.foreground
         frame_chans = config.net_in_chans + extra
-        crop_chans = frame_chans + 4 * plus.motion
+        crop_chans = self.crop_chans = frame_chans + 4 * plus.motion
         self.world = WorldCoordinates(task, plus.max_depth)
 
         motion = task.motion_model
-        self.use_yaw = plus.yaw_head and motion.heading
-        self.use_keypoint = plus.keypoint_head and not motion.heading  # an effector's pointing
+        # the cues it reads beside the streams (sanet.model.cues), built in registry order
+        self.cues = cue_registry.applicable(task, plus)
         self.use_cell_likelihood = plus.cell_likelihood and motion.heading
         self.use_moving = plus.moving_head and task.stop_action is None  # (needs box_geometry)
         # the action of t-1 as the motion between the first two crops: a task without a stop
@@ -124,38 +119,17 @@ class SANetPlus(SANet):
         if plus.box_geometry:
             change = 2 * (config.time_steps - 1) if plus.motion and plus.foreground else 0
             self.geometry = GeometryEncoder(task, NUM_GEOMETRY, config.time_steps, geo, change)
-        if plus.position_head:  # (+ the keypoint relative to the median point, the pointing)
+        if plus.position_head:  # (+ what the cues give the correction)
+            n_pos = geo + sum(c.position_width(self) for c in self.cues)
             self.position = nn.Sequential(
-                fc(geo + 2 * task.ndim * self.use_keypoint, config.fc_dim, 0.0),
+                fc(n_pos, config.fc_dim, 0.0),
                 nn.Linear(config.fc_dim, task.ndim),
             )
             nn.init.normal_(self.position[-1].weight, std=1e-3)  # start at the geometric estimate
             nn.init.zeros_(self.position[-1].bias)
             self.rbf_scale = nn.Parameter(torch.full((len(coord),), 4.0))
-        if self.use_yaw:  # each crop's yaw relative to the line of sight, (cos, sin)
-            c, h, w = config.feature_shapes()["orientation"]
-            self.yaw_crops, self.yaw_shape = plus.yaw_from != "shape", plus.yaw_from != "crops"
-            n_yaw = c * h * w * self.yaw_crops + 3 * plus.shape_bands * self.yaw_shape
-            hidden = config.fc_dim // 4
-            deep = [fc(hidden, hidden, 0.0)] if self.yaw_shape else []  # moments: not linear
-            self.yaw = nn.Sequential(fc(n_yaw, hidden, 0.0), *deep, nn.Linear(hidden, 2))
-            self.shape = (plus.shape_bands, plus.shape_height)
-            self.yaw_scale = nn.Parameter(torch.tensor(2.0))
-            heading = torch.tensor(task.orientation_yaws, dtype=torch.float32)
-            self.register_buffer(
-                "class_headings", torch.stack([heading.cos(), heading.sin()], 1), persistent=False
-            )  # (n_theta, 2)
-        if self.use_keypoint:  # the labelled point and a second one, for the pointing
-            cond = self.orientation.num_features if plus.keypoint_film else 0
-            self.keypoint = KeypointHead(
-                crop_chans, config.filters // 2, config.batch_norm, 2, plus.keypoint_stem, cond
-            )
-            self.keypoint_scale = nn.Parameter(torch.tensor(4.0))
-            self.pointing_scale = nn.Parameter(torch.tensor(4.0))
-            self.reach = nn.Parameter(torch.zeros(()))  # metres along the pointing
-            self.register_buffer(
-                "pointing_axes", signed_axes(task.orientations), persistent=False
-            )  # (n_theta, 3)
+        for cue in self.cues:
+            cue.build(self)
         if plus.box_geometry:  # motion evidence straight into the head it names
             self.motion_head = motion.motion_head
             self.forward_class = task.actions.index("forward") if motion.heading else -1
@@ -166,8 +140,7 @@ class SANetPlus(SANet):
             t = config.time_steps
             n_in = t * (t - 1) // 2 + 3 * (t - 1)  # speeds, foreground flow
             n_in += 2 * (t - 1) if plus.motion and plus.foreground else 0  # appearance change
-            n_in += 2 * (t - 1) if self.use_yaw else 0  # rotation between the crops' yaws
-            n_in += 3 * (t - 1) if self.use_keypoint else 0  # the keypoint's displacements
+            n_in += sum(c.activity_width(self) for c in self.cues)
             self.activity = nn.Linear(n_in, sizes["action"])
             nn.init.zeros_(self.activity.weight)
             nn.init.zeros_(self.activity.bias)
@@ -194,12 +167,20 @@ class SANetPlus(SANet):
         self.use_sigma = plus.pose_sigma and plus.position_head
         if self.use_sigma:  # log std of the position per axis (+ the heading), from what
             # the position and yaw regressions read, detached: it trains no feature
-            n_sig = geo + 2 * task.ndim * self.use_keypoint + task.ndim
-            n_sig += (3 + 3 * plus.shape_bands * self.yaw_shape) if self.use_yaw else 0
+            n_sig = geo + sum(c.position_width(self) for c in self.cues) + task.ndim
+            n_sig += sum(c.sigma_width(self) for c in self.cues)
             with torch.random.fork_rng(devices=[]):  # (the global generator untouched)
                 self.pose_sigma = nn.Sequential(
                     nn.Linear(n_sig, 64), nn.ReLU(), nn.Linear(64, task.ndim + self.use_yaw)
                 )
+
+    @property
+    def use_yaw(self) -> bool:
+        return any(c.name == "yaw" for c in self.cues)
+
+    @property
+    def use_keypoint(self) -> bool:
+        return any(c.name == "keypoint" for c in self.cues)
 
     # -- inputs -----------------------------------------------------------------------
     def _channels(self, x: Tensor, K: Tensor, pose: Tensor, world: Tensor | None = None) -> Tensor:
@@ -228,8 +209,8 @@ class SANetPlus(SANet):
         if not self.config.use_temporal:
             crops, geometry = crops[:, -1:], geometry[:, -1:]
         frame_in = self._channels(frame, frame_K, pose)  # (B, C', H, W)
-        crop_world = None  # (B, T, 3, h, w) grid units, for the channels, keypoints, shape
-        if self.use_keypoint or (self.use_yaw and self.yaw_shape):
+        crop_world = None  # (B, T, 3, h, w) grid units, for the channels and the cues
+        if any(c.needs_world(self) for c in self.cues):
             crop_world = self.world(crops[:, :, 3], crop_K, pose)
         crops_in = self._channels(crops, crop_K, pose, crop_world)  # (B, T, C', h, w)
         if self.plus.motion:
@@ -250,72 +231,20 @@ class SANetPlus(SANet):
             feats["geometry"] = self.geometry(geometry, change)  # (B, geo_dim)
             speeds = self.geometry.speeds(geometry)  # (B, pairs)
             activity = [speeds, self.geometry.flow(geometry)]  # (B, pairs), (B, 3 (T-1))
-            if self.use_yaw:  # the world heading of every crop (B, T, 2), and its rotation
-                bearings = self.geometry.bearings(geometry)  # (B, T, 2)
-                reads = [steps.flatten(2).float()] if self.yaw_crops else []
-                if self.yaw_shape:  # where the expert's parts sit, per crop (B, T, 3 bands)
-                    weight = crops[:, :, 4] * (crops[:, :, 3] > 0)
-                    scale = self.world.grid.scale
-                    reads.append(shape_moments(crop_world, weight, bearings, scale, *self.shape))
-                relative = self.yaw(torch.cat(reads, -1)).float()
-                if self.yaw_shape:  # the shape read at t, for the heading's uncertainty
-                    feats["yaw_read"] = reads[-1][:, -1]
-                feats["yaw"] = to_world_heading(relative, bearings)
-                activity.append(rotation_between(feats["yaw"]))  # (B, 2 (T-1))
             feats["base_position"] = self.geometry.base_position(geometry, self.task.ndim)
             feats["motion_evidence"] = self.geometry.motion_evidence(geometry)  # (B, n_dir)
-            if self.use_keypoint:
-                self._keypoint_features(feats, crops, crops_in, crop_world, activity)
+            x = cue_registry.CueInputs(crops, crops_in, crop_world, steps, geometry)
+            for cue in self.cues:  # their features, and their motion cues after these
+                cue.features(self, feats, x, activity)
             feats["activity"] = torch.cat(activity if change is None else [*activity, change], 1)
         return feats
-
-    def _keypoint_features(
-        self,
-        feats: dict[str, Tensor],
-        crops: Tensor,
-        crops_in: Tensor,
-        world: Tensor,
-        activity: list[Tensor],
-    ) -> None:
-        """The two keypoints per crop (into ``feats`` and ``activity``): the labelled point at
-        ``t`` plus the learnt reach along the pointing becomes the base position where found,
-        its motion ``t-1 -> t`` the action's evidence, the pointing at ``t`` theta's."""
-        weight = crops[:, :, 4] * (crops[:, :, 3] > 0)  # the expert's pixels with depth
-        # which end is which, read from the orientation stream without training it: attached,
-        # the position loss pulled the features theta shares (dev fold 1: point+z 43 -> 13)
-        cond = feats["orientation"].detach() if self.plus.keypoint_film else None
-        points, valid = self.keypoint(crops_in, world, weight, cond)  # (B, T, 2, 3), (B, T)
-        nd, scale = self.task.ndim, self.world.grid.scale
-        point, ok = points[:, :, 0], valid[:, -1:]  # the labelled point per crop; found at t
-        base = feats["base_position"]
-        pointing = (point[:, -1] - points[:, -1, 1]) * scale * ok  # (B, 3) metres
-        unit = pointing / torch.sqrt((pointing**2).sum(1, keepdim=True) + self.POINTING_EPS**2)
-        reach = (self.reach * unit / scale)[:, :nd]  # grid units along the pointing
-        feats["keypoint"] = point[:, -1, :nd] + reach
-        feats["pointing"] = pointing
-        feats["pointing_evidence"] = direction_evidence(
-            pointing, self.pointing_axes, self.POINTING_EPS
-        )  # (B, n_theta)
-        feats["keypoint_offset"] = torch.cat(  # vs the median point, and the pointing
-            [(point[:, -1, :nd] - base) * ok, (pointing / scale)[:, :nd]], 1
-        )
-        feats["base_position"] = torch.where(ok > 0, feats["keypoint"], base)
-        both = valid[:, 1:] * valid[:, :-1]  # (B, T-1)
-        steps = (point[:, 1:] - point[:, :-1]) * both.unsqueeze(-1)  # (B, T-1, 3) grid units
-        activity.append(steps.flatten(1))
-        if self.config.time_steps > 1:  # t-1 -> t, metres
-            metres = steps[:, -1] * scale
-            feats["keypoint_evidence"] = self.geometry.direction_evidence(metres)  # (B, n_act)
 
     def _pose_logstd(self, feats: dict[str, Tensor], correct: list[Tensor], pos: Tensor) -> Tensor:
         """(B, ndim [+ 1]) log standard deviations of the position (grid units) and the
         heading (radians), from the regressions' inputs and results, detached."""
         reads = [*correct, pos]
-        if self.use_yaw:
-            yaw = feats["yaw"][:, -1]  # (B, 2): its length is the regression's confidence
-            reads += [yaw, yaw.norm(dim=1, keepdim=True)]
-            if "yaw_read" in feats:
-                reads.append(feats["yaw_read"])
+        for cue in self.cues:
+            reads += cue.sigma_inputs(self, feats)
         x = torch.cat([r.detach().float() for r in reads], 1)
         return self.pose_sigma(x).clamp(-7.0, 3.0)
 
@@ -336,11 +265,9 @@ class SANetPlus(SANet):
         extra = list(geo)
         if self.plus.position_head:
             # the geometric estimate plus a correction learnt from the geometry, grid units
-            correct = [geo[0], feats["keypoint_offset"]] if self.use_keypoint else geo
+            correct = geo + [t for c in self.cues for t in c.position_inputs(self, feats)]
             pos = feats["base_position"] + self.position(torch.cat(correct, 1))
             out["position"] = pos
-            if self.use_keypoint:
-                out["keypoint"] = feats["keypoint"]
             bumps = [
                 soft_one_hot(pos[:, i], self.task.grid_shape[i], self.plus.rbf_sigma)
                 for i in range(len(self.coord_names))
@@ -355,16 +282,12 @@ class SANetPlus(SANet):
                     ll = cell_log_likelihood(pos[:, i].detach(), n, sigma)
                     logits[k] = logits[k] + ll.to(logits[k].dtype)
         logits["theta"] = self.orientation.forward_head(f_orient, torch.cat([f_coord, *geo], 1))
-        if "pointing_evidence" in feats:  # the keypoints' pointing, against each class axis
-            out["pointing"] = feats["pointing"]
-            ev = self.pointing_scale * feats["pointing_evidence"]
-            logits["theta"] = logits["theta"] + ev.to(logits["theta"].dtype)
+        if "geometry" in feats:  # (the cues' features come with the box geometry)
+            for cue in self.cues:  # their outputs, and their evidence of theta
+                cue.outputs(self, feats, out)
+                logits["theta"] = cue.theta(self, feats, logits["theta"])
         if self.use_sigma:
             out["pose_logstd"] = self._pose_logstd(feats, correct, pos)
-        if "yaw" in feats:  # the regressed heading at t, against each class heading
-            out["yaw"] = feats["yaw"]
-            agree = feats["yaw"][:, -1] @ self.class_headings.T  # (B, n_theta)
-            logits["theta"] = logits["theta"] + self.yaw_scale * agree.to(logits["theta"].dtype)
         state = torch.cat([f_coord, *geo], 1)
         fused = self.action.fused(feats["motion"], state, f_orient)  # (B, fc_dim)
         logits["action"] = self.action.head(fused)
@@ -372,9 +295,8 @@ class SANetPlus(SANet):
             out["prev_action"] = self.prev_action(fused) + self.prev_activity(feats["activity"])
         if "motion_evidence" in feats:  # heading (planar) or action (cartesian) from the motion
             logits["action"] = logits["action"] + self.activity(feats["activity"])
-            if "keypoint_evidence" in feats:
-                kp = self.keypoint_scale * feats["keypoint_evidence"]
-                logits["action"] = logits["action"] + kp.to(logits["action"].dtype)
+            for cue in self.cues:
+                logits["action"] = cue.action(self, feats, logits["action"])
             evidence = self.motion_scale * feats["motion_evidence"]
             if self.motion_head == "theta":  # a heading only from a translation: a robot
                 # turning on the spot also shifts its median point a little, in no heading
@@ -438,20 +360,12 @@ class SANetPlus(SANet):
             reg = F.smooth_l1_loss(outputs["position"].float(), target)
             total = total + reg
             parts["position"] = reg.item()
-            if "keypoint" in outputs:  # the keypoint alone must find the point too
-                kp = F.smooth_l1_loss(outputs["keypoint"].float(), target)
-                total = total + kp
-                parts["keypoint"] = kp.item()
             parts["loss"] = total.item()
-        if "pointing" in outputs and "theta" in targets:  # along the labelled class's axis
-            axis = self.pointing_axes[targets["theta"]]  # (B, 3), zero for non-axis classes
-            v = outputs["pointing"].float()
-            cos = (v * axis).sum(1) / torch.sqrt((v**2).sum(1) + self.POINTING_EPS**2)
-            has = axis.abs().sum(1) > 0
-            reg = (1 - cos)[has].mean() if bool(has.any()) else cos.sum() * 0.0
-            total = total + reg
-            parts["pointing"] = reg.item()
-            parts["loss"] = total.item()
+        for cue in self.cues:  # each cue's own terms
+            for name, term in cue.loss(self, outputs, targets).items():
+                total = total + term
+                parts[name] = term.item()
+                parts["loss"] = total.item()
         for aux in self.aux_heads:  # -1: no sample of the track at t-1 to tell
             if aux in outputs and aux in targets:
                 part, _ = multitask_loss({aux: outputs[aux]}, targets, ignore_index=-1)
@@ -462,15 +376,5 @@ class SANetPlus(SANet):
             nll = self._sigma_nll(outputs, targets)
             total = total + nll
             parts["pose_nll"] = nll.item()
-            parts["loss"] = total.item()
-        if "yaw" in outputs and "yaw" in targets:  # (B, T) radians, NaN where unknown
-            target = targets["yaw"].float()[:, -outputs["yaw"].shape[1] :]
-            valid = torch.isfinite(target)
-            target = torch.where(valid, target, 0.0)  # no NaN anywhere in the graph
-            unit = torch.stack([target.cos(), target.sin()], -1)
-            err = ((outputs["yaw"].float() - unit) ** 2).sum(-1)
-            reg = err[valid].mean() if bool(valid.any()) else err.sum() * 0.0
-            total = total + reg
-            parts["yaw"] = reg.item()
             parts["loss"] = total.item()
         return total, parts
