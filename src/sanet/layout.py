@@ -22,10 +22,3 @@ GEOMETRY_FEATURES = (
     "flow_u", "flow_v", "flow_mag",
 )  # fmt: skip
 NUM_GEOMETRY = len(GEOMETRY_FEATURES)
-
-# Outputs of a sanet+ model besides its class heads (regressions, in grid units or heading
-# vectors, and ``pose_logstd``: the log standard deviations of the position per axis, grid
-# units, and of the heading, radians): written by the network (sanet.model.sanet_plus),
-# named in its ONNX export (sanet.model.export) and told apart from the heads by the ONNX
-# engine (sanet.runtime). The class outputs beside the task's heads are sanet.heads'.
-REGRESSION_OUTPUTS = ("position", "yaw", "keypoint", "pointing", "pose_logstd")

@@ -52,7 +52,11 @@ class StepCue(Cue):
         return {"test_step": ((outputs["test_step"] - 1.0) ** 2).mean()}
 
 
-def test_a_cue_from_a_test_file_is_built_trained_and_served():
+def test_a_cue_from_a_test_file_is_built_trained_and_served(tmp_path):
+    import onnx
+
+    from sanet.model.export import export_onnx
+
     register(StepCue())
     try:
         torch.manual_seed(0)
@@ -67,6 +71,9 @@ def test_a_cue_from_a_test_file_is_built_trained_and_served():
         loss.backward()
         assert model.test_step_scale.grad is not None and model.test_step_scale.grad != 0
         n_activity = model.activity.in_features
+        model.eval()
+        path = export_onnx(model, tmp_path / "m.onnx", make_plus_inputs(PLUS, PATROL, batch=2))
+        assert "test_step" in [o.name for o in onnx.load(str(path)).graph.output]  # served
     finally:
         unregister("test_step")
     plain = build_model(PATROL, PLUS)

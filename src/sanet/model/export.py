@@ -21,8 +21,6 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from sanet import heads as aux
-from sanet.layout import REGRESSION_OUTPUTS
 from sanet.model.sanet import SANet
 
 
@@ -53,7 +51,7 @@ def export_onnx(
     try:
         with torch.no_grad():
             outputs = list(model(*example_inputs))  # the output names, in forward's order
-        heads = [h for h in outputs if h in (*model.heads, *aux.names(), *REGRESSION_OUTPUTS)]
+        heads = outputs  # the task's heads, the auxiliary heads, the cues' regressions
         dynamic_axes = {name: {0: "batch"} for name in (*names, *heads)}
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", category=DeprecationWarning)  # legacy exporter notice

@@ -43,7 +43,7 @@ Each addition is a :class:`~sanet.model.config.PlusConfig` switch, so its worth 
 measured by ablation. The yaw and keypoint heads are cues (:mod:`sanet.model.cues`, a
 file each): the model builds those that apply from the registry and calls each at the
 same points of its forward pass and loss. The model's extra outputs (``position``, ``yaw``, ``keypoint``,
-``pointing``: :data:`sanet.layout.REGRESSION_OUTPUTS`; ``moving``:
+``pointing``, ``pose_logstd``: the cues' and the position's regressions; ``moving``:
 :mod:`sanet.heads`) are not task heads.
 """
 

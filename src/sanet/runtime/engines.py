@@ -17,7 +17,6 @@ import numpy as np
 
 from sanet import heads as aux_heads
 from sanet.detection.base import Detector, DetectorSpec
-from sanet.layout import REGRESSION_OUTPUTS
 from sanet.runtime.checkpoint import ModelInfo, is_detector_checkpoint
 
 BACKENDS = ("onnx", "eager")
@@ -74,8 +73,10 @@ class OnnxEngine:
         self.input_names = tuple(i.name for i in self.session.get_inputs())
         outs = tuple(o.name for o in self.session.get_outputs())
         aux = tuple(a for a in aux_heads.names() if a in outs)
-        if set(outs) - set(REGRESSION_OUTPUTS) - set(aux) != set(info.heads):  # sanet+ regresses
-            raise ValueError(f"{self.path}: outputs {outs} are not the model's heads {info.heads}")
+        if not set(info.heads) <= set(outs):  # (sanet+ also regresses: its cues' outputs)
+            raise ValueError(
+                f"{self.path}: outputs {outs} lack some of the model's heads {info.heads}"
+            )
         self.heads = (*info.heads, *aux)
         self.regressions = tuple(r for r in POSE_OUTPUTS if r in outs)
 
