@@ -211,6 +211,28 @@ def test_resume_completes_an_interrupted_set_identically(dataset, tmp_path):
     assert digest(out) == before
 
 
+def test_a_set_begun_by_an_earlier_version_resumes_with_the_same_settings(dataset, tmp_path):
+    """meta.json written before a world config field existed (here ``vantage_points``, at
+    its default): the resume fills it with today's default, completes the set byte for
+    byte and keeps the old meta.json; a setting that differs is still refused."""
+    out = tmp_path / "ds"
+    shutil.copytree(dataset, out)
+    shutil.rmtree(out / "episodes" / "ep_00001")
+    meta = json.loads((out / "meta.json").read_text())
+    del meta["generator"]["world_config"]["vantage_points"]
+    (out / "meta.json").write_text(json.dumps(meta, indent=2))
+    old_meta = (out / "meta.json").read_bytes()
+    assert make(out, resume=True)["written"] == 1
+    assert (out / "meta.json").read_bytes() == old_meta
+    assert {k: v for k, v in digest(out).items() if k != "meta.json"} == {
+        k: v for k, v in digest(dataset).items() if k != "meta.json"
+    }
+    meta["generator"]["world_config"]["wall_height"] = 3.0
+    (out / "meta.json").write_text(json.dumps(meta, indent=2))
+    with pytest.raises(ValueError, match="cannot resume"):
+        make(out, resume=True)
+
+
 @pytest.mark.slow
 def test_existing_output_without_resume_is_left_intact(dataset, tmp_path):
     out = tmp_path / "ds"

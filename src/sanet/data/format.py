@@ -43,7 +43,7 @@ import shutil
 import struct
 import tempfile
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -401,7 +401,11 @@ class EpisodeWriter:
 
 
 def open_for_writing(
-    root: str | os.PathLike, meta: dict[str, Any], resume: bool, shared: bool = False
+    root: str | os.PathLike,
+    meta: dict[str, Any],
+    resume: bool,
+    shared: bool = False,
+    restore: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
 ) -> Path:
     """Create (or, with ``resume``, reopen) a data set folder and write its meta.json.
 
@@ -410,7 +414,9 @@ def open_for_writing(
     (task, config, seed), so that a resumed run cannot mix two different data sets.
     ``shared``: the folder is one several shards of a generation write into (one after
     another or at once): another shard's files are expected, and a shard that finds the
-    folder before its meta.json writes the same meta.json.
+    folder before its meta.json writes the same meta.json. ``restore``: how the writer reads
+    an existing meta.json written by an earlier version (its config with today's defaults
+    for the fields it lacks) before the comparison; the file itself is kept.
     """
     root = Path(root)
     meta = {**meta, "format_version": DATASET_FORMAT_VERSION}
@@ -423,7 +429,8 @@ def open_for_writing(
             )
         if shared and not meta_path.exists():  # another shard is starting beside this one
             atomic_write_json(meta_path, meta)
-        check_same_generation(read_json(meta_path), meta, meta_path, "resume")
+        old = read_json(meta_path)
+        check_same_generation(restore(old) if restore else old, meta, meta_path, "resume")
         return root
     root.mkdir(parents=True, exist_ok=True)
     atomic_write_json(meta_path, meta)

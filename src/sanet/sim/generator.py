@@ -100,6 +100,16 @@ def build_meta(cfg: GeneratorConfig) -> dict[str, Any]:
     }
 
 
+def restored_meta(meta: dict[str, Any]) -> dict[str, Any]:
+    """An existing data set's meta.json with its generator config read as today's code reads
+    it (fields added since take their defaults), so that a data set begun by an earlier
+    version resumes when today's settings are the ones it was made with."""
+    try:
+        return {**meta, "generator": GeneratorConfig(**meta["generator"]).to_dict()}
+    except (KeyError, TypeError, ValueError):  # not restorable: compared as written
+        return meta
+
+
 def pending_episodes(root: Path, cfg: GeneratorConfig, shard: tuple[int, int]) -> list[int]:
     """Indices of this shard's episodes that are not complete yet."""
     i, n = shard
@@ -169,7 +179,9 @@ def generate(
     the rest, byte-identical to an uninterrupted run.
     """
     run = run or RunOptions()
-    root = open_for_writing(out, build_meta(cfg), resume=run.resume, shared=run.shard[1] > 1)
+    root = open_for_writing(
+        out, build_meta(cfg), resume=run.resume, shared=run.shard[1] > 1, restore=restored_meta
+    )
     todo = pending_episodes(root, cfg, run.shard)
     shard_total = len(range(run.shard[0], cfg.episodes, run.shard[1]))
     start = time.perf_counter()
