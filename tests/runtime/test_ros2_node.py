@@ -203,6 +203,9 @@ def test_the_default_recogniser_on_an_independent_camera_gives_sanet_streams_lab
     # (the first pair may come before the first camera_info, which the node skips, saying so)
     assert len(got) >= n - 1, ros.log("node")
     assert "recognition failed" not in ros.log("node")
+    # a decoded label depends on every frame of its track before it: the stream's, where
+    # the node saw the episode from its first frame
+    from_start = min(m["frame"] for m in got) == 0
     compared = decoded = 0
     for m in got:
         check_record(m)
@@ -213,7 +216,8 @@ def test_the_default_recogniser_on_an_independent_camera_gives_sanet_streams_lab
                 assert v["label"] == w["heads"][h]["label"], (m["frame"], h)
                 assert abs(v["p"] - w["heads"][h]["p"]) < 1e-5
             if e["decoded"] is not None:
-                assert e["decoded"] == w["decoded"]
+                if from_start:
+                    assert e["decoded"] == w["decoded"]
                 decoded += 1
             # the frame's own regression is the stream's (the filtered pose depends on the
             # camera's stamps, which are not the episode's)
