@@ -4,17 +4,37 @@
 tuples are restored, unknown keys are rejected with the list of valid ones, and every
 value is checked against the type its field declares (scalars, tuples of them, ``X |
 None``) with one message naming the class, the field and what was expected; the
-dataclass's own ``__post_init__`` then checks ranges. It imports nothing of sanet.
+dataclass's own ``__post_init__`` then checks ranges. :func:`read_toml` reads the files
+those dicts come from (task, robot and world files). It imports nothing of sanet.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import types
 import typing
+from pathlib import Path
 from typing import Any
 
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
 VERSION_KEY = "config_version"
+
+
+def read_toml(path: str | os.PathLike, what: str) -> dict[str, Any]:
+    """The TOML file at ``path`` as a dict; a missing file is a FileNotFoundError and a bad
+    one a ValueError, each one line naming the file (``what``: e.g. ``"robot file"``)."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such {what}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: not a valid TOML file ({e})") from None
 
 
 def from_dict(cls: type, values: dict[str, Any]) -> Any:

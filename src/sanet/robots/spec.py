@@ -9,12 +9,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from sanet.settings import from_dict
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from sanet.settings import from_dict, read_toml
 
 HERE = Path(__file__).resolve().parent
 _EXTENT = re.compile(r"^(cylinder|box):\d+(\.\d*)?(,\d+(\.\d*)?)*$")
@@ -116,12 +111,7 @@ def robot_from_file(path: str | os.PathLike) -> RobotSpec:
 
     A relative ``model`` path is read from the file's folder; the spec holds it absolute."""
     path = Path(path)
-    try:
-        values = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such robot file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path}: not TOML ({e})") from None
+    values = read_toml(path, "robot file")
     model = values.get("model")
     if isinstance(model, str) and model and not model.startswith("builtin:"):
         resolved = (path.resolve().parent / model).resolve()

@@ -32,10 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python < 3.11
-    import tomli as tomllib
+from sanet.settings import read_toml
 
 HERE = Path(__file__).resolve().parent / "worlds"
 KEYS = ("world", "description", "config")
@@ -58,12 +55,7 @@ class WorldPreset:
 def world_file(path: str | os.PathLike) -> WorldPreset:
     """The world file at ``path``; a bad file is one ValueError naming it and the key."""
     path = Path(path)
-    try:
-        values = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such world file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path}: not TOML ({e})") from None
+    values = read_toml(path, "world file")
     unknown = sorted(set(values) - set(KEYS))
     if unknown:
         raise ValueError(

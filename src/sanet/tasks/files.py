@@ -13,13 +13,9 @@ import os
 from pathlib import Path
 from typing import Any
 
+from sanet.settings import read_toml
 from sanet.tasks.motion import MOTIONS
 from sanet.tasks.spec import TaskSpec
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
 
 HERE = Path(__file__).resolve().parent
 
@@ -64,10 +60,7 @@ REQUIRED = ("name", "grid_shape", "cell_size", "origin", "orientations", "action
 def task_from_file(path: str | os.PathLike) -> TaskSpec:
     """The TaskSpec of a TOML task file (see module docstring)."""
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path}: not a valid TOML file ({e})") from None
+    d = read_toml(path, "task file")
     unknown = sorted(set(d) - set(FIELDS))
     if unknown:
         raise ValueError(
