@@ -31,6 +31,7 @@ LAYERS: dict[str, int] = {
     "sanet.paper": 1,  # the paper's published numbers, data only
     "sanet.layout": 1,  # array layouts shared by data and model (imports nothing)
     "sanet.settings": 0,  # the one typed from_dict of the config dataclasses
+    "sanet.registry": 0,  # the named registry of plug-ins (heads, cues)
     "sanet.heads": 1,  # the auxiliary heads' one definition each
     "sanet.robots": 1,  # observed robots from files
     "sanet.labeling": 2,  # continuous poses -> discrete classes

@@ -6,6 +6,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from sanet.registry import Registry
+
 
 @dataclass(frozen=True)
 class AuxHead:
@@ -28,31 +30,8 @@ class AuxHead:
     build: Callable[[int, int], Any] | None = None
 
 
-_REGISTRY: dict[str, AuxHead] = {}
-
-
-def register(head: AuxHead) -> AuxHead:
-    """Add a head to the registry (a second head of the same name is an error)."""
-    if head.name in _REGISTRY and _REGISTRY[head.name] is not head:
-        raise ValueError(f"an auxiliary head {head.name!r} is registered already")
-    _REGISTRY[head.name] = head
-    return head
-
-
-def unregister(name: str) -> None:
-    """Take a head out of the registry (a test's own head, when the test ends)."""
-    _REGISTRY.pop(name, None)
-
-
-def get(name: str) -> AuxHead:
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown auxiliary head {name!r}; known: {', '.join(_REGISTRY)}")
-    return _REGISTRY[name]
-
-
-def names() -> tuple[str, ...]:
-    """Every registered head's name, in registration order."""
-    return tuple(_REGISTRY)
+HEADS: Registry[AuxHead] = Registry("auxiliary head")
+register, unregister, get, names = HEADS.register, HEADS.unregister, HEADS.get, HEADS.names
 
 
 def small_mlp(n_in: int, n_classes: int):

@@ -7,6 +7,8 @@ from typing import Any, ClassVar
 
 from torch import Tensor
 
+from sanet.registry import Registry
+
 
 @dataclass
 class CueInputs:
@@ -82,27 +84,10 @@ class Cue:
         return {}
 
 
-_REGISTRY: dict[str, Cue] = {}
-
-
-def register(cue: Cue) -> Cue:
-    """Add a cue to the registry (a second cue of the same name is an error)."""
-    if cue.name in _REGISTRY and _REGISTRY[cue.name] is not cue:
-        raise ValueError(f"a cue {cue.name!r} is registered already")
-    _REGISTRY[cue.name] = cue
-    return cue
-
-
-def unregister(name: str) -> None:
-    """Take a cue out of the registry (a test's own cue, when the test ends)."""
-    _REGISTRY.pop(name, None)
-
-
-def registered() -> tuple[Cue, ...]:
-    """Every registered cue, in registration order (the order the model builds them)."""
-    return tuple(_REGISTRY.values())
+CUES: Registry[Cue] = Registry("cue")  # in registration order: the order the model builds
+register, unregister, registered = CUES.register, CUES.unregister, CUES.entries
 
 
 def applicable(task: Any, plus: Any) -> tuple[Cue, ...]:
     """The registered cues a model of ``task`` with ``plus`` has, in registration order."""
-    return tuple(c for c in _REGISTRY.values() if c.applies(task, plus))
+    return tuple(c for c in CUES.entries() if c.applies(task, plus))
