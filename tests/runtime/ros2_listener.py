@@ -3,7 +3,7 @@
 Run as ``python ros2_listener.py OUT --results TOPIC --markers TOPIC --seconds S``; each
 line is ``{"topic", "t" (wall receive time), ...}`` with the parsed result message or a
 summary of the MarkerArray. It writes a ``{"ready": true}`` line (and prints ``listener ready``) once the
-node's results publisher is discovered, and
+node's results, odometry and markers publishers are discovered, and
 stops after ``--seconds`` or on SIGINT/SIGTERM.
 """
 
@@ -70,8 +70,11 @@ def main() -> None:
         node.create_subscription(Odometry, a.odometry, on_odometry, qos)
         node.create_subscription(MarkerArray, a.markers, on_markers, qos)
         t_end = time.monotonic() + a.seconds
-        while node.count_publishers(a.results) < 1 and time.monotonic() < t_end:
-            rclpy.spin_once(node, timeout_sec=0.05)  # the node is up: its results will arrive
+        topics = (a.results, a.odometry, a.markers)
+        while (
+            min(node.count_publishers(t) for t in topics) < 1 and time.monotonic() < t_end
+        ):  # every publisher of the node discovered: none of its first messages is lost
+            rclpy.spin_once(node, timeout_sec=0.05)
         time.sleep(0.3)
         out.write(json.dumps({"ready": True}) + "\n")
         print("listener ready", flush=True)

@@ -98,6 +98,19 @@ class Ros:
                 p.wait()
             log.close()
 
+    def settle(self, quiet: float = 1.0, timeout: float = 30.0) -> None:
+        """Wait until the listener has written nothing for ``quiet`` seconds: the node's
+        last results, markers and odometry have arrived."""
+        out, t_end = self.tmp / "listen.jsonl", time.monotonic() + timeout
+        size, since = -1, time.monotonic()
+        while time.monotonic() < t_end:
+            now = out.stat().st_size if out.exists() else 0
+            if now != size:
+                size, since = now, time.monotonic()
+            elif time.monotonic() - since >= quiet:
+                return
+            time.sleep(0.1)
+
     def results(self) -> list[dict]:
         lines = [json.loads(x) for x in (self.tmp / "listen.jsonl").read_text().splitlines()]
         return [x for x in lines if x.get("topic") == "results"]
@@ -143,7 +156,7 @@ def test_node_publishes_the_labels_of_sanet_predict(ros, tiny_model, episode, fr
     want = [json.loads(x) for x in pred.read_text().splitlines()]
     start_node(ros, tiny_model, episode)
     ros.replay(str(episode), "--lockstep", "/sanet/results")
-    time.sleep(0.5)
+    ros.settle()
     ros.stop()
     got = ros.results()
     assert [r["msg"]["frame"] for r in got] == list(range(14))
@@ -196,7 +209,7 @@ def test_the_default_recogniser_on_an_independent_camera_gives_sanet_streams_lab
     start_node(ros, trained_tiny_model, episode, "--calibration", str(episode / "camera.json"))
     camera = ros.start("camera", str(CAMERA), str(episode), "--rate", "3")
     assert camera.wait(120) == 0, ros.log("camera")
-    time.sleep(1.0)
+    ros.settle()
     ros.stop()
     got = [r["msg"] for r in ros.results()]
     n = len(list((episode / "rgb").glob("*.png")))
@@ -229,7 +242,9 @@ def test_the_default_recogniser_on_an_independent_camera_gives_sanet_streams_lab
     odom = {(round(o["stamp"], 3), o["child"]): o for o in ros.odometry()}
     for m in got:
         for e in m["experts"]:
-            o = odom[round(m["stamp"], 3), f"sanet/expert_{e['track_id']}"]
+            key = round(m["stamp"], 3), f"sanet/expert_{e['track_id']}"
+            assert key in odom, (key, sorted(odom), ros.log("node"))
+            o = odom[key]
             assert o["frame"] == "world"
             assert (
                 abs(o["xyz"][0] - e["pose"]["x"]) < 1e-3 and abs(o["v"] - e["velocity"]["v"]) < 1e-3
@@ -243,7 +258,7 @@ def test_a_silent_depth_topic_is_reported_and_recognition_recovers(ros, tiny_mod
     start_node(ros, tiny_model, episode, "--silence", "0.8", "--max-gap", "1.0")
     summary = ros.replay(str(episode), "--rate", "6", "--loops", "2", "--no-depth", "3:13")
     assert summary["published"] == 28
-    time.sleep(0.5)
+    ros.settle()
     ros.stop()
     log = ros.log("node")
     assert f"{DEPTH}: silent for" in log and f"{DEPTH}: back after" in log, log
@@ -290,7 +305,7 @@ def test_wrong_encodings_are_named_and_good_frames_go_on(ros, tiny_model, episod
     ros.replay(str(episode), "--rate", "20", "--depth-encoding", "8UC1")
     assert ros.results() == []  # nothing made up from frames it cannot read
     ros.replay(str(episode), "--lockstep", "/sanet/results")
-    time.sleep(0.5)
+    ros.settle()
     ros.stop()
     log = ros.log("node")
     assert "encoding 'mono8', expected one of rgb8, bgr8" in log, log
@@ -305,7 +320,7 @@ def test_a_30_hz_camera_at_the_models_stride_is_kept_up_with(ros, tiny_model, ep
     # a frame folder without camera.json: no camera_info is published at all
     summary = ros.replay(str(frames), "--rate", "30", "--loops", "2")
     assert summary["published"] == 28
-    time.sleep(0.5)
+    ros.settle()
     ros.stop()
     got = [r["msg"] for r in ros.results()]
     # every third pair, none dropped by the node. Best-effort keep-last-1 transport may lose
@@ -354,7 +369,7 @@ def test_a_flood_drops_frames_with_bounded_latency_and_flat_memory(ros, episode,
         time.sleep(0.2)
     assert replay.wait(60) == 0, ros.log("replay")
     flood = json.loads(ros.log("replay").strip().splitlines()[-1])
-    time.sleep(0.5)
+    ros.settle()
     ros.stop()
     results = ros.results()
     got = [r["msg"] for r in results]
