@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch
 
 from sanet.data import dataset
@@ -185,3 +186,31 @@ def test_sanet_plus_samples_mask_by_depth_and_the_papers_keep_their_masking_and_
     del old["mask_by_depth"]
     assert SampleConfig.from_dict(old) == CFG
     assert RunConfig.from_dict(plus.to_dict()).sample.mask_by_depth
+
+
+def test_calibrated_samples_take_the_cameras_depth_step_and_earlier_ones_keep_theirs():
+    import dataclasses
+
+    from sanet.data.dataset import cache_key
+    from sanet.data.geometry import DEPTH_RESOLUTION
+    from sanet.training.config import RunConfig
+
+    cal = dataclasses.replace(CFG, calibrated=True)
+    assert cal.depth_resolution == DEPTH_RESOLUTION > 0
+    assert SampleConfig.from_dict(cal.to_dict()) == cal
+    # a calibrated config written before the field existed keeps the fixed threshold (and
+    # the cache key hashes no field that is 0, as then)
+    old = cal.to_dict()
+    del old["depth_resolution"]
+    legacy = SampleConfig.from_dict(old)
+    assert legacy.depth_resolution == 0.0
+    assert cache_key(legacy, "gt", "f", PATROL) != cache_key(cal, "gt", "f", PATROL)
+
+    # uncalibrated samples are cut without it: their keys and read-back configs are unchanged
+    paper = RunConfig.make(arch="paper").to_dict()
+    del paper["sample"]["depth_resolution"]
+    assert RunConfig.from_dict(paper).sample == RunConfig.make(arch="paper").sample
+    no_step = dataclasses.replace(CFG, depth_resolution=0.0)
+    assert cache_key(no_step, "gt", "f") == cache_key(CFG, "gt", "f")
+    with pytest.raises(ValueError, match="depth_resolution"):
+        SampleConfig(depth_resolution=-0.001)

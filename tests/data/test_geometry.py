@@ -68,9 +68,26 @@ def test_foreground_by_depth_and_by_colour_where_depth_is_missing():
     assert foreground(rgb, depth, None, GeometryConfig()).all()
 
 
+def test_foreground_threshold_grows_with_the_cameras_depth_step_at_the_backgrounds_depth():
+    # a wall at 6.3 m read one disparity step (0.119 m at 0.003 z^2) nearer than the stored
+    # background is noise; a robot 0.3 m in front of it and anything 0.1 m in front of a
+    # near wall (1.5 m: the step is 7 mm, the 8 cm floor of the threshold decides) is not
+    bg_rgb = np.full((2, 3, 3), 50, np.uint8)
+    bg_depth = np.array([[6300, 6300, 1500], [6300, 0, 1500]], np.uint16)
+    depth = np.array([[6190, 6000, 1400], [6300, 6190, 1450]], np.uint16)
+    rgb = bg_rgb.copy()
+    cfg = GeometryConfig()
+    got = foreground(rgb, depth, (bg_rgb, bg_depth), cfg, depth_resolution=0.003)
+    assert {tuple(v) for v in np.argwhere(got)} == {(0, 1), (0, 2)}
+    # the fixed threshold alone takes the wall's noise for foreground
+    fixed = foreground(rgb, depth, (bg_rgb, bg_depth), cfg)
+    assert {tuple(v) for v in np.argwhere(fixed)} == {(0, 0), (0, 1), (0, 2)}
+
+
+@pytest.mark.parametrize("resolution", [0.0, 0.003])
 @pytest.mark.parametrize("nearer_only", [True, False])
 @pytest.mark.parametrize("depth_dtype", [np.uint16, np.float32, np.int32])
-def test_foreground_matches_its_definition_on_random_frames(depth_dtype, nearer_only):
+def test_foreground_matches_its_definition_on_random_frames(depth_dtype, nearer_only, resolution):
     # the fast path (cv2.absdiff, channel adds) against the definition written out in numpy
     rng = np.random.default_rng(0)
     rgb, bg_rgb = (rng.integers(0, 256, (48, 64, 3), dtype=np.uint8) for _ in range(2))
@@ -78,19 +95,22 @@ def test_foreground_matches_its_definition_on_random_frames(depth_dtype, nearer_
     depth[rng.random(depth.shape) < 0.3] = 0
     bg_depth[rng.random(depth.shape) < 0.2] = 0
     bg_depth[::3] = depth[::3] + 30  # within the depth threshold: background by depth
+    bg_depth[1::3] = depth[1::3] + 100  # within the depth step only beyond 5.8 m
     cfg = GeometryConfig(nearer_only=nearer_only)
     d, b = depth.astype(np.float64), bg_depth.astype(np.float64)
     diff = np.abs(rgb.astype(np.int64) - bg_rgb.astype(np.int64)).sum(-1)
-    thr = 1000 * cfg.depth_threshold
+    thr = np.maximum(1000 * cfg.depth_threshold, resolution * 1e-3 * b**2)
     if nearer_only:
         want = ((d > 0) & (b - d > thr)) | (((d == 0) | (b == 0)) & (diff > cfg.colour_threshold))
     else:
         want = ((d > 0) & ((b == 0) | (np.abs(d - b) > thr))) | (
             (d == 0) & (diff > cfg.colour_threshold)
         )
-    got = foreground(rgb, depth, (bg_rgb, bg_depth), cfg)
+    got = foreground(rgb, depth, (bg_rgb, bg_depth), cfg, resolution)
     assert 0.2 < want.mean() < 0.8
     np.testing.assert_array_equal(got, want.astype(np.uint8))
+    if resolution:  # the step decides some pixels
+        assert (got != foreground(rgb, depth, (bg_rgb, bg_depth), cfg)).any()
 
 
 def test_depth_gate_drops_what_lies_far_behind_the_expert_inside_the_box_only():

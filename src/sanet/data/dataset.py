@@ -108,6 +108,8 @@ def cache_key(
         del sample["mask_by_depth"]
     if task is not None and cfg.calibrated:
         key["geometry"] = cfg.geometry_for(task).to_dict()
+    if not cfg.calibrated or not cfg.depth_resolution:  # no effect: the keys of earlier caches
+        del sample["depth_resolution"]
     return hashlib.sha256(dumps_json(key).encode()).hexdigest()[:12]
 
 

@@ -43,6 +43,9 @@ from sanet.settings import from_dict
 from sanet.tasks.spec import TaskSpec
 
 POINT_ESTIMATES = ("median", "trimmed_mean")
+#: the simulated depth camera's depth step at 1 m (m): one 0.125 px disparity step at its
+#: 589 px focal length and 7.5 cm baseline is 0.0028 z**2 m (``SampleConfig.depth_resolution``)
+DEPTH_RESOLUTION = 0.003
 
 
 @dataclass(frozen=True)
@@ -151,16 +154,22 @@ def foreground(
     depth_mm: np.ndarray,
     background: tuple[np.ndarray, np.ndarray] | None,
     cfg: GeometryConfig,
+    depth_resolution: float = 0.0,
 ) -> np.ndarray:
     """``uint8`` mask (1 = foreground) of a frame against the background (all ones without
-    one); the rule is ``cfg.nearer_only``'s (see :class:`GeometryConfig`)."""
+    one); the rule is ``cfg.nearer_only``'s (see :class:`GeometryConfig`), the depth
+    threshold at each pixel the larger of ``cfg.depth_threshold`` and the camera's depth
+    step at the background's depth, ``depth_resolution * z**2`` (m; 0: none)."""
     if background is None:
         return np.ones(depth_mm.shape, np.uint8)
     bg_rgb, bg_depth = background
     d, b = depth_mm, bg_depth
     if d.dtype != b.dtype or d.dtype not in (np.uint16, np.float32):
         d, b = d.astype(np.float32), b.astype(np.float32)
-    thr = 1000.0 * cfg.depth_threshold
+    thr: float | np.ndarray = 1000.0 * cfg.depth_threshold
+    if depth_resolution > 0:  # the step at the background's depth, in mm, per pixel
+        z = b.astype(np.float32)
+        thr = np.maximum(thr, (depth_resolution * 1e-3) * z * z).astype(b.dtype)
     # cv2.absdiff/subtract and channel adds instead of int16 casts and a sum over the last
     # axis: the same mask, ~7x faster (it runs on three full frames per live sample)
     if cfg.nearer_only:

@@ -19,13 +19,14 @@ frame and crops, and the camera pose.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import cv2
 import numpy as np
 
 from sanet.data.format import CameraInfo
 from sanet.data.geometry import (
+    DEPTH_RESOLUTION,
     GeometryConfig,
     box_geometry,
     camera_pose,
@@ -73,7 +74,19 @@ class SampleConfig:
             :func:`sanet.detection.source.box_source`); train on what inference will see.
         calibrated: also cut the calibrated inputs of ``sanet+`` (needs the camera).
         geometry: how (see :class:`GeometryConfig`); ``None``: the task's defaults.
+        depth_resolution: the depth camera's depth step at 1 m (m, >= 0); at depth ``z`` it
+            is ``depth_resolution * z**2`` (a stereo or structured-light camera's
+            disparity step). The calibrated foreground takes by depth only pixels nearer
+            than the background by more than the larger of this step at the background's
+            depth and ``geometry.depth_threshold`` (0: the fixed threshold alone). Sample
+            configs written before it existed read back with 0.
     """
+
+    # version 0 -> 1: a calibrated config without ``depth_resolution`` keeps the foreground
+    # it was made with
+    MIGRATIONS: ClassVar[tuple] = (
+        lambda d: {"depth_resolution": 0.0 if d.get("calibrated") else DEPTH_RESOLUTION, **d},
+    )
 
     frame_size: tuple[int, int] = (240, 320)
     crop: CropConfig = field(default_factory=CropConfig)
@@ -86,6 +99,7 @@ class SampleConfig:
     boxes: str = "gt"
     calibrated: bool = False
     geometry: GeometryConfig | None = None
+    depth_resolution: float = DEPTH_RESOLUTION
 
     def __post_init__(self) -> None:
         if len(self.frame_size) != 2 or min(self.frame_size) < 8:
@@ -96,6 +110,8 @@ class SampleConfig:
             raise ValueError(f"max_depth must be positive, got {self.max_depth}")
         if not 0.0 <= self.min_visible <= 1.0:
             raise ValueError(f"min_visible must be in [0, 1], got {self.min_visible}")
+        if self.depth_resolution < 0:
+            raise ValueError(f"depth_resolution must be >= 0 m, got {self.depth_resolution}")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -192,7 +208,12 @@ def calibrated_arrays(
     full = frames[-1][1].shape
     crop = buffered_box(box, full, cfg.crop.r, cfg.crop.c_min)
     masks = [
-        depth_gate(foreground(rgb, depth, background, geo), depth, crop, geo.depth_gate)
+        depth_gate(
+            foreground(rgb, depth, background, geo, cfg.depth_resolution),
+            depth,
+            crop,
+            geo.depth_gate,
+        )
         for rgb, depth in frames
     ]
     h, w = cfg.frame_size
