@@ -63,14 +63,14 @@ class PoseFilterConfig:
     """
 
     accel: float = 0.3
-    angular_accel: float = 0.5
-    turn_angular_accel: float = 6.0
+    angular_accel: float = 0.25
+    turn_angular_accel: float = 3.0
     position_sigma: float = 0.015
     yaw_sigma: float = 1.0
     model_scale_xy: float = 0.5
     model_scale_yaw: float = 2.0
-    report_scale_xy: float = 0.95
-    report_scale_yaw: float = 0.25
+    report_scale_xy: float = 0.65
+    report_scale_yaw: float = 0.35
     gate: float = 3.0
     flip_after: int = 4
     init_speed_sigma: float = 0.3
