@@ -95,9 +95,33 @@ def test_mask_others_by_depth_keeps_the_experts_own_pixels_in_an_overlapping_box
     # boxes that do not overlap: the other's painted whole, as in the paper
     r, d = mask_others(rgb, depth, [(0, 0, 6, 6)], bg, own_box=near)
     assert np.all(d[0:6, 0:6] == 8000)
-    inside = (9, 7, 13, 11)  # a box inside the other's: nothing of it outside, painted whole
-    r, d = mask_others(rgb, depth, [inside], bg, own_box=(8, 6, 20, 18))
-    assert np.all(d[7:11, 9:13] == 8000)
+    # a box inside the own one: its depth from its pixels apart from the own expert's (the
+    # far expert's, at 5 m, painted; the near expert's own pixels at 2 m stay)
+    inside = (9, 7, 13, 11)
+    r, d = mask_others(rgb, depth, [inside], bg, own_box=near)
+    assert np.all(d[7:11, 9] == 8000) and np.all(d[7:11, 10:13] == 2000)
+    # ... and without such pixels (only the own expert's depth in it), painted whole
+    r, d = mask_others(rgb, depth, [(11, 7, 15, 11)], bg, own_box=near)
+    assert np.all(d[7:11, 11:15] == 8000)
+
+
+def test_mask_others_keeps_a_far_expert_seen_inside_a_near_experts_box():
+    """A far robot (5 m) seen through the background between a near robot's base and its
+    camera head (2 m), its box wholly inside the near one's: its own pixels stay (with no
+    part of its box outside the other's, its depth comes from its pixels away from the
+    other's depth), the near robot's are painted."""
+    bg = (np.full((30, 30, 3), 7, np.uint8), np.full((30, 30), 8000, np.uint16))
+    rgb, depth = bg[0].copy(), bg[1].copy()
+    rgb[2:6, 8:22], depth[2:6, 8:22] = 200, 2000  # the near robot's head ...
+    rgb[20:28, 4:26], depth[20:28, 4:26] = 200, 2000  # ... and base
+    rgb[9:17, 11:19], depth[9:17, 11:19] = 100, 5000  # the far robot, between them
+    near, far = (4, 2, 26, 28), (10, 8, 20, 18)
+    r, d = mask_others(rgb, depth, [near], bg, own_box=far)
+    assert np.all(d[9:17, 11:19] == 5000) and np.all(r[9:17, 11:19] == 100)
+    assert np.all(d[2:6, 8:22] == 8000) and np.all(d[20:28, 4:26] == 8000)
+    # the near robot's own input: the far one inside its box is painted, its own pixels stay
+    r, d = mask_others(rgb, depth, [far], bg, own_box=near)
+    assert np.all(d[9:17, 11:19] == 8000) and np.all(d[20:28, 4:26] == 2000)
 
 
 def test_median_background_ignores_passing_object_and_dropouts():

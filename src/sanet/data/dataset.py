@@ -44,7 +44,9 @@ ARRAYS = ("frame_rgb", "frame_depth", "crop_rgb", "crop_depth")
 CALIBRATED_ARRAYS = ("frame_fg", "crop_fg", "geometry", "frame_K", "crop_K", "pose")
 CACHE_VERSION = 4  # 2: positions.npy and the calibrated arrays; 3: foreground flow; 4: yaws.npy
 # (a change of how calibrated samples are cut shows in their key's resolved geometry)
-DEPTH_MASK_VERSION = 2  # the rule of `mask_others(own_box=...)`; 2: kept only in the own box
+# the rule of `mask_others(own_box=...)`; 2: kept only in the own box; 3: a box inside the
+# other's takes the depth of its pixels apart from the other's
+DEPTH_MASK_VERSION = 3
 
 
 def _valid(b: np.ndarray) -> bool:

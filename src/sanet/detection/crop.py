@@ -111,6 +111,7 @@ def mask_others(
     background: tuple[np.ndarray, np.ndarray],
     own_box: Box | None = None,
     threshold_mm: float = 100.0,
+    apart_mm: float = 300.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Paint the boxes of the other experts with the background (RGB and depth); returns copies.
 
@@ -121,8 +122,11 @@ def mask_others(
     pixels with the other's box (a robot half hidden behind another keeps only the rows
     above it). Outside the own box none of this expert's pixels can be, so the rest of the
     other's box is painted as in the paper. Each expert's depth is the median foreground
-    depth of the part of its box outside the other's; a box with no such part is painted
-    whole, as in the paper.
+    depth of the part of its box outside the other's; a box with no such part (one expert
+    seen inside the other's box, e.g. a far robot between a near Pioneer's base and its
+    camera head) takes the median of its foreground pixels more than ``apart_mm`` from the
+    other's depth, and with none such either the other's box is painted whole, as in the
+    paper.
     """
     bg_rgb, bg_depth = background
     if bg_rgb.shape != rgb.shape or bg_depth.shape != depth.shape:
@@ -142,6 +146,10 @@ def mask_others(
         if overlap is not None:
             z_own = _median_depth(depth, fg, own, exclude=other)
             z_other = _median_depth(depth, fg, other, exclude=own)
+            if z_own is None and z_other is not None:  # own box inside the other's
+                z_own = _median_depth(depth, fg, own, away_from=(z_other, apart_mm))
+            elif z_other is None and z_own is not None:  # the other's box inside own
+                z_other = _median_depth(depth, fg, other, away_from=(z_own, apart_mm))
             if z_own is not None and z_other is not None:
                 ox1, oy1, ox2, oy2 = overlap
                 z = depth[oy1:oy2, ox1:ox2].astype(np.float32)
@@ -172,17 +180,27 @@ def _foreground(
     return (d > 0) & ((b == 0) | (np.abs(d - b) > threshold_mm))
 
 
-def _median_depth(depth: np.ndarray, fg, box: Box, exclude: Box) -> float | None:
+def _median_depth(
+    depth: np.ndarray,
+    fg,
+    box: Box,
+    exclude: Box | None = None,
+    away_from: tuple[float, float] | None = None,
+) -> float | None:
     """Median depth of the foreground pixels (``fg(box)``) of the non-empty ``box`` outside
-    ``exclude`` (None: there are none)."""
+    ``exclude``, or with ``away_from=(z, gap)`` of those more than ``gap`` mm from depth
+    ``z`` (None: there are none)."""
     x1, y1, x2, y2 = box
     sel = fg(box)
-    ix = _intersection(box, exclude)
+    ix = None if exclude is None else _intersection(box, exclude)
     if ix is not None:
         sel[ix[1] - y1 : ix[3] - y1, ix[0] - x1 : ix[2] - x1] = False
+    d = depth[y1:y2, x1:x2]
+    if away_from is not None:
+        sel &= np.abs(d.astype(np.float32) - away_from[0]) > away_from[1]
     if not sel.any():
         return None
-    return float(np.median(depth[y1:y2, x1:x2][sel]))
+    return float(np.median(d[sel]))
 
 
 def median_background(frames: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
