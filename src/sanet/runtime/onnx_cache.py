@@ -5,7 +5,7 @@ The cached file is named after the checkpoint's digest (weights + config.json, s
 (:data:`EXPORT_VERSION`, the torch version), so retraining into the same folder, or a
 torch upgrade, misses the cache and exports anew; stale exports of the folder are then
 removed. Every export is checked against eager PyTorch on an input batch it was not
-traced with and refused if the logits differ by more than :data:`MAX_ABS_DIFF`.
+traced with and refused if the heads' class probabilities differ by more than :data:`MAX_ABS_DIFF`.
 A sidecar ``.json`` records the digest, versions and the measured difference.
 
 Exporting needs torch. A process that has not loaded it (the ONNX Runtime path keeps
@@ -36,7 +36,7 @@ from sanet.runtime.checkpoint import checkpoint_digest, detector_digest, read_mo
 # bump when the export itself changes (opset, exporter options, the graph code traces)
 EXPORT_VERSION = 2  # 2: sanet+ back-projects without the einsum (1.9 -> 0.1 ms in ORT)
 OPSET = 17
-MAX_ABS_DIFF = 1e-3  # largest logit difference ONNX Runtime vs eager accepted at export
+MAX_ABS_DIFF = 1e-3  # largest class-probability difference ONNX Runtime vs eager at export
 
 
 def _exporter_tag() -> str:
@@ -129,7 +129,13 @@ def export_sanet(model_dir: str | os.PathLike, path: str | os.PathLike) -> dict:
         got = dict(zip(model.heads, sess.run(list(model.heads), check), strict=True))
         with torch.inference_mode():
             want = model(**{k: torch.from_numpy(v) for k, v in check.items()})
-        diff = max(float(np.abs(got[h] - want[h].numpy()).max()) for h in model.heads)
+        # on the heads' probabilities, what every result carries: a logit of a class with a
+        # probability of 1e-30 (the cell likelihood's far tail) may differ in its log and
+        # in nothing else
+        diff = max(
+            float(np.abs(_softmax(got[h]) - torch.softmax(want[h].float(), 1).numpy()).max())
+            for h in model.heads
+        )
         if not diff <= MAX_ABS_DIFF:
             raise ValueError(
                 f"{model_dir}: ONNX export differs from eager PyTorch by {diff:.3g} "
@@ -226,3 +232,8 @@ if __name__ == "__main__":
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+def _softmax(logits: np.ndarray) -> np.ndarray:
+    z = np.exp(logits - logits.max(1, keepdims=True))
+    return z / z.sum(1, keepdims=True)
